@@ -1,0 +1,43 @@
+//! Error types. `Err` is for misuse and bad input; a solver that fails at run time reports
+//! a status instead (see [`crate::qp::SolveStatus`]).
+
+use thiserror::Error;
+
+/// A setting or input value that is out of its domain. `field` is the dotted path of the
+/// offending value as it is spelled in a scenario file (for example `optimizer.beta`).
+#[derive(Debug, Clone, PartialEq, Error)]
+#[error("{field}: {message}")]
+pub struct SettingsError {
+    /// Dotted path of the offending field.
+    pub field: String,
+    /// What is wrong with it.
+    pub message: String,
+}
+
+impl SettingsError {
+    /// A new error for `field`.
+    pub fn new(field: impl Into<String>, message: impl Into<String>) -> Self {
+        Self {
+            field: field.into(),
+            message: message.into(),
+        }
+    }
+}
+
+/// Errors of the library.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum Error {
+    /// A setting is out of its domain.
+    #[error("invalid setting {0}")]
+    Settings(#[from] SettingsError),
+    /// A reference trajectory is malformed or does not cover the requested window.
+    #[error("reference: {0}")]
+    Reference(String),
+    /// The QP Hessian is not positive definite: the weights do not make the problem strictly
+    /// convex (Proposition 1 needs `H = R0 + sum E^i' R_i E^i + B' Q B` positive definite).
+    #[error("the QP is not strictly convex: {0}")]
+    NotStrictlyConvex(String),
+    /// A scenario or data text could not be parsed.
+    #[error("{0}")]
+    Parse(String),
+}

@@ -1,0 +1,20 @@
+//! # mptrack
+//!
+//! Model predictive trajectory optimization and tracking for on-road autonomous vehicles,
+//! after P. Liu, B. Paden and U. Ozguner, "Model Predictive Trajectory Optimization and
+//! Tracking for On-Road Autonomous Vehicles".
+//!
+//! The data flow of one control step is
+//! `reference → linearize (eq. 3) → qp::condense (eqs. 5-7) → QpSolver → nominal +
+//! feedforward`, then the TVLQR feedback around the nominal at a higher rate.
+//!
+//! The library does no I/O and never prints; parsing functions take text.
+#![warn(missing_docs)]
+
+pub mod error;
+pub mod linearize;
+pub mod model;
+pub mod qp;
+pub mod reference;
+
+pub use error::{Error, SettingsError};

@@ -1,0 +1,1 @@
+//! Clarabel backend (in progress).

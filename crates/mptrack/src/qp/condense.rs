@@ -1,0 +1,1 @@
+//! Condensing (in progress).

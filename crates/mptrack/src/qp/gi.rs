@@ -1,0 +1,1 @@
+//! Goldfarb-Idnani dual active-set solver (in progress).

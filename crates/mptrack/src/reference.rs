@@ -1,0 +1,438 @@
+//! Reference trajectories: the planner's `T_hat = {mu_0, ..., mu_N}` on a time grid.
+//!
+//! A reference holds strictly increasing times `t_k` [s] and full states
+//! `x_hat_k = [s, y, theta, delta, v, alpha]`: the planner's `[s, y, theta, v]` augmented
+//! with `delta = alpha = 0` (the equilibrium, as in the paper) unless the source gives them.
+//! Headings are unwrapped on construction so that interpolation never jumps by 2 pi.
+//! Sampling interpolates linearly between rows.
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::Error;
+use crate::model::{NX, State, idx};
+
+/// Slack on the end times of a reference when checking coverage [s]: a window that ends
+/// within a nanosecond of the last row is treated as covered (grid times are sums of dt).
+pub const TIME_SLACK: f64 = 1e-9;
+
+/// A reference trajectory.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Reference {
+    t: Vec<f64>,
+    x: Vec<State>,
+}
+
+/// A piecewise-constant segment of speed and steering (Sec. IV.A of the paper).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Segment {
+    /// Duration of the segment [s], > 0.
+    pub duration: f64,
+    /// Speed over the segment [m/s].
+    pub speed: f64,
+    /// Steering angle over the segment [rad], |steer| < pi/2.
+    pub steer: f64,
+}
+
+/// The path-frame errors of a state against a reference pose.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct PathErrors {
+    /// Longitudinal error along the reference tangent [m] (positive ahead).
+    pub lon: f64,
+    /// Lateral error along the reference normal [m] (positive to the left).
+    pub lat: f64,
+    /// Heading error `theta - theta_ref`, wrapped to (-pi, pi] [rad].
+    pub heading: f64,
+    /// Speed error `v - v_ref` [m/s].
+    pub speed: f64,
+}
+
+/// Wraps an angle to (-pi, pi].
+pub fn wrap_angle(a: f64) -> f64 {
+    let two_pi = std::f64::consts::TAU;
+    let mut w = a.rem_euclid(two_pi);
+    if w > std::f64::consts::PI {
+        w -= two_pi;
+    }
+    w
+}
+
+impl Reference {
+    /// A reference from times [s] and full states. Checks: at least two rows, equal
+    /// lengths, finite values, strictly increasing times. Headings are unwrapped.
+    pub fn new(t: Vec<f64>, mut x: Vec<State>) -> Result<Self, Error> {
+        if t.len() != x.len() {
+            return Err(Error::Reference(format!(
+                "{} times but {} states",
+                t.len(),
+                x.len()
+            )));
+        }
+        if t.len() < 2 {
+            return Err(Error::Reference(format!(
+                "needs at least 2 rows, got {}",
+                t.len()
+            )));
+        }
+        for (k, tk) in t.iter().enumerate() {
+            if !tk.is_finite() {
+                return Err(Error::Reference(format!("row {}: t is not finite", k + 1)));
+            }
+            if k > 0 && *tk <= t[k - 1] {
+                return Err(Error::Reference(format!(
+                    "row {}: t = {} does not increase (previous t = {})",
+                    k + 1,
+                    tk,
+                    t[k - 1]
+                )));
+            }
+        }
+        for (k, xk) in x.iter().enumerate() {
+            if let Some(i) = (0..NX).find(|&i| !xk[i].is_finite()) {
+                return Err(Error::Reference(format!(
+                    "row {}: {} is not finite",
+                    k + 1,
+                    idx::NAMES[i]
+                )));
+            }
+        }
+        for k in 1..x.len() {
+            let d = x[k][idx::THETA] - x[k - 1][idx::THETA];
+            x[k][idx::THETA] = x[k - 1][idx::THETA] + wrap_angle(d);
+        }
+        Ok(Self { t, x })
+    }
+
+    /// Parses a CSV text with a header row. Columns are found by name: `t, s, y, theta, v`
+    /// are required, `delta, alpha` optional (default 0); other columns are ignored.
+    pub fn from_csv_str(text: &str) -> Result<Self, Error> {
+        let mut rdr = csv::ReaderBuilder::new()
+            .trim(csv::Trim::All)
+            .comment(Some(b'#'))
+            .from_reader(text.as_bytes());
+        let headers = rdr
+            .headers()
+            .map_err(|e| Error::Parse(format!("header row: {e}")))?
+            .clone();
+        let col = |name: &str| headers.iter().position(|h| h == name);
+        let required = ["t", "s", "y", "theta", "v"];
+        let mut cols = [None; 7];
+        for (j, name) in ["t", "s", "y", "theta", "delta", "v", "alpha"].iter().enumerate() {
+            cols[j] = col(name);
+            if cols[j].is_none() && required.contains(name) {
+                return Err(Error::Parse(format!(
+                    "missing column `{name}` (found: {})",
+                    headers.iter().collect::<Vec<_>>().join(", ")
+                )));
+            }
+        }
+        let mut t = Vec::new();
+        let mut x = Vec::new();
+        for (r, rec) in rdr.records().enumerate() {
+            let row = r + 2; // 1-based, after the header
+            let rec = rec.map_err(|e| Error::Parse(format!("row {row}: {e}")))?;
+            let mut vals = [0.0; 7];
+            for (j, c) in cols.iter().enumerate() {
+                if let Some(c) = c {
+                    let name = ["t", "s", "y", "theta", "delta", "v", "alpha"][j];
+                    let field = rec.get(*c).unwrap_or("");
+                    let v: f64 = field.parse().map_err(|_| {
+                        Error::Parse(format!("row {row}, column `{name}`: `{field}` is not a number"))
+                    })?;
+                    if !v.is_finite() {
+                        return Err(Error::Parse(format!(
+                            "row {row}, column `{name}`: value `{field}` is not finite"
+                        )));
+                    }
+                    vals[j] = v;
+                }
+            }
+            t.push(vals[0]);
+            x.push(State::new(vals[1], vals[2], vals[3], vals[4], vals[5], vals[6]));
+        }
+        Self::new(t, x).map_err(|e| match e {
+            Error::Reference(m) => Error::Parse(m.replace("row ", "data row ")),
+            e => e,
+        })
+    }
+
+    /// The reference of piecewise-constant speed and steering segments (Sec. IV.A),
+    /// forward-simulated with the kinematic model (eq. 2a-c with `delta` held at `steer`,
+    /// solved in closed form: arcs of curvature `tan(steer) / L`), sampled every `dt` from
+    /// `t = 0` to the total duration. `start = [s, y, theta]`. At a segment boundary the
+    /// row carries the new segment's speed.
+    pub fn from_segments(
+        start: [f64; 3],
+        segments: &[Segment],
+        dt: f64,
+        wheelbase: f64,
+    ) -> Result<Self, Error> {
+        if segments.is_empty() {
+            return Err(Error::Reference("reference.segments is empty".into()));
+        }
+        if !(dt.is_finite() && dt > 0.0) {
+            return Err(Error::Reference(format!("dt must be positive, got {dt}")));
+        }
+        for (i, sg) in segments.iter().enumerate() {
+            let ok = sg.duration.is_finite()
+                && sg.duration > 0.0
+                && sg.speed.is_finite()
+                && sg.steer.is_finite()
+                && sg.steer.abs() < std::f64::consts::FRAC_PI_2;
+            if !ok {
+                return Err(Error::Reference(format!(
+                    "reference.segments[{i}]: duration must be > 0, speed finite, |steer| < pi/2 (got {sg:?})"
+                )));
+            }
+        }
+        let total: f64 = segments.iter().map(|s| s.duration).sum();
+        let n = (total / dt + 1e-6).floor() as usize;
+        // Pose at the start of each segment.
+        let mut starts = Vec::with_capacity(segments.len());
+        let mut pose = start;
+        let mut t0 = 0.0;
+        for sg in segments {
+            starts.push((t0, pose));
+            pose = arc(pose, sg, wheelbase, sg.duration);
+            t0 += sg.duration;
+        }
+        let mut t = Vec::with_capacity(n + 1);
+        let mut x = Vec::with_capacity(n + 1);
+        let mut seg = 0;
+        for k in 0..=n {
+            let tk = k as f64 * dt;
+            while seg + 1 < segments.len() && tk >= starts[seg + 1].0 - 1e-9 {
+                seg += 1;
+            }
+            let (ts, p0) = starts[seg];
+            let p = arc(p0, &segments[seg], wheelbase, tk - ts);
+            t.push(tk);
+            x.push(State::new(p[0], p[1], p[2], 0.0, segments[seg].speed, 0.0));
+        }
+        Self::new(t, x)
+    }
+
+    /// Row times [s].
+    pub fn times(&self) -> &[f64] {
+        &self.t
+    }
+
+    /// Row states.
+    pub fn states(&self) -> &[State] {
+        &self.x
+    }
+
+    /// First time [s].
+    pub fn t_start(&self) -> f64 {
+        self.t[0]
+    }
+
+    /// Last time [s].
+    pub fn t_end(&self) -> f64 {
+        self.t[self.t.len() - 1]
+    }
+
+    /// The state at time `t`, linearly interpolated; clamped to the first and last rows
+    /// outside the covered interval.
+    pub fn sample(&self, t: f64) -> State {
+        let n = self.t.len();
+        if t <= self.t[0] {
+            return self.x[0];
+        }
+        if t >= self.t[n - 1] {
+            return self.x[n - 1];
+        }
+        // First index with t_i > t.
+        let hi = self.t.partition_point(|&ti| ti <= t);
+        let lo = hi - 1;
+        let w = (t - self.t[lo]) / (self.t[hi] - self.t[lo]);
+        self.x[lo] + (self.x[hi] - self.x[lo]) * w
+    }
+
+    /// Whether `[t0, t1]` is covered.
+    pub fn covers(&self, t0: f64, t1: f64) -> bool {
+        t0 >= self.t_start() - TIME_SLACK && t1 <= self.t_end() + TIME_SLACK
+    }
+
+    /// Fills `out[k] = x_hat(t0 + k dt)`, `k = 0..out.len()`. Errors if the window is not
+    /// covered. Allocates nothing.
+    pub fn window_into(&self, t0: f64, dt: f64, out: &mut [State]) -> Result<(), Error> {
+        let t1 = t0 + dt * (out.len().saturating_sub(1)) as f64;
+        if !self.covers(t0, t1) {
+            return Err(Error::Reference(format!(
+                "covers [{:.3}, {:.3}] s but the horizon needs [{:.3}, {:.3}] s",
+                self.t_start(),
+                self.t_end(),
+                t0,
+                t1
+            )));
+        }
+        for (k, o) in out.iter_mut().enumerate() {
+            *o = self.sample(t0 + dt * k as f64);
+        }
+        Ok(())
+    }
+
+    /// A copy extended at constant speed and heading (delta = alpha = 0) to `t_end`, in
+    /// steps of `dt`. Returns the reference unchanged when it already covers `t_end`.
+    pub fn extended_to(&self, t_end: f64, dt: f64) -> Reference {
+        if t_end <= self.t_end() + TIME_SLACK {
+            return self.clone();
+        }
+        let mut r = self.clone();
+        let last = *r.x.last().expect("non-empty");
+        let t_last = r.t_end();
+        let (st, ct) = last[idx::THETA].sin_cos();
+        let v = last[idx::V];
+        let mut k = 1;
+        loop {
+            let tk = t_last + dt * k as f64;
+            let tau = tk - t_last;
+            let mut x = last;
+            x[idx::S] += v * ct * tau;
+            x[idx::Y] += v * st * tau;
+            x[idx::DELTA] = 0.0;
+            x[idx::ALPHA] = 0.0;
+            r.t.push(tk);
+            r.x.push(x);
+            if tk >= t_end - TIME_SLACK {
+                break;
+            }
+            k += 1;
+        }
+        r
+    }
+
+    /// Errors of `x` against the reference at time `t`, in the reference's path frame.
+    pub fn path_errors(&self, t: f64, x: &State) -> PathErrors {
+        let r = self.sample(t);
+        path_errors(&r, x)
+    }
+}
+
+/// Errors of `x` against the reference state `r`, in the path frame of `r`.
+pub fn path_errors(r: &State, x: &State) -> PathErrors {
+    let (st, ct) = r[idx::THETA].sin_cos();
+    let ds = x[idx::S] - r[idx::S];
+    let dy = x[idx::Y] - r[idx::Y];
+    PathErrors {
+        lon: ct * ds + st * dy,
+        lat: -st * ds + ct * dy,
+        heading: wrap_angle(x[idx::THETA] - r[idx::THETA]),
+        speed: x[idx::V] - r[idx::V],
+    }
+}
+
+/// Pose after driving `tau` seconds along a constant-curvature segment from `p`.
+fn arc(p: [f64; 3], sg: &Segment, wheelbase: f64, tau: f64) -> [f64; 3] {
+    let omega = sg.speed * sg.steer.tan() / wheelbase;
+    let th1 = p[2] + omega * tau;
+    if (omega * tau).abs() < 1e-9 {
+        // Straight (or nearly): second-order expansion of the arc is exact to 1e-18.
+        let thm = p[2] + 0.5 * omega * tau;
+        return [
+            p[0] + sg.speed * tau * thm.cos(),
+            p[1] + sg.speed * tau * thm.sin(),
+            th1,
+        ];
+    }
+    let rad = sg.speed / omega;
+    [
+        p[0] + rad * (th1.sin() - p[2].sin()),
+        p[1] - rad * (th1.cos() - p[2].cos()),
+        th1,
+    ]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::{Input, KinematicModel, KinematicParams, integrate::rk4_step};
+
+    /// RK4 at 1 ms over 5 s of arcs: global error ~ (1e-3)^4 * 5 s * |f''''| << 1e-9 m.
+    const ARC_TOL: f64 = 1e-8;
+
+    fn paper_segments() -> Vec<Segment> {
+        [(20.0, 0.0), (22.0, 0.02), (22.0, -0.02), (20.0, 0.0), (18.0, 0.01)]
+            .iter()
+            .map(|&(speed, steer)| Segment {
+                duration: 1.0,
+                speed,
+                steer,
+            })
+            .collect()
+    }
+
+    #[test]
+    fn segments_match_numerical_integration() {
+        let p = KinematicParams::default();
+        let r = Reference::from_segments([0.0, 0.0, 0.0], &paper_segments(), 0.1, p.wheelbase)
+            .unwrap();
+        assert_eq!(r.times().len(), 51);
+        // Independent computation: RK4 of eq. 2a-c at 1 ms with delta held at each steer
+        // (the lag dynamics switched off by holding delta_in = delta and lambda = 0).
+        let m = KinematicModel::new(KinematicParams {
+            steer_lag: 1e-300,
+            accel_lag: 1e-300,
+            ..p
+        });
+        let mut x = State::zeros();
+        for (i, sg) in paper_segments().iter().enumerate() {
+            x[idx::DELTA] = sg.steer;
+            x[idx::V] = sg.speed;
+            for _ in 0..1000 {
+                x = rk4_step(&m, &x, &Input::new(sg.steer, 0.0), 1e-3);
+            }
+            let row = &r.states()[10 * (i + 1)];
+            if i < 4 {
+                // Row at the boundary belongs to the next segment but the pose is continuous.
+                for j in [idx::S, idx::Y, idx::THETA] {
+                    assert!((row[j] - x[j]).abs() < ARC_TOL, "seg {i} comp {j}");
+                }
+            }
+        }
+        let last = r.states()[50];
+        for j in [idx::S, idx::Y, idx::THETA] {
+            assert!((last[j] - x[j]).abs() < ARC_TOL);
+        }
+        assert_eq!(r.states()[10][idx::V], 22.0);
+    }
+
+    #[test]
+    fn rejects_non_increasing_time_and_nan() {
+        let e = Reference::from_csv_str("t,s,y,theta,v\n0,0,0,0,1\n0,1,0,0,1\n").unwrap_err();
+        assert!(e.to_string().contains("does not increase"), "{e}");
+        let e = Reference::from_csv_str("t,s,y,theta,v\n0,0,0,0,1\n0.1,NaN,0,0,1\n").unwrap_err();
+        assert!(e.to_string().contains("column `s`"), "{e}");
+        let e = Reference::from_csv_str("t,s,y,v\n0,0,0,1\n").unwrap_err();
+        assert!(e.to_string().contains("missing column `theta`"), "{e}");
+    }
+
+    #[test]
+    fn heading_is_unwrapped_and_interpolated_without_jump() {
+        let pi = std::f64::consts::PI;
+        let mk = |th: f64| State::new(0.0, 0.0, th, 0.0, 1.0, 0.0);
+        let r = Reference::new(vec![0.0, 1.0], vec![mk(pi - 0.1), mk(-pi + 0.1)]).unwrap();
+        let mid = r.sample(0.5)[idx::THETA];
+        assert!((mid - pi).abs() < 1e-12, "{mid}");
+    }
+
+    #[test]
+    fn path_errors_in_rotated_frame() {
+        let r = State::new(0.0, 0.0, std::f64::consts::FRAC_PI_2, 0.0, 10.0, 0.0);
+        let x = State::new(-1.0, 2.0, std::f64::consts::FRAC_PI_2 + 0.1, 0.0, 11.0, 0.0);
+        let e = path_errors(&r, &x);
+        assert!((e.lon - 2.0).abs() < 1e-12 && (e.lat - 1.0).abs() < 1e-12);
+        assert!((e.heading - 0.1).abs() < 1e-12 && (e.speed - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn window_too_short_is_an_error() {
+        let r = Reference::from_segments([0.0; 3], &paper_segments(), 0.1, 2.8).unwrap();
+        let mut out = vec![State::zeros(); 51];
+        assert!(r.window_into(0.0, 0.1, &mut out).is_ok());
+        assert!(r.window_into(0.1, 0.1, &mut out).is_err());
+        let ext = r.extended_to(6.0, 0.1);
+        assert!(ext.window_into(1.0, 0.1, &mut out).is_ok());
+    }
+}
