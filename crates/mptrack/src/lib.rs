@@ -12,9 +12,13 @@
 #![warn(missing_docs)]
 
 pub mod error;
+pub mod estimate;
 pub mod linearize;
 pub mod model;
+pub mod planner;
+pub mod plant;
 pub mod qp;
 pub mod reference;
+pub mod road;
 
 pub use error::{Error, SettingsError};

@@ -25,9 +25,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::model::{
-    Input, InputMatrix, KinematicParams, State, StateMatrix, VehicleModel, idx,
-};
+use crate::model::{Input, InputMatrix, KinematicParams, State, StateMatrix, VehicleModel, idx};
 
 /// How the prediction model is obtained from the reference.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]

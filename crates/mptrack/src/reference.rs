@@ -117,7 +117,10 @@ impl Reference {
         let col = |name: &str| headers.iter().position(|h| h == name);
         let required = ["t", "s", "y", "theta", "v"];
         let mut cols = [None; 7];
-        for (j, name) in ["t", "s", "y", "theta", "delta", "v", "alpha"].iter().enumerate() {
+        for (j, name) in ["t", "s", "y", "theta", "delta", "v", "alpha"]
+            .iter()
+            .enumerate()
+        {
             cols[j] = col(name);
             if cols[j].is_none() && required.contains(name) {
                 return Err(Error::Parse(format!(
@@ -137,7 +140,9 @@ impl Reference {
                     let name = ["t", "s", "y", "theta", "delta", "v", "alpha"][j];
                     let field = rec.get(*c).unwrap_or("");
                     let v: f64 = field.parse().map_err(|_| {
-                        Error::Parse(format!("row {row}, column `{name}`: `{field}` is not a number"))
+                        Error::Parse(format!(
+                            "row {row}, column `{name}`: `{field}` is not a number"
+                        ))
                     })?;
                     if !v.is_finite() {
                         return Err(Error::Parse(format!(
@@ -148,7 +153,9 @@ impl Reference {
                 }
             }
             t.push(vals[0]);
-            x.push(State::new(vals[1], vals[2], vals[3], vals[4], vals[5], vals[6]));
+            x.push(State::new(
+                vals[1], vals[2], vals[3], vals[4], vals[5], vals[6],
+            ));
         }
         Self::new(t, x).map_err(|e| match e {
             Error::Reference(m) => Error::Parse(m.replace("row ", "data row ")),
@@ -353,21 +360,27 @@ mod tests {
     const ARC_TOL: f64 = 1e-8;
 
     fn paper_segments() -> Vec<Segment> {
-        [(20.0, 0.0), (22.0, 0.02), (22.0, -0.02), (20.0, 0.0), (18.0, 0.01)]
-            .iter()
-            .map(|&(speed, steer)| Segment {
-                duration: 1.0,
-                speed,
-                steer,
-            })
-            .collect()
+        [
+            (20.0, 0.0),
+            (22.0, 0.02),
+            (22.0, -0.02),
+            (20.0, 0.0),
+            (18.0, 0.01),
+        ]
+        .iter()
+        .map(|&(speed, steer)| Segment {
+            duration: 1.0,
+            speed,
+            steer,
+        })
+        .collect()
     }
 
     #[test]
     fn segments_match_numerical_integration() {
         let p = KinematicParams::default();
-        let r = Reference::from_segments([0.0, 0.0, 0.0], &paper_segments(), 0.1, p.wheelbase)
-            .unwrap();
+        let r =
+            Reference::from_segments([0.0, 0.0, 0.0], &paper_segments(), 0.1, p.wheelbase).unwrap();
         assert_eq!(r.times().len(), 51);
         // Independent computation: RK4 of eq. 2a-c at 1 ms with delta held at each steer
         // (the lag dynamics switched off by holding delta_in = delta and lambda = 0).

@@ -148,7 +148,10 @@ pub fn dopri5<M: VehicleModel + ?Sized>(
         let k2 = m.derivative(&(x + k1 * (A21 * h_try)), u);
         let k3 = m.derivative(&(x + (k1 * A31 + k2 * A32) * h_try), u);
         let k4 = m.derivative(&(x + (k1 * A41 + k2 * A42 + k3 * A43) * h_try), u);
-        let k5 = m.derivative(&(x + (k1 * A51 + k2 * A52 + k3 * A53 + k4 * A54) * h_try), u);
+        let k5 = m.derivative(
+            &(x + (k1 * A51 + k2 * A52 + k3 * A53 + k4 * A54) * h_try),
+            u,
+        );
         let k6 = m.derivative(
             &(x + (k1 * A61 + k2 * A62 + k3 * A63 + k4 * A64 + k5 * A65) * h_try),
             u,

@@ -1,1 +1,981 @@
-//! Goldfarb-Idnani dual active-set solver (in progress).
+//! Goldfarb-Idnani dual active-set method for dense strictly convex QPs.
+//!
+//! Solves `min 1/2 x'Px + q'x` subject to `lb <= x <= ub`, `l <= A x <= u` with `P`
+//! symmetric positive definite (D. Goldfarb, A. Idnani, "A numerically stable dual method
+//! for solving strictly convex quadratic programs", Math. Programming 27, 1983).
+//!
+//! Every side is written as `n_i' x >= b_i` (a lower side: `n = a`, `b = l`; an upper side:
+//! `n = -a`, `b = -u`). With `P = L L'` and the QR factorization `L^{-1} N_A = Q [R; 0]` of
+//! the active normals, the method keeps `J = L^{-T} Q = [J1 J2]` and `R` and iterates from
+//! the unconstrained minimum `x = -P^{-1} q`, always holding an optimum of the problem
+//! restricted to the active set with multipliers `u >= 0` (dual feasibility):
+//!
+//! ```text
+//! pick the most violated side p (row-normalised); if none: optimal
+//! d = J' n_p,  z = J2 d2 (primal direction),  r = R^{-1} d1 (dual direction)
+//! t1 = min { u_j / r_j : r_j > 0 } (partial step, drops j),  t2 = -s_p / z'n_p (full step)
+//! t = min(t1, t2);  t = inf => infeasible
+//! x += t z,  u_A -= t r,  u_p += t;  add p (full step) or drop j (partial step)
+//! ```
+//!
+//! Adding and dropping update `J` and `R` by Givens rotations in `O(n^2)`. A warm start
+//! adds a guessed active set first, solves the equality-constrained problem in closed form
+//! (`x = J1 R^{-T} b_A - J2 J2' q`, `u = R^{-1}(R^{-T} b_A + J1' q)`) and drops guesses with
+//! negative multipliers until the invariant holds, then proceeds as above.
+//!
+//! The result is exact up to rounding: a strictly convex QP has one optimum (Proposition 1),
+//! and this method finds it in finitely many steps. Infeasibility is detected when no step
+//! can restore a violated side (`t = inf`).
+//!
+//! # Memory
+//! [`GoldfarbIdnani::new`] allocates all work storage; [`QpSolver::solve`] allocates nothing.
+
+use std::time::Instant;
+
+use nalgebra::{DMatrix, DVector};
+
+use super::{ActiveSet, DenseQp, INF_BOUND, KktResidual, QpSolver, SolveInfo, SolveStatus};
+
+/// Tolerances and limits.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GiSettings {
+    /// A side counts as violated when `n'x - b < -feas_tol (1 + |b|)` (row-normalised).
+    /// Default 1e-12: two orders above the rounding of `n'x` for the sizes used here.
+    pub feas_tol: f64,
+    /// A side is linearly dependent on the active set when `|d2| <= dep_tol |d|`.
+    /// Default 1e-12.
+    pub dep_tol: f64,
+    /// Largest number of add/drop steps. Default `10 (n + m) + 100`.
+    pub max_iterations: Option<usize>,
+}
+
+impl Default for GiSettings {
+    fn default() -> Self {
+        Self {
+            feas_tol: 1e-12,
+            dep_tol: 1e-12,
+            max_iterations: None,
+        }
+    }
+}
+
+/// Factorisation failure of `P` at the given pivot.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NotPositiveDefinite {
+    /// Index of the failing pivot.
+    pub pivot: usize,
+    /// Its value (`<= tol`).
+    pub value: f64,
+}
+
+/// In-place lower Cholesky factor of the symmetric matrix `m` (lower triangle read,
+/// lower triangle overwritten with `L`, upper triangle left untouched). Fails on a pivot
+/// below `rel_tol * max_diag`.
+pub fn cholesky_in_place(m: &mut DMatrix<f64>, rel_tol: f64) -> Result<(), NotPositiveDefinite> {
+    let n = m.nrows();
+    let mut max_diag: f64 = 0.0;
+    for i in 0..n {
+        max_diag = max_diag.max(m[(i, i)].abs());
+    }
+    let tol = rel_tol * max_diag.max(f64::MIN_POSITIVE);
+    let data = m.as_mut_slice();
+    for j in 0..n {
+        // Left-looking: col_j[j..] -= sum_{k<j} L[j,k] col_k[j..].
+        for k in 0..j {
+            let ljk = data[k * n + j];
+            if ljk != 0.0 {
+                let (left, right) = data.split_at_mut(j * n);
+                let ck = &left[k * n + j..k * n + n];
+                let cj = &mut right[j..n];
+                for (x, y) in cj.iter_mut().zip(ck) {
+                    *x -= ljk * y;
+                }
+            }
+        }
+        let d = data[j * n + j];
+        if !(d > tol) || !d.is_finite() {
+            return Err(NotPositiveDefinite { pivot: j, value: d });
+        }
+        let s = d.sqrt();
+        let inv = 1.0 / s;
+        data[j * n + j] = s;
+        for x in &mut data[j * n + j + 1..j * n + n] {
+            *x *= inv;
+        }
+    }
+    Ok(())
+}
+
+/// Checks that `p` is positive definite (allocates a copy). The relative pivot tolerance
+/// `1e-13` flags matrices whose condition number exceeds ~1e13.
+pub fn check_positive_definite(p: &DMatrix<f64>) -> Result<(), NotPositiveDefinite> {
+    let mut m = p.clone();
+    cholesky_in_place(&mut m, 1e-13)
+}
+
+/// Relative pivot tolerance used by the solver's factorisation.
+const CHOL_REL_TOL: f64 = 1e-13;
+
+/// Our dense QP solver. See the module documentation.
+#[derive(Debug, Clone)]
+pub struct GoldfarbIdnani {
+    settings: GiSettings,
+    n: usize,
+    m: usize,
+    /// `L`, Cholesky factor of `P` (lower triangle), n×n.
+    l: DMatrix<f64>,
+    /// `J = L^{-T} Q`, n×n.
+    j: DMatrix<f64>,
+    /// `R`, upper triangular, active columns only, n×n.
+    r: DMatrix<f64>,
+    /// Active constraint ids (bounds `0..n`, rows `n..n+m`), up to n.
+    active: Vec<usize>,
+    /// Side of each active constraint: +1 upper, -1 lower.
+    side: Vec<i8>,
+    /// Multipliers `u >= 0` of the active sides (one spare slot for the entering one).
+    u: Vec<f64>,
+    /// Whether constraint i is active (bounds then rows).
+    is_active: Vec<bool>,
+    /// `x`, primal iterate, n.
+    x: DVector<f64>,
+    /// `z`, primal step direction, n.
+    z: DVector<f64>,
+    /// `d = J' n_p`, n.
+    d: DVector<f64>,
+    /// `r = R^{-1} d1` (dual direction), n.
+    rv: DVector<f64>,
+    /// Work vector, n.
+    w: DVector<f64>,
+    /// `1 / |a_r|` per row, m.
+    row_inv_norm: DVector<f64>,
+    /// Multipliers in the public sign convention: bounds n, rows m.
+    y_bounds: DVector<f64>,
+    y_rows: DVector<f64>,
+    /// Work for the residual: n and m.
+    res_n: DVector<f64>,
+    res_m: DVector<f64>,
+}
+
+impl GoldfarbIdnani {
+    /// A solver for `n` variables and `m` rows with default settings.
+    pub fn new(n: usize, m: usize) -> Self {
+        Self::with_settings(n, m, GiSettings::default())
+    }
+
+    /// A solver with the given settings.
+    pub fn with_settings(n: usize, m: usize, settings: GiSettings) -> Self {
+        Self {
+            settings,
+            n,
+            m,
+            l: DMatrix::zeros(n, n),
+            j: DMatrix::zeros(n, n),
+            r: DMatrix::zeros(n, n),
+            active: Vec::with_capacity(n),
+            side: Vec::with_capacity(n),
+            u: Vec::with_capacity(n + 1),
+            is_active: vec![false; n + m],
+            x: DVector::zeros(n),
+            z: DVector::zeros(n),
+            d: DVector::zeros(n),
+            rv: DVector::zeros(n),
+            w: DVector::zeros(n),
+            row_inv_norm: DVector::zeros(m),
+            y_bounds: DVector::zeros(n),
+            y_rows: DVector::zeros(m),
+            res_n: DVector::zeros(n),
+            res_m: DVector::zeros(m),
+        }
+    }
+
+    /// Number of active sides at the last solution.
+    pub fn n_active(&self) -> usize {
+        self.active.len()
+    }
+
+    /// `b` of side `sd` of constraint `c` in the `n'x >= b` form.
+    fn rhs(&self, qp: &DenseQp, c: usize, sd: i8) -> f64 {
+        let n = self.n;
+        match (c < n, sd > 0) {
+            (true, true) => -qp.ub[c],
+            (true, false) => qp.lb[c],
+            (false, true) => -qp.u[c - n],
+            (false, false) => qp.l[c - n],
+        }
+    }
+
+    /// `n'x` for side `sd` of constraint `c`, unnormalised.
+    fn normal_dot(&self, qp: &DenseQp, c: usize, sd: i8, v: &DVector<f64>) -> f64 {
+        let n = self.n;
+        let val = if c < n {
+            v[c]
+        } else {
+            let r = c - n;
+            let mut s = 0.0;
+            for (k, vk) in v.iter().enumerate() {
+                s += qp.a[(r, k)] * vk;
+            }
+            s
+        };
+        if sd > 0 { -val } else { val }
+    }
+
+    /// `d = J' n` for side `sd` of constraint `c`.
+    fn compute_d(&mut self, qp: &DenseQp, c: usize, sd: i8) {
+        let n = self.n;
+        let sign = if sd > 0 { -1.0 } else { 1.0 };
+        if c < n {
+            for k in 0..n {
+                self.d[k] = sign * self.j[(c, k)];
+            }
+        } else {
+            let r = c - n;
+            for k in 0..n {
+                let col = self.j.column(k);
+                let mut s = 0.0;
+                for i in 0..n {
+                    s += col[i] * qp.a[(r, i)];
+                }
+                self.d[k] = sign * s;
+            }
+        }
+    }
+
+    /// Rotates columns `i, i+1` of `J` by the Givens rotation taking `(a, b)` to `(h, 0)`.
+    fn rotate_j(&mut self, i: usize, c: f64, s: f64) {
+        let n = self.n;
+        let data = self.j.as_mut_slice();
+        let (left, right) = data.split_at_mut((i + 1) * n);
+        let ci = &mut left[i * n..];
+        let ci1 = &mut right[..n];
+        for (x, y) in ci.iter_mut().zip(ci1.iter_mut()) {
+            let (xa, ya) = (*x, *y);
+            *x = c * xa + s * ya;
+            *y = -s * xa + c * ya;
+        }
+    }
+
+    /// Adds the side whose `d = J'n` is in `self.d`: rotates `d[q..]` onto `d[q]` and
+    /// appends the column `d[0..=q]` to `R`. Returns false if the side is dependent.
+    fn add_constraint(&mut self, c: usize, sd: i8, mult: f64) -> bool {
+        let n = self.n;
+        let q = self.active.len();
+        let mut dnorm2 = 0.0;
+        for k in 0..n {
+            dnorm2 += self.d[k] * self.d[k];
+        }
+        for k in (q + 1..n).rev() {
+            let (a, b) = (self.d[k - 1], self.d[k]);
+            if b == 0.0 {
+                continue;
+            }
+            let h = a.hypot(b);
+            let (cs, sn) = (a / h, b / h);
+            self.d[k - 1] = h;
+            self.d[k] = 0.0;
+            self.rotate_j(k - 1, cs, sn);
+        }
+        if q >= n || self.d[q].abs() <= self.settings.dep_tol * dnorm2.sqrt() {
+            return false;
+        }
+        for i in 0..=q {
+            self.r[(i, q)] = self.d[i];
+        }
+        self.active.push(c);
+        self.side.push(sd);
+        self.u.push(mult);
+        self.is_active[c] = true;
+        true
+    }
+
+    /// Drops the active side at position `k` and restores `R` to triangular form.
+    fn drop_constraint(&mut self, k: usize) {
+        let q = self.active.len();
+        let c = self.active[k];
+        self.is_active[c] = false;
+        // Shift columns k+1..q of R left.
+        for col in k..q - 1 {
+            for i in 0..=col + 1 {
+                self.r[(i, col)] = self.r[(i, col + 1)];
+            }
+        }
+        for i in 0..q {
+            self.r[(i, q - 1)] = 0.0;
+        }
+        self.active.remove(k);
+        self.side.remove(k);
+        self.u.remove(k);
+        // R is upper Hessenberg in columns k..q-1: zero the subdiagonal.
+        for col in k..q - 1 {
+            let (a, b) = (self.r[(col, col)], self.r[(col + 1, col)]);
+            if b == 0.0 {
+                continue;
+            }
+            let h = a.hypot(b);
+            let (cs, sn) = (a / h, b / h);
+            self.r[(col, col)] = h;
+            self.r[(col + 1, col)] = 0.0;
+            for cc in col + 1..q - 1 {
+                let (x, y) = (self.r[(col, cc)], self.r[(col + 1, cc)]);
+                self.r[(col, cc)] = cs * x + sn * y;
+                self.r[(col + 1, cc)] = -sn * x + cs * y;
+            }
+            self.rotate_j(col, cs, sn);
+        }
+    }
+
+    /// `z = J2 d2` and `rv = R^{-1} d1` for the current `d`.
+    fn directions(&mut self) {
+        let n = self.n;
+        let q = self.active.len();
+        self.z.fill(0.0);
+        for k in q..n {
+            let dk = self.d[k];
+            if dk != 0.0 {
+                let col = self.j.column(k);
+                for i in 0..n {
+                    self.z[i] += col[i] * dk;
+                }
+            }
+        }
+        for i in (0..q).rev() {
+            let mut s = self.d[i];
+            for k in i + 1..q {
+                s -= self.r[(i, k)] * self.rv[k];
+            }
+            self.rv[i] = s / self.r[(i, i)];
+        }
+    }
+
+    /// Equality-constrained optimum on the current active set:
+    /// `x = J1 R^{-T} b_A - J2 J2' q`, `u = R^{-1}(R^{-T} b_A + J1' q)`.
+    fn solve_on_active_set(&mut self, qp: &DenseQp) {
+        let n = self.n;
+        let q = self.active.len();
+        // w = R^{-T} b_A (forward substitution with R').
+        for i in 0..q {
+            let mut s = self.rhs(qp, self.active[i], self.side[i]);
+            for k in 0..i {
+                s -= self.r[(k, i)] * self.w[k];
+            }
+            self.w[i] = s / self.r[(i, i)];
+        }
+        // jq = J' q into d (scratch).
+        for k in 0..n {
+            self.d[k] = self.j.column(k).dot(&qp.q);
+        }
+        // x = J1 w1 - J2 (J2' q)
+        self.x.fill(0.0);
+        for k in 0..n {
+            let coef = if k < q { self.w[k] } else { -self.d[k] };
+            if coef != 0.0 {
+                let col = self.j.column(k);
+                for i in 0..n {
+                    self.x[i] += col[i] * coef;
+                }
+            }
+        }
+        // u = R^{-1}(w1 + J1' q)
+        for i in (0..q).rev() {
+            let mut s = self.w[i] + self.d[i];
+            for k in i + 1..q {
+                s -= self.r[(i, k)] * self.rv[k];
+            }
+            self.rv[i] = s / self.r[(i, i)];
+        }
+        for i in 0..q {
+            self.u[i] = self.rv[i];
+        }
+    }
+
+    /// The most violated side: (constraint, side, violation s < 0 normalised).
+    fn most_violated(&self, qp: &DenseQp) -> Option<(usize, i8)> {
+        let n = self.n;
+        let tol = self.settings.feas_tol;
+        let mut best: Option<(usize, i8)> = None;
+        let mut worst = 0.0;
+        for i in 0..n {
+            if self.is_active[i] {
+                continue;
+            }
+            let xi = self.x[i];
+            let lo = xi - qp.lb[i];
+            let hi = qp.ub[i] - xi;
+            if lo < -tol * (1.0 + qp.lb[i].abs()) && lo < worst {
+                worst = lo;
+                best = Some((i, -1));
+            }
+            if hi < -tol * (1.0 + qp.ub[i].abs()) && hi < worst {
+                worst = hi;
+                best = Some((i, 1));
+            }
+        }
+        for r in 0..self.m {
+            if self.is_active[n + r] {
+                continue;
+            }
+            let (lr, ur) = (qp.l[r], qp.u[r]);
+            if lr <= -INF_BOUND && ur >= INF_BOUND {
+                continue;
+            }
+            let mut ax = 0.0;
+            for k in 0..n {
+                ax += qp.a[(r, k)] * self.x[k];
+            }
+            let s = self.row_inv_norm[r];
+            let lo = (ax - lr) * s;
+            let hi = (ur - ax) * s;
+            if lo < -tol * (1.0 + lr.abs() * s) && lo < worst {
+                worst = lo;
+                best = Some((n + r, -1));
+            }
+            if hi < -tol * (1.0 + ur.abs() * s) && hi < worst {
+                worst = hi;
+                best = Some((n + r, 1));
+            }
+        }
+        best
+    }
+
+    fn reset(&mut self) {
+        for &c in &self.active {
+            self.is_active[c] = false;
+        }
+        self.active.clear();
+        self.side.clear();
+        self.u.clear();
+    }
+
+    /// Factorises `P` and computes `J = L^{-T}` and the unconstrained minimum.
+    fn factor(&mut self, qp: &DenseQp) -> Result<(), NotPositiveDefinite> {
+        let n = self.n;
+        self.l.copy_from(&qp.p);
+        cholesky_in_place(&mut self.l, CHOL_REL_TOL)?;
+        // J = L^{-T}: column j solves L' x = e_j (upper triangular, zero below j).
+        let l = self.l.as_slice();
+        let jd = self.j.as_mut_slice();
+        jd.fill(0.0);
+        for jc in 0..n {
+            let col = &mut jd[jc * n..jc * n + n];
+            col[jc] = 1.0 / l[jc * n + jc];
+            for i in (0..jc).rev() {
+                let li = &l[i * n + i + 1..i * n + jc + 1];
+                let mut s = 0.0;
+                for (a, b) in li.iter().zip(&col[i + 1..jc + 1]) {
+                    s += a * b;
+                }
+                col[i] = -s / l[i * n + i];
+            }
+        }
+        Ok(())
+    }
+
+    fn finish(
+        &mut self,
+        qp: &DenseQp,
+        status: SolveStatus,
+        iters: usize,
+        t0: Instant,
+    ) -> SolveInfo {
+        let n = self.n;
+        self.y_bounds.fill(0.0);
+        self.y_rows.fill(0.0);
+        for (i, &c) in self.active.iter().enumerate() {
+            let y = if self.side[i] > 0 {
+                self.u[i]
+            } else {
+                -self.u[i]
+            };
+            if c < n {
+                self.y_bounds[c] = y;
+            } else {
+                self.y_rows[c - n] = y;
+            }
+        }
+        let kkt = kkt_residual_into(
+            qp,
+            self.x.as_slice(),
+            self.y_bounds.as_slice(),
+            self.y_rows.as_slice(),
+            self.res_n.as_mut_slice(),
+            self.res_m.as_mut_slice(),
+        );
+        SolveInfo {
+            status,
+            iterations: iters,
+            objective: qp.objective(self.x.as_slice()),
+            kkt,
+            solve_time: t0.elapsed(),
+        }
+    }
+}
+
+/// Allocation-free relative KKT residual (see [`DenseQp::kkt_residual`]); `work_n` and
+/// `work_m` are scratch of length n and m.
+pub fn kkt_residual_into(
+    qp: &DenseQp,
+    x: &[f64],
+    y_bounds: &[f64],
+    y_rows: &[f64],
+    work_n: &mut [f64],
+    work_m: &mut [f64],
+) -> KktResidual {
+    let n = qp.n();
+    let m = qp.m();
+    // work_n = P x
+    work_n.fill(0.0);
+    for j in 0..n {
+        let col = qp.p.column(j);
+        let xj = x[j];
+        for i in 0..n {
+            work_n[i] += col[i] * xj;
+        }
+    }
+    let px_max = work_n.iter().fold(0.0f64, |a, b| a.max(b.abs()));
+    for i in 0..n {
+        work_n[i] += qp.q[i] + y_bounds[i];
+    }
+    work_m.fill(0.0);
+    for j in 0..n {
+        let col = qp.a.column(j);
+        let mut s = 0.0;
+        for r in 0..m {
+            work_m[r] += col[r] * x[j];
+            s += col[r] * y_rows[r];
+        }
+        work_n[j] += s;
+    }
+    let scale_d = 1.0 + px_max.max(qp.q.amax());
+    let x_max = x.iter().fold(0.0f64, |a, b| a.max(b.abs()));
+    let dual = work_n.iter().fold(0.0f64, |a, b| a.max(b.abs())) / scale_d;
+    let mut viol: f64 = 0.0;
+    let mut comp: f64 = 0.0;
+    let mut one = |y: f64, val: f64, lo: f64, hi: f64| {
+        viol = viol.max(lo - val).max(val - hi);
+        let c = if y > 0.0 {
+            if hi < INF_BOUND {
+                y * (hi - val).abs()
+            } else {
+                y * scale_d
+            }
+        } else if y < 0.0 {
+            if lo > -INF_BOUND {
+                -y * (val - lo).abs()
+            } else {
+                -y * scale_d
+            }
+        } else {
+            0.0
+        };
+        comp = comp.max(c);
+    };
+    for i in 0..n {
+        one(y_bounds[i], x[i], qp.lb[i], qp.ub[i]);
+    }
+    for r in 0..m {
+        one(y_rows[r], work_m[r], qp.l[r], qp.u[r]);
+    }
+    KktResidual {
+        primal: viol / (1.0 + x_max),
+        dual,
+        complementarity: comp / (scale_d * (1.0 + x_max)),
+    }
+}
+
+impl QpSolver for GoldfarbIdnani {
+    fn name(&self) -> &'static str {
+        "own"
+    }
+
+    fn solve(&mut self, qp: &DenseQp, warm: Option<&ActiveSet>) -> SolveInfo {
+        let t0 = Instant::now();
+        let (n, m) = (self.n, self.m);
+        self.reset();
+        self.x.fill(0.0);
+        if qp.n() != n || qp.m() != m {
+            return self.finish_dims(t0);
+        }
+        // Crossed sides make the problem infeasible outright (and would otherwise hide
+        // behind an active opposite side).
+        let crossed = (0..n).any(|i| qp.lb[i] > qp.ub[i]) || (0..m).any(|r| qp.l[r] > qp.u[r]);
+        if crossed {
+            return self.finish(qp, SolveStatus::Infeasible, 0, t0);
+        }
+        if self.factor(qp).is_err() {
+            return self.finish(qp, SolveStatus::NumericalError, 0, t0);
+        }
+        for r in 0..m {
+            let nrm = qp.a.row(r).norm();
+            self.row_inv_norm[r] = if nrm > 0.0 { 1.0 / nrm } else { 0.0 };
+        }
+        let max_iter = self.settings.max_iterations.unwrap_or(10 * (n + m) + 100);
+        let mut iters = 0;
+        // Warm start: add the guessed sides, then drop those with negative multipliers.
+        if let Some(ws) = warm {
+            let guess = ws
+                .bounds
+                .iter()
+                .enumerate()
+                .chain(ws.rows.iter().enumerate().map(|(r, s)| (n + r, s)));
+            for (c, &sd) in guess {
+                if sd == 0 || self.active.len() >= n || c >= n + m {
+                    continue;
+                }
+                // Only sides with a finite bound can be active.
+                let b = self.rhs(qp, c, sd);
+                if !b.is_finite() || b.abs() >= INF_BOUND {
+                    continue;
+                }
+                self.compute_d(qp, c, sd);
+                self.add_constraint(c, sd, 0.0);
+            }
+            loop {
+                self.solve_on_active_set(qp);
+                let mut worst = 0.0;
+                let mut k_drop = None;
+                for (i, &ui) in self.u.iter().enumerate() {
+                    if ui < worst {
+                        worst = ui;
+                        k_drop = Some(i);
+                    }
+                }
+                match k_drop {
+                    Some(k) => {
+                        self.drop_constraint(k);
+                        iters += 1;
+                    }
+                    None => break,
+                }
+            }
+        } else {
+            // x = -J J' q
+            for k in 0..n {
+                self.d[k] = self.j.column(k).dot(&qp.q);
+            }
+            self.x.fill(0.0);
+            for k in 0..n {
+                let coef = -self.d[k];
+                let col = self.j.column(k);
+                for i in 0..n {
+                    self.x[i] += col[i] * coef;
+                }
+            }
+        }
+        if !self.x.iter().all(|v| v.is_finite()) {
+            return self.finish(qp, SolveStatus::NumericalError, iters, t0);
+        }
+        // Main loop.
+        loop {
+            let Some((p, sd)) = self.most_violated(qp) else {
+                return self.finish(qp, SolveStatus::Solved, iters, t0);
+            };
+            let bp = self.rhs(qp, p, sd);
+            let mut u_plus = 0.0;
+            loop {
+                iters += 1;
+                if iters > max_iter {
+                    return self.finish(qp, SolveStatus::MaxIterations, iters, t0);
+                }
+                self.compute_d(qp, p, sd);
+                self.directions();
+                let q = self.active.len();
+                // Partial (dual) step length.
+                let mut t1 = f64::INFINITY;
+                let mut k_drop = usize::MAX;
+                for i in 0..q {
+                    let ri = self.rv[i];
+                    if ri > 0.0 {
+                        let ti = self.u[i] / ri;
+                        if ti < t1 {
+                            t1 = ti;
+                            k_drop = i;
+                        }
+                    }
+                }
+                // Full (primal) step length.
+                let mut dnorm2 = 0.0;
+                let mut d2norm2 = 0.0;
+                for k in 0..n {
+                    dnorm2 += self.d[k] * self.d[k];
+                    if k >= q {
+                        d2norm2 += self.d[k] * self.d[k];
+                    }
+                }
+                let dependent = d2norm2 <= self.settings.dep_tol.powi(2) * dnorm2;
+                let s_p = self.normal_dot(qp, p, sd, &self.x) - bp;
+                let t2 = if dependent {
+                    f64::INFINITY
+                } else {
+                    let zn = self.normal_dot(qp, p, sd, &self.z);
+                    if zn > 0.0 { -s_p / zn } else { f64::INFINITY }
+                };
+                let t = t1.min(t2);
+                if !t.is_finite() {
+                    return self.finish(qp, SolveStatus::Infeasible, iters, t0);
+                }
+                if t2.is_finite() {
+                    for i in 0..n {
+                        self.x[i] += t * self.z[i];
+                    }
+                }
+                for i in 0..q {
+                    self.u[i] -= t * self.rv[i];
+                }
+                u_plus += t;
+                if t2 <= t1 {
+                    // Full step: p becomes active (d is still J'n_p for the current J).
+                    if !self.add_constraint(p, sd, u_plus) {
+                        return self.finish(qp, SolveStatus::NumericalError, iters, t0);
+                    }
+                    break;
+                }
+                // Partial step: drop the blocking side and retry p.
+                self.u[k_drop] = 0.0;
+                self.drop_constraint(k_drop);
+            }
+        }
+    }
+
+    fn x(&self) -> &[f64] {
+        self.x.as_slice()
+    }
+
+    fn y_bounds(&self) -> &[f64] {
+        self.y_bounds.as_slice()
+    }
+
+    fn y_rows(&self) -> &[f64] {
+        self.y_rows.as_slice()
+    }
+
+    fn active_set(&self, out: &mut ActiveSet) {
+        out.bounds.clear();
+        out.bounds.resize(self.n, 0);
+        out.rows.clear();
+        out.rows.resize(self.m, 0);
+        for (i, &c) in self.active.iter().enumerate() {
+            if c < self.n {
+                out.bounds[c] = self.side[i];
+            } else {
+                out.rows[c - self.n] = self.side[i];
+            }
+        }
+    }
+}
+
+impl GoldfarbIdnani {
+    fn finish_dims(&mut self, t0: Instant) -> SolveInfo {
+        SolveInfo {
+            status: SolveStatus::NumericalError,
+            iterations: 0,
+            objective: f64::NAN,
+            kkt: KktResidual {
+                primal: f64::INFINITY,
+                dual: f64::INFINITY,
+                complementarity: f64::INFINITY,
+            },
+            solve_time: t0.elapsed(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A dual active-set method is exact up to rounding; problems here have condition
+    /// numbers below ~1e3, so 1e-10 leaves three orders of margin over accumulated rounding.
+    const EXACT_TOL: f64 = 1e-10;
+    /// The issue's requirement on the relative KKT residual.
+    const KKT_TOL: f64 = 1e-9;
+
+    fn lcg(seed: &mut u64) -> f64 {
+        *seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        ((*seed >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+    }
+
+    #[test]
+    fn two_variable_problem_with_known_solution() {
+        // min (x0 - 1)^2 + (x1 - 2)^2 = 1/2 x'(2I)x - [2, 4]'x + 5, s.t. x0 + x1 <= 2, x1 <= 1.5.
+        // By hand: the row is active; on x0 + x1 = 2 the closest point to (1, 2) is
+        // (0.5, 1.5), which also touches x1 <= 1.5 with zero multiplier.
+        // Row multiplier: P x + q + y a = 0 => 2*0.5 - 2 + y = 0 => y = 1.
+        let mut qp = DenseQp::zeros(2, 1);
+        qp.p[(0, 0)] = 2.0;
+        qp.p[(1, 1)] = 2.0;
+        qp.q[0] = -2.0;
+        qp.q[1] = -4.0;
+        qp.ub[1] = 1.5;
+        qp.a[(0, 0)] = 1.0;
+        qp.a[(0, 1)] = 1.0;
+        qp.u[0] = 2.0;
+        let mut s = GoldfarbIdnani::new(2, 1);
+        let info = s.solve(&qp, None);
+        assert_eq!(info.status, SolveStatus::Solved);
+        assert!((s.x()[0] - 0.5).abs() < EXACT_TOL && (s.x()[1] - 1.5).abs() < EXACT_TOL);
+        let y_total = s.y_rows()[0] + s.y_bounds()[1];
+        assert!((y_total - 1.0).abs() < EXACT_TOL, "{:?} {:?}", s.y_rows(), s.y_bounds());
+        assert!(info.kkt.max() < KKT_TOL);
+    }
+
+    #[test]
+    fn detects_infeasible_rows_and_crossed_bounds() {
+        let mut qp = DenseQp::zeros(2, 2);
+        qp.p.fill_with_identity();
+        // x0 + x1 >= 3 and x0 + x1 <= 1 written as two rows.
+        for r in 0..2 {
+            qp.a[(r, 0)] = 1.0;
+            qp.a[(r, 1)] = 1.0;
+        }
+        qp.l[0] = 3.0;
+        qp.u[1] = 1.0;
+        let mut s = GoldfarbIdnani::new(2, 2);
+        assert_eq!(s.solve(&qp, None).status, SolveStatus::Infeasible);
+        let mut qp2 = DenseQp::zeros(1, 0);
+        qp2.p[(0, 0)] = 1.0;
+        qp2.lb[0] = 1.0;
+        qp2.ub[0] = 0.0;
+        assert_eq!(GoldfarbIdnani::new(1, 0).solve(&qp2, None).status, SolveStatus::Infeasible);
+    }
+
+    #[test]
+    fn indefinite_hessian_is_a_numerical_error_status() {
+        let mut qp = DenseQp::zeros(2, 0);
+        qp.p[(0, 0)] = 1.0;
+        qp.p[(1, 1)] = -1.0;
+        let info = GoldfarbIdnani::new(2, 0).solve(&qp, None);
+        assert_eq!(info.status, SolveStatus::NumericalError);
+        assert!(check_positive_definite(&qp.p).is_err());
+    }
+
+    /// Brute force: enumerate every assignment of (inactive, lower, upper) to the sides,
+    /// solve the KKT system of each, keep the feasible one with valid multiplier signs.
+    /// Independent of the active-set logic under test (plain Gaussian elimination).
+    fn brute_force(qp: &DenseQp) -> Option<Vec<f64>> {
+        let n = qp.n();
+        let m = qp.m();
+        let total = n + m;
+        let mut best: Option<(f64, Vec<f64>)> = None;
+        for code in 0..3usize.pow(total as u32) {
+            let mut sides = vec![0i8; total];
+            let mut cc = code;
+            for s in sides.iter_mut() {
+                *s = (cc % 3) as i8 - 1;
+                cc /= 3;
+            }
+            let act: Vec<usize> = (0..total).filter(|&i| sides[i] != 0).collect();
+            if act.len() > n {
+                continue;
+            }
+            let k = n + act.len();
+            let mut mat = DMatrix::<f64>::zeros(k, k);
+            let mut rhs = DVector::<f64>::zeros(k);
+            mat.view_mut((0, 0), (n, n)).copy_from(&qp.p);
+            for i in 0..n {
+                rhs[i] = -qp.q[i];
+            }
+            for (j, &c) in act.iter().enumerate() {
+                let row: Vec<f64> = if c < n {
+                    (0..n).map(|i| if i == c { 1.0 } else { 0.0 }).collect()
+                } else {
+                    (0..n).map(|i| qp.a[(c - n, i)]).collect()
+                };
+                for i in 0..n {
+                    mat[(i, n + j)] = row[i];
+                    mat[(n + j, i)] = row[i];
+                }
+                let b = match (c < n, sides[c] > 0) {
+                    (true, true) => qp.ub[c],
+                    (true, false) => qp.lb[c],
+                    (false, true) => qp.u[c - n],
+                    (false, false) => qp.l[c - n],
+                };
+                if !b.is_finite() {
+                    continue;
+                }
+                rhs[n + j] = b;
+            }
+            let Some(sol) = mat.lu().solve(&rhs) else { continue };
+            let x: Vec<f64> = sol.rows(0, n).iter().copied().collect();
+            // y has the sign convention P x + q + N y = 0 with the KKT built as P x + N y = -q.
+            let signs_ok = act.iter().enumerate().all(|(j, &c)| {
+                let y = sol[n + j];
+                if sides[c] > 0 { y >= -1e-9 } else { y <= 1e-9 }
+            });
+            if signs_ok && qp.max_violation(&x) < 1e-9 {
+                let f = qp.objective(&x);
+                if best.as_ref().is_none_or(|(bf, _)| f < *bf - 1e-12) {
+                    best = Some((f, x));
+                }
+            }
+        }
+        best.map(|b| b.1)
+    }
+
+    fn random_qp(seed: &mut u64, n: usize, m: usize) -> DenseQp {
+        let mut qp = DenseQp::zeros(n, m);
+        let g = DMatrix::from_fn(n, n, |_, _| lcg(seed));
+        qp.p = &g * g.transpose() + DMatrix::identity(n, n) * 0.5;
+        qp.q = DVector::from_fn(n, |_, _| 3.0 * lcg(seed));
+        for i in 0..n {
+            if lcg(seed) > -0.3 {
+                qp.lb[i] = -0.5 - lcg(seed).abs();
+            }
+            if lcg(seed) > -0.3 {
+                qp.ub[i] = 0.5 + lcg(seed).abs();
+            }
+        }
+        qp.a = DMatrix::from_fn(m, n, |_, _| lcg(seed));
+        for r in 0..m {
+            qp.u[r] = 0.3 + lcg(seed).abs();
+            if lcg(seed) > 0.0 {
+                qp.l[r] = -0.3 - lcg(seed).abs();
+            }
+        }
+        qp
+    }
+
+    #[test]
+    fn matches_brute_force_enumeration_on_random_problems() {
+        let mut seed = 42;
+        let mut s = GoldfarbIdnani::new(3, 2);
+        for case in 0..60 {
+            let qp = random_qp(&mut seed, 3, 2);
+            let reference = brute_force(&qp).expect("random problems here contain x = 0");
+            let info = s.solve(&qp, None);
+            assert_eq!(info.status, SolveStatus::Solved, "case {case}");
+            for i in 0..3 {
+                assert!((s.x()[i] - reference[i]).abs() < EXACT_TOL, "case {case}");
+            }
+            assert!(info.kkt.max() < KKT_TOL, "case {case}: {:?}", info.kkt);
+        }
+    }
+
+    #[test]
+    fn warm_start_reaches_the_same_optimum() {
+        let mut seed = 5;
+        let mut s = GoldfarbIdnani::new(8, 4);
+        let mut ws = ActiveSet::default();
+        for case in 0..40 {
+            let qp = random_qp(&mut seed, 8, 4);
+            let cold = s.solve(&qp, None);
+            let x_cold: Vec<f64> = s.x().to_vec();
+            s.active_set(&mut ws);
+            // An exact guess, then a perturbed guess (flip some entries).
+            let exact = s.solve(&qp, Some(&ws));
+            assert_eq!(exact.status, cold.status, "case {case}");
+            let x_exact: Vec<f64> = s.x().to_vec();
+            for (b, v) in ws.bounds.iter_mut().enumerate() {
+                if b % 3 == 0 {
+                    *v = if *v == 0 { 1 } else { 0 };
+                }
+            }
+            let wrong = s.solve(&qp, Some(&ws));
+            assert_eq!(wrong.status, cold.status, "case {case}");
+            for i in 0..8 {
+                assert!((x_exact[i] - x_cold[i]).abs() < EXACT_TOL, "case {case}");
+                assert!((s.x()[i] - x_cold[i]).abs() < EXACT_TOL, "case {case}");
+            }
+        }
+    }
+}

@@ -13,9 +13,9 @@
 //! Backends implement [`QpSolver`]: [`gi::GoldfarbIdnani`] (ours, allocation-free after
 //! setup) and [`clarabel::ClarabelSolver`] (the independent reference backend).
 
-// pub mod clarabel;
+pub mod clarabel;
 pub mod condense;
-// pub mod gi;
+pub mod gi;
 
 use std::time::Duration;
 
@@ -132,9 +132,17 @@ impl DenseQp {
         // Complementarity: y > 0 needs x at its upper side, y < 0 at its lower side.
         let comp_one = |y: f64, val: f64, lo: f64, hi: f64| -> f64 {
             if y > 0.0 {
-                if hi.is_finite() { y * (hi - val).abs() } else { y.abs() * scale_d }
+                if hi.is_finite() {
+                    y * (hi - val).abs()
+                } else {
+                    y.abs() * scale_d
+                }
             } else if y < 0.0 {
-                if lo.is_finite() { -y * (val - lo).abs() } else { y.abs() * scale_d }
+                if lo.is_finite() {
+                    -y * (val - lo).abs()
+                } else {
+                    y.abs() * scale_d
+                }
             } else {
                 0.0
             }
@@ -247,3 +255,31 @@ pub trait QpSolver: Send {
     fn active_set(&self, out: &mut ActiveSet);
 }
 
+/// Which backend to use.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SolverKind {
+    /// Our dual active-set solver ([`gi::GoldfarbIdnani`]).
+    #[default]
+    Own,
+    /// Clarabel's interior-point method ([`clarabel::ClarabelSolver`]).
+    Clarabel,
+}
+
+impl SolverKind {
+    /// A solver of this kind for problems with `n` variables and `m` rows.
+    pub fn build(self, n: usize, m: usize) -> Box<dyn QpSolver> {
+        match self {
+            SolverKind::Own => Box::new(gi::GoldfarbIdnani::new(n, m)),
+            SolverKind::Clarabel => Box::new(clarabel::ClarabelSolver::new(n, m)),
+        }
+    }
+
+    /// Lower-case name.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            SolverKind::Own => "own",
+            SolverKind::Clarabel => "clarabel",
+        }
+    }
+}
