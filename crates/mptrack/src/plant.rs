@@ -53,7 +53,7 @@ use crate::model::{Input, State, idx, positive};
 /// Standard gravity `g` [m/s^2] (ISO 80000-3).
 pub const GRAVITY: f64 = 9.80665;
 
-/// Largest allowed internal integration step [s].
+/// Largest allowed internal integration step \[s\].
 pub const MAX_INTEGRATION_DT: f64 = 1e-3;
 
 /// A duration within this relative amount of a multiple of the internal step is not given an
@@ -76,7 +76,7 @@ pub const A_R: usize = 5;
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PlantParams {
-    /// Wheelbase `L` [m]. Default 2.8 (mid-size sedans are 2.7-2.9 m), equal to the
+    /// Wheelbase `L` \[m\]. Default 2.8 (mid-size sedans are 2.7-2.9 m), equal to the
     /// prediction model's default.
     pub wheelbase: f64,
     /// Steering response coefficient `lambda_1` of the first-order steering actuator [1/s].
@@ -85,13 +85,13 @@ pub struct PlantParams {
     /// Largest road-wheel steering rate `delta_rate_max` [rad/s]. Default 0.6 (about 500 °/s
     /// at the hand wheel with a 15:1 steering ratio, a typical electric power steering limit).
     pub max_steer_rate: f64,
-    /// Largest road-wheel steering angle `delta_max` [rad]; the command is clamped to
+    /// Largest road-wheel steering angle `delta_max` \[rad\]; the command is clamped to
     /// `±delta_max`. Default 0.6 (about 34°). Must be below pi/2.
     pub max_steer: f64,
     /// Response coefficient `lambda_2` of the acceleration request `a_r` [1/s]. Default 2.5,
     /// like the prediction model.
     pub accel_lag: f64,
-    /// Vehicle mass `m` including driver [kg]. Default 1600 (1450-1700 kg curb mass).
+    /// Vehicle mass `m` including driver \[kg\]. Default 1600 (1450-1700 kg curb mass).
     pub mass: f64,
     /// Aerodynamic drag coefficient `C_d` [-]. Default 0.29 (current sedans: 0.25-0.32).
     pub drag_coefficient: f64,
@@ -102,7 +102,7 @@ pub struct PlantParams {
     /// Rolling-resistance coefficient `C_rr` [-]. Default 0.012 (passenger tyres on asphalt:
     /// 0.010-0.015).
     pub rolling_resistance: f64,
-    /// Largest power at the wheels `P_max` [W]. Default 120 000 (a 2.0-2.5 l engine of
+    /// Largest power at the wheels `P_max` \[W\]. Default 120 000 (a 2.0-2.5 l engine of
     /// 130-150 kW less driveline losses). Gives a top speed of about 65 m/s (234 km/h).
     pub max_power: f64,
     /// Largest traction acceleration `a_trac` [m/s^2]: the traction force is limited to
@@ -115,7 +115,7 @@ pub struct PlantParams {
     /// `P_max / v` finite at standstill. Default 1.0; at the defaults the traction limit binds
     /// below `P_max / (m a_trac) = 18.75 m/s` anyway.
     pub power_min_speed: f64,
-    /// Internal RK4 step [s]; [`Plant::advance`] uses the smallest number of equal substeps
+    /// Internal RK4 step \[s\]; [`Plant::advance`] uses the smallest number of equal substeps
     /// not longer than this. Default 1e-3; must be in (0, 1e-3].
     pub integration_dt: f64,
     /// Measurement noise of the [`Sensor`] (`plant.noise` in a scenario file).
@@ -181,17 +181,17 @@ impl PlantParams {
         self.noise.validate()
     }
 
-    /// Aerodynamic drag `F_aero(v) = 1/2 rho C_d A v^2` [N] for `v >= 0`.
+    /// Aerodynamic drag `F_aero(v) = 1/2 rho C_d A v^2` \[N\] for `v >= 0`.
     pub fn aero_force(&self, v: f64) -> f64 {
         0.5 * self.air_density * self.drag_coefficient * self.frontal_area * v * v
     }
 
-    /// Rolling resistance `F_roll = C_rr m g` [N] while moving.
+    /// Rolling resistance `F_roll = C_rr m g` \[N\] while moving.
     pub fn rolling_force(&self) -> f64 {
         self.rolling_resistance * self.mass * GRAVITY
     }
 
-    /// Powertrain or brake force `F(a_r, v)` [N] for the request `a_r` [m/s^2] at speed
+    /// Powertrain or brake force `F(a_r, v)` \[N\] for the request `a_r` [m/s^2] at speed
     /// `v` [m/s], with the traction, power and brake limits applied.
     pub fn actuator_force(&self, a_r: f64, v: f64) -> f64 {
         let m = self.mass;
@@ -256,7 +256,7 @@ pub struct Plant {
     params: PlantParams,
     /// `z`, the internal state.
     z: PlantState,
-    /// Simulated time since construction [s].
+    /// Simulated time since construction \[s\].
     t: f64,
 }
 
@@ -327,12 +327,12 @@ impl Plant {
         &self.z
     }
 
-    /// Simulated time since construction [s].
+    /// Simulated time since construction \[s\].
     pub fn time(&self) -> f64 {
         self.t
     }
 
-    /// Advances the plant by `duration` [s] with `u` held constant (zero-order hold), in
+    /// Advances the plant by `duration` \[s\] with `u` held constant (zero-order hold), in
     /// `ceil(duration / integration_dt)` equal RK4 substeps. A zero duration does nothing.
     ///
     /// # Panics
@@ -366,13 +366,13 @@ impl Plant {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct NoiseParams {
-    /// Std dev of the noise on `s` [m]. Default 0.
+    /// Std dev of the noise on `s` \[m\]. Default 0.
     pub s_std: f64,
-    /// Std dev of the noise on `y` [m]. Default 0.
+    /// Std dev of the noise on `y` \[m\]. Default 0.
     pub y_std: f64,
-    /// Std dev of the noise on `theta` [rad]. Default 0.
+    /// Std dev of the noise on `theta` \[rad\]. Default 0.
     pub theta_std: f64,
-    /// Std dev of the noise on the road-wheel angle `delta` [rad]. Default 0.002 (0.11°): a
+    /// Std dev of the noise on the road-wheel angle `delta` \[rad\]. Default 0.002 (0.11°): a
     /// hand-wheel encoder of about 0.1° resolution divided by a 15:1 steering ratio, plus
     /// the error of inferring the road-wheel angle through the compliant steering linkage.
     pub delta_std: f64,
@@ -517,7 +517,11 @@ mod tests {
         let v = v0 + a_in * (t - (1.0 - e) / lam);
         let s = v0 * t + a_in * (t * t / 2.0 - t / lam + (1.0 - e) / (lam * lam));
         let x = p.state();
-        assert!((x[idx::ALPHA] - a).abs() < CLOSED_FORM_TOL, "{}", x[idx::ALPHA] - a);
+        assert!(
+            (x[idx::ALPHA] - a).abs() < CLOSED_FORM_TOL,
+            "{}",
+            x[idx::ALPHA] - a
+        );
         assert!((x[idx::V] - v).abs() < CLOSED_FORM_TOL, "{}", x[idx::V] - v);
         assert!((x[idx::S] - s).abs() < CLOSED_FORM_TOL, "{}", x[idx::S] - s);
         assert_eq!(x[idx::Y], 0.0);
@@ -561,8 +565,14 @@ mod tests {
         for k in 1..=2000 {
             p.advance(&u, h);
             let d = p.state()[idx::DELTA];
-            assert!((d - prev) / h <= rate * (1.0 + 1e-9), "rate exceeded at step {k}");
-            assert!((d - closed(k as f64 * h)).abs() < RATE_LIMIT_TOL, "step {k}");
+            assert!(
+                (d - prev) / h <= rate * (1.0 + 1e-9),
+                "rate exceeded at step {k}"
+            );
+            assert!(
+                (d - closed(k as f64 * h)).abs() < RATE_LIMIT_TOL,
+                "step {k}"
+            );
             prev = d;
         }
     }
@@ -594,11 +604,18 @@ mod tests {
             }
         }
         let v_top = 0.5 * (lo + hi);
-        assert!((60.0..75.0).contains(&v_top), "implausible top speed {v_top}");
+        assert!(
+            (60.0..75.0).contains(&v_top),
+            "implausible top speed {v_top}"
+        );
         let mut p = Plant::new(params, &State::new(0.0, 0.0, 0.0, 0.0, 60.0, 0.0)).unwrap();
         run(&mut p, &Input::new(0.0, 10.0), 400.0, 0.1);
         let x = p.state();
-        assert!((x[idx::V] - v_top).abs() < TOP_SPEED_TOL, "{} vs {v_top}", x[idx::V]);
+        assert!(
+            (x[idx::V] - v_top).abs() < TOP_SPEED_TOL,
+            "{} vs {v_top}",
+            x[idx::V]
+        );
         assert!(x[idx::ALPHA].abs() < TOP_SPEED_TOL);
     }
 
@@ -615,13 +632,18 @@ mod tests {
         let v1 = p.state()[idx::V];
         let decel = |v: f64| c_a * v * v + c_r;
         assert!((p.state()[idx::ALPHA] + decel(v1)).abs() < CLOSED_FORM_TOL);
-        // v' = -(c_r + c_a v^2)  =>  v(t) = sqrt(c_r/c_a) tan(atan(v1 sqrt(c_a/c_r)) - sqrt(c_a c_r) t).
+        // v' = -(c_r + c_a v^2) integrates to
+        // v(t) = sqrt(c_r/c_a) tan(atan(v1 sqrt(c_a/c_r)) - sqrt(c_a c_r) t).
         let t = 20.0;
         run(&mut p, &u, t, 0.02);
         let w = (c_r / c_a).sqrt();
         let v = w * ((v1 / w).atan() - (c_a * c_r).sqrt() * t).tan();
         let x = p.state();
-        assert!((x[idx::V] - v).abs() < CLOSED_FORM_TOL, "{} vs {v}", x[idx::V]);
+        assert!(
+            (x[idx::V] - v).abs() < CLOSED_FORM_TOL,
+            "{} vs {v}",
+            x[idx::V]
+        );
         assert!((x[idx::ALPHA] + decel(v)).abs() < CLOSED_FORM_TOL);
     }
 

@@ -25,6 +25,7 @@
 //! ```
 //!
 //! computed row by row with `T = B_i' P_{i+1}`, `T <- T A_{j+1}`: `O(N^2 nx^2 nu)` flops
+//! (fewer: the products run over the nonzeros of `A_k`, `B_k`, found once per call)
 //! and `O(N nx^2)` memory instead of the `O(N^3 nx nu^2)` of the stacked product. The
 //! gradient uses the backward recursion `g_N = Q e_N`, `g_k = Q e_k + A_k' g_{k+1}`,
 //! `F_j = B_j' g_{j+1}` with the free response error `e_k = x_free(k) - tau_hat(k)`.
@@ -106,7 +107,7 @@ fn diff_coefs(i: usize) -> Vec<f64> {
 #[derive(Debug, Clone)]
 pub struct Condenser<const NX: usize, const NU: usize> {
     spec: CondenseSpec<NX, NU>,
-    /// `R0 + sum_i E^i' R_i E^i`, n×n: the reference-independent part of `H`.
+    /// `2 (R0 + sum_i E^i' R_i E^i)`, n×n: the reference-independent part of `P = 2H`.
     h_const: DMatrix<f64>,
     /// Coefficients `(-1)^l C(i, l)` per order `i = 1..M`.
     coefs: Vec<Vec<f64>>,
@@ -116,6 +117,9 @@ pub struct Condenser<const NX: usize, const NU: usize> {
     x_free: Vec<SVector<f64, NX>>,
     /// Constant `Y` of the last condensed cost.
     constant: f64,
+    /// Nonzeros `(row, col, value)` of `A_k` and `B_k`, capacity NX² and NX NU per stage.
+    a_nz: Vec<Vec<(usize, usize, f64)>>,
+    b_nz: Vec<Vec<(usize, usize, f64)>>,
 }
 
 impl<const NX: usize, const NU: usize> Condenser<NX, NU> {
@@ -148,11 +152,14 @@ impl<const NX: usize, const NU: usize> Condenser<NX, NU> {
                 }
             }
         }
+        h_const.scale_mut(2.0);
         Self {
             p: vec![SMatrix::zeros(); nn + 1],
             x_free: vec![SVector::zeros(); nn + 1],
             h_const,
             coefs,
+            a_nz: (0..nn).map(|_| Vec::with_capacity(NX * NX)).collect(),
+            b_nz: (0..nn).map(|_| Vec::with_capacity(NX * NU)).collect(),
             constant: 0.0,
             spec,
         }
@@ -233,20 +240,53 @@ impl<const NX: usize, const NU: usize> Condenser<NX, NU> {
             let pa = self.p[k + 1] * a[k];
             self.p[k] = q + a[k].transpose() * pa;
         }
-        // Hessian H = h_const + B_bar' Q B_bar, written as P = 2H.
-        qp.p.copy_from(&self.h_const);
-        for i in 0..nn {
-            let mut t: SMatrix<f64, NU, NX> = b[i].transpose() * self.p[i + 1];
-            let hii = t * b[i];
-            add_block(&mut qp.p, i, i, &hii);
-            for j in (0..i).rev() {
-                t *= a[j + 1];
-                let hij = t * b[j];
-                add_block(&mut qp.p, i, j, &hij);
-                add_block(&mut qp.p, j, i, &hij.transpose());
+        // Sparsity patterns of the stages: vehicle models give A_k, B_k with few nonzeros
+        // (eq. 3: 13 of 36 and 2 of 12), and the row recursion below is the hot loop.
+        for k in 0..nn {
+            self.a_nz[k].clear();
+            self.b_nz[k].clear();
+            for cc in 0..NX {
+                for r in 0..NX {
+                    let v = a[k][(r, cc)];
+                    if v != 0.0 {
+                        self.a_nz[k].push((r, cc, v));
+                    }
+                }
+                for r in 0..NU {
+                    let v = b[k][(cc, r)];
+                    if v != 0.0 {
+                        self.b_nz[k].push((cc, r, v));
+                    }
+                }
             }
         }
-        qp.p.scale_mut(2.0);
+        // Hessian P = 2H = 2 h_const + 2 B_bar' Q B_bar (h_const is stored doubled).
+        qp.p.copy_from(&self.h_const);
+        let n = NU * nn;
+        let pd = qp.p.as_mut_slice();
+        for i in 0..nn {
+            let mut t: SMatrix<f64, NU, NX> = (b[i].transpose() * self.p[i + 1]) * 2.0;
+            let hii = t * b[i];
+            add_block(pd, n, i, i, &hii);
+            for j in (0..i).rev() {
+                // t <- t A_{j+1}, then H_ij = t B_j, both over the nonzeros only.
+                let mut tn = SMatrix::<f64, NU, NX>::zeros();
+                for &(r, cc, v) in &self.a_nz[j + 1] {
+                    for u in 0..NU {
+                        tn[(u, cc)] += t[(u, r)] * v;
+                    }
+                }
+                t = tn;
+                let mut hij = SMatrix::<f64, NU, NU>::zeros();
+                for &(r, cc, v) in &self.b_nz[j] {
+                    for u in 0..NU {
+                        hij[(u, cc)] += t[(u, r)] * v;
+                    }
+                }
+                add_block(pd, n, i, j, &hij);
+                add_block(pd, n, j, i, &hij.transpose());
+            }
+        }
         // Gradient of the tracking part: g_k = Q e_k + A_k' g_{k+1}, F_j = B_j' g_{j+1}.
         let mut g = self.spec.q.component_mul(&(self.x_free[nn] - tau_hat[nn]));
         for j in (0..nn).rev() {
@@ -335,15 +375,18 @@ impl<const NX: usize, const NU: usize> Condenser<NX, NU> {
     }
 }
 
+/// Adds the R×C block `blk` at block position `(bi, bj)` of the column-major n×n `m`.
 fn add_block<const R: usize, const C: usize>(
-    m: &mut DMatrix<f64>,
+    m: &mut [f64],
+    n: usize,
     bi: usize,
     bj: usize,
     blk: &SMatrix<f64, R, C>,
 ) {
     for jj in 0..C {
-        for ii in 0..R {
-            m[(R * bi + ii, C * bj + jj)] += blk[(ii, jj)];
+        let col = &mut m[(C * bj + jj) * n + R * bi..(C * bj + jj) * n + R * bi + R];
+        for (ii, v) in col.iter_mut().enumerate() {
+            *v += blk[(ii, jj)];
         }
     }
 }

@@ -5,23 +5,29 @@
 //! for solving strictly convex quadratic programs", Math. Programming 27, 1983).
 //!
 //! Every side is written as `n_i' x >= b_i` (a lower side: `n = a`, `b = l`; an upper side:
-//! `n = -a`, `b = -u`). With `P = L L'` and the QR factorization `L^{-1} N_A = Q [R; 0]` of
-//! the active normals, the method keeps `J = L^{-T} Q = [J1 J2]` and `R` and iterates from
-//! the unconstrained minimum `x = -P^{-1} q`, always holding an optimum of the problem
-//! restricted to the active set with multipliers `u >= 0` (dual feasibility):
+//! `n = -a`, `b = -u`). The method starts from the unconstrained minimum
+//! `x0 = -P^{-1} q` and always holds an optimum of the problem restricted to the active
+//! set `A` with multipliers `u >= 0` (dual feasibility), adding the most violated side:
 //!
 //! ```text
 //! pick the most violated side p (row-normalised); if none: optimal
-//! d = J' n_p,  z = J2 d2 (primal direction),  r = R^{-1} d1 (dual direction)
+//! w = P^{-1} n_p,  r = S^{-1} N_A' w (dual direction),  z = w - W r (primal direction)
 //! t1 = min { u_j / r_j : r_j > 0 } (partial step, drops j),  t2 = -s_p / z'n_p (full step)
 //! t = min(t1, t2);  t = inf => infeasible
 //! x += t z,  u_A -= t r,  u_p += t;  add p (full step) or drop j (partial step)
 //! ```
 //!
-//! Adding and dropping update `J` and `R` by Givens rotations in `O(n^2)`. A warm start
-//! adds a guessed active set first, solves the equality-constrained problem in closed form
-//! (`x = J1 R^{-T} b_A - J2 J2' q`, `u = R^{-1}(R^{-T} b_A + J1' q)`) and drops guesses with
-//! negative multipliers until the invariant holds, then proceeds as above.
+//! We use the range-space form of the linear algebra: with `P = L L'` we keep the columns
+//! `W = P^{-1} N_A` and the Cholesky factor of the Schur matrix `S = N_A' P^{-1} N_A`
+//! (q×q). A new side costs two triangular solves (`O(n^2)`, less for a bound `e_i`, whose
+//! forward solve starts at row i) plus `O(n q)`; the QR form of the original paper costs
+//! `O(n^2)` Givens work on a dense `n×n` matrix per change, which dominates when few sides
+//! are active, as in trajectory optimization. Adding a side appends a row to the factor
+//! of `S` (`l = L_S^{-1} v`, `l_pp^2 = n_p'z`, which also detects dependence); dropping one
+//! refactors `S` (`O(q^3)`). A warm start adds a guessed active set, solves the
+//! equality-constrained problem in closed form (`u = S^{-1}(b_A - N_A' x0)`,
+//! `x = x0 + W u`) and drops guesses with negative multipliers until the invariant holds.
+//! The final point is polished the same way on the optimal active set.
 //!
 //! The result is exact up to rounding: a strictly convex QP has one optimum (Proposition 1),
 //! and this method finds it in finitely many steps. Infeasibility is detected when no step
@@ -42,8 +48,8 @@ pub struct GiSettings {
     /// A side counts as violated when `n'x - b < -feas_tol (1 + |b|)` (row-normalised).
     /// Default 1e-12: two orders above the rounding of `n'x` for the sizes used here.
     pub feas_tol: f64,
-    /// A side is linearly dependent on the active set when `|d2| <= dep_tol |d|`.
-    /// Default 1e-12.
+    /// A side is linearly dependent on the active set when its Schur complement
+    /// `n_p' z <= dep_tol n_p' P^{-1} n_p`. Default 1e-12.
     pub dep_tol: f64,
     /// Largest number of add/drop steps. Default `10 (n + m) + 100`.
     pub max_iterations: Option<usize>,
@@ -80,17 +86,35 @@ pub fn cholesky_in_place(m: &mut DMatrix<f64>, rel_tol: f64) -> Result<(), NotPo
     let tol = rel_tol * max_diag.max(f64::MIN_POSITIVE);
     let data = m.as_mut_slice();
     for j in 0..n {
-        // Left-looking: col_j[j..] -= sum_{k<j} L[j,k] col_k[j..].
-        for k in 0..j {
-            let ljk = data[k * n + j];
-            if ljk != 0.0 {
-                let (left, right) = data.split_at_mut(j * n);
-                let ck = &left[k * n + j..k * n + n];
-                let cj = &mut right[j..n];
-                for (x, y) in cj.iter_mut().zip(ck) {
-                    *x -= ljk * y;
-                }
+        // Left-looking: col_j[j..] -= sum_{k<j} L[j,k] col_k[j..], four columns at a time
+        // so that col_j is loaded and stored once per four updates.
+        let (left, right) = data.split_at_mut(j * n);
+        let cj = &mut right[j..n];
+        let len = n - j;
+        let mut k = 0;
+        while k + 4 <= j {
+            let (l0, l1, l2, l3) = (
+                left[k * n + j],
+                left[(k + 1) * n + j],
+                left[(k + 2) * n + j],
+                left[(k + 3) * n + j],
+            );
+            let c0 = &left[k * n + j..k * n + j + len];
+            let c1 = &left[(k + 1) * n + j..(k + 1) * n + j + len];
+            let c2 = &left[(k + 2) * n + j..(k + 2) * n + j + len];
+            let c3 = &left[(k + 3) * n + j..(k + 3) * n + j + len];
+            for i in 0..len {
+                cj[i] -= l0 * c0[i] + l1 * c1[i] + l2 * c2[i] + l3 * c3[i];
             }
+            k += 4;
+        }
+        while k < j {
+            let ljk = left[k * n + j];
+            let ck = &left[k * n + j..k * n + j + len];
+            for (x, y) in cj.iter_mut().zip(ck) {
+                *x -= ljk * y;
+            }
+            k += 1;
         }
         let d = data[j * n + j];
         if !(d > tol) || !d.is_finite() {
@@ -124,28 +148,32 @@ pub struct GoldfarbIdnani {
     m: usize,
     /// `L`, Cholesky factor of `P` (lower triangle), n×n.
     l: DMatrix<f64>,
-    /// `J = L^{-T} Q`, n×n.
-    j: DMatrix<f64>,
-    /// `R`, upper triangular, active columns only, n×n.
-    r: DMatrix<f64>,
+    /// `W = P^{-1} N_A`, active columns only, n×n storage.
+    w: DMatrix<f64>,
+    /// `S = N_A' P^{-1} N_A`, q×q used, n×n storage.
+    s: DMatrix<f64>,
+    /// `L_S`, lower Cholesky factor of `S`, q×q used, n×n storage.
+    ls: DMatrix<f64>,
     /// Active constraint ids (bounds `0..n`, rows `n..n+m`), up to n.
     active: Vec<usize>,
     /// Side of each active constraint: +1 upper, -1 lower.
     side: Vec<i8>,
-    /// Multipliers `u >= 0` of the active sides (one spare slot for the entering one).
+    /// Multipliers `u >= 0` of the active sides.
     u: Vec<f64>,
     /// Whether constraint i is active (bounds then rows).
     is_active: Vec<bool>,
+    /// `x0 = -P^{-1} q`, unconstrained minimum, n.
+    x0: DVector<f64>,
     /// `x`, primal iterate, n.
     x: DVector<f64>,
     /// `z`, primal step direction, n.
     z: DVector<f64>,
-    /// `d = J' n_p`, n.
-    d: DVector<f64>,
-    /// `r = R^{-1} d1` (dual direction), n.
+    /// `w_p = P^{-1} n_p`, n.
+    wp: DVector<f64>,
+    /// `v = N_A' w_p`, then `r = S^{-1} v` (dual direction), n.
     rv: DVector<f64>,
     /// Work vector, n.
-    w: DVector<f64>,
+    tmp: DVector<f64>,
     /// `1 / |a_r|` per row, m.
     row_inv_norm: DVector<f64>,
     /// Multipliers in the public sign convention: bounds n, rows m.
@@ -154,6 +182,37 @@ pub struct GoldfarbIdnani {
     /// Work for the residual: n and m.
     res_n: DVector<f64>,
     res_m: DVector<f64>,
+}
+
+/// Solves `L y = b` in place (`L` lower, column-major, n×n), skipping the leading zeros of
+/// `b` below `start`.
+fn forward_solve(l: &DMatrix<f64>, b: &mut [f64], start: usize) {
+    let n = l.nrows();
+    let ld = l.as_slice();
+    for j in start..n {
+        let yj = b[j] / ld[j * n + j];
+        b[j] = yj;
+        if yj != 0.0 {
+            let col = &ld[j * n + j + 1..j * n + n];
+            for (bi, li) in b[j + 1..n].iter_mut().zip(col) {
+                *bi -= yj * li;
+            }
+        }
+    }
+}
+
+/// Solves `L' x = y` in place.
+fn backward_solve(l: &DMatrix<f64>, b: &mut [f64]) {
+    let n = l.nrows();
+    let ld = l.as_slice();
+    for i in (0..n).rev() {
+        let col = &ld[i * n + i + 1..i * n + n];
+        let mut s = b[i];
+        for (li, xi) in col.iter().zip(&b[i + 1..n]) {
+            s -= li * xi;
+        }
+        b[i] = s / ld[i * n + i];
+    }
 }
 
 impl GoldfarbIdnani {
@@ -169,17 +228,19 @@ impl GoldfarbIdnani {
             n,
             m,
             l: DMatrix::zeros(n, n),
-            j: DMatrix::zeros(n, n),
-            r: DMatrix::zeros(n, n),
+            w: DMatrix::zeros(n, n),
+            s: DMatrix::zeros(n, n),
+            ls: DMatrix::zeros(n, n),
             active: Vec::with_capacity(n),
             side: Vec::with_capacity(n),
-            u: Vec::with_capacity(n + 1),
+            u: Vec::with_capacity(n),
             is_active: vec![false; n + m],
+            x0: DVector::zeros(n),
             x: DVector::zeros(n),
             z: DVector::zeros(n),
-            d: DVector::zeros(n),
+            wp: DVector::zeros(n),
             rv: DVector::zeros(n),
-            w: DVector::zeros(n),
+            tmp: DVector::zeros(n),
             row_inv_norm: DVector::zeros(m),
             y_bounds: DVector::zeros(n),
             y_rows: DVector::zeros(m),
@@ -204,8 +265,8 @@ impl GoldfarbIdnani {
         }
     }
 
-    /// `n'x` for side `sd` of constraint `c`, unnormalised.
-    fn normal_dot(&self, qp: &DenseQp, c: usize, sd: i8, v: &DVector<f64>) -> f64 {
+    /// `n'v` for side `sd` of constraint `c`.
+    fn normal_dot(&self, qp: &DenseQp, c: usize, sd: i8, v: &[f64]) -> f64 {
         let n = self.n;
         let val = if c < n {
             v[c]
@@ -220,67 +281,99 @@ impl GoldfarbIdnani {
         if sd > 0 { -val } else { val }
     }
 
-    /// `d = J' n` for side `sd` of constraint `c`.
-    fn compute_d(&mut self, qp: &DenseQp, c: usize, sd: i8) {
+    /// `w_p = P^{-1} n_p` for side `sd` of constraint `c`.
+    fn compute_wp(&mut self, qp: &DenseQp, c: usize, sd: i8) {
         let n = self.n;
         let sign = if sd > 0 { -1.0 } else { 1.0 };
-        if c < n {
-            for k in 0..n {
-                self.d[k] = sign * self.j[(c, k)];
-            }
+        let wp = self.wp.as_mut_slice();
+        let start = if c < n {
+            wp.fill(0.0);
+            wp[c] = sign;
+            c
         } else {
             let r = c - n;
-            for k in 0..n {
-                let col = self.j.column(k);
-                let mut s = 0.0;
-                for i in 0..n {
-                    s += col[i] * qp.a[(r, i)];
+            for (k, wk) in wp.iter_mut().enumerate() {
+                *wk = sign * qp.a[(r, k)];
+            }
+            0
+        };
+        forward_solve(&self.l, wp, start);
+        backward_solve(&self.l, wp);
+    }
+
+    /// `v = N_A' w_p` into `rv[0..q]`.
+    fn active_dots(&mut self, qp: &DenseQp) {
+        for i in 0..self.active.len() {
+            let (c, sd) = (self.active[i], self.side[i]);
+            self.rv[i] = self.normal_dot(qp, c, sd, self.wp.as_slice());
+        }
+    }
+
+    /// `rv[0..q] <- S^{-1} rv[0..q]` with the factor `L_S`.
+    fn schur_solve(&mut self) {
+        let q = self.active.len();
+        for j in 0..q {
+            let yj = self.rv[j] / self.ls[(j, j)];
+            self.rv[j] = yj;
+            for i in j + 1..q {
+                self.rv[i] -= yj * self.ls[(i, j)];
+            }
+        }
+        for i in (0..q).rev() {
+            let mut s = self.rv[i];
+            for k in i + 1..q {
+                s -= self.ls[(k, i)] * self.rv[k];
+            }
+            self.rv[i] = s / self.ls[(i, i)];
+        }
+    }
+
+    /// `z = w_p - W r`.
+    fn primal_direction(&mut self) {
+        let n = self.n;
+        self.z.copy_from(&self.wp);
+        for k in 0..self.active.len() {
+            let rk = self.rv[k];
+            if rk != 0.0 {
+                let col = &self.w.as_slice()[k * n..k * n + n];
+                for (zi, wi) in self.z.iter_mut().zip(col) {
+                    *zi -= rk * wi;
                 }
-                self.d[k] = sign * s;
             }
         }
     }
 
-    /// Rotates columns `i, i+1` of `J` by the Givens rotation taking `(a, b)` to `(h, 0)`.
-    fn rotate_j(&mut self, i: usize, c: f64, s: f64) {
-        let n = self.n;
-        let data = self.j.as_mut_slice();
-        let (left, right) = data.split_at_mut((i + 1) * n);
-        let ci = &mut left[i * n..];
-        let ci1 = &mut right[..n];
-        for (x, y) in ci.iter_mut().zip(ci1.iter_mut()) {
-            let (xa, ya) = (*x, *y);
-            *x = c * xa + s * ya;
-            *y = -s * xa + c * ya;
-        }
-    }
-
-    /// Adds the side whose `d = J'n` is in `self.d`: rotates `d[q..]` onto `d[q]` and
-    /// appends the column `d[0..=q]` to `R`. Returns false if the side is dependent.
-    fn add_constraint(&mut self, c: usize, sd: i8, mult: f64) -> bool {
+    /// Appends side `(c, sd)` with `w_p` in `self.wp` and `v = N_A'w_p` in `self.tmp`.
+    /// Returns false (and changes nothing) if it is dependent on the active set.
+    fn add_constraint(&mut self, qp: &DenseQp, c: usize, sd: i8, mult: f64) -> bool {
         let n = self.n;
         let q = self.active.len();
-        let mut dnorm2 = 0.0;
-        for k in 0..n {
-            dnorm2 += self.d[k] * self.d[k];
-        }
-        for k in (q + 1..n).rev() {
-            let (a, b) = (self.d[k - 1], self.d[k]);
-            if b == 0.0 {
-                continue;
-            }
-            let h = a.hypot(b);
-            let (cs, sn) = (a / h, b / h);
-            self.d[k - 1] = h;
-            self.d[k] = 0.0;
-            self.rotate_j(k - 1, cs, sn);
-        }
-        if q >= n || self.d[q].abs() <= self.settings.dep_tol * dnorm2.sqrt() {
+        if q >= n {
             return false;
         }
-        for i in 0..=q {
-            self.r[(i, q)] = self.d[i];
+        let spp = self.normal_dot(qp, c, sd, self.wp.as_slice());
+        // l = L_S^{-1} v, l_pp^2 = s_pp - l'l.
+        let mut ll = 0.0;
+        for i in 0..q {
+            let mut s = self.tmp[i];
+            for k in 0..i {
+                s -= self.ls[(i, k)] * self.ls[(q, k)];
+            }
+            let li = s / self.ls[(i, i)];
+            self.ls[(q, i)] = li;
+            ll += li * li;
         }
+        let d = spp - ll;
+        if !(d > self.settings.dep_tol * spp.abs()) {
+            return false;
+        }
+        self.ls[(q, q)] = d.sqrt();
+        for i in 0..q {
+            self.s[(i, q)] = self.tmp[i];
+            self.s[(q, i)] = self.tmp[i];
+        }
+        self.s[(q, q)] = spp;
+        self.w.column_mut(q).copy_from(&self.wp);
         self.active.push(c);
         self.side.push(sd);
         self.u.push(mult);
@@ -288,107 +381,75 @@ impl GoldfarbIdnani {
         true
     }
 
-    /// Drops the active side at position `k` and restores `R` to triangular form.
+    /// Drops the active side at position `k` and refactors `S`.
     fn drop_constraint(&mut self, k: usize) {
+        let n = self.n;
         let q = self.active.len();
-        let c = self.active[k];
-        self.is_active[c] = false;
-        // Shift columns k+1..q of R left.
-        for col in k..q - 1 {
-            for i in 0..=col + 1 {
-                self.r[(i, col)] = self.r[(i, col + 1)];
-            }
-        }
-        for i in 0..q {
-            self.r[(i, q - 1)] = 0.0;
-        }
+        self.is_active[self.active[k]] = false;
         self.active.remove(k);
         self.side.remove(k);
         self.u.remove(k);
-        // R is upper Hessenberg in columns k..q-1: zero the subdiagonal.
+        // Remove column k of W and row/column k of S.
+        let wd = self.w.as_mut_slice();
+        wd.copy_within((k + 1) * n..q * n, k * n);
+        for col in 0..q {
+            for row in k..q - 1 {
+                self.s[(row, col)] = self.s[(row + 1, col)];
+            }
+        }
         for col in k..q - 1 {
-            let (a, b) = (self.r[(col, col)], self.r[(col + 1, col)]);
-            if b == 0.0 {
-                continue;
+            for row in 0..q - 1 {
+                self.s[(row, col)] = self.s[(row, col + 1)];
             }
-            let h = a.hypot(b);
-            let (cs, sn) = (a / h, b / h);
-            self.r[(col, col)] = h;
-            self.r[(col + 1, col)] = 0.0;
-            for cc in col + 1..q - 1 {
-                let (x, y) = (self.r[(col, cc)], self.r[(col + 1, cc)]);
-                self.r[(col, cc)] = cs * x + sn * y;
-                self.r[(col + 1, cc)] = -sn * x + cs * y;
-            }
-            self.rotate_j(col, cs, sn);
         }
+        self.refactor_schur();
     }
 
-    /// `z = J2 d2` and `rv = R^{-1} d1` for the current `d`.
-    fn directions(&mut self) {
-        let n = self.n;
+    /// Cholesky of the leading q×q block of `S` into `L_S`. Returns false on failure.
+    fn refactor_schur(&mut self) -> bool {
         let q = self.active.len();
-        self.z.fill(0.0);
-        for k in q..n {
-            let dk = self.d[k];
-            if dk != 0.0 {
-                let col = self.j.column(k);
-                for i in 0..n {
-                    self.z[i] += col[i] * dk;
+        for j in 0..q {
+            let mut d = self.s[(j, j)];
+            for k in 0..j {
+                d -= self.ls[(j, k)] * self.ls[(j, k)];
+            }
+            if !(d > 0.0) {
+                return false;
+            }
+            let dj = d.sqrt();
+            self.ls[(j, j)] = dj;
+            for i in j + 1..q {
+                let mut s = self.s[(i, j)];
+                for k in 0..j {
+                    s -= self.ls[(i, k)] * self.ls[(j, k)];
                 }
+                self.ls[(i, j)] = s / dj;
             }
         }
-        for i in (0..q).rev() {
-            let mut s = self.d[i];
-            for k in i + 1..q {
-                s -= self.r[(i, k)] * self.rv[k];
-            }
-            self.rv[i] = s / self.r[(i, i)];
-        }
+        true
     }
 
-    /// Equality-constrained optimum on the current active set:
-    /// `x = J1 R^{-T} b_A - J2 J2' q`, `u = R^{-1}(R^{-T} b_A + J1' q)`.
+    /// Equality-constrained optimum on the active set:
+    /// `u = S^{-1}(b_A - N_A' x0)`, `x = x0 + W u`.
     fn solve_on_active_set(&mut self, qp: &DenseQp) {
-        let n = self.n;
         let q = self.active.len();
-        // w = R^{-T} b_A (forward substitution with R').
         for i in 0..q {
-            let mut s = self.rhs(qp, self.active[i], self.side[i]);
-            for k in 0..i {
-                s -= self.r[(k, i)] * self.w[k];
+            let (c, sd) = (self.active[i], self.side[i]);
+            self.rv[i] = self.rhs(qp, c, sd) - self.normal_dot(qp, c, sd, self.x0.as_slice());
+        }
+        self.schur_solve();
+        let n = self.n;
+        self.x.copy_from(&self.x0);
+        for k in 0..q {
+            self.u[k] = self.rv[k];
+            let col = &self.w.as_slice()[k * n..k * n + n];
+            for (xi, wi) in self.x.iter_mut().zip(col) {
+                *xi += self.rv[k] * wi;
             }
-            self.w[i] = s / self.r[(i, i)];
-        }
-        // jq = J' q into d (scratch).
-        for k in 0..n {
-            self.d[k] = self.j.column(k).dot(&qp.q);
-        }
-        // x = J1 w1 - J2 (J2' q)
-        self.x.fill(0.0);
-        for k in 0..n {
-            let coef = if k < q { self.w[k] } else { -self.d[k] };
-            if coef != 0.0 {
-                let col = self.j.column(k);
-                for i in 0..n {
-                    self.x[i] += col[i] * coef;
-                }
-            }
-        }
-        // u = R^{-1}(w1 + J1' q)
-        for i in (0..q).rev() {
-            let mut s = self.w[i] + self.d[i];
-            for k in i + 1..q {
-                s -= self.r[(i, k)] * self.rv[k];
-            }
-            self.rv[i] = s / self.r[(i, i)];
-        }
-        for i in 0..q {
-            self.u[i] = self.rv[i];
         }
     }
 
-    /// The most violated side: (constraint, side, violation s < 0 normalised).
+    /// The most violated side: (constraint, side), violation row-normalised.
     fn most_violated(&self, qp: &DenseQp) -> Option<(usize, i8)> {
         let n = self.n;
         let tol = self.settings.feas_tol;
@@ -446,27 +507,15 @@ impl GoldfarbIdnani {
         self.u.clear();
     }
 
-    /// Factorises `P` and computes `J = L^{-T}` and the unconstrained minimum.
+    /// Factorises `P` and computes the unconstrained minimum `x0 = -P^{-1} q`.
     fn factor(&mut self, qp: &DenseQp) -> Result<(), NotPositiveDefinite> {
-        let n = self.n;
         self.l.copy_from(&qp.p);
         cholesky_in_place(&mut self.l, CHOL_REL_TOL)?;
-        // J = L^{-T}: column j solves L' x = e_j (upper triangular, zero below j).
-        let l = self.l.as_slice();
-        let jd = self.j.as_mut_slice();
-        jd.fill(0.0);
-        for jc in 0..n {
-            let col = &mut jd[jc * n..jc * n + n];
-            col[jc] = 1.0 / l[jc * n + jc];
-            for i in (0..jc).rev() {
-                let li = &l[i * n + i + 1..i * n + jc + 1];
-                let mut s = 0.0;
-                for (a, b) in li.iter().zip(&col[i + 1..jc + 1]) {
-                    s += a * b;
-                }
-                col[i] = -s / l[i * n + i];
-            }
+        for (x, q) in self.x0.iter_mut().zip(qp.q.iter()) {
+            *x = -q;
         }
+        forward_solve(&self.l, self.x0.as_mut_slice(), 0);
+        backward_solve(&self.l, self.x0.as_mut_slice());
         Ok(())
     }
 
@@ -505,6 +554,20 @@ impl GoldfarbIdnani {
             iterations: iters,
             objective: qp.objective(self.x.as_slice()),
             kkt,
+            solve_time: t0.elapsed(),
+        }
+    }
+
+    fn finish_dims(&mut self, t0: Instant) -> SolveInfo {
+        SolveInfo {
+            status: SolveStatus::NumericalError,
+            iterations: 0,
+            objective: f64::NAN,
+            kkt: KktResidual {
+                primal: f64::INFINITY,
+                dual: f64::INFINITY,
+                complementarity: f64::INFINITY,
+            },
             solve_time: t0.elapsed(),
         }
     }
@@ -601,7 +664,7 @@ impl QpSolver for GoldfarbIdnani {
         if crossed {
             return self.finish(qp, SolveStatus::Infeasible, 0, t0);
         }
-        if self.factor(qp).is_err() {
+        if self.factor(qp).is_err() || !self.x0.iter().all(|v| v.is_finite()) {
             return self.finish(qp, SolveStatus::NumericalError, 0, t0);
         }
         for r in 0..m {
@@ -610,6 +673,7 @@ impl QpSolver for GoldfarbIdnani {
         }
         let max_iter = self.settings.max_iterations.unwrap_or(10 * (n + m) + 100);
         let mut iters = 0;
+        self.x.copy_from(&self.x0);
         // Warm start: add the guessed sides, then drop those with negative multipliers.
         if let Some(ws) = warm {
             let guess = ws
@@ -621,13 +685,15 @@ impl QpSolver for GoldfarbIdnani {
                 if sd == 0 || self.active.len() >= n || c >= n + m {
                     continue;
                 }
-                // Only sides with a finite bound can be active.
                 let b = self.rhs(qp, c, sd);
                 if !b.is_finite() || b.abs() >= INF_BOUND {
                     continue;
                 }
-                self.compute_d(qp, c, sd);
-                self.add_constraint(c, sd, 0.0);
+                self.compute_wp(qp, c, sd);
+                self.active_dots(qp);
+                let q = self.active.len();
+                self.tmp.rows_mut(0, q).copy_from(&self.rv.rows(0, q));
+                self.add_constraint(qp, c, sd, 0.0);
             }
             loop {
                 self.solve_on_active_set(qp);
@@ -647,38 +713,30 @@ impl QpSolver for GoldfarbIdnani {
                     None => break,
                 }
             }
-        } else {
-            // x = -J J' q
-            for k in 0..n {
-                self.d[k] = self.j.column(k).dot(&qp.q);
-            }
-            self.x.fill(0.0);
-            for k in 0..n {
-                let coef = -self.d[k];
-                let col = self.j.column(k);
-                for i in 0..n {
-                    self.x[i] += col[i] * coef;
-                }
-            }
         }
-        if !self.x.iter().all(|v| v.is_finite()) {
-            return self.finish(qp, SolveStatus::NumericalError, iters, t0);
-        }
-        // Main loop.
         loop {
             let Some((p, sd)) = self.most_violated(qp) else {
+                // Polish: the exact optimum on the final active set.
+                self.solve_on_active_set(qp);
+                for ui in self.u.iter_mut() {
+                    *ui = ui.max(0.0);
+                }
                 return self.finish(qp, SolveStatus::Solved, iters, t0);
             };
             let bp = self.rhs(qp, p, sd);
+            self.compute_wp(qp, p, sd);
+            let spp = self.normal_dot(qp, p, sd, self.wp.as_slice());
             let mut u_plus = 0.0;
             loop {
                 iters += 1;
                 if iters > max_iter {
                     return self.finish(qp, SolveStatus::MaxIterations, iters, t0);
                 }
-                self.compute_d(qp, p, sd);
-                self.directions();
                 let q = self.active.len();
+                self.active_dots(qp);
+                self.tmp.rows_mut(0, q).copy_from(&self.rv.rows(0, q));
+                self.schur_solve();
+                self.primal_direction();
                 // Partial (dual) step length.
                 let mut t1 = f64::INFINITY;
                 let mut k_drop = usize::MAX;
@@ -692,23 +750,11 @@ impl QpSolver for GoldfarbIdnani {
                         }
                     }
                 }
-                // Full (primal) step length.
-                let mut dnorm2 = 0.0;
-                let mut d2norm2 = 0.0;
-                for k in 0..n {
-                    dnorm2 += self.d[k] * self.d[k];
-                    if k >= q {
-                        d2norm2 += self.d[k] * self.d[k];
-                    }
-                }
-                let dependent = d2norm2 <= self.settings.dep_tol.powi(2) * dnorm2;
-                let s_p = self.normal_dot(qp, p, sd, &self.x) - bp;
-                let t2 = if dependent {
-                    f64::INFINITY
-                } else {
-                    let zn = self.normal_dot(qp, p, sd, &self.z);
-                    if zn > 0.0 { -s_p / zn } else { f64::INFINITY }
-                };
+                // Full (primal) step length; z'n_p is the Schur complement of p.
+                let zn = self.normal_dot(qp, p, sd, self.z.as_slice());
+                let dependent = !(zn > self.settings.dep_tol * spp.abs());
+                let s_p = self.normal_dot(qp, p, sd, self.x.as_slice()) - bp;
+                let t2 = if dependent { f64::INFINITY } else { -s_p / zn };
                 let t = t1.min(t2);
                 if !t.is_finite() {
                     return self.finish(qp, SolveStatus::Infeasible, iters, t0);
@@ -723,13 +769,11 @@ impl QpSolver for GoldfarbIdnani {
                 }
                 u_plus += t;
                 if t2 <= t1 {
-                    // Full step: p becomes active (d is still J'n_p for the current J).
-                    if !self.add_constraint(p, sd, u_plus) {
+                    if !self.add_constraint(qp, p, sd, u_plus) {
                         return self.finish(qp, SolveStatus::NumericalError, iters, t0);
                     }
                     break;
                 }
-                // Partial step: drop the blocking side and retry p.
                 self.u[k_drop] = 0.0;
                 self.drop_constraint(k_drop);
             }
@@ -763,22 +807,6 @@ impl QpSolver for GoldfarbIdnani {
     }
 }
 
-impl GoldfarbIdnani {
-    fn finish_dims(&mut self, t0: Instant) -> SolveInfo {
-        SolveInfo {
-            status: SolveStatus::NumericalError,
-            iterations: 0,
-            objective: f64::NAN,
-            kkt: KktResidual {
-                primal: f64::INFINITY,
-                dual: f64::INFINITY,
-                complementarity: f64::INFINITY,
-            },
-            solve_time: t0.elapsed(),
-        }
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -790,7 +818,9 @@ mod tests {
     const KKT_TOL: f64 = 1e-9;
 
     fn lcg(seed: &mut u64) -> f64 {
-        *seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        *seed = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
         ((*seed >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
     }
 
@@ -814,7 +844,12 @@ mod tests {
         assert_eq!(info.status, SolveStatus::Solved);
         assert!((s.x()[0] - 0.5).abs() < EXACT_TOL && (s.x()[1] - 1.5).abs() < EXACT_TOL);
         let y_total = s.y_rows()[0] + s.y_bounds()[1];
-        assert!((y_total - 1.0).abs() < EXACT_TOL, "{:?} {:?}", s.y_rows(), s.y_bounds());
+        assert!(
+            (y_total - 1.0).abs() < EXACT_TOL,
+            "{:?} {:?}",
+            s.y_rows(),
+            s.y_bounds()
+        );
         assert!(info.kkt.max() < KKT_TOL);
     }
 
@@ -835,7 +870,10 @@ mod tests {
         qp2.p[(0, 0)] = 1.0;
         qp2.lb[0] = 1.0;
         qp2.ub[0] = 0.0;
-        assert_eq!(GoldfarbIdnani::new(1, 0).solve(&qp2, None).status, SolveStatus::Infeasible);
+        assert_eq!(
+            GoldfarbIdnani::new(1, 0).solve(&qp2, None).status,
+            SolveStatus::Infeasible
+        );
     }
 
     #[test]
@@ -895,7 +933,9 @@ mod tests {
                 }
                 rhs[n + j] = b;
             }
-            let Some(sol) = mat.lu().solve(&rhs) else { continue };
+            let Some(sol) = mat.lu().solve(&rhs) else {
+                continue;
+            };
             let x: Vec<f64> = sol.rows(0, n).iter().copied().collect();
             // y has the sign convention P x + q + N y = 0 with the KKT built as P x + N y = -q.
             let signs_ok = act.iter().enumerate().all(|(j, &c)| {

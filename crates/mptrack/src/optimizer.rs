@@ -1,0 +1,503 @@
+//! The trajectory optimization of Sec. III.A: reference in, nominal trajectory and
+//! feedforward out.
+//!
+//! At instant `t` the reference window `tau_hat = [x_hat(t)', ..., x_hat(t+N)']'` is read from
+//! the planner's trajectory on the optimizer grid, the LTV stages `A(t+k), B` of eq. 3 (or
+//! the Jacobian stages) are evaluated at `x_hat(t+k)`, and the strictly convex QP
+//!
+//! ```text
+//! U_ff* = argmin ||tau - tau_hat||^2_Q + ||U||^2_R0 + sum_{i=1..M} ||Delta^i U||^2_Ri
+//!         s.t.  tau = A_bar x(t) + B_bar U,   u(t+k) in U,   x(t+k) in X  (k = 1..N)
+//! ```
+//!
+//! is condensed ([`crate::qp::condense`]) and solved by a [`QpSolver`]. Its unique solution
+//! (Proposition 1) gives the feedforward `U_ff*` and the nominal trajectory
+//! `tau = A_bar x(t) + B_bar U_ff*`.
+//!
+//! # Memory
+//! [`TrajectoryOptimizer::new`] allocates; [`TrajectoryOptimizer::solve`] allocates nothing
+//! with our solver (Clarabel allocates inside its own solve).
+
+use nalgebra::SVector;
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, SettingsError};
+use crate::linearize::{Linearization, jacobian_stage, paper_stage};
+use crate::model::{
+    Input, InputMatrix, KinematicModel, KinematicParams, NU, NX, State, StateMatrix, idx,
+};
+use crate::qp::condense::{CondenseSpec, Condenser, StateRow};
+use crate::qp::gi::check_positive_definite;
+use crate::qp::{ActiveSet, DenseQp, QpSolver, SolveInfo, SolveStatus, SolverKind};
+use crate::reference::Reference;
+
+/// A polyhedral state constraint `g . x(t+k) <= h` for `k = 1..N`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StateConstraint {
+    /// `g` over `[s, y, theta, delta, v, alpha]` (units: 1/unit of each state).
+    pub g: [f64; NX],
+    /// `h` (units of `g . x`).
+    pub h: f64,
+}
+
+/// Settings of the trajectory optimization (`[optimizer]` in a scenario file). Defaults
+/// are the paper's (Sec. IV.A).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct OptimizerSettings {
+    /// Sampling interval `dt` of the reference and of eq. 3 [s]. Default 0.1.
+    pub dt: f64,
+    /// Horizon `N` in steps. Default 50 (5 s).
+    pub horizon: usize,
+    /// Blend coefficient `beta` of eq. 3, in [0, 1]. Default 0.5.
+    pub beta: f64,
+    /// `"paper"` (eq. 3) or `"jacobian"`. Default `"paper"`.
+    pub linearization: Linearization,
+    /// `diag Q` over `s, y, theta, delta, v, alpha`. Default `[10, 10, 10, 0, 10, 0]`.
+    pub state_weight: [f64; NX],
+    /// `diag R0` over `delta_in, alpha_in`. Default `[0.1, 0.1]`.
+    pub input_weight: [f64; NU],
+    /// `diag R_1 .. diag R_M`; `M` is the number of rows (may be empty). Default `[[1, 1]]`.
+    pub difference_weights: Vec<[f64; NU]>,
+    /// Bounds on `delta_in` [rad]. Default `[-0.1, 0.1]`.
+    pub steer_input_limits: [f64; 2],
+    /// Bounds on `alpha_in` [m/s^2]. Default `[-4.0, 2.5]`.
+    pub accel_input_limits: [f64; 2],
+    /// Optional bounds on the rate of `delta_in`, `(u(t+k) - u(t+k-1)) / dt` [rad/s].
+    pub steer_rate_limits: Option<[f64; 2]>,
+    /// Optional bounds on the rate of `alpha_in` [m/s^3].
+    pub accel_rate_limits: Option<[f64; 2]>,
+    /// Polyhedral state constraints. Default none.
+    pub state_constraints: Vec<StateConstraint>,
+    /// QP backend, `"own"` or `"clarabel"`. Default `"own"`.
+    pub solver: SolverKind,
+}
+
+impl Default for OptimizerSettings {
+    fn default() -> Self {
+        Self {
+            dt: 0.1,
+            horizon: 50,
+            beta: 0.5,
+            linearization: Linearization::Paper,
+            state_weight: [10.0, 10.0, 10.0, 0.0, 10.0, 0.0],
+            input_weight: [0.1, 0.1],
+            difference_weights: vec![[1.0, 1.0]],
+            steer_input_limits: [-0.1, 0.1],
+            accel_input_limits: [-4.0, 2.5],
+            steer_rate_limits: None,
+            accel_rate_limits: None,
+            state_constraints: Vec::new(),
+            solver: SolverKind::Own,
+        }
+    }
+}
+
+fn nonneg(field: String, v: f64) -> Result<(), SettingsError> {
+    if v.is_finite() && v >= 0.0 {
+        Ok(())
+    } else {
+        Err(SettingsError::new(
+            field,
+            format!("must be finite and >= 0, got {v}"),
+        ))
+    }
+}
+
+fn interval(field: &str, v: [f64; 2], must_contain_zero: bool) -> Result<(), SettingsError> {
+    if !(v[0].is_finite() && v[1].is_finite() && v[0] < v[1]) {
+        return Err(SettingsError::new(
+            field,
+            format!("must be [lower, upper] with finite lower < upper, got {v:?}"),
+        ));
+    }
+    if must_contain_zero && !(v[0] <= 0.0 && v[1] >= 0.0) {
+        return Err(SettingsError::new(
+            field,
+            format!("must contain 0 (holding the input must be allowed), got {v:?}"),
+        ));
+    }
+    Ok(())
+}
+
+impl OptimizerSettings {
+    /// Checks every field; the error names it as `optimizer.<field>`.
+    pub fn validate(&self) -> Result<(), SettingsError> {
+        crate::model::positive("optimizer.dt", self.dt)?;
+        if self.horizon == 0 || self.horizon > 2000 {
+            return Err(SettingsError::new(
+                "optimizer.horizon",
+                format!("must be in 1..=2000, got {}", self.horizon),
+            ));
+        }
+        if !(0.0..=1.0).contains(&self.beta) {
+            return Err(SettingsError::new(
+                "optimizer.beta",
+                format!("must be in [0, 1], got {}", self.beta),
+            ));
+        }
+        for (i, w) in self.state_weight.iter().enumerate() {
+            nonneg(format!("optimizer.state_weight[{i}]"), *w)?;
+        }
+        for (i, w) in self.input_weight.iter().enumerate() {
+            nonneg(format!("optimizer.input_weight[{i}]"), *w)?;
+        }
+        for (r, row) in self.difference_weights.iter().enumerate() {
+            for (i, w) in row.iter().enumerate() {
+                nonneg(format!("optimizer.difference_weights[{r}][{i}]"), *w)?;
+            }
+        }
+        interval(
+            "optimizer.steer_input_limits",
+            self.steer_input_limits,
+            false,
+        )?;
+        interval(
+            "optimizer.accel_input_limits",
+            self.accel_input_limits,
+            false,
+        )?;
+        if let Some(r) = self.steer_rate_limits {
+            interval("optimizer.steer_rate_limits", r, true)?;
+        }
+        if let Some(r) = self.accel_rate_limits {
+            interval("optimizer.accel_rate_limits", r, true)?;
+        }
+        for (i, c) in self.state_constraints.iter().enumerate() {
+            if !c.g.iter().all(|v| v.is_finite()) || !c.h.is_finite() {
+                return Err(SettingsError::new(
+                    format!("optimizer.state_constraints[{i}]"),
+                    "g and h must be finite",
+                ));
+            }
+            if c.g.iter().all(|v| *v == 0.0) {
+                return Err(SettingsError::new(
+                    format!("optimizer.state_constraints[{i}].g"),
+                    "must not be all zeros",
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// Horizon length in time, `N dt` [s].
+    pub fn horizon_time(&self) -> f64 {
+        self.horizon as f64 * self.dt
+    }
+
+    /// The difference order `M`.
+    pub fn order(&self) -> usize {
+        self.difference_weights.len()
+    }
+}
+
+/// The trajectory optimizer and its workspace.
+pub struct TrajectoryOptimizer {
+    settings: OptimizerSettings,
+    model: KinematicModel,
+    condenser: Condenser<NX, NU>,
+    qp: DenseQp,
+    solver: Box<dyn QpSolver>,
+    /// Stage matrices `A(t+k)`, `B(t+k)`, affine terms `c(t+k)`, `k = 0..N-1`.
+    a: Vec<StateMatrix>,
+    b: Vec<InputMatrix>,
+    c: Vec<State>,
+    /// `tau_hat`, reference window, N+1.
+    tau_hat: Vec<State>,
+    /// Nominal trajectory `tau`, N+1.
+    nominal: Vec<State>,
+    /// Feedforward `U_ff*`, N.
+    feedforward: Vec<Input>,
+    /// Warm start: the last active set, and the time of the solve it came from.
+    warm: ActiveSet,
+    warm_shifted: ActiveSet,
+    last_t: Option<f64>,
+    last_info: SolveInfo,
+}
+
+impl std::fmt::Debug for TrajectoryOptimizer {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("TrajectoryOptimizer")
+            .field("settings", &self.settings)
+            .field("solver", &self.solver.name())
+            .finish_non_exhaustive()
+    }
+}
+
+impl TrajectoryOptimizer {
+    /// Validates the settings and allocates the workspace.
+    pub fn new(settings: OptimizerSettings, params: KinematicParams) -> Result<Self, Error> {
+        settings.validate()?;
+        params.validate()?;
+        let nn = settings.horizon;
+        let dt = settings.dt;
+        let du = if settings.steer_rate_limits.is_some() || settings.accel_rate_limits.is_some() {
+            let big = f64::INFINITY;
+            let s = settings.steer_rate_limits.unwrap_or([-big, big]);
+            let a = settings.accel_rate_limits.unwrap_or([-big, big]);
+            Some((
+                SVector::from([s[0] * dt, a[0] * dt]),
+                SVector::from([s[1] * dt, a[1] * dt]),
+            ))
+        } else {
+            None
+        };
+        let spec = CondenseSpec {
+            horizon: nn,
+            q: SVector::from(settings.state_weight),
+            r0: SVector::from(settings.input_weight),
+            r_diff: settings
+                .difference_weights
+                .iter()
+                .map(|r| SVector::from(*r))
+                .collect(),
+            u_min: SVector::from([
+                settings.steer_input_limits[0],
+                settings.accel_input_limits[0],
+            ]),
+            u_max: SVector::from([
+                settings.steer_input_limits[1],
+                settings.accel_input_limits[1],
+            ]),
+            du,
+            state_rows: settings
+                .state_constraints
+                .iter()
+                .map(|c| StateRow {
+                    g: SVector::from(c.g),
+                    h: c.h,
+                })
+                .collect(),
+        };
+        let condenser = Condenser::new(spec);
+        let qp = condenser.new_qp();
+        let solver = settings.solver.build(qp.n(), qp.m());
+        Ok(Self {
+            model: KinematicModel::new(params),
+            a: vec![StateMatrix::zeros(); nn],
+            b: vec![InputMatrix::zeros(); nn],
+            c: vec![State::zeros(); nn],
+            tau_hat: vec![State::zeros(); nn + 1],
+            nominal: vec![State::zeros(); nn + 1],
+            feedforward: vec![Input::zeros(); nn],
+            warm: ActiveSet::default(),
+            warm_shifted: ActiveSet {
+                bounds: vec![0; qp.n()],
+                rows: vec![0; qp.m()],
+            },
+            last_t: None,
+            last_info: SolveInfo::default(),
+            settings,
+            condenser,
+            qp,
+            solver,
+        })
+    }
+
+    /// The settings.
+    pub fn settings(&self) -> &OptimizerSettings {
+        &self.settings
+    }
+
+    /// The prediction model's parameters.
+    pub fn params(&self) -> &KinematicParams {
+        &self.model.params
+    }
+
+    /// Name of the QP backend.
+    pub fn solver_name(&self) -> &'static str {
+        self.solver.name()
+    }
+
+    /// Forgets the warm start.
+    pub fn reset_warm_start(&mut self) {
+        self.last_t = None;
+    }
+
+    /// Builds the QP at time `t` from `reference`, initial state `x0 = x(t)` and previous
+    /// inputs `u_prev = [u(t-1), u(t-2), ...]` (missing ones count as zero), without
+    /// solving it.
+    pub fn build(
+        &mut self,
+        reference: &Reference,
+        t: f64,
+        x0: &State,
+        u_prev: &[Input],
+    ) -> Result<(), Error> {
+        if !x0.iter().all(|v| v.is_finite()) {
+            return Err(Error::Reference(format!(
+                "initial state is not finite: {x0:?}"
+            )));
+        }
+        let dt = self.settings.dt;
+        reference.window_into(t, dt, &mut self.tau_hat)?;
+        let p = self.model.params;
+        for k in 0..self.settings.horizon {
+            let xr = &self.tau_hat[k];
+            let st = match self.settings.linearization {
+                Linearization::Paper => paper_stage(&p, self.settings.beta, dt, xr),
+                Linearization::Jacobian => {
+                    let ur = Input::new(xr[idx::DELTA], xr[idx::ALPHA]);
+                    jacobian_stage(&self.model, dt, xr, &ur)
+                }
+            };
+            self.a[k] = st.a;
+            self.b[k] = st.b;
+            self.c[k] = st.c;
+        }
+        self.condenser.condense(
+            &self.a,
+            &self.b,
+            &self.c,
+            x0,
+            &self.tau_hat,
+            u_prev,
+            &mut self.qp,
+        );
+        self.nominal[0] = *x0;
+        Ok(())
+    }
+
+    /// Builds and solves the QP at time `t` (see [`TrajectoryOptimizer::build`]). A solve
+    /// that is not `Solved` is reported in the status; the nominal and feedforward are then
+    /// those of the returned (non-optimal) point and should not be used.
+    ///
+    /// `Err` only for bad input: a reference that does not cover `[t, t + N dt]` or a
+    /// non-finite state.
+    pub fn solve(
+        &mut self,
+        reference: &Reference,
+        t: f64,
+        x0: &State,
+        u_prev: &[Input],
+    ) -> Result<SolveInfo, Error> {
+        self.build(reference, t, x0, u_prev)?;
+        // Warm start from the previous active set, shifted by the elapsed stages.
+        let warm = match self.last_t {
+            Some(t_last) if self.last_info.status == SolveStatus::Solved => {
+                let shift = ((t - t_last) / self.settings.dt).round();
+                if shift >= 0.0 && (t - t_last - shift * self.settings.dt).abs() < 1e-6 {
+                    self.shift_warm(shift as usize);
+                    Some(&self.warm_shifted)
+                } else {
+                    None
+                }
+            }
+            _ => None,
+        };
+        let info = self.solver.solve(&self.qp, warm);
+        self.last_info = info;
+        let x = self.solver.x();
+        for k in 0..self.settings.horizon {
+            self.feedforward[k] = Input::new(x[NU * k], x[NU * k + 1]);
+        }
+        Condenser::<NX, NU>::simulate(&self.a, &self.b, &self.c, x0, x, &mut self.nominal);
+        if info.status == SolveStatus::Solved {
+            self.solver.active_set(&mut self.warm);
+            self.last_t = Some(t);
+        } else {
+            self.last_t = None;
+        }
+        Ok(info)
+    }
+
+    fn shift_warm(&mut self, stages: usize) {
+        let n = self.qp.n();
+        let s = NU * stages;
+        let nn = self.settings.horizon;
+        for i in 0..n {
+            self.warm_shifted.bounds[i] = if i + s < n {
+                self.warm.bounds[i + s]
+            } else {
+                0
+            };
+        }
+        // Rate rows shift like the bounds; state rows shift by `stages` within each block.
+        let mut off = 0;
+        if self.condenser.spec().du.is_some() {
+            for i in 0..n {
+                self.warm_shifted.rows[i] = if i + s < n { self.warm.rows[i + s] } else { 0 };
+            }
+            off = n;
+        }
+        for blk in 0..self.condenser.spec().state_rows.len() {
+            let base = off + blk * nn;
+            for k in 0..nn {
+                self.warm_shifted.rows[base + k] = if k + stages < nn {
+                    self.warm.rows[base + k + stages]
+                } else {
+                    0
+                };
+            }
+        }
+    }
+
+    /// Checks that the Hessian of the last built QP is positive definite (strict
+    /// convexity, Proposition 1). The error names the weights to change.
+    pub fn check_strict_convexity(&self) -> Result<(), Error> {
+        check_positive_definite(&self.qp.p).map_err(|e| {
+            let nu = e.pivot % NU;
+            let k = e.pivot / NU;
+            Error::NotStrictlyConvex(format!(
+                "the Hessian H = R0 + sum E^i'R_iE^i + B'QB is not positive definite: pivot of \
+                 {} at stage {} is {:.3e}. The weights optimizer.input_weight = {:?}, \
+                 optimizer.difference_weights = {:?} and optimizer.state_weight = {:?} leave \
+                 that input unpenalised; make optimizer.input_weight[{}] positive or add \
+                 difference_weights",
+                crate::model::idx::INPUT_NAMES[nu],
+                k,
+                e.value,
+                self.settings.input_weight,
+                self.settings.difference_weights,
+                self.settings.state_weight,
+                nu
+            ))
+        })
+    }
+
+    /// The QP of the last build (`P = 2H`, `q = 2F`).
+    pub fn qp(&self) -> &DenseQp {
+        &self.qp
+    }
+
+    /// The primal solution `U` of the last solve, stage-major.
+    pub fn solution(&self) -> &[f64] {
+        self.solver.x()
+    }
+
+    /// The cost `J` of eq. 7 at the last solution (`U'HU + 2F'U + Y`).
+    pub fn objective(&self) -> f64 {
+        self.qp.objective(self.solver.x()) + self.condenser.constant()
+    }
+
+    /// The reference window `tau_hat` of the last build, N+1 states.
+    pub fn reference_window(&self) -> &[State] {
+        &self.tau_hat
+    }
+
+    /// The nominal trajectory `tau` of the last solve, N+1 states.
+    pub fn nominal(&self) -> &[State] {
+        &self.nominal
+    }
+
+    /// The feedforward `U_ff*` of the last solve, N inputs.
+    pub fn feedforward(&self) -> &[Input] {
+        &self.feedforward
+    }
+
+    /// The report of the last solve.
+    pub fn last_info(&self) -> &SolveInfo {
+        &self.last_info
+    }
+
+    /// Multipliers of the last solve (bounds, rows).
+    pub fn multipliers(&self) -> (&[f64], &[f64]) {
+        (self.solver.y_bounds(), self.solver.y_rows())
+    }
+
+    /// LTV stages of the last build.
+    pub fn stages(&self) -> (&[StateMatrix], &[InputMatrix], &[State]) {
+        (&self.a, &self.b, &self.c)
+    }
+}

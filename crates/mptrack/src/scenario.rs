@@ -1,0 +1,233 @@
+//! Scenario types and the built-in defaults.
+//!
+//! A scenario is what a scenario TOML file holds (see the README for every key and its
+//! unit). Parsing takes text; the caller reads files and resolves the paths given in them
+//! (the reference CSV is relative to the TOML file).
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, SettingsError};
+use crate::model::{Input, KinematicParams, NU, NX, State, idx};
+use crate::optimizer::OptimizerSettings;
+use crate::reference::{Reference, Segment};
+
+/// `[initial]`: the optimizer's initial condition.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct InitialSettings {
+    /// `x(t)` over `[s, y, theta, delta, v, alpha]`; default: the first reference row with
+    /// `delta = alpha = 0`.
+    pub state: Option<[f64; NX]>,
+    /// `u(t-1), u(t-2), ...` as `[delta_in, alpha_in]` rows; default zeros.
+    pub previous_inputs: Vec<[f64; NU]>,
+}
+
+/// `[reference]`: a CSV file, or piecewise-constant segments (Sec. IV.A).
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ReferenceSettings {
+    /// CSV file with columns `t, s, y, theta, v` (+ optional `delta, alpha`), relative to
+    /// the scenario file.
+    pub csv: Option<String>,
+    /// Segments of constant speed [m/s] and steering [rad], each `duration` [s] long.
+    pub segments: Option<Vec<Segment>>,
+    /// `[s, y, theta]` at `t = 0` for `segments` [m, m, rad]. Default zeros.
+    #[serde(default)]
+    pub start: [f64; 3],
+}
+
+/// A scenario.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    /// Optional human-readable name.
+    #[serde(default)]
+    pub name: Option<String>,
+    /// `[vehicle]`: the prediction model's parameters.
+    #[serde(default)]
+    pub vehicle: KinematicParams,
+    /// `[optimizer]`.
+    #[serde(default)]
+    pub optimizer: OptimizerSettings,
+    /// `[initial]`.
+    #[serde(default)]
+    pub initial: InitialSettings,
+    /// `[reference]`.
+    #[serde(default)]
+    pub reference: Option<ReferenceSettings>,
+}
+
+/// Where the reference comes from, once the scenario is parsed.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ReferenceSource<'a> {
+    /// A CSV path, as written in the scenario (relative to it).
+    Csv(&'a str),
+    /// Segments, to be forward-simulated.
+    Segments(&'a [Segment], [f64; 3]),
+}
+
+impl Scenario {
+    /// Parses and validates a scenario from TOML text.
+    pub fn from_toml_str(text: &str) -> Result<Self, Error> {
+        let s: Scenario = toml::from_str(text).map_err(|e| Error::Parse(e.to_string()))?;
+        s.validate()?;
+        Ok(s)
+    }
+
+    /// Checks every section; errors name the field.
+    pub fn validate(&self) -> Result<(), SettingsError> {
+        self.vehicle.validate()?;
+        self.optimizer.validate()?;
+        if let Some(x) = self.initial.state
+            && let Some(i) = (0..NX).find(|&i| !x[i].is_finite())
+        {
+            return Err(SettingsError::new(
+                format!("initial.state[{i}]"),
+                format!("{} must be finite", idx::NAMES[i]),
+            ));
+        }
+        for (r, u) in self.initial.previous_inputs.iter().enumerate() {
+            if !u.iter().all(|v| v.is_finite()) {
+                return Err(SettingsError::new(
+                    format!("initial.previous_inputs[{r}]"),
+                    "must be finite",
+                ));
+            }
+        }
+        if let Some(r) = &self.reference {
+            match (&r.csv, &r.segments) {
+                (Some(_), Some(_)) => {
+                    return Err(SettingsError::new(
+                        "reference",
+                        "give either `csv` or `segments`, not both",
+                    ));
+                }
+                (None, None) => {
+                    return Err(SettingsError::new("reference", "needs `csv` or `segments`"));
+                }
+                _ => {}
+            }
+            if !r.start.iter().all(|v| v.is_finite()) {
+                return Err(SettingsError::new("reference.start", "must be finite"));
+            }
+        }
+        Ok(())
+    }
+
+    /// The reference source; `None` when the scenario has no `[reference]` section.
+    pub fn reference_source(&self) -> Option<ReferenceSource<'_>> {
+        let r = self.reference.as_ref()?;
+        if let Some(csv) = &r.csv {
+            return Some(ReferenceSource::Csv(csv));
+        }
+        r.segments
+            .as_deref()
+            .map(|s| ReferenceSource::Segments(s, r.start))
+    }
+
+    /// The segment reference sampled at the optimizer's dt, if the scenario has one.
+    pub fn segment_reference(&self) -> Option<Result<Reference, Error>> {
+        match self.reference_source()? {
+            ReferenceSource::Segments(s, start) => Some(Reference::from_segments(
+                start,
+                s,
+                self.optimizer.dt,
+                self.vehicle.wheelbase,
+            )),
+            ReferenceSource::Csv(_) => None,
+        }
+    }
+
+    /// `x(t)`: `[initial] state`, or the reference at `t0` with `delta = alpha = 0`.
+    pub fn initial_state(&self, reference: &Reference, t0: f64) -> State {
+        match self.initial.state {
+            Some(x) => State::from(x),
+            None => {
+                let mut x = reference.sample(t0);
+                x[idx::DELTA] = 0.0;
+                x[idx::ALPHA] = 0.0;
+                x
+            }
+        }
+    }
+
+    /// `[u(t-1), u(t-2), ...]` padded with zeros to the difference order `M`.
+    pub fn previous_inputs(&self) -> Vec<Input> {
+        let m = self
+            .optimizer
+            .order()
+            .max(self.initial.previous_inputs.len());
+        (0..m)
+            .map(|i| {
+                self.initial
+                    .previous_inputs
+                    .get(i)
+                    .map(|u| Input::from(*u))
+                    .unwrap_or_else(Input::zeros)
+            })
+            .collect()
+    }
+
+    /// The paper's trajectory-optimization test (Sec. IV.A): dt = 0.1 s, N = 50,
+    /// beta = 0.5, Q = diag(10, 10, 10, 0, 10, 0), R0 = diag(0.1, 0.1), R1 = diag(1, 1),
+    /// -0.1 <= delta_in <= 0.1 rad, -4 <= alpha_in <= 2.5 m/s^2; the reference is five 1 s
+    /// segments of (speed, steer) = (20, 0), (22, 0.02), (22, -0.02), (20, 0), (18, 0.01)
+    /// from s = y = theta = 0; x(t) = [0, 0, 0, 0, 20, 0]; u(t-1) = 0.
+    pub fn paper_trajectory_optimization() -> Self {
+        let segments = [
+            (20.0, 0.0),
+            (22.0, 0.02),
+            (22.0, -0.02),
+            (20.0, 0.0),
+            (18.0, 0.01),
+        ]
+        .iter()
+        .map(|&(speed, steer)| Segment {
+            duration: 1.0,
+            speed,
+            steer,
+        })
+        .collect();
+        Self {
+            name: Some("paper trajectory optimization (Sec. IV.A)".into()),
+            vehicle: KinematicParams::default(),
+            optimizer: OptimizerSettings::default(),
+            initial: InitialSettings {
+                state: Some([0.0, 0.0, 0.0, 0.0, 20.0, 0.0]),
+                previous_inputs: vec![[0.0, 0.0]],
+            },
+            reference: Some(ReferenceSettings {
+                csv: None,
+                segments: Some(segments),
+                start: [0.0, 0.0, 0.0],
+            }),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn misspelled_key_is_named() {
+        let e = Scenario::from_toml_str("[optimizer]\nhorizn = 5\n").unwrap_err();
+        assert!(e.to_string().contains("horizn"), "{e}");
+    }
+
+    #[test]
+    fn bad_value_is_named() {
+        let e = Scenario::from_toml_str("[optimizer]\nbeta = 1.5\n").unwrap_err();
+        assert!(e.to_string().contains("optimizer.beta"), "{e}");
+        let e = Scenario::from_toml_str("[optimizer]\ninput_weight = [0.1, -1]\n").unwrap_err();
+        assert!(e.to_string().contains("optimizer.input_weight[1]"), "{e}");
+    }
+
+    #[test]
+    fn paper_scenario_round_trips_through_toml() {
+        let s = Scenario::paper_trajectory_optimization();
+        let text = toml::to_string(&s).unwrap();
+        let back = Scenario::from_toml_str(&text).unwrap();
+        assert_eq!(s, back);
+    }
+}
