@@ -1,3 +1,131 @@
+//! `mptrack`: model predictive trajectory optimization and tracking (Liu, Paden, Ozguner).
+//!
+//! With no arguments it runs the built-in default; see `mptrack --help`.
+
+mod bench;
+mod io;
+mod model_check;
+mod optimize;
 mod plot;
 
-fn main() {}
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand, ValueEnum};
+use mptrack::qp::SolverKind;
+use mptrack::scenario::Scenario;
+
+#[derive(Parser)]
+#[command(
+    name = "mptrack",
+    version,
+    about = "Model predictive trajectory optimization and TVLQR tracking for on-road vehicles",
+    long_about = "Model predictive trajectory optimization and tracking for on-road autonomous \
+                  vehicles, after Liu, Paden and Ozguner. With no command, runs the built-in \
+                  default (the paper's trajectory-optimization test) into ./out/optimize."
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Option<Command>,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum SolverArg {
+    /// Our dual active-set solver (Goldfarb-Idnani).
+    Own,
+    /// Clarabel's interior-point solver.
+    Clarabel,
+}
+
+impl From<SolverArg> for SolverKind {
+    fn from(s: SolverArg) -> Self {
+        match s {
+            SolverArg::Own => SolverKind::Own,
+            SolverArg::Clarabel => SolverKind::Clarabel,
+        }
+    }
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// One trajectory optimization (Sec. III.A): reference in, nominal + feedforward out.
+    Optimize {
+        /// Scenario TOML file; default: the paper's test (Sec. IV.A).
+        scenario: Option<PathBuf>,
+        /// Reference CSV (columns t,s,y,theta,v [+delta,alpha]) overriding the scenario's.
+        #[arg(long)]
+        reference: Option<PathBuf>,
+        /// Output folder.
+        #[arg(long, default_value = "out/optimize")]
+        out: PathBuf,
+        /// QP backend (overrides optimizer.solver).
+        #[arg(long, value_enum)]
+        solver: Option<SolverArg>,
+        /// Also write the QP as qp.json.
+        #[arg(long)]
+        dump_qp: bool,
+    },
+    /// The model verification figure: eq. 2 (baseline, Euler) against the LTV model eq. 3.
+    ModelCheck {
+        /// Output folder.
+        #[arg(long, default_value = "out/model_check")]
+        out: PathBuf,
+    },
+    /// Benchmarks: build+solve of the paper test for each backend, cold and warm.
+    Bench {
+        /// Print JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+        /// Solves per case.
+        #[arg(long, default_value_t = 1000)]
+        solves: usize,
+    },
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match run(cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(cli: Cli) -> anyhow::Result<()> {
+    let command = cli.command.unwrap_or(Command::Optimize {
+        scenario: None,
+        reference: None,
+        out: PathBuf::from("out/optimize"),
+        solver: None,
+        dump_qp: false,
+    });
+    match command {
+        Command::Optimize {
+            scenario,
+            reference,
+            out,
+            solver,
+            dump_qp,
+        } => {
+            let ls = match scenario {
+                Some(p) => io::load_scenario(&p)?,
+                None => io::builtin(Scenario::paper_trajectory_optimization()),
+            };
+            optimize::run(
+                &ls,
+                &optimize::OptimizeOptions {
+                    reference,
+                    out,
+                    solver: solver.map(Into::into),
+                    dump_qp,
+                },
+            )
+        }
+        Command::ModelCheck { out } => {
+            model_check::run(&mptrack::model::KinematicParams::default(), &out)
+        }
+        Command::Bench { json, solves } => bench::run(solves, json),
+    }
+}

@@ -14,11 +14,20 @@
 pub mod error;
 pub mod estimate;
 pub mod linearize;
+pub mod lqr;
 pub mod model;
+pub mod model_check;
+pub mod optimizer;
 pub mod planner;
 pub mod plant;
 pub mod qp;
 pub mod reference;
 pub mod road;
+pub mod scenario;
 
 pub use error::{Error, SettingsError};
+
+/// The README's Rust example, compiled and run as a doctest.
+#[cfg(doctest)]
+#[doc = include_str!("../../../README.md")]
+pub struct ReadmeDoctests;

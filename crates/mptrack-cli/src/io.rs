@@ -1,0 +1,131 @@
+//! File input and output: scenario and reference files in, CSV and JSON out.
+
+use std::fs;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use mptrack::model::State;
+use mptrack::reference::Reference;
+use mptrack::scenario::{ReferenceSource, Scenario};
+
+/// A scenario and the folder its relative paths are resolved against.
+pub struct LoadedScenario {
+    /// The scenario.
+    pub scenario: Scenario,
+    /// The folder of the scenario file (or the working directory for a built-in one).
+    pub base: PathBuf,
+    /// A name for messages: the file path or `built-in <name>`.
+    pub origin: String,
+}
+
+/// Reads and parses a scenario TOML file. Errors name the file and the field.
+pub fn load_scenario(path: &Path) -> Result<LoadedScenario> {
+    let text = fs::read_to_string(path)
+        .with_context(|| format!("cannot read scenario file {}", path.display()))?;
+    let scenario = Scenario::from_toml_str(&text)
+        .with_context(|| format!("in scenario file {}", path.display()))?;
+    let base = path
+        .parent()
+        .map(Path::to_path_buf)
+        .unwrap_or_else(|| PathBuf::from("."));
+    Ok(LoadedScenario {
+        scenario,
+        base,
+        origin: path.display().to_string(),
+    })
+}
+
+/// A built-in scenario.
+pub fn builtin(scenario: Scenario) -> LoadedScenario {
+    let origin = format!(
+        "built-in scenario '{}'",
+        scenario.name.clone().unwrap_or_default()
+    );
+    LoadedScenario {
+        scenario,
+        base: PathBuf::from("."),
+        origin,
+    }
+}
+
+/// Reads a reference CSV file.
+pub fn read_reference_csv(path: &Path) -> Result<Reference> {
+    let text = fs::read_to_string(path)
+        .with_context(|| format!("cannot read reference file {}", path.display()))?;
+    Reference::from_csv_str(&text).with_context(|| format!("in reference file {}", path.display()))
+}
+
+/// The scenario's reference: `override_csv` if given, else the scenario's `[reference]`.
+pub fn load_reference(ls: &LoadedScenario, override_csv: Option<&Path>) -> Result<Reference> {
+    if let Some(p) = override_csv {
+        return read_reference_csv(p);
+    }
+    match ls.scenario.reference_source() {
+        Some(ReferenceSource::Csv(rel)) => {
+            let p = ls.base.join(rel);
+            read_reference_csv(&p).with_context(|| format!("reference.csv of {}", ls.origin))
+        }
+        Some(ReferenceSource::Segments(..)) => ls
+            .scenario
+            .segment_reference()
+            .expect("segments source")
+            .with_context(|| format!("reference.segments of {}", ls.origin)),
+        None => bail!(
+            "{} has no [reference] section and no --reference file was given",
+            ls.origin
+        ),
+    }
+}
+
+/// Creates the output folder.
+pub fn ensure_dir(dir: &Path) -> Result<()> {
+    fs::create_dir_all(dir)
+        .with_context(|| format!("cannot create output folder {}", dir.display()))
+}
+
+/// Writes a CSV with a header row and one row per record.
+pub fn write_csv(
+    path: &Path,
+    header: &[&str],
+    rows: impl IntoIterator<Item = Vec<f64>>,
+) -> Result<()> {
+    let mut w =
+        csv::Writer::from_path(path).with_context(|| format!("cannot write {}", path.display()))?;
+    w.write_record(header)?;
+    for r in rows {
+        w.write_record(r.iter().map(|v| format_num(*v)))?;
+    }
+    w.flush()
+        .with_context(|| format!("cannot write {}", path.display()))?;
+    Ok(())
+}
+
+/// Shortest round-trip representation of a number.
+pub fn format_num(v: f64) -> String {
+    if v == 0.0 { "0".into() } else { format!("{v}") }
+}
+
+/// Writes states with their times as `t, s, y, theta, delta, v, alpha`.
+pub fn write_states_csv(path: &Path, t: &[f64], x: &[State]) -> Result<()> {
+    let mut header = vec!["t"];
+    header.extend(mptrack::model::idx::NAMES);
+    write_csv(
+        path,
+        &header,
+        t.iter().zip(x).map(|(tk, xk)| {
+            let mut r = vec![*tk];
+            r.extend(xk.iter());
+            r
+        }),
+    )
+}
+
+/// Writes pretty JSON.
+pub fn write_json(path: &Path, value: &serde_json::Value) -> Result<()> {
+    let mut f =
+        fs::File::create(path).with_context(|| format!("cannot write {}", path.display()))?;
+    serde_json::to_writer_pretty(&mut f, value)?;
+    writeln!(f)?;
+    Ok(())
+}

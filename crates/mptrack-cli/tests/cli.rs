@@ -1,0 +1,209 @@
+//! End-to-end tests of the `mptrack` binary: files, columns, and errors on bad input.
+
+use std::fs;
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn mptrack(args: &[&str], cwd: &Path) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_mptrack"))
+        .args(args)
+        .current_dir(cwd)
+        .output()
+        .expect("binary runs")
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+fn csv_header_and_rows(path: &Path) -> (Vec<String>, usize) {
+    let text = fs::read_to_string(path).unwrap();
+    let mut lines = text.lines();
+    let header = lines
+        .next()
+        .unwrap()
+        .split(',')
+        .map(str::to_string)
+        .collect();
+    (header, lines.count())
+}
+
+/// Expects failure with exit code 1, no panic, and every needle in stderr.
+fn expect_error(o: &Output, needles: &[&str]) {
+    let err = stderr(o);
+    assert_eq!(o.status.code(), Some(1), "stderr: {err}");
+    assert!(!err.contains("panicked"), "{err}");
+    for n in needles {
+        assert!(err.contains(n), "missing `{n}` in: {err}");
+    }
+}
+
+#[test]
+fn default_run_writes_the_paper_test_outputs() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = mptrack(&["optimize", "--out", "o", "--dump-qp"], dir.path());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = dir.path().join("o");
+    for (f, rows) in [("reference.csv", 51), ("nominal.csv", 51)] {
+        let (h, n) = csv_header_and_rows(&out.join(f));
+        assert_eq!(h, ["t", "s", "y", "theta", "delta", "v", "alpha"]);
+        assert_eq!(n, rows);
+    }
+    let (h, n) = csv_header_and_rows(&out.join("feedforward.csv"));
+    assert_eq!(h, ["t", "delta_in", "alpha_in"]);
+    assert_eq!(n, 50);
+    let s: serde_json::Value =
+        serde_json::from_str(&fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(s["status"], "solved");
+    assert_eq!(s["variables"], 100);
+    assert_eq!(s["inequalities"], 200);
+    for key in [
+        "solver",
+        "iterations",
+        "solve_time_us",
+        "objective",
+        "kkt_residual",
+        "max_constraint_violation",
+    ] {
+        assert!(!s[key].is_null(), "{key}");
+    }
+    let qp: serde_json::Value =
+        serde_json::from_str(&fs::read_to_string(out.join("qp.json")).unwrap()).unwrap();
+    assert_eq!(qp["P"].as_array().unwrap().len(), 100);
+    assert_eq!(qp["A"].as_array().unwrap().len(), 100);
+    for f in [
+        "trajectory.svg",
+        "trajectory.png",
+        "inputs.svg",
+        "inputs.png",
+    ] {
+        assert!(out.join(f).exists(), "{f}");
+    }
+}
+
+#[test]
+fn scenario_file_equals_builtin_and_clarabel_agrees() {
+    let dir = tempfile::tempdir().unwrap();
+    let scen = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../scenarios/paper_trajectory_optimization.toml");
+    let scen = scen.to_str().unwrap();
+    let a = mptrack(&["optimize", scen, "--out", "a"], dir.path());
+    let b = mptrack(
+        &["optimize", "--out", "b", "--solver", "clarabel"],
+        dir.path(),
+    );
+    assert!(
+        a.status.success() && b.status.success(),
+        "{} {}",
+        stderr(&a),
+        stderr(&b)
+    );
+    let read = |d: &str| -> Vec<f64> {
+        fs::read_to_string(dir.path().join(d).join("feedforward.csv"))
+            .unwrap()
+            .lines()
+            .skip(1)
+            .flat_map(|l| {
+                l.split(',')
+                    .skip(1)
+                    .map(|v| v.parse::<f64>().unwrap())
+                    .collect::<Vec<_>>()
+            })
+            .collect()
+    };
+    let (ua, ub) = (read("a"), read("b"));
+    let scale = 1.0 + ub.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    // The solver-invariance tolerance: 1e-6 relative in U*.
+    let diff = ua
+        .iter()
+        .zip(&ub)
+        .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()));
+    assert!(diff / scale < 1e-6, "{diff}");
+}
+
+#[test]
+fn model_check_writes_51_rows_of_three_trajectories() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = mptrack(&["model-check", "--out", "m"], dir.path());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let (h, n) = csv_header_and_rows(&dir.path().join("m/model_check.csv"));
+    assert_eq!(n, 51);
+    assert_eq!(h.len(), 19);
+    assert_eq!(h[1], "baseline_s");
+    assert_eq!(h[7], "euler_s");
+    assert_eq!(h[18], "ltv_alpha");
+    assert!(String::from_utf8_lossy(&o.stdout).contains("position"));
+}
+
+#[test]
+fn bad_inputs_name_file_and_field() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let seg = "[reference]\nsegments = [{ duration = 5.0, speed = 20.0, steer = 0.0 }]\n";
+    let cases: Vec<(&str, String, Vec<&str>)> = vec![
+        (
+            "malformed.toml",
+            "[optimizer\n".into(),
+            vec!["malformed.toml", "TOML parse error"],
+        ),
+        (
+            "misspelled.toml",
+            format!("[optimizer]\nhorizn = 5\n{seg}"),
+            vec!["misspelled.toml", "horizn"],
+        ),
+        (
+            "beta.toml",
+            format!("[optimizer]\nbeta = 2.0\n{seg}"),
+            vec!["beta.toml", "optimizer.beta"],
+        ),
+        (
+            "short.toml",
+            format!("[optimizer]\nhorizon = 80\n{seg}"),
+            vec!["short.toml", "horizon"],
+        ),
+        (
+            "npd.toml",
+            format!("[optimizer]\ninput_weight = [0.0, 0.1]\ndifference_weights = []\n{seg}"),
+            vec!["not strictly convex", "input_weight"],
+        ),
+        (
+            "infeasible.toml",
+            format!(
+                "[optimizer]\nstate_constraints = [{{ g = [0, 1, 0, 0, 0, 0], h = -1.0 }}]\n{seg}"
+            ),
+            vec!["infeasible", "state_constraints"],
+        ),
+        (
+            "nocsv.toml",
+            "[reference]\ncsv = \"missing.csv\"\n".into(),
+            vec!["missing.csv"],
+        ),
+        (
+            "nan.toml",
+            "[reference]\ncsv = \"nan.csv\"\n".into(),
+            vec!["nan.csv", "column `y`"],
+        ),
+        (
+            "time.toml",
+            "[reference]\ncsv = \"time.csv\"\n".into(),
+            vec!["time.csv", "does not increase"],
+        ),
+    ];
+    fs::write(
+        d.join("nan.csv"),
+        "t,s,y,theta,v\n0,0,0,0,20\n0.1,2,NaN,0,20\n",
+    )
+    .unwrap();
+    fs::write(
+        d.join("time.csv"),
+        "t,s,y,theta,v\n0,0,0,0,20\n0.1,2,0,0,20\n0.1,4,0,0,20\n",
+    )
+    .unwrap();
+    for (name, text, needles) in cases {
+        fs::write(d.join(name), text).unwrap();
+        let o = mptrack(&["optimize", name, "--out", "o"], d);
+        expect_error(&o, &needles);
+    }
+    let o = mptrack(&["optimize", "does_not_exist.toml"], d);
+    expect_error(&o, &["does_not_exist.toml"]);
+}
