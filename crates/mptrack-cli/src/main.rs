@@ -7,6 +7,7 @@ mod io;
 mod model_check;
 mod optimize;
 mod plot;
+mod run;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -71,6 +72,27 @@ enum Command {
         #[arg(long, default_value = "out/model_check")]
         out: PathBuf,
     },
+    /// The closed loop (Sec. IV.B): optimizer + TVLQR against the nonlinear plant.
+    Run {
+        /// Scenario TOML file; default: the built-in closed-loop scenario.
+        scenario: Option<PathBuf>,
+        /// Output folder.
+        #[arg(long, default_value = "out/run")]
+        out: PathBuf,
+        /// Seed of the measurement noise (overrides simulation.seed).
+        #[arg(long)]
+        seed: Option<u64>,
+        /// QP backend (overrides optimizer.solver).
+        #[arg(long, value_enum)]
+        solver: Option<SolverArg>,
+        /// Reference CSV overriding the scenario's.
+        #[arg(long)]
+        reference: Option<PathBuf>,
+        /// Also run (a) feedforward only, (b) the full scheme, (c) TVLQR on the raw
+        /// reference, and print and save one table.
+        #[arg(long)]
+        compare: bool,
+    },
     /// Benchmarks: build+solve of the paper test for each backend, cold and warm.
     Bench {
         /// Print JSON instead of a table.
@@ -127,5 +149,34 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             model_check::run(&mptrack::model::KinematicParams::default(), &out)
         }
         Command::Bench { json, solves } => bench::run(solves, json),
+        Command::Run {
+            scenario,
+            out,
+            seed,
+            solver,
+            reference,
+            compare,
+        } => {
+            let ls = match scenario {
+                Some(p) => io::load_scenario(&p)?,
+                None => default_run_scenario()?,
+            };
+            run::run(
+                &ls,
+                &run::RunOptions {
+                    out,
+                    seed,
+                    solver: solver.map(Into::into),
+                    compare,
+                    reference,
+                },
+            )
+        }
     }
+}
+
+/// The built-in closed-loop scenario: the lane change shipped in `scenarios/`.
+fn default_run_scenario() -> anyhow::Result<io::LoadedScenario> {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../scenarios/lane_change.toml");
+    io::load_scenario(&path)
 }

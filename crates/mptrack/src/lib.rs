@@ -11,6 +11,7 @@
 //! The library does no I/O and never prints; parsing functions take text.
 #![warn(missing_docs)]
 
+pub mod control;
 pub mod error;
 pub mod estimate;
 pub mod linearize;
@@ -24,6 +25,7 @@ pub mod qp;
 pub mod reference;
 pub mod road;
 pub mod scenario;
+pub mod sim;
 
 pub use error::{Error, SettingsError};
 

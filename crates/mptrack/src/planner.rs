@@ -126,7 +126,7 @@ pub use crate::road::{actor_footprint, host_footprint, time_headway};
 /// drop the last sample (`8.0 / 0.25` is 32, not 31.999...).
 pub const GRID_SLACK: f64 = 1e-9;
 
-/// Largest relative motion between two clearance evaluations [m]. The reported clearance is
+/// Largest relative motion between two clearance evaluations (m). The reported clearance is
 /// at most half of this below the continuous one: 5 cm is a tenth of the default margin.
 pub const SWEEP_STEP: f64 = 0.1;
 
@@ -134,15 +134,15 @@ pub const SWEEP_STEP: f64 = 0.1;
 /// bound beyond it (only looser). 512 pieces of 0.1 m cover 51 m of relative motion per step.
 const MAX_SWEEP_PIECES: usize = 512;
 
-/// Deficit of the gap below `g_0 + tau_h v` tolerated after a merge [m]: the speed rule
+/// Deficit of the gap below `g_0 + tau_h v` tolerated after a merge (m): the speed rule
 /// closes the gap exponentially (time constant ~ `tau_h`), so a merge that ends a few
 /// decimetres short recovers for practical purposes but never exactly.
 pub const HEADWAY_GAP_SLACK: f64 = 0.25;
 
-/// Host speed below which a host bound by a parked actor counts as stopped behind it [m/s].
+/// Host speed below which a host bound by a parked actor counts as stopped behind it (m/s).
 pub const STANDSTILL_SPEED: f64 = 0.5;
 
-/// Actors slower than this along the road count as parked [m/s].
+/// Actors slower than this along the road count as parked (m/s).
 pub const PARKED_SPEED: f64 = 0.1;
 
 /// Largest number of reference rows `N + 1` accepted (a 20 s plan at 0.1 s has 201).
@@ -151,15 +151,15 @@ pub const MAX_ROWS: usize = 1_000_000;
 /// Largest number of samples per grid.
 pub const MAX_GRID_SAMPLES: usize = 10_000;
 
-/// A uniform grid `min, min + step, ..., <= max` of times [s].
+/// A uniform grid `min, min + step, ..., <= max` of times (s).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SampleGrid {
-    /// First sample [s].
+    /// First sample (s).
     pub min: f64,
-    /// Last sample, included when `(max - min) / step` is an integer [s].
+    /// Last sample, included when `(max - min) / step` is an integer (s).
     pub max: f64,
-    /// Spacing [s], > 0.
+    /// Spacing (s), > 0.
     pub step: f64,
 }
 
@@ -214,17 +214,17 @@ impl SampleGrid {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PlannerParams {
-    /// Step `dt` of the simulation and of the reference rows [s]; the optimizer's `dt`.
+    /// Step `dt` of the simulation and of the reference rows (s); the optimizer's `dt`.
     /// Default 0.1 (Sec. IV.A).
     pub dt: f64,
-    /// Plan length [s]; the reference covers `[0, N dt]`, `N = ceil(horizon / dt)`.
+    /// Plan length (s); the reference covers `[0, N dt]`, `N = ceil(horizon / dt)`.
     /// Default 20.
     pub horizon: f64,
-    /// Time headway `tau_h` [s]. Default 1.8.
+    /// Time headway `tau_h` (s). Default 1.8.
     pub time_headway: f64,
-    /// Standstill gap `g_0` [m]. Default 5.0.
+    /// Standstill gap `g_0` (m). Default 5.0.
     pub min_gap: f64,
-    /// Required clearance between the host's and every actor's footprint [m], > 0.
+    /// Required clearance between the host's and every actor's footprint (m), > 0.
     /// Default 0.5.
     pub safety_margin: f64,
     /// Lane to change to. Default (`None`): the lane left of the host's, or the lane to its
@@ -234,37 +234,37 @@ pub struct PlannerParams {
     pub target_lane: Option<usize>,
     /// After the lane change, return to the original lane. Default false.
     pub return_to_lane: bool,
-    /// Lane change start times `t_0` [s]. Default 0 to 8 in steps of 0.25.
+    /// Lane change start times `t_0` (s). Default 0 to 8 in steps of 0.25.
     pub change_start: SampleGrid,
-    /// Lane change durations `T` [s], min > 0. Default 3 to 7 in steps of 0.5.
+    /// Lane change durations `T` (s), min > 0. Default 3 to 7 in steps of 0.5.
     pub change_duration: SampleGrid,
-    /// Time in the target lane before returning, `t_h` [s] (with `return_to_lane`).
+    /// Time in the target lane before returning, `t_h` (s) (with `return_to_lane`).
     /// Default 1 to 8 in steps of 1.
     pub return_hold: SampleGrid,
-    /// Largest acceleration `a_max` of the speed profile [m/s^2]. Default 2.0.
+    /// Largest acceleration `a_max` of the speed profile (m/s^2). Default 2.0.
     pub max_accel: f64,
-    /// Largest deceleration `a_min` of the speed profile [m/s^2], negative. Default -4.0
+    /// Largest deceleration `a_min` of the speed profile (m/s^2), negative. Default -4.0
     /// (the optimizer's bound on `alpha_in` in Sec. IV.A).
     pub max_decel: f64,
     /// Deceleration `-b` the desired speed plans with when closing on a slower actor
-    /// [m/s^2], in `[max_decel, 0)`. Default -2.0.
+    /// (m/s^2), in `[max_decel, 0)`. Default -2.0.
     pub comfort_decel: f64,
-    /// Time constant `tau_v` of the speed loop [s], `>= dt`. Default 0.4 (`< tau_h / 4`).
+    /// Time constant `tau_v` of the speed loop (s), `>= dt`. Default 0.4 (`< tau_h / 4`).
     pub speed_tau: f64,
-    /// Longest continuous violation of the headway rule after a merge [s]. Default 1.0.
+    /// Longest continuous violation of the headway rule after a merge (s). Default 1.0.
     pub headway_grace: f64,
-    /// Largest steering angle the reference may imply [rad], in (0, pi/2). Default 0.1
+    /// Largest steering angle the reference may imply (rad), in (0, pi/2). Default 0.1
     /// (the optimizer's bound on `delta_in` in Sec. IV.A).
     pub max_steer: f64,
-    /// Wheelbase `L` [m] for the implied steering. Default 2.8.
+    /// Wheelbase `L` (m) for the implied steering. Default 2.8.
     pub wheelbase: f64,
-    /// Weight `w_lat` of the lateral acceleration `y''^2` [s^2]. Default 1.0.
+    /// Weight `w_lat` of the lateral acceleration `y''^2` (s^2). Default 1.0.
     pub w_lat_accel: f64,
-    /// Weight `w_acc` of the longitudinal acceleration `a^2` [s^2]. Default 0.1.
+    /// Weight `w_acc` of the longitudinal acceleration `a^2` (s^2). Default 0.1.
     pub w_accel: f64,
-    /// Weight `w_jerk` of the longitudinal jerk [s^4]. Default 0.01.
+    /// Weight `w_jerk` of the longitudinal jerk (s^4). Default 0.01.
     pub w_jerk: f64,
-    /// Weight `w_done` of the completion time of the lateral motion [m^2/s^3]: a small
+    /// Weight `w_done` of the completion time of the lateral motion (m^2/s^3): a small
     /// preference for finishing early. Default 0.5.
     pub w_completion: f64,
 }
@@ -393,24 +393,24 @@ pub enum Maneuver {
         /// The lane kept.
         lane: usize,
     },
-    /// Change from lane `from` to lane `to` during `[start, start + duration]` [s], and
+    /// Change from lane `from` to lane `to` during `[start, start + duration]` (s), and
     /// with `return_start = Some(t_r)` back to `from` during `[t_r, t_r + duration]`.
     LaneChange {
         /// Original lane.
         from: usize,
         /// Target lane.
         to: usize,
-        /// Start `t_0` of the lateral motion [s].
+        /// Start `t_0` of the lateral motion (s).
         start: f64,
-        /// Duration `T` of the lateral motion [s].
+        /// Duration `T` of the lateral motion (s).
         duration: f64,
-        /// Start of the return to `from` [s], if any.
+        /// Start of the return to `from` (s), if any.
         return_start: Option<f64>,
     },
 }
 
 impl Maneuver {
-    /// End of the last merge [s]: `t_0 + T`, or `t_r + T` with a return; `None` when
+    /// End of the last merge (s): `t_0 + T`, or `t_r + T` with a return; `None` when
     /// keeping the lane.
     pub fn merge_end(&self) -> Option<f64> {
         match *self {
@@ -424,7 +424,7 @@ impl Maneuver {
         }
     }
 
-    /// Whether the headway rule after a merge applies at time `t` [s]: after the change
+    /// Whether the headway rule after a merge applies at time `t` (s): after the change
     /// and, with a return, outside the return.
     fn post_merge(&self, t: f64) -> bool {
         match *self {
@@ -475,12 +475,12 @@ pub struct Plan {
     pub maneuver: Maneuver,
     /// Its cost `J`.
     pub cost: f64,
-    /// Smallest clearance to each actor over the plan [m], in the order of the actor list: a
+    /// Smallest clearance to each actor over the plan (m), in the order of the actor list: a
     /// lower bound of the continuous clearance, at most `SWEEP_STEP / 2` below it.
     pub min_clearance: Vec<f64>,
-    /// Smallest time headway [s] to a leader at the rows (`+inf` if none ever leads).
+    /// Smallest time headway (s) to a leader at the rows (`+inf` if none ever leads).
     pub min_headway: f64,
-    /// Smallest time headway [s] at the rows from the end of the last merge on (the whole
+    /// Smallest time headway (s) at the rows from the end of the last merge on (the whole
     /// plan when keeping the lane).
     pub min_headway_after_merge: f64,
     /// Number of candidates simulated.
@@ -516,15 +516,15 @@ pub enum PlanError {
 /// One quintic piece: from `y_a` with lateral speed `p / dur` to `y_a + d` at rest.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Quintic {
-    /// Start time `t_s` [s].
+    /// Start time `t_s` (s).
     t0: f64,
-    /// Duration `T` [s], > 0.
+    /// Duration `T` (s), > 0.
     dur: f64,
-    /// Start position `y_a` [m].
+    /// Start position `y_a` (m).
     ya: f64,
-    /// `p = y'_a T` [m].
+    /// `p = y'_a T` (m).
     p: f64,
-    /// `y_b - y_a` [m].
+    /// `y_b - y_a` (m).
     d: f64,
 }
 
@@ -551,7 +551,7 @@ impl Quintic {
 struct Lateral {
     pieces: [Quintic; 4],
     n: usize,
-    /// Position after the last piece [m].
+    /// Position after the last piece (m).
     y_end: f64,
 }
 
@@ -586,7 +586,7 @@ impl Lateral {
         self.y_end = y_b;
     }
 
-    /// End of the last piece [s] (0 without pieces).
+    /// End of the last piece (s) (0 without pieces).
     fn end(&self) -> f64 {
         if self.n == 0 {
             0.0
@@ -645,9 +645,9 @@ struct ActorSample {
 /// Per-actor state of the clearance sweep between steps.
 #[derive(Debug, Clone, Copy)]
 struct Sweep {
-    /// Circle lower bound at the previous step [m].
+    /// Circle lower bound at the previous step (m).
     circle: f64,
-    /// Exact distance at the previous step, if computed [m].
+    /// Exact distance at the previous step, if computed (m).
     exact: Option<f64>,
 }
 
@@ -667,11 +667,11 @@ struct Planner<'a> {
     n: usize,
     /// Actor samples, stage-major: `samples[k * n_actors + j]`, `(N + 1) × n_actors`.
     samples: Vec<ActorSample>,
-    /// `v_j` along the road [m/s], per actor.
+    /// `v_j` along the road (m/s), per actor.
     v_along: Vec<f64>,
     /// Rows `[s, y, theta, v]` of the candidate being simulated, `N + 1`.
     rows: Vec<[f64; 4]>,
-    /// Smallest clearance per actor of the candidate being simulated [m].
+    /// Smallest clearance per actor of the candidate being simulated (m).
     clearance: Vec<f64>,
     /// Sweep state per actor.
     sweep: Vec<Sweep>,

@@ -3,7 +3,7 @@
 //!
 //! # Road
 //!
-//! A straight road along `s` [m] with `n` lanes of width `w` [m]; `y` [m] is lateral, left
+//! A straight road along `s` (m) with `n` lanes of width `w` (m); `y` (m) is lateral, left
 //! positive, with the right road edge at `y = 0` and the left edge at `y = n w`. Lane `i`
 //! (`0` = rightmost) is the strip `[i w, (i + 1) w]` with centre
 //!
@@ -13,8 +13,8 @@
 //!
 //! # Footprints
 //!
-//! A footprint is an oriented rectangle of length `l` and width `b` [m], centre
-//! `c = (c_s, c_y)` [m] and heading `psi` [rad]; its corners are
+//! A footprint is an oriented rectangle of length `l` and width `b` (m), centre
+//! `c = (c_s, c_y)` (m) and heading `psi` (rad); its corners are
 //!
 //! ```text
 //! c + R(psi) (±l/2, ±b/2),   R(psi) = [cos psi  -sin psi; sin psi  cos psi]
@@ -27,8 +27,8 @@
 //! c_host = (s, y) + (l/2 - o_r) (cos theta, sin theta)
 //! ```
 //!
-//! An actor `j` drives at a constant speed `v_j` [m/s] along its constant heading `psi_j`
-//! (`v_j = 0`: parked), so its predicted footprint at time `t` [s] is centred at
+//! An actor `j` drives at a constant speed `v_j` (m/s) along its constant heading `psi_j`
+//! (`v_j = 0`: parked), so its predicted footprint at time `t` (s) is centred at
 //!
 //! ```text
 //! c_j(t) = c_j(0) + v_j t (cos psi_j, sin psi_j)
@@ -57,7 +57,7 @@
 //! and the time headway of the host at speed `v` to its nearest leader is
 //!
 //! ```text
-//! h = g_lead / v   [s],   h = +inf when no actor leads or v < SPEED_EPS
+//! h = g_lead / v   (s),   h = +inf when no actor leads or v < SPEED_EPS
 //! ```
 //!
 //! All lengths in metres, times in seconds, angles in radians.
@@ -67,7 +67,7 @@ use serde::{Deserialize, Serialize};
 use crate::error::SettingsError;
 use crate::model::{State, idx};
 
-/// Speeds below this are treated as standstill when dividing by a speed [m/s]: a host
+/// Speeds below this are treated as standstill when dividing by a speed (m/s): a host
 /// creeping at a millimetre per second has no meaningful time headway.
 pub const SPEED_EPS: f64 = 1e-3;
 
@@ -81,9 +81,9 @@ pub const SPEED_EPS: f64 = 1e-3;
 pub struct RoadParams {
     /// Number of lanes `n`, lane 0 the rightmost. Default 2.
     pub lanes: usize,
-    /// Lane width `w` [m]. Default 3.5.
+    /// Lane width `w` (m). Default 3.5.
     pub lane_width: f64,
-    /// Speed limit [m/s], the free-road desired speed. Default 27.0 (about 97 km/h).
+    /// Speed limit (m/s), the free-road desired speed. Default 27.0 (about 97 km/h).
     pub speed_limit: f64,
 }
 
@@ -128,17 +128,17 @@ impl RoadParams {
         positive("road.speed_limit", self.speed_limit)
     }
 
-    /// Total road width `n w` [m]: the left edge is at `y = n w`.
+    /// Total road width `n w` (m): the left edge is at `y = n w`.
     pub fn width(&self) -> f64 {
         self.lanes as f64 * self.lane_width
     }
 
-    /// Centre `y_i = (i + 1/2) w` of lane `i` [m]. Does not check that the lane exists.
+    /// Centre `y_i = (i + 1/2) w` of lane `i` (m). Does not check that the lane exists.
     pub fn lane_center(&self, i: usize) -> f64 {
         (i as f64 + 0.5) * self.lane_width
     }
 
-    /// The lane containing the lateral position `y` [m], `None` off the road. A point on the
+    /// The lane containing the lateral position `y` (m), `None` off the road. A point on the
     /// boundary between two lanes belongs to the left one; the left road edge itself to the
     /// leftmost lane.
     pub fn lane_of(&self, y: f64) -> Option<usize> {
@@ -196,20 +196,20 @@ fn default_rear_overhang() -> f64 {
 pub struct Actor {
     /// Name used in reports and messages (for example `van`), non-empty and unique.
     pub name: String,
-    /// Length [m]. Default 4.8.
+    /// Length (m). Default 4.8.
     #[serde(default = "default_length")]
     pub length: f64,
-    /// Width [m]. Default 1.9.
+    /// Width (m). Default 1.9.
     #[serde(default = "default_width")]
     pub width: f64,
-    /// Initial longitudinal position of the footprint centre [m]. Required.
+    /// Initial longitudinal position of the footprint centre (m). Required.
     pub s: f64,
-    /// Initial lateral position of the footprint centre [m]. Required.
+    /// Initial lateral position of the footprint centre (m). Required.
     pub y: f64,
-    /// Heading `psi_j` [rad], constant. Default 0 (along the road).
+    /// Heading `psi_j` (rad), constant. Default 0 (along the road).
     #[serde(default)]
     pub heading: f64,
-    /// Speed `v_j` along the heading [m/s], constant, `>= 0`; 0 means parked. Default 0.
+    /// Speed `v_j` along the heading (m/s), constant, `>= 0`; 0 means parked. Default 0.
     #[serde(default)]
     pub speed: f64,
 }
@@ -228,7 +228,7 @@ impl Actor {
         }
     }
 
-    /// The same actor with another length and width [m].
+    /// The same actor with another length and width (m).
     pub fn with_size(mut self, length: f64, width: f64) -> Self {
         self.length = length;
         self.width = width;
@@ -256,12 +256,12 @@ impl Actor {
         Ok(())
     }
 
-    /// Speed along the road, `v_j cos psi_j` [m/s].
+    /// Speed along the road, `v_j cos psi_j` (m/s).
     pub fn speed_along_road(&self) -> f64 {
         self.speed * self.heading.cos()
     }
 
-    /// The predicted footprint at time `t` [s] (constant speed along the heading).
+    /// The predicted footprint at time `t` (s) (constant speed along the heading).
     pub fn footprint_at(&self, t: f64) -> Footprint {
         let (sh, ch) = self.heading.sin_cos();
         Footprint {
@@ -294,13 +294,13 @@ pub struct HostParams {
     /// Initial `[s, y, theta, v]` of the rear axle (m, m, rad, m/s), as in the model of
     /// eq. 2. Required.
     pub state: [f64; 4],
-    /// Length bumper to bumper [m]. Default 4.8.
+    /// Length bumper to bumper (m). Default 4.8.
     #[serde(default = "default_length")]
     pub length: f64,
-    /// Width [m]. Default 1.9.
+    /// Width (m). Default 1.9.
     #[serde(default = "default_width")]
     pub width: f64,
-    /// Distance `o_r` from the rear axle back to the rear bumper [m], `0 <= o_r < length`.
+    /// Distance `o_r` from the rear axle back to the rear bumper (m), `0 <= o_r < length`.
     /// Default 1.0.
     #[serde(default = "default_rear_overhang")]
     pub rear_overhang: f64,
@@ -372,7 +372,7 @@ impl HostParams {
     }
 }
 
-/// The predicted footprint of `actor` at time `t` [s]; see [`Actor::footprint_at`].
+/// The predicted footprint of `actor` at time `t` (s); see [`Actor::footprint_at`].
 pub fn actor_footprint(actor: &Actor, t: f64) -> Footprint {
     actor.footprint_at(t)
 }
@@ -389,17 +389,17 @@ pub fn host_footprint(host: &HostParams, x: &State) -> Footprint {
 /// An oriented rectangle in the `(s, y)` plane.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Footprint {
-    /// Centre `(c_s, c_y)` [m].
+    /// Centre `(c_s, c_y)` (m).
     pub center: (f64, f64),
-    /// Heading `psi` of the length axis [rad].
+    /// Heading `psi` of the length axis (rad).
     pub heading: f64,
-    /// Length along the heading [m].
+    /// Length along the heading (m).
     pub length: f64,
-    /// Width across the heading [m].
+    /// Width across the heading (m).
     pub width: f64,
 }
 
-/// The axis-aligned bounding box of a footprint [m].
+/// The axis-aligned bounding box of a footprint (m).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Extent {
     /// Smallest `s` of the corners.
@@ -438,7 +438,7 @@ impl Footprint {
         }
     }
 
-    /// Radius of the circumscribed circle, `sqrt(l^2 + b^2) / 2` [m].
+    /// Radius of the circumscribed circle, `sqrt(l^2 + b^2) / 2` (m).
     pub fn circumradius(&self) -> f64 {
         0.5 * self.length.hypot(self.width)
     }
@@ -503,7 +503,7 @@ fn separated_along(axis: P2, ca: &[P2; 4], cb: &[P2; 4]) -> bool {
     ahi < blo || bhi < alo
 }
 
-/// The minimum Euclidean distance between two footprints [m], 0 when they overlap or touch.
+/// The minimum Euclidean distance between two footprints (m), 0 when they overlap or touch.
 ///
 /// Overlap by the separating-axis test on the four edge normals; otherwise the minimum over
 /// the 16 pairs of edges of the segment-segment distance (for disjoint convex polygons the
@@ -533,9 +533,9 @@ pub fn distance(a: &Footprint, b: &Footprint) -> f64 {
 /// Where another footprint is relative to the host along the road.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Relative {
-    /// The other centre is ahead; bumper-to-bumper gap `g_lead >= 0` [m].
+    /// The other centre is ahead; bumper-to-bumper gap `g_lead >= 0` (m).
     Ahead(f64),
-    /// The other centre is behind (or level); gap `g_follow >= 0` [m].
+    /// The other centre is behind (or level); gap `g_follow >= 0` (m).
     Behind(f64),
 }
 
@@ -559,11 +559,11 @@ pub fn relative_extents(host_cs: f64, host: &Extent, other_cs: f64, other: &Exte
 pub struct Neighbour {
     /// Index into the actor list.
     pub index: usize,
-    /// Bumper-to-bumper gap [m], `>= 0`.
+    /// Bumper-to-bumper gap (m), `>= 0`.
     pub gap: f64,
 }
 
-/// The nearest leader of the host footprint at time `t` [s] among the actors sharing a lane
+/// The nearest leader of the host footprint at time `t` (s) among the actors sharing a lane
 /// with it; `None` if no actor leads (or the host is off the road).
 pub fn nearest_leader(
     road: &RoadParams,
@@ -587,8 +587,8 @@ pub fn nearest_leader(
     best
 }
 
-/// Time headway `h = g_lead / v` [s] of the host at state `x` (rear-axle `s, y, theta` and
-/// speed `v`) to its nearest leader at time `t` [s]; `+inf` when no actor leads or
+/// Time headway `h = g_lead / v` (s) of the host at state `x` (rear-axle `s, y, theta` and
+/// speed `v`) to its nearest leader at time `t` (s); `+inf` when no actor leads or
 /// `v < SPEED_EPS`.
 pub fn time_headway(
     x: &State,

@@ -6,10 +6,15 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::control::ControllerSettings;
 use crate::error::{Error, SettingsError};
+use crate::estimate::FilterParams;
+use crate::lqr::LqrSettings;
 use crate::model::{Input, KinematicParams, NU, NX, State, idx};
 use crate::optimizer::OptimizerSettings;
+use crate::plant::PlantParams;
 use crate::reference::{Reference, Segment};
+use crate::sim::{ClosedLoopSettings, SimulationSettings};
 
 /// `[initial]`: the optimizer's initial condition.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
@@ -55,6 +60,21 @@ pub struct Scenario {
     /// `[reference]`.
     #[serde(default)]
     pub reference: Option<ReferenceSettings>,
+    /// `[feedback]`: the TVLQR (Sec. III.B).
+    #[serde(default)]
+    pub feedback: LqrSettings,
+    /// `[controller]`: how feedforward and feedback are combined.
+    #[serde(default)]
+    pub controller: ControllerSettings,
+    /// `[plant]`: the nonlinear test vehicle (with `[plant.noise]`).
+    #[serde(default)]
+    pub plant: PlantParams,
+    /// `[filter]`: the filtering block.
+    #[serde(default)]
+    pub filter: FilterParams,
+    /// `[simulation]`: duration, seed, initial plant state.
+    #[serde(default)]
+    pub simulation: SimulationSettings,
 }
 
 /// Where the reference comes from, once the scenario is parsed.
@@ -78,6 +98,11 @@ impl Scenario {
     pub fn validate(&self) -> Result<(), SettingsError> {
         self.vehicle.validate()?;
         self.optimizer.validate()?;
+        self.feedback.validate()?;
+        self.controller.validate()?;
+        self.plant.validate()?;
+        self.filter.validate()?;
+        self.simulation.validate()?;
         if let Some(x) = self.initial.state
             && let Some(i) = (0..NX).find(|&i| !x[i].is_finite())
         {
@@ -168,6 +193,20 @@ impl Scenario {
             .collect()
     }
 
+    /// The settings of a closed-loop run of this scenario.
+    pub fn closed_loop_settings(&self) -> ClosedLoopSettings {
+        ClosedLoopSettings {
+            vehicle: self.vehicle,
+            optimizer: self.optimizer.clone(),
+            feedback: self.feedback.clone(),
+            controller: self.controller,
+            plant: self.plant,
+            filter: self.filter,
+            simulation: self.simulation.clone(),
+            previous_inputs: self.previous_inputs(),
+        }
+    }
+
     /// The paper's trajectory-optimization test (Sec. IV.A): dt = 0.1 s, N = 50,
     /// beta = 0.5, Q = diag(10, 10, 10, 0, 10, 0), R0 = diag(0.1, 0.1), R1 = diag(1, 1),
     /// -0.1 <= delta_in <= 0.1 rad, -4 <= alpha_in <= 2.5 m/s^2; the reference is five 1 s
@@ -201,6 +240,23 @@ impl Scenario {
                 segments: Some(segments),
                 start: [0.0, 0.0, 0.0],
             }),
+            ..Self::closed_loop_defaults()
+        }
+    }
+
+    /// Defaults for every section, with no reference.
+    pub fn closed_loop_defaults() -> Self {
+        Self {
+            name: None,
+            vehicle: KinematicParams::default(),
+            optimizer: OptimizerSettings::default(),
+            initial: InitialSettings::default(),
+            reference: None,
+            feedback: LqrSettings::default(),
+            controller: ControllerSettings::default(),
+            plant: PlantParams::default(),
+            filter: FilterParams::default(),
+            simulation: SimulationSettings::default(),
         }
     }
 }

@@ -1,0 +1,414 @@
+//! `mptrack run`: the closed loop of Sec. IV.B, its log, metrics, plots and comparison.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result};
+use indicatif::{ProgressBar, ProgressStyle};
+use mptrack::control::{Scheme, reference_inputs};
+use mptrack::model::{State, idx};
+use mptrack::qp::SolverKind;
+use mptrack::reference::Reference;
+use mptrack::sim::{ClosedLoop, ClosedLoopSettings, Metrics, SimResult};
+use rayon::prelude::*;
+use serde_json::json;
+
+use crate::io::{self, LoadedScenario};
+use crate::plot::{Figure, LineStyle, Panel, Series};
+
+/// Options of `run`.
+pub struct RunOptions {
+    /// Output folder.
+    pub out: PathBuf,
+    /// Seed override.
+    pub seed: Option<u64>,
+    /// Backend override.
+    pub solver: Option<SolverKind>,
+    /// Run the three-way comparison.
+    pub compare: bool,
+    /// Reference CSV overriding the scenario's.
+    pub reference: Option<PathBuf>,
+}
+
+/// A closed-loop run ready to go: settings and reference.
+pub struct Prepared {
+    /// Settings.
+    pub settings: ClosedLoopSettings,
+    /// Reference (before extension).
+    pub reference: Reference,
+}
+
+/// Applies the overrides and loads the reference.
+pub fn prepare(ls: &LoadedScenario, o: &RunOptions) -> Result<Prepared> {
+    let mut settings = ls.scenario.closed_loop_settings();
+    if let Some(seed) = o.seed {
+        settings.simulation.seed = seed;
+    }
+    if let Some(s) = o.solver {
+        settings.optimizer.solver = s;
+    }
+    let reference = io::load_reference(ls, o.reference.as_deref())?;
+    Ok(Prepared {
+        settings,
+        reference,
+    })
+}
+
+/// Runs one closed loop with a progress bar (if `show`), returning the loop and result.
+pub fn simulate(p: &Prepared, origin: &str, show: bool) -> Result<(ClosedLoop, SimResult)> {
+    let mut cl = ClosedLoop::new(&p.settings, &p.reference)
+        .with_context(|| format!("setting up the closed loop of {origin}"))?;
+    if cl.extended && show {
+        eprintln!(
+            "warning: the reference of {origin} ends at t = {:.2} s, before the run plus one horizon; \
+             it was extended at constant speed and heading",
+            p.reference.t_end()
+        );
+    }
+    let bar = if show {
+        let b = ProgressBar::new(1000);
+        b.set_style(
+            ProgressStyle::with_template(
+                "{spinner} closed loop [{bar:40}] {percent:>3}% {elapsed_precise}",
+            )
+            .expect("static template")
+            .progress_chars("=> "),
+        );
+        b
+    } else {
+        ProgressBar::hidden()
+    };
+    let res = cl.run(&mut |f| bar.set_position((f * 1000.0) as u64));
+    bar.finish_and_clear();
+    Ok((cl, res))
+}
+
+/// Runs the command.
+pub fn run(ls: &LoadedScenario, o: &RunOptions) -> Result<()> {
+    let p = prepare(ls, o)?;
+    io::ensure_dir(&o.out)?;
+    let (cl, res) = simulate(&p, &ls.origin, true)?;
+    write_log(&o.out.join("log.csv"), &res)?;
+    io::write_json(&o.out.join("metrics.json"), &metrics_json(&res.metrics))?;
+    plot_run(&o.out, &cl, &res, &p.settings)?;
+    print_summary(&ls.origin, &p, &res.metrics);
+    if o.compare {
+        compare(ls, &p, &o.out)?;
+    }
+    println!("wrote {}", o.out.display());
+    Ok(())
+}
+
+fn print_summary(origin: &str, p: &Prepared, m: &Metrics) {
+    println!(
+        "{origin}: {:.1} s closed loop, seed {}, solver {}",
+        p.settings.simulation.duration,
+        p.settings.simulation.seed,
+        p.settings.optimizer.solver.as_str()
+    );
+    println!("  tracking error against the reference   RMS        max");
+    println!(
+        "    longitudinal [m]                  {:>8.4} {:>10.4}",
+        m.rms.lon, m.max.lon
+    );
+    println!(
+        "    lateral [m]                       {:>8.4} {:>10.4}",
+        m.rms.lat, m.max.lat
+    );
+    println!(
+        "    heading [rad]                     {:>8.4} {:>10.4}",
+        m.rms.heading, m.max.heading
+    );
+    println!(
+        "    speed [m/s]                       {:>8.4} {:>10.4}",
+        m.rms.speed, m.max.speed
+    );
+    println!(
+        "  QP: {} solves, {} failures, max {} iterations, solve time mean {:.1} us, p99 {:.1} us, max {:.1} us",
+        m.qp.solves,
+        m.qp.failures,
+        m.qp.iterations_max,
+        m.qp.solve_time_us.mean,
+        m.qp.solve_time_us.p99,
+        m.qp.solve_time_us.max
+    );
+    println!(
+        "  TVLQR: {} passes, mean {:.1} us, p99 {:.1} us; resets {}; saturated steps {}",
+        m.lqr.updates, m.lqr.time_us.mean, m.lqr.time_us.p99, m.resets, m.input_limit_violations
+    );
+    println!(
+        "  max |lateral accel| {:.3} m/s^2, max |jerk| {:.3} m/s^3, max |steer rate| {:.4} rad/s, realtime factor {:.0}",
+        m.max_abs_lateral_accel, m.max_abs_jerk, m.max_abs_steer_rate, m.realtime_factor
+    );
+}
+
+/// `metrics.json`.
+pub fn metrics_json(m: &Metrics) -> serde_json::Value {
+    serde_json::to_value(m).expect("metrics serialize")
+}
+
+/// `log.csv`: one row per feedback step.
+pub fn write_log(path: &Path, res: &SimResult) -> Result<()> {
+    let mut header: Vec<String> = vec!["t".into()];
+    for pre in ["", "est_", "nom_", "ref_"] {
+        for n in idx::NAMES {
+            header.push(format!("{pre}{n}"));
+        }
+    }
+    for n in [
+        "delta_ff",
+        "alpha_ff",
+        "delta_fb",
+        "alpha_fb",
+        "delta_cmd",
+        "alpha_cmd",
+        "e_lon",
+        "e_lat",
+        "e_heading",
+        "e_speed",
+    ] {
+        header.push(n.into());
+    }
+    let h: Vec<&str> = header.iter().map(String::as_str).collect();
+    io::write_csv(
+        path,
+        &h,
+        res.log.iter().map(|r| {
+            let mut v = vec![r.t];
+            for x in [&r.plant, &r.est, &r.nom, &r.reference] {
+                v.extend(x.iter());
+            }
+            v.extend([
+                r.u_ff[0], r.u_ff[1], r.u_fb[0], r.u_fb[1], r.u_cmd[0], r.u_cmd[1],
+            ]);
+            v.extend([r.err.lon, r.err.lat, r.err.heading, r.err.speed]);
+            v
+        }),
+    )
+}
+
+fn col(rows: &[mptrack::sim::LogRow], f: impl Fn(&mptrack::sim::LogRow) -> f64) -> Vec<f64> {
+    rows.iter().map(f).collect()
+}
+
+/// The three figures of a run.
+pub fn run_figures(
+    cl: &ClosedLoop,
+    res: &SimResult,
+    s: &ClosedLoopSettings,
+) -> [(String, Figure); 3] {
+    let log = &res.log;
+    let t = col(log, |r| r.t);
+    let ref_sel = |i: usize| col(log, move |r| r.reference[i]);
+    let mut sy = Panel::new("Tracking profile (s-y)", "s [m]", "y [m]");
+    sy.series.push(
+        Series::new("reference", ref_sel(idx::S), ref_sel(idx::Y))
+            .with_style(LineStyle::Dashed)
+            .with_color(7),
+    );
+    sy.series.push(
+        Series::new(
+            "nominal",
+            col(log, |r| r.nom[idx::S]),
+            col(log, |r| r.nom[idx::Y]),
+        )
+        .with_color(0),
+    );
+    sy.series.push(
+        Series::new(
+            "actual",
+            col(log, |r| r.plant[idx::S]),
+            col(log, |r| r.plant[idx::Y]),
+        )
+        .with_style(LineStyle::DashDot)
+        .with_color(2),
+    );
+    let mut yt = Panel::new("Lateral position", "t [s]", "y [m]");
+    yt.series.push(
+        Series::new("reference", t.clone(), ref_sel(idx::Y))
+            .with_style(LineStyle::Dashed)
+            .with_color(7),
+    );
+    yt.series
+        .push(Series::new("nominal", t.clone(), col(log, |r| r.nom[idx::Y])).with_color(0));
+    yt.series.push(
+        Series::new("actual", t.clone(), col(log, |r| r.plant[idx::Y]))
+            .with_style(LineStyle::DashDot)
+            .with_color(2),
+    );
+    let mut vt = Panel::new("Speed", "t [s]", "v [m/s]");
+    vt.series.push(
+        Series::new("reference", t.clone(), ref_sel(idx::V))
+            .with_style(LineStyle::Dashed)
+            .with_color(7),
+    );
+    vt.series
+        .push(Series::new("nominal", t.clone(), col(log, |r| r.nom[idx::V])).with_color(0));
+    vt.series.push(
+        Series::new("actual", t.clone(), col(log, |r| r.plant[idx::V]))
+            .with_style(LineStyle::DashDot)
+            .with_color(2),
+    );
+    // Inputs: the reference-derived input (eq. 3 without the lags), feedforward, applied.
+    let dt = s.optimizer.dt;
+    let t0 = cl.t0;
+    let n = (cl.duration / dt).floor() as usize;
+    let ri = reference_inputs(&cl.reference, t0, dt, n, s.vehicle.wheelbase);
+    let tr: Vec<f64> = (0..n).map(|k| t0 + k as f64 * dt).collect();
+    let mut steer = Panel::new("Steering input", "t [s]", "delta_in [rad]");
+    steer.series.push(
+        Series::new(
+            "derived from the reference",
+            tr.clone(),
+            ri.iter().map(|u| u[0]).collect(),
+        )
+        .with_style(LineStyle::Dashed)
+        .with_color(7),
+    );
+    steer
+        .series
+        .push(Series::new("feedforward", t.clone(), col(log, |r| r.u_ff[0])).with_color(0));
+    steer.series.push(
+        Series::new("applied", t.clone(), col(log, |r| r.u_cmd[0]))
+            .with_style(LineStyle::DashDot)
+            .with_color(2),
+    );
+    let mut accel = Panel::new("Acceleration input", "t [s]", "alpha_in [m/s^2]");
+    accel.series.push(
+        Series::new(
+            "derived from the reference",
+            tr,
+            ri.iter().map(|u| u[1]).collect(),
+        )
+        .with_style(LineStyle::Dashed)
+        .with_color(7),
+    );
+    accel
+        .series
+        .push(Series::new("feedforward", t.clone(), col(log, |r| r.u_ff[1])).with_color(0));
+    accel.series.push(
+        Series::new("applied", t.clone(), col(log, |r| r.u_cmd[1]))
+            .with_style(LineStyle::DashDot)
+            .with_color(2),
+    );
+    let err_panel = |title: &str, unit: &str, f: fn(&mptrack::sim::LogRow) -> f64| {
+        let mut p = Panel::new(title, "t [s]", unit);
+        p.series
+            .push(Series::new("plant - reference", t.clone(), col(log, f)).with_color(3));
+        p.hlines.push((0.0, LineStyle::Dashed));
+        p
+    };
+    let errors = Figure::new(vec![
+        err_panel("Longitudinal error", "e_lon [m]", |r| r.err.lon),
+        err_panel("Lateral error", "e_lat [m]", |r| r.err.lat),
+        err_panel("Heading error", "e_heading [rad]", |r| r.err.heading),
+        err_panel("Speed error", "e_speed [m/s]", |r| r.err.speed),
+    ]);
+    [
+        ("tracking".to_string(), Figure::new(vec![sy, yt, vt])),
+        ("inputs".to_string(), Figure::new(vec![steer, accel])),
+        ("errors".to_string(), errors),
+    ]
+}
+
+fn plot_run(out: &Path, cl: &ClosedLoop, res: &SimResult, s: &ClosedLoopSettings) -> Result<()> {
+    for (name, fig) in run_figures(cl, res, s) {
+        crate::plot::write_figure(&fig, &out.join(name))?;
+    }
+    Ok(())
+}
+
+/// The three-way comparison: feedforward only, the full scheme, TVLQR on the raw reference.
+pub fn compare(ls: &LoadedScenario, p: &Prepared, out: &Path) -> Result<()> {
+    let schemes = [
+        (Scheme::Feedforward, "(a) feedforward only"),
+        (Scheme::Full, "(b) full scheme"),
+        (Scheme::Feedback, "(c) TVLQR on the raw reference"),
+    ];
+    let results: Vec<Result<(Scheme, &str, Metrics)>> = schemes
+        .par_iter()
+        .map(|(scheme, label)| {
+            let mut settings = p.settings.clone();
+            settings.controller.scheme = *scheme;
+            let q = Prepared {
+                settings,
+                reference: p.reference.clone(),
+            };
+            let (_, res) = simulate(&q, &ls.origin, false)?;
+            Ok((*scheme, *label, res.metrics))
+        })
+        .collect();
+    let mut rows = Vec::new();
+    for r in results {
+        rows.push(r?);
+    }
+    println!();
+    println!(
+        "comparison on {} (same seed {}):",
+        ls.origin, p.settings.simulation.seed
+    );
+    println!(
+        "{:<32} {:>9} {:>9} {:>9} {:>11} {:>9} {:>9} {:>8}",
+        "scheme", "lat RMS", "lat max", "lon RMS", "head RMS", "spd RMS", "QP fail", "resets"
+    );
+    println!(
+        "{:<32} {:>9} {:>9} {:>9} {:>11} {:>9} {:>9} {:>8}",
+        "", "[m]", "[m]", "[m]", "[rad]", "[m/s]", "", ""
+    );
+    let mut csv_rows = Vec::new();
+    let mut json_rows = Vec::new();
+    for (scheme, label, m) in &rows {
+        println!(
+            "{:<32} {:>9.4} {:>9.4} {:>9.4} {:>11.5} {:>9.4} {:>9} {:>8}",
+            label,
+            m.rms.lat,
+            m.max.lat,
+            m.rms.lon,
+            m.rms.heading,
+            m.rms.speed,
+            m.qp.failures,
+            m.resets
+        );
+        csv_rows.push((scheme.as_str(), *m));
+        json_rows
+            .push(json!({"scheme": scheme.as_str(), "label": label, "metrics": metrics_json(m)}));
+    }
+    let mut w = csv::Writer::from_path(out.join("compare.csv"))?;
+    w.write_record([
+        "scheme",
+        "rms_lat",
+        "max_lat",
+        "rms_lon",
+        "max_lon",
+        "rms_heading",
+        "rms_speed",
+        "max_speed",
+        "qp_failures",
+        "resets",
+    ])?;
+    for (s, m) in csv_rows {
+        w.write_record([
+            s.to_string(),
+            io::format_num(m.rms.lat),
+            io::format_num(m.max.lat),
+            io::format_num(m.rms.lon),
+            io::format_num(m.max.lon),
+            io::format_num(m.rms.heading),
+            io::format_num(m.rms.speed),
+            io::format_num(m.max.speed),
+            m.qp.failures.to_string(),
+            m.resets.to_string(),
+        ])?;
+    }
+    w.flush()?;
+    io::write_json(
+        &out.join("compare.json"),
+        &json!({"scenario": ls.origin, "rows": json_rows}),
+    )?;
+    Ok(())
+}
+
+/// Column of states (for tests and reports).
+#[allow(dead_code)]
+pub fn state_col(x: &[State], i: usize) -> Vec<f64> {
+    x.iter().map(|s| s[i]).collect()
+}

@@ -1,0 +1,390 @@
+//! The closed loop of Sec. IV.B: controller, nonlinear plant, noisy sensor; its log and
+//! metrics.
+//!
+//! Each feedback step `k` (`t_k = t_0 + k dt_fb`): the sensor measures the plant, the
+//! controller computes the command from the measurement, and the plant integrates under a
+//! zero-order hold of the command over `dt_fb`. The log records the plant, the filtered
+//! and nominal states, the reference, the inputs and the plant's path-frame errors against
+//! the reference.
+
+use std::time::{Duration, Instant};
+
+use serde::{Deserialize, Serialize};
+
+use crate::control::{Controller, ControllerSettings, FeedbackFeedforward};
+use crate::error::{Error, SettingsError};
+use crate::estimate::FilterParams;
+use crate::lqr::LqrSettings;
+use crate::model::{Input, KinematicParams, NX, State, idx};
+use crate::optimizer::OptimizerSettings;
+use crate::plant::{Plant, PlantParams, Sensor};
+use crate::reference::{PathErrors, Reference};
+
+/// `[simulation]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SimulationSettings {
+    /// Duration of the closed-loop run [s]. Default 15 (the paper's first 15 s).
+    pub duration: f64,
+    /// Seed of the measurement noise (ChaCha8). Default 1.
+    pub seed: u64,
+    /// Initial plant state `[s, y, theta, delta, v, alpha]`; default: the reference at its
+    /// start with `delta = alpha = 0`.
+    pub initial_state: Option<[f64; NX]>,
+}
+
+impl Default for SimulationSettings {
+    fn default() -> Self {
+        Self {
+            duration: 15.0,
+            seed: 1,
+            initial_state: None,
+        }
+    }
+}
+
+impl SimulationSettings {
+    /// Checks the fields; errors name `simulation.<field>`.
+    pub fn validate(&self) -> Result<(), SettingsError> {
+        crate::model::positive("simulation.duration", self.duration)?;
+        if let Some(x) = self.initial_state
+            && let Some(i) = (0..NX).find(|&i| !x[i].is_finite())
+        {
+            return Err(SettingsError::new(
+                format!("simulation.initial_state[{i}]"),
+                "must be finite",
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// One feedback step of the log.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LogRow {
+    /// Time [s].
+    pub t: f64,
+    /// Plant state (alpha: the actual acceleration).
+    pub plant: State,
+    /// Filtered state.
+    pub est: State,
+    /// Nominal state.
+    pub nom: State,
+    /// Reference state.
+    pub reference: State,
+    /// Feedforward input.
+    pub u_ff: Input,
+    /// Feedback input.
+    pub u_fb: Input,
+    /// Applied (saturated) input.
+    pub u_cmd: Input,
+    /// Plant errors against the reference in its path frame.
+    pub err: PathErrors,
+    /// Whether the command was clipped.
+    pub saturated: bool,
+}
+
+/// Summary statistics of a sample of durations [us].
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
+pub struct TimeStats {
+    /// Mean [us].
+    pub mean: f64,
+    /// Median [us].
+    pub p50: f64,
+    /// 99th percentile [us].
+    pub p99: f64,
+    /// Largest [us].
+    pub max: f64,
+}
+
+impl TimeStats {
+    /// Statistics of `samples` [us] (zeros for an empty sample).
+    pub fn of(samples: &[f64]) -> Self {
+        if samples.is_empty() {
+            return Self::default();
+        }
+        let mut s = samples.to_vec();
+        s.sort_by(f64::total_cmp);
+        let pick = |p: f64| s[((p * s.len() as f64).ceil() as usize).clamp(1, s.len()) - 1];
+        Self {
+            mean: s.iter().sum::<f64>() / s.len() as f64,
+            p50: pick(0.5),
+            p99: pick(0.99),
+            max: s[s.len() - 1],
+        }
+    }
+}
+
+/// The four tracking errors.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
+pub struct ErrorStats {
+    /// Longitudinal [m].
+    pub lon: f64,
+    /// Lateral [m].
+    pub lat: f64,
+    /// Heading [rad].
+    pub heading: f64,
+    /// Speed [m/s].
+    pub speed: f64,
+}
+
+/// QP statistics over a run.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
+pub struct QpStats {
+    /// Optimizer solves.
+    pub solves: usize,
+    /// Solves that did not return `Solved`.
+    pub failures: usize,
+    /// Largest iteration count.
+    pub iterations_max: usize,
+    /// Solve times (build + solve) [us].
+    pub solve_time_us: TimeStats,
+}
+
+/// TVLQR statistics over a run.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
+pub struct LqrStats {
+    /// Backward passes.
+    pub updates: usize,
+    /// Pass times [us].
+    pub time_us: TimeStats,
+}
+
+/// Metrics of a closed-loop run (`metrics.json`).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
+pub struct Metrics {
+    /// RMS of the path-frame errors.
+    pub rms: ErrorStats,
+    /// Largest absolute path-frame errors.
+    pub max: ErrorStats,
+    /// Optimizer statistics.
+    pub qp: QpStats,
+    /// TVLQR statistics.
+    pub lqr: LqrStats,
+    /// Largest `|v^2 tan(delta) / L|` of the plant [m/s^2].
+    pub max_abs_lateral_accel: f64,
+    /// Largest `|d alpha / dt|` of the plant [m/s^3].
+    pub max_abs_jerk: f64,
+    /// Largest `|d delta / dt|` of the plant [rad/s].
+    pub max_abs_steer_rate: f64,
+    /// Feedback steps whose command `u_ff + u_fb` was clipped to the input limits.
+    pub input_limit_violations: usize,
+    /// Optimizer-state resets to the measured state.
+    pub resets: usize,
+    /// Simulated time over wall-clock time.
+    pub realtime_factor: f64,
+}
+
+/// A finished run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SimResult {
+    /// One row per feedback step.
+    pub log: Vec<LogRow>,
+    /// Metrics.
+    pub metrics: Metrics,
+    /// Wall-clock time of the run.
+    pub wall_time: Duration,
+}
+
+/// Runs the closed loop for `duration` seconds from the plant's current state, starting
+/// at time `t0` [s] of the reference.
+/// `progress(fraction)` is called now and then for a progress display.
+pub fn run(
+    controller: &mut dyn Controller,
+    plant: &mut Plant,
+    sensor: &mut Sensor,
+    reference: &Reference,
+    t0: f64,
+    duration: f64,
+    wheelbase: f64,
+    progress: &mut dyn FnMut(f64),
+) -> SimResult {
+    let dt = controller.dt();
+    let steps = (duration / dt + 1e-9).floor() as usize;
+    let mut log = Vec::with_capacity(steps);
+    let mut solve_us = Vec::new();
+    let mut lqr_us = Vec::new();
+    let mut m = Metrics::default();
+    let start = Instant::now();
+    for k in 0..steps {
+        let t = t0 + k as f64 * dt;
+        let x = plant.state();
+        let y = sensor.measure(&x);
+        let out = controller.step(t, &y);
+        if let Some(info) = out.solve {
+            m.qp.solves += 1;
+            if info.status != crate::qp::SolveStatus::Solved {
+                m.qp.failures += 1;
+            }
+            m.qp.iterations_max = m.qp.iterations_max.max(info.iterations);
+            solve_us.push(info.solve_time.as_secs_f64() * 1e6);
+        }
+        if let Some(d) = out.lqr_time {
+            lqr_us.push(d.as_secs_f64() * 1e6);
+        }
+        m.resets += usize::from(out.reset);
+        m.input_limit_violations += usize::from(out.saturated);
+        let r = reference.sample(t);
+        log.push(LogRow {
+            t,
+            plant: x,
+            est: out.x_est,
+            nom: out.x_nom,
+            reference: r,
+            u_ff: out.u_ff,
+            u_fb: out.u_fb,
+            u_cmd: out.u_cmd,
+            err: crate::reference::path_errors(&r, &x),
+            saturated: out.saturated,
+        });
+        plant.advance(&out.u_cmd, dt);
+        if k % 50 == 0 {
+            progress(k as f64 / steps as f64);
+        }
+    }
+    progress(1.0);
+    let wall = start.elapsed();
+    // Error statistics.
+    let n = log.len().max(1) as f64;
+    let mut sq = ErrorStats::default();
+    for row in &log {
+        let e = row.err;
+        sq.lon += e.lon * e.lon;
+        sq.lat += e.lat * e.lat;
+        sq.heading += e.heading * e.heading;
+        sq.speed += e.speed * e.speed;
+        m.max.lon = m.max.lon.max(e.lon.abs());
+        m.max.lat = m.max.lat.max(e.lat.abs());
+        m.max.heading = m.max.heading.max(e.heading.abs());
+        m.max.speed = m.max.speed.max(e.speed.abs());
+        let x = row.plant;
+        let lat_acc = x[idx::V] * x[idx::V] * x[idx::DELTA].tan() / wheelbase;
+        m.max_abs_lateral_accel = m.max_abs_lateral_accel.max(lat_acc.abs());
+    }
+    m.rms = ErrorStats {
+        lon: (sq.lon / n).sqrt(),
+        lat: (sq.lat / n).sqrt(),
+        heading: (sq.heading / n).sqrt(),
+        speed: (sq.speed / n).sqrt(),
+    };
+    for w in log.windows(2) {
+        let (a, b) = (&w[0].plant, &w[1].plant);
+        m.max_abs_jerk = m
+            .max_abs_jerk
+            .max(((b[idx::ALPHA] - a[idx::ALPHA]) / dt).abs());
+        m.max_abs_steer_rate = m
+            .max_abs_steer_rate
+            .max(((b[idx::DELTA] - a[idx::DELTA]) / dt).abs());
+    }
+    m.qp.solve_time_us = TimeStats::of(&solve_us);
+    m.lqr.updates = lqr_us.len();
+    m.lqr.time_us = TimeStats::of(&lqr_us);
+    m.realtime_factor = duration / wall.as_secs_f64().max(1e-12);
+    SimResult {
+        log,
+        metrics: m,
+        wall_time: wall,
+    }
+}
+
+/// Everything a closed-loop run needs, assembled from settings.
+pub struct ClosedLoop {
+    /// The controller.
+    pub controller: FeedbackFeedforward,
+    /// The plant.
+    pub plant: Plant,
+    /// The sensor.
+    pub sensor: Sensor,
+    /// The reference, extended to cover the run plus one horizon.
+    pub reference: Reference,
+    /// Whether the reference had to be extended at constant speed and heading.
+    pub extended: bool,
+    /// Start time [s] (the reference's first time).
+    pub t0: f64,
+    /// Run duration [s].
+    pub duration: f64,
+    /// Wheelbase of the prediction model [m] (for lateral acceleration).
+    pub wheelbase: f64,
+}
+
+/// The settings of a closed-loop run.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct ClosedLoopSettings {
+    /// Prediction model.
+    pub vehicle: KinematicParams,
+    /// Optimizer.
+    pub optimizer: OptimizerSettings,
+    /// TVLQR.
+    pub feedback: LqrSettings,
+    /// Scheme.
+    pub controller: ControllerSettings,
+    /// Plant.
+    pub plant: PlantParams,
+    /// Filter.
+    pub filter: FilterParams,
+    /// Run.
+    pub simulation: SimulationSettings,
+    /// `u(t-1), ...` at the start.
+    pub previous_inputs: Vec<Input>,
+}
+
+impl ClosedLoop {
+    /// Assembles the loop. A reference shorter than the run plus one optimizer horizon is
+    /// extended at constant speed and heading (`extended` tells).
+    pub fn new(s: &ClosedLoopSettings, reference: &Reference) -> Result<Self, Error> {
+        s.simulation.validate()?;
+        s.plant.validate()?;
+        let t0 = reference.t_start();
+        let horizon = s
+            .optimizer
+            .horizon_time()
+            .max(s.feedback.dt * s.feedback.horizon_steps(s.optimizer.horizon_time()) as f64);
+        let t_need = t0 + s.simulation.duration + horizon + s.optimizer.dt;
+        let extended = t_need > reference.t_end();
+        let reference = reference.extended_to(t_need, s.optimizer.dt);
+        let x0 = match s.simulation.initial_state {
+            Some(x) => State::from(x),
+            None => {
+                let mut x = reference.sample(t0);
+                x[idx::DELTA] = 0.0;
+                x[idx::ALPHA] = 0.0;
+                x
+            }
+        };
+        let plant = Plant::new(s.plant, &x0)?;
+        let sensor = Sensor::new(s.plant.noise, s.simulation.seed)?;
+        let controller = FeedbackFeedforward::new(
+            s.controller,
+            s.optimizer.clone(),
+            s.vehicle,
+            &s.feedback,
+            s.filter,
+            reference.clone(),
+            &s.previous_inputs,
+        )?;
+        Ok(Self {
+            controller,
+            plant,
+            sensor,
+            reference,
+            extended,
+            t0,
+            duration: s.simulation.duration,
+            wheelbase: s.vehicle.wheelbase,
+        })
+    }
+
+    /// Runs the loop.
+    pub fn run(&mut self, progress: &mut dyn FnMut(f64)) -> SimResult {
+        run(
+            &mut self.controller,
+            &mut self.plant,
+            &mut self.sensor,
+            &self.reference,
+            self.t0,
+            self.duration,
+            self.wheelbase,
+            progress,
+        )
+    }
+}

@@ -1,0 +1,1136 @@
+//! Property tests for the identities the mathematics promises (STYLE.md, second layer).
+//!
+//! - Random well-posed dense QPs: our Goldfarb-Idnani solver meets the KKT conditions to
+//!   [`KKT_TOL`] and agrees with the independent Clarabel backend to [`AGREE_TOL`].
+//! - Infeasible problems are reported `Infeasible` by both backends.
+//! - A warm start from any active-set guess reaches the cold optimum.
+//! - The condensed cost and state rows (eqs. 4-7) equal step-by-step simulation of eq. 3.
+//! - The analytic Jacobians of eq. 2 equal central finite differences.
+//! - At `theta = delta = 0` the paper's stage (eq. 3) equals the Euler-Taylor stage except
+//!   for the `beta` blend of the y-row.
+//! - The paper test (Sec. IV.A) and variants: both backends agree, the optimum does not
+//!   depend on the warm start (Proposition 1: the optimum is unique).
+//!
+//! Reference values never come from the code under test: the QP optimum is checked against
+//! Clarabel (an interior-point method, nothing shared with the active-set solver), the
+//! condensed cost against a direct simulation and explicit differencing, the Jacobians
+//! against finite differences of the model's derivative.
+
+use mptrack::linearize::{Linearization, jacobian_stage, paper_stage};
+use mptrack::model::{
+    Input, InputMatrix, KinematicModel, KinematicParams, NU, NX, State, StateMatrix, VehicleModel,
+    idx,
+};
+use mptrack::optimizer::{OptimizerSettings, StateConstraint, TrajectoryOptimizer};
+use mptrack::qp::clarabel::ClarabelSolver;
+use mptrack::qp::condense::{CondenseSpec, Condenser, StateRow};
+use mptrack::qp::gi::GoldfarbIdnani;
+use mptrack::qp::{ActiveSet, DenseQp, QpSolver, SolveStatus, SolverKind};
+use mptrack::reference::Reference;
+use mptrack::scenario::Scenario;
+use nalgebra::{DMatrix, SVector};
+use proptest::collection::vec;
+use proptest::prelude::*;
+use proptest::strategy::ValueTree;
+use proptest::test_runner::TestRunner;
+
+// ---------------------------------------------------------------------------------------
+// Tolerances
+// ---------------------------------------------------------------------------------------
+
+/// Relative KKT residual our solver must reach on a `Solved` problem: the issue's
+/// requirement. A dual active-set method is exact up to rounding (the final point is the
+/// closed-form optimum on the final active set), so the observed residual is ~1e-14; the
+/// requirement leaves about four orders of margin for the condition numbers used here.
+const KKT_TOL: f64 = 1e-9;
+
+/// Agreement between the two backends, `|x_own - x_cl|_inf / (1 + |x_cl|_inf)`, and the
+/// same measure for the objectives: the issue's requirement. Clarabel stops when its gap
+/// and feasibility residuals reach `clarabel::GAP_TOL = FEAS_TOL = 1e-10` in its
+/// equilibrated space; on a strongly convex QP with condition number below
+/// [`MAX_COND`] its iterate is then within ~1e-8 of the optimum, two orders inside.
+const AGREE_TOL: f64 = 1e-6;
+
+/// Largest condition number of the random Hessians. Clarabel's accuracy in `x` degrades
+/// with `cond(P)` (its module doc: the unscaled residual reaches 1e-6 near 1e8); 1e6
+/// covers the condensed problems of the paper
+/// with orders to spare (printed by `backend_disagreement_report`) while keeping the
+/// 1e-6 agreement meaningful.
+const MAX_COND: f64 = 1e6;
+
+/// Two solves of the same QP by our solver from different starting active sets end with
+/// the closed-form optimum on the same final active set; only the order of the active
+/// sides (and so the rounding in the Schur factor) differs. With `cond(P) <= MAX_COND` and
+/// `n <= 30` that rounding is below `cond * n * eps ~ 1e-8` in the worst case and ~1e-13
+/// in practice; 1e-9 relative keeps the check far below the backend tolerance.
+const WARM_TOL: f64 = 1e-9;
+
+/// The issue's uniqueness claim on the paper problem (cond(P) ~ 1e3, n = 100): different
+/// warm starts give the same U* to 1e-12 (about 1e4 ulps of |U| ~ 1).
+const UNIQUE_TOL: f64 = 1e-12;
+
+/// The condensed cost `U'HU + 2F'U + Y` and the direct simulation sum the same O(N^2)
+/// products in different orders: relative error ~ N^2 eps ~ 1e-13 for N <= 20, measured
+/// against the magnitude of the summed parts. 1e-11 leaves two orders of margin.
+const CONDENSE_TOL: f64 = 1e-11;
+
+/// Step of the central differences (relative to `1 + |x_j|`).
+const FD_STEP: f64 = 1e-5;
+
+/// Central differences with step h = 1e-5: truncation `h^2 |f'''| / 6` with `|f'''|` at most
+/// ~v/L * tan'''(0.6) ~ 100 for v <= 40 m/s, |delta| <= 0.6 rad gives ~2e-9; rounding
+/// `eps |f| / h` with |f| <= 40 gives ~1e-9. 1e-7 (absolute, scaled by `1 + |J_ij|`) is
+/// 30x above their sum and still far below any wrong entry (smallest nonzero entry ~0.1).
+const FD_TOL: f64 = 1e-7;
+
+/// Both linearizations compute the same few-term products in a different order
+/// (`v dt / L` against `v / (L cos^2 0) dt`): agreement to a few ulps, relative.
+const ARITH_TOL: f64 = 1e-14;
+
+/// The state constraint of the paper variant must hold on our nominal to this (absolute,
+/// metres): the rows are solved exactly up to rounding of ~|s| eps ~ 1e-14.
+const STATE_ROW_TOL: f64 = 1e-9;
+
+/// Cases per property: enough to hit bound/row patterns, cheap enough that the file runs
+/// in a few seconds in the dev profile.
+const CASES: u32 = 64;
+
+fn config() -> ProptestConfig {
+    ProptestConfig {
+        cases: CASES,
+        // Never write `proptest-regressions/` into the shared checkout.
+        failure_persistence: None,
+        ..ProptestConfig::default()
+    }
+}
+
+/// A compact, copy-pasteable dump of a QP (row-major matrices, shortest round-trip floats),
+/// for failure messages: a failing case can be rebuilt exactly from it.
+fn dump(qp: &DenseQp) -> String {
+    let mat = |m: &DMatrix<f64>| -> String {
+        let rows: Vec<String> = (0..m.nrows())
+            .map(|i| format!("{:?}", m.row(i).iter().collect::<Vec<_>>()))
+            .collect();
+        format!("[{}]", rows.join(",\n  "))
+    };
+    let v = |x: &nalgebra::DVector<f64>| format!("{:?}", x.as_slice());
+    format!(
+        "n = {}, m = {}\np = {}\nq = {}\nlb = {}\nub = {}\na = {}\nl = {}\nu = {}",
+        qp.n(),
+        qp.m(),
+        mat(&qp.p),
+        v(&qp.q),
+        v(&qp.lb),
+        v(&qp.ub),
+        mat(&qp.a),
+        v(&qp.l),
+        v(&qp.u)
+    )
+}
+
+fn inf_norm(v: &[f64]) -> f64 {
+    v.iter().fold(0.0f64, |a, b| a.max(b.abs()))
+}
+
+/// `|a - b|_inf / (1 + |b|_inf)`.
+fn rel_diff(a: &[f64], b: &[f64]) -> f64 {
+    let d = a
+        .iter()
+        .zip(b)
+        .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()));
+    d / (1.0 + inf_norm(b))
+}
+
+// ---------------------------------------------------------------------------------------
+// Random well-posed QPs
+// ---------------------------------------------------------------------------------------
+
+/// A random strictly convex QP with a known strictly feasible point.
+#[derive(Debug, Clone)]
+struct QpCase {
+    qp: DenseQp,
+    /// A point strictly inside every finite side.
+    x_feas: Vec<f64>,
+    /// `cond(P)`, exact by construction.
+    cond: f64,
+}
+
+/// Side pattern: bit 0 = lower side finite, bit 1 = upper side finite; then the margins
+/// of the lower and upper sides around the feasible point.
+type SidePattern = (u8, f64, f64);
+
+#[allow(clippy::too_many_arguments)]
+fn build_qp(
+    n: usize,
+    m: usize,
+    g: Vec<f64>,
+    log_cond: f64,
+    log_scale: f64,
+    x_feas: Vec<f64>,
+    x_target: Vec<f64>,
+    bounds: Vec<SidePattern>,
+    a: Vec<f64>,
+    rows: Vec<SidePattern>,
+) -> QpCase {
+    // P = V diag(lambda) V' with V orthogonal (QR of a random matrix) and lambda
+    // log-spaced over [scale, scale * cond].
+    let g = DMatrix::from_column_slice(n, n, &g) + DMatrix::identity(n, n) * 1e-3;
+    let mut v = g.qr().q();
+    let orth = (v.transpose() * &v - DMatrix::identity(n, n)).amax();
+    if !(orth < 1e-12) {
+        v = DMatrix::identity(n, n);
+    }
+    let cond = 10f64.powf(log_cond);
+    let scale = 10f64.powf(log_scale);
+    let lambda: Vec<f64> = (0..n)
+        .map(|i| scale * cond.powf(i as f64 / (n - 1) as f64))
+        .collect();
+    let mut vl = v.clone();
+    for j in 0..n {
+        vl.column_mut(j).scale_mut(lambda[j]);
+    }
+    let p = &vl * v.transpose();
+    let p = (&p + p.transpose()) * 0.5;
+    let mut qp = DenseQp::zeros(n, m);
+    let xt = nalgebra::DVector::from_vec(x_target);
+    qp.q = -(&p * xt);
+    qp.p = p;
+    for (i, &(pat, lo, hi)) in bounds.iter().enumerate() {
+        if pat & 1 != 0 {
+            qp.lb[i] = x_feas[i] - lo;
+        }
+        if pat & 2 != 0 {
+            qp.ub[i] = x_feas[i] + hi;
+        }
+    }
+    qp.a = DMatrix::from_row_slice(m, n, &a);
+    for (r, &(pat, lo, hi)) in rows.iter().enumerate() {
+        let ax: f64 = (0..n).map(|j| qp.a[(r, j)] * x_feas[j]).sum();
+        if pat & 1 != 0 {
+            qp.l[r] = ax - lo;
+        }
+        if pat & 2 != 0 {
+            qp.u[r] = ax + hi;
+        }
+    }
+    QpCase { qp, x_feas, cond }
+}
+
+fn side_pattern() -> impl Strategy<Value = SidePattern> {
+    (0u8..4, 0.05..1.0f64, 0.05..1.0f64)
+}
+
+fn qp_case() -> impl Strategy<Value = QpCase> {
+    (2usize..=30, 0usize..=20)
+        .prop_flat_map(|(n, m)| {
+            (
+                Just(n),
+                Just(m),
+                vec(-1.0..1.0f64, n * n),
+                0.0..=MAX_COND.log10(),
+                -2.0..=2.0f64,
+                vec(-1.0..1.0f64, n),
+                vec(-3.0..3.0f64, n),
+                vec(side_pattern(), n),
+                vec(-1.0..1.0f64, m * n),
+                vec(side_pattern(), m),
+            )
+        })
+        .prop_map(|(n, m, g, lc, ls, xf, xt, b, a, r)| build_qp(n, m, g, lc, ls, xf, xt, b, a, r))
+}
+
+/// Solutions of both backends on one problem.
+struct Pair {
+    own: Vec<f64>,
+    cl: Vec<f64>,
+    own_status: SolveStatus,
+    cl_status: SolveStatus,
+    own_kkt: f64,
+    own_kkt_independent: f64,
+    own_obj: f64,
+    cl_obj: f64,
+}
+
+impl Pair {
+    fn x_disagreement(&self) -> f64 {
+        rel_diff(&self.own, &self.cl)
+    }
+    fn obj_disagreement(&self) -> f64 {
+        (self.own_obj - self.cl_obj).abs() / (1.0 + self.cl_obj.abs())
+    }
+}
+
+fn solve_both(qp: &DenseQp) -> Pair {
+    let mut own = GoldfarbIdnani::new(qp.n(), qp.m());
+    let mut cl = ClarabelSolver::new(qp.n(), qp.m());
+    let io = own.solve(qp, None);
+    let ic = cl.solve(qp, None);
+    Pair {
+        own: own.x().to_vec(),
+        cl: cl.x().to_vec(),
+        own_status: io.status,
+        cl_status: ic.status,
+        own_kkt: io.kkt.max(),
+        own_kkt_independent: qp.kkt_residual(own.x(), own.y_bounds(), own.y_rows()).max(),
+        own_obj: io.objective,
+        cl_obj: ic.objective,
+    }
+}
+
+fn check_pair(pair: &Pair) -> Result<(), TestCaseError> {
+    prop_assert_eq!(pair.own_status, SolveStatus::Solved);
+    prop_assert_eq!(pair.cl_status, SolveStatus::Solved);
+    prop_assert!(pair.own_kkt <= KKT_TOL, "own KKT {:e}", pair.own_kkt);
+    prop_assert!(
+        pair.own_kkt_independent <= KKT_TOL,
+        "own KKT (DenseQp::kkt_residual) {:e}",
+        pair.own_kkt_independent
+    );
+    prop_assert!(
+        pair.x_disagreement() <= AGREE_TOL,
+        "x disagreement {:e}",
+        pair.x_disagreement()
+    );
+    prop_assert!(
+        pair.obj_disagreement() <= AGREE_TOL,
+        "objective disagreement {:e}: own {} clarabel {}",
+        pair.obj_disagreement(),
+        pair.own_obj,
+        pair.cl_obj
+    );
+    Ok(())
+}
+
+// ---------------------------------------------------------------------------------------
+// Infeasible QPs
+// ---------------------------------------------------------------------------------------
+
+fn infeasible_case() -> impl Strategy<Value = DenseQp> {
+    (2usize..=30, any::<bool>()).prop_flat_map(|(n, boxed)| infeasible_case_dims(n, boxed))
+}
+
+fn infeasible_case_dims(n: usize, boxed: bool) -> impl Strategy<Value = DenseQp> {
+    (Just(n), 0usize..=8, Just(boxed))
+        .prop_flat_map(|(n, extra, boxed)| {
+            (
+                qp_case_with_dims(n, extra),
+                vec((0.1..1.0f64, any::<bool>()), n),
+                Just(boxed),
+            )
+        })
+        .prop_map(|(case, a, boxed)| {
+            let mut qp = case.qp;
+            let (n, m0) = (qp.n(), qp.m());
+            let a: Vec<f64> = a.iter().map(|&(v, s)| if s { v } else { -v }).collect();
+            // Two or one extra rows, appended after the (feasible) random rows.
+            let extra = if boxed { 1 } else { 2 };
+            let mut out = DenseQp::zeros(n, m0 + extra);
+            out.p.copy_from(&qp.p);
+            out.q.copy_from(&qp.q);
+            out.lb.copy_from(&qp.lb);
+            out.ub.copy_from(&qp.ub);
+            out.a.view_mut((0, 0), (m0, n)).copy_from(&qp.a);
+            out.l.rows_mut(0, m0).copy_from(&qp.l);
+            out.u.rows_mut(0, m0).copy_from(&qp.u);
+            for e in 0..extra {
+                for j in 0..n {
+                    out.a[(m0 + e, j)] = a[j];
+                }
+            }
+            if boxed {
+                // |x_i| <= 1 and a'x >= |a|_1 + 1: the box caps a'x at |a|_1.
+                for i in 0..n {
+                    out.lb[i] = -1.0;
+                    out.ub[i] = 1.0;
+                }
+                out.l[m0] = a.iter().map(|v| v.abs()).sum::<f64>() + 1.0;
+            } else {
+                // a'x >= 1 and a'x <= -1.
+                out.l[m0] = 1.0;
+                out.u[m0 + 1] = -1.0;
+            }
+            qp = out;
+            qp
+        })
+}
+
+fn qp_case_with_dims(n: usize, m: usize) -> impl Strategy<Value = QpCase> {
+    (
+        vec(-1.0..1.0f64, n * n),
+        0.0..=3.0f64,
+        -1.0..=1.0f64,
+        vec(-1.0..1.0f64, n),
+        vec(-3.0..3.0f64, n),
+        vec(side_pattern(), n),
+        vec(-1.0..1.0f64, m * n),
+        vec(side_pattern(), m),
+    )
+        .prop_map(move |(g, lc, ls, xf, xt, b, a, r)| build_qp(n, m, g, lc, ls, xf, xt, b, a, r))
+}
+
+// ---------------------------------------------------------------------------------------
+// Condensing
+// ---------------------------------------------------------------------------------------
+
+#[derive(Debug, Clone)]
+struct CondenseCase {
+    linearization: Linearization,
+    params: KinematicParams,
+    beta: f64,
+    dt: f64,
+    spec: CondenseSpec<NX, NU>,
+    window: Vec<State>,
+    x0: State,
+    /// `[u(t-1), u(t-2), ...]`, `max(M, 1)` entries.
+    u_prev: Vec<Input>,
+    /// `U`, stage-major, within the input bounds.
+    u: Vec<f64>,
+}
+
+fn state_strategy() -> impl Strategy<Value = State> {
+    (
+        -50.0..50.0f64,
+        -5.0..5.0f64,
+        -0.6..0.6f64,
+        -0.3..0.3f64,
+        0.0..35.0f64,
+        -3.0..3.0f64,
+    )
+        .prop_map(|(s, y, th, d, v, a)| State::new(s, y, th, d, v, a))
+}
+
+fn vec2(lo: f64, hi: f64) -> impl Strategy<Value = SVector<f64, NU>> {
+    (lo..hi, lo..hi).prop_map(|(a, b)| SVector::from([a, b]))
+}
+
+fn condense_case() -> impl Strategy<Value = CondenseCase> {
+    (1usize..=20, 0usize..=3, any::<bool>(), 0usize..=2).prop_flat_map(
+        |(nn, order, with_du, n_rows)| {
+            (
+                (any::<bool>(), 1.0..4.0f64, 0.5..8.0f64, 0.5..5.0f64),
+                (0.0..=1.0f64, 0.01..0.3f64),
+                (
+                    vec(0.0..10.0f64, NX),
+                    vec2(0.01, 1.0),
+                    vec(vec2(0.0, 2.0), order),
+                    vec2(-1.0, -0.01),
+                    vec2(0.01, 1.0),
+                ),
+                proptest::option::of((vec2(-0.5, -0.01), vec2(0.01, 0.5)))
+                    .prop_filter("du iff with_du", move |d| d.is_some() == with_du),
+                vec((vec(-1.0..1.0f64, NX), -5.0..5.0f64), n_rows),
+                vec(state_strategy(), nn + 1),
+                state_strategy(),
+                vec(vec2(-1.0, 1.0), order.max(1)),
+                vec(0.0..=1.0f64, NU * nn),
+            )
+                .prop_map(
+                    move |(
+                        (jac, wheelbase, steer_lag, accel_lag),
+                        (beta, dt),
+                        (q, r0, r_diff, u_min, u_max),
+                        du,
+                        rows,
+                        window,
+                        x0,
+                        u_prev,
+                        frac,
+                    )| {
+                        let u = frac
+                            .iter()
+                            .enumerate()
+                            .map(|(i, f)| {
+                                let c = i % NU;
+                                u_min[c] + f * (u_max[c] - u_min[c])
+                            })
+                            .collect();
+                        CondenseCase {
+                            linearization: if jac {
+                                Linearization::Jacobian
+                            } else {
+                                Linearization::Paper
+                            },
+                            params: KinematicParams {
+                                wheelbase,
+                                steer_lag,
+                                accel_lag,
+                            },
+                            beta,
+                            dt,
+                            spec: CondenseSpec {
+                                horizon: nn,
+                                q: SVector::from_iterator(q),
+                                r0,
+                                r_diff,
+                                u_min,
+                                u_max,
+                                du,
+                                state_rows: rows
+                                    .into_iter()
+                                    .map(|(g, h)| StateRow {
+                                        g: SVector::from_iterator(g),
+                                        h,
+                                    })
+                                    .collect(),
+                            },
+                            window,
+                            x0,
+                            u_prev,
+                            u,
+                        }
+                    },
+                )
+        },
+    )
+}
+
+/// `(A_k, B_k, c_k)` along the reference window, as the optimizer builds them.
+fn stages_of(
+    lin: Linearization,
+    p: &KinematicParams,
+    beta: f64,
+    dt: f64,
+    window: &[State],
+) -> (Vec<StateMatrix>, Vec<InputMatrix>, Vec<State>) {
+    let model = KinematicModel::new(*p);
+    let mut a = Vec::new();
+    let mut b = Vec::new();
+    let mut c = Vec::new();
+    for xr in &window[..window.len() - 1] {
+        let st = match lin {
+            Linearization::Paper => paper_stage(p, beta, dt, xr),
+            Linearization::Jacobian => {
+                jacobian_stage(&model, dt, xr, &Input::new(xr[idx::DELTA], xr[idx::ALPHA]))
+            }
+        };
+        a.push(st.a);
+        b.push(st.b);
+        c.push(st.c);
+    }
+    (a, b, c)
+}
+
+/// J of eq. 7 computed directly: tracking cost along `traj`, `||U||_R0^2`, and the
+/// difference costs from explicit repeated differencing of `u(t-M), ..., u(t-1), U`.
+/// Returns `(J, sum of the magnitudes of its terms)`.
+fn direct_cost(
+    q: &SVector<f64, NX>,
+    r0: &SVector<f64, NU>,
+    r_diff: &[SVector<f64, NU>],
+    traj: &[State],
+    tau_hat: &[State],
+    u_prev: &[Input],
+    u: &[f64],
+) -> f64 {
+    let nn = u.len() / NU;
+    let mut j = 0.0;
+    for (x, r) in traj.iter().zip(tau_hat) {
+        let e = x - r;
+        j += e.dot(&q.component_mul(&e));
+    }
+    let order = r_diff.len();
+    // ext = [u(t-M), ..., u(t-1), u(t), ..., u(t+N-1)]; missing past inputs are zero.
+    let mut ext: Vec<Input> = (0..order)
+        .rev()
+        .map(|l| u_prev.get(l).copied().unwrap_or_else(Input::zeros))
+        .collect();
+    ext.extend((0..nn).map(|k| Input::new(u[NU * k], u[NU * k + 1])));
+    for k in 0..nn {
+        let uk = ext[order + k];
+        j += uk.dot(&r0.component_mul(&uk));
+    }
+    let mut seq = ext;
+    for (i, r) in r_diff.iter().enumerate() {
+        seq = (1..seq.len()).map(|k| seq[k] - seq[k - 1]).collect();
+        // After i+1 differences, seq[l] is the difference ending at ext[l + i + 1], and
+        // u(t+k) sits at ext[order + k].
+        for k in 0..nn {
+            let d = seq[order + k - (i + 1)];
+            j += d.dot(&r.component_mul(&d));
+        }
+    }
+    j
+}
+
+// ---------------------------------------------------------------------------------------
+// The paper test and its variants
+// ---------------------------------------------------------------------------------------
+
+/// What a paper variant changes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Variant {
+    Paper,
+    Jacobian,
+    Order2,
+    Order3,
+    LateralLimit,
+}
+
+const VARIANTS: [Variant; 5] = [
+    Variant::Paper,
+    Variant::Jacobian,
+    Variant::Order2,
+    Variant::Order3,
+    Variant::LateralLimit,
+];
+
+/// The lateral limit of [`Variant::LateralLimit`]: `y <= 3.0` m. The paper reference
+/// reaches y ~ 3.5 m after the double lane change, so the row is active.
+const Y_MAX: f64 = 3.0;
+
+fn settings_of(v: Variant) -> OptimizerSettings {
+    let mut s = Scenario::paper_trajectory_optimization().optimizer;
+    match v {
+        Variant::Paper => {}
+        Variant::Jacobian => s.linearization = Linearization::Jacobian,
+        Variant::Order2 => s.difference_weights = vec![[1.0, 1.0]; 2],
+        Variant::Order3 => s.difference_weights = vec![[1.0, 1.0]; 3],
+        Variant::LateralLimit => {
+            let mut g = [0.0; NX];
+            g[idx::Y] = 1.0;
+            s.state_constraints = vec![StateConstraint { g, h: Y_MAX }];
+        }
+    }
+    s
+}
+
+struct PaperSetup {
+    scenario: Scenario,
+    reference: Reference,
+    x0: State,
+    u_prev: Vec<Input>,
+}
+
+fn paper_setup(v: Variant) -> PaperSetup {
+    let mut scenario = Scenario::paper_trajectory_optimization();
+    scenario.optimizer = settings_of(v);
+    let reference = scenario.segment_reference().expect("segments").unwrap();
+    let x0 = scenario.initial_state(&reference, 0.0);
+    let u_prev = scenario.previous_inputs();
+    PaperSetup {
+        scenario,
+        reference,
+        x0,
+        u_prev,
+    }
+}
+
+fn optimizer(ps: &PaperSetup, kind: SolverKind) -> TrajectoryOptimizer {
+    let mut s = ps.scenario.optimizer.clone();
+    s.solver = kind;
+    TrajectoryOptimizer::new(s, ps.scenario.vehicle).unwrap()
+}
+
+/// Solves a paper variant with both backends and checks it; returns the backend
+/// disagreement (x, objective).
+fn check_paper_variant(v: Variant) -> (f64, f64) {
+    let ps = paper_setup(v);
+    let mut own = optimizer(&ps, SolverKind::Own);
+    let mut cl = optimizer(&ps, SolverKind::Clarabel);
+    let io = own.solve(&ps.reference, 0.0, &ps.x0, &ps.u_prev).unwrap();
+    let ic = cl.solve(&ps.reference, 0.0, &ps.x0, &ps.u_prev).unwrap();
+    let qp = own.qp().clone();
+    assert_eq!(qp.n(), 100, "{v:?}: 2 inputs x 50 stages");
+    let rows = if v == Variant::LateralLimit { 50 } else { 0 };
+    assert_eq!(qp.m(), rows, "{v:?}");
+    assert_eq!(
+        qp.inequalities(),
+        200 + rows,
+        "{v:?}: both sides of both inputs"
+    );
+    assert_eq!(io.status, SolveStatus::Solved, "{v:?}");
+    assert_eq!(ic.status, SolveStatus::Solved, "{v:?}");
+    assert!(io.kkt.max() <= KKT_TOL, "{v:?}: {:?}", io.kkt);
+    let u_own = own.solution().to_vec();
+    let u_cl = cl.solution().to_vec();
+    let dx = rel_diff(&u_own, &u_cl);
+    let dj = (own.objective() - cl.objective()).abs() / (1.0 + cl.objective().abs());
+    assert!(dx <= AGREE_TOL, "{v:?}: U* disagreement {dx:e}");
+    assert!(dj <= AGREE_TOL, "{v:?}: J disagreement {dj:e}");
+
+    // J reported by the optimizer equals eq. 7 evaluated on its own nominal.
+    let s = own.settings().clone();
+    let q = SVector::from(s.state_weight);
+    let r0 = SVector::from(s.input_weight);
+    let rd: Vec<SVector<f64, NU>> = s
+        .difference_weights
+        .iter()
+        .map(|r| SVector::from(*r))
+        .collect();
+    let j_direct = direct_cost(
+        &q,
+        &r0,
+        &rd,
+        own.nominal(),
+        own.reference_window(),
+        &ps.u_prev,
+        &u_own,
+    );
+    assert!(
+        (own.objective() - j_direct).abs() <= CONDENSE_TOL * (1.0 + j_direct.abs()),
+        "{v:?}: J {} vs direct {}",
+        own.objective(),
+        j_direct
+    );
+
+    // Uniqueness: every warm start ends at the same U*.
+    let n = qp.n();
+    let m = qp.m();
+    let mut gi = GoldfarbIdnani::new(n, m);
+    let mut exact = ActiveSet::default();
+    let cold = gi.solve(&qp, None);
+    assert_eq!(cold.status, SolveStatus::Solved);
+    let u_cold = gi.x().to_vec();
+    assert!(
+        rel_diff(&u_cold, &u_own) <= UNIQUE_TOL,
+        "{v:?}: fresh solver"
+    );
+    gi.active_set(&mut exact);
+    let mut clarabel_set = ActiveSet::default();
+    let mut cl_solver = ClarabelSolver::new(n, m);
+    cl_solver.solve(&qp, None);
+    cl_solver.active_set(&mut clarabel_set);
+    let pattern = |f: &dyn Fn(usize) -> i8, rows: i8| ActiveSet {
+        bounds: (0..n).map(f).collect(),
+        rows: vec![rows; m],
+    };
+    let starts = [
+        ("exact", exact.clone()),
+        ("clarabel", clarabel_set),
+        ("empty", pattern(&|_| 0, 0)),
+        ("all lower", pattern(&|_| -1, 0)),
+        ("all upper", pattern(&|_| 1, 1)),
+        (
+            "alternating",
+            pattern(&|i| if i % 2 == 0 { -1 } else { 1 }, 1),
+        ),
+        (
+            "steer only",
+            pattern(&|i| if i % NU == 0 { 1 } else { 0 }, 0),
+        ),
+    ];
+    for (name, ws) in &starts {
+        let info = gi.solve(&qp, Some(ws));
+        assert_eq!(info.status, SolveStatus::Solved, "{v:?} warm {name}");
+        let d = rel_diff(gi.x(), &u_cold);
+        assert!(d <= UNIQUE_TOL, "{v:?} warm {name}: {d:e}");
+    }
+    // The optimizer's own warm path (same t: shift 0) and a cold re-solve.
+    let warm = own.solve(&ps.reference, 0.0, &ps.x0, &ps.u_prev).unwrap();
+    assert_eq!(warm.status, SolveStatus::Solved);
+    assert!(
+        rel_diff(own.solution(), &u_cold) <= UNIQUE_TOL,
+        "{v:?} optimizer warm"
+    );
+    own.reset_warm_start();
+    own.solve(&ps.reference, 0.0, &ps.x0, &ps.u_prev).unwrap();
+    assert!(
+        rel_diff(own.solution(), &u_cold) <= UNIQUE_TOL,
+        "{v:?} optimizer cold"
+    );
+
+    if v == Variant::LateralLimit {
+        // The row holds on the nominal and binds somewhere (positive multiplier on an
+        // upper side at y = Y_MAX).
+        let nominal = own.nominal();
+        let (_, y_rows) = own.multipliers();
+        let mut active = 0;
+        for k in 1..nominal.len() {
+            let y = nominal[k][idx::Y];
+            assert!(y <= Y_MAX + STATE_ROW_TOL, "{v:?}: y({k}) = {y}");
+            if y_rows[k - 1] > 0.0 {
+                assert!((y - Y_MAX).abs() <= STATE_ROW_TOL, "{v:?}: y({k}) = {y}");
+                active += 1;
+            }
+        }
+        assert!(active > 0, "{v:?}: y <= {Y_MAX} never binds");
+        let peak = own
+            .reference_window()
+            .iter()
+            .fold(f64::NEG_INFINITY, |a, x| a.max(x[idx::Y]));
+        assert!(
+            peak > Y_MAX,
+            "the reference must exceed the limit, peak {peak}"
+        );
+    }
+    (dx, dj)
+}
+
+// ---------------------------------------------------------------------------------------
+// Properties
+// ---------------------------------------------------------------------------------------
+
+proptest! {
+    #![proptest_config(config())]
+
+    /// Our solver meets the KKT conditions and agrees with Clarabel.
+    #[test]
+    fn random_qps_solve_and_backends_agree(case in qp_case()) {
+        prop_assert!(case.qp.max_violation(&case.x_feas) == 0.0);
+        let pair = solve_both(&case.qp);
+        check_pair(&pair).map_err(|e| {
+            TestCaseError::fail(format!("{e} (n = {}, m = {}, cond = {:.1e})",
+                case.qp.n(), case.qp.m(), case.cond))
+        })?;
+    }
+
+    /// Contradictory constraints are reported infeasible by both backends.
+    #[test]
+    fn infeasible_qps_are_reported_by_both(qp in infeasible_case()) {
+        let mut own = GoldfarbIdnani::new(qp.n(), qp.m());
+        let mut cl = ClarabelSolver::new(qp.n(), qp.m());
+        let so = own.solve(&qp, None);
+        let sc = cl.solve(&qp, None);
+        prop_assert_eq!(so.status, SolveStatus::Infeasible, "own {:?}\n{}", so, dump(&qp));
+        prop_assert_eq!(sc.status, SolveStatus::Infeasible, "clarabel {:?}\n{}", sc, dump(&qp));
+    }
+
+    /// A warm start from a perturbed active set (or the exact one) gives the cold optimum.
+    #[test]
+    fn warm_start_from_perturbed_active_set_equals_cold(
+        case in qp_case(),
+        flips in vec(proptest::option::weighted(0.3, -1i8..=1), 50),
+    ) {
+        let qp = &case.qp;
+        let (n, m) = (qp.n(), qp.m());
+        let mut s = GoldfarbIdnani::new(n, m);
+        let cold = s.solve(qp, None);
+        prop_assert_eq!(cold.status, SolveStatus::Solved);
+        let x_cold = s.x().to_vec();
+        let mut ws = ActiveSet::default();
+        s.active_set(&mut ws);
+        let exact = s.solve(qp, Some(&ws));
+        prop_assert_eq!(exact.status, SolveStatus::Solved);
+        prop_assert!(rel_diff(s.x(), &x_cold) <= WARM_TOL, "exact guess");
+        for (i, f) in flips.iter().take(n + m).enumerate() {
+            if let Some(side) = f {
+                if i < n { ws.bounds[i] = *side } else { ws.rows[i - n] = *side }
+            }
+        }
+        let warm = s.solve(qp, Some(&ws));
+        prop_assert_eq!(warm.status, SolveStatus::Solved);
+        prop_assert!(warm.kkt.max() <= KKT_TOL, "{:?}", warm.kkt);
+        let d = rel_diff(s.x(), &x_cold);
+        prop_assert!(d <= WARM_TOL, "perturbed guess {:?}: {:e}", ws, d);
+    }
+
+    /// The condensed cost and rows equal step-by-step simulation of the LTV model.
+    #[test]
+    fn condensed_prediction_equals_simulation(case in condense_case()) {
+        let (a, b, c) = stages_of(case.linearization, &case.params, case.beta, case.dt,
+            &case.window);
+        let spec = case.spec.clone();
+        let nn = spec.horizon;
+        let mut cd = Condenser::new(spec.clone());
+        let mut qp = cd.new_qp();
+        cd.condense(&a, &b, &c, &case.x0, &case.window, &case.u_prev, &mut qp);
+        let mut traj = vec![State::zeros(); nn + 1];
+        Condenser::<NX, NU>::simulate(&a, &b, &c, &case.x0, &case.u, &mut traj);
+        // Eq. 3 step by step, written out here rather than through `simulate`.
+        let mut x = case.x0;
+        for k in 0..nn {
+            let uk = Input::new(case.u[NU * k], case.u[NU * k + 1]);
+            x = a[k] * x + b[k] * uk + c[k];
+            prop_assert!((x - traj[k + 1]).amax() <= CONDENSE_TOL * (1.0 + x.amax()));
+        }
+        let j = direct_cost(&spec.q, &spec.r0, &spec.r_diff, &traj, &case.window,
+            &case.u_prev, &case.u);
+        let obj = qp.objective(&case.u);
+        let jq = obj + cd.constant();
+        let scale = 1.0 + j.abs() + obj.abs() + cd.constant().abs();
+        prop_assert!((jq - j).abs() <= CONDENSE_TOL * scale, "condensed {} direct {}", jq, j);
+        // Rows: rate rows first (A U - l = (u_k - u_{k-1}) - du_lo), then state rows
+        // (A U - u = g'x(k) - h).
+        let au = |r: usize| -> f64 { (0..qp.n()).map(|jj| qp.a[(r, jj)] * case.u[jj]).sum() };
+        let mut row = 0;
+        if let Some((lo, hi)) = spec.du {
+            for k in 0..nn {
+                for cc in 0..NU {
+                    let prev = if k == 0 { case.u_prev[0][cc] } else { case.u[NU * (k - 1) + cc] };
+                    let du = case.u[NU * k + cc] - prev;
+                    prop_assert!(((au(row) - qp.l[row]) - (du - lo[cc])).abs() <= CONDENSE_TOL);
+                    prop_assert!(((qp.u[row] - au(row)) - (hi[cc] - du)).abs() <= CONDENSE_TOL);
+                    row += 1;
+                }
+            }
+        }
+        for sr in &spec.state_rows {
+            for xk in traj.iter().skip(1) {
+                let want = sr.g.dot(xk) - sr.h;
+                let got = au(row) - qp.u[row];
+                let scale = 1.0 + sr.g.abs().dot(&xk.abs()) + sr.h.abs();
+                prop_assert!((want - got).abs() <= CONDENSE_TOL * scale,
+                    "row {}: {} vs {}", row, got, want);
+                prop_assert!(qp.l[row] == f64::NEG_INFINITY);
+                row += 1;
+            }
+        }
+        prop_assert_eq!(row, qp.m());
+    }
+
+    /// Analytic Jacobians of eq. 2 equal central finite differences.
+    #[test]
+    fn kinematic_jacobians_equal_finite_differences(
+        x in (-100.0..100.0f64, -10.0..10.0f64, -3.2..3.2f64, -0.6..0.6f64,
+              -5.0..40.0f64, -4.0..4.0f64)
+            .prop_map(|(s, y, th, d, v, a)| State::new(s, y, th, d, v, a)),
+        u in vec2(-0.6, 0.6).prop_map(|u| Input::new(u[0], 6.0 * u[1])),
+        (wheelbase, steer_lag, accel_lag) in (1.0..4.0f64, 0.5..8.0f64, 0.5..5.0f64),
+    ) {
+        let m = KinematicModel::new(KinematicParams { wheelbase, steer_lag, accel_lag });
+        let ja = m.jacobian_x(&x, &u);
+        let jb = m.jacobian_u(&x, &u);
+        for j in 0..NX {
+            let h = FD_STEP * (1.0 + x[j].abs());
+            let mut e = State::zeros();
+            e[j] = h;
+            let fd = (m.derivative(&(x + e), &u) - m.derivative(&(x - e), &u)) / (2.0 * h);
+            for i in 0..NX {
+                prop_assert!((fd[i] - ja[(i, j)]).abs() <= FD_TOL * (1.0 + ja[(i, j)].abs()),
+                    "df/dx[{},{}]: analytic {} fd {}", i, j, ja[(i, j)], fd[i]);
+            }
+        }
+        for j in 0..NU {
+            let h = FD_STEP * (1.0 + u[j].abs());
+            let mut e = Input::zeros();
+            e[j] = h;
+            let fd = (m.derivative(&x, &(u + e)) - m.derivative(&x, &(u - e))) / (2.0 * h);
+            for i in 0..NX {
+                prop_assert!((fd[i] - jb[(i, j)]).abs() <= FD_TOL * (1.0 + jb[(i, j)].abs()),
+                    "df/du[{},{}]: analytic {} fd {}", i, j, jb[(i, j)], fd[i]);
+            }
+        }
+    }
+
+    /// At theta = delta = 0 (and the optimizer's u_r = (delta_hat, alpha_hat)) eq. 3 and
+    /// the Euler-Taylor stage coincide except for the y-row's beta blend:
+    /// A[y, theta] = beta v dt (paper) against v dt (Jacobian). Both have
+    /// A[y, v] = (1 - beta) sin(0) dt = sin(0) dt = 0, the same B, and c = 0.
+    #[test]
+    fn paper_stage_equals_jacobian_stage_on_the_straight(
+        (s, y, v, alpha) in (-100.0..100.0f64, -10.0..10.0f64, -5.0..40.0f64, -4.0..4.0f64),
+        beta in 0.0..=1.0f64,
+        dt in 0.01..0.3f64,
+        (wheelbase, steer_lag, accel_lag) in (1.0..4.0f64, 0.5..8.0f64, 0.5..5.0f64),
+    ) {
+        let p = KinematicParams { wheelbase, steer_lag, accel_lag };
+        let xr = State::new(s, y, 0.0, 0.0, v, alpha);
+        let paper = paper_stage(&p, beta, dt, &xr);
+        let jac = jacobian_stage(&KinematicModel::new(p), dt, &xr, &Input::new(0.0, alpha));
+        for i in 0..NX {
+            for j in 0..NX {
+                let (pa, ja) = (paper.a[(i, j)], jac.a[(i, j)]);
+                if (i, j) == (idx::Y, idx::THETA) {
+                    // Differs by design: the beta blend of the two small-angle readings.
+                    prop_assert!((pa - beta * ja).abs() <= ARITH_TOL * (1.0 + ja.abs()));
+                    prop_assert!((ja - v * dt).abs() <= ARITH_TOL * (1.0 + ja.abs()));
+                } else {
+                    prop_assert!((pa - ja).abs() <= ARITH_TOL * (1.0 + ja.abs()),
+                        "A[{},{}]: paper {} jacobian {}", i, j, pa, ja);
+                }
+            }
+        }
+        prop_assert_eq!(paper.b, jac.b);
+        prop_assert!(jac.c.amax() <= ARITH_TOL * (1.0 + v.abs() + alpha.abs()), "c = {}", jac.c);
+        prop_assert!(paper.c == State::zeros());
+        // The difference is only in the theta column, so successors of states with
+        // theta = 0 agree.
+        let u = Input::new(0.05, 1.0);
+        let x = State::new(s + 1.0, y - 1.0, 0.0, 0.01, v + 1.0, alpha);
+        prop_assert!((paper.step(&x, &u) - jac.step(&x, &u)).amax()
+            <= ARITH_TOL * (1.0 + x.amax()));
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// The paper test
+// ---------------------------------------------------------------------------------------
+
+#[test]
+fn paper_problem_both_backends_unique_optimum() {
+    check_paper_variant(Variant::Paper);
+}
+
+#[test]
+fn paper_problem_jacobian_linearization() {
+    check_paper_variant(Variant::Jacobian);
+}
+
+#[test]
+fn paper_problem_difference_order_2() {
+    check_paper_variant(Variant::Order2);
+}
+
+#[test]
+fn paper_problem_difference_order_3() {
+    check_paper_variant(Variant::Order3);
+}
+
+#[test]
+fn paper_problem_with_active_lateral_limit() {
+    check_paper_variant(Variant::LateralLimit);
+}
+
+/// Runs ~200 random problems and the paper variants, prints the largest backend
+/// disagreement (for the team to quote) and asserts the [`AGREE_TOL`] bound.
+#[test]
+fn backend_disagreement_report() {
+    const PROBLEMS: usize = 200;
+    let mut runner = TestRunner::deterministic();
+    let strategy = qp_case();
+    let mut worst_x = (0.0f64, String::new());
+    let mut worst_j = 0.0f64;
+    let mut worst_kkt = 0.0f64;
+    for k in 0..PROBLEMS {
+        let case = strategy.new_tree(&mut runner).unwrap().current();
+        let pair = solve_both(&case.qp);
+        let tag = format!(
+            "random #{k}: n = {}, m = {}, cond = {:.1e}",
+            case.qp.n(),
+            case.qp.m(),
+            case.cond
+        );
+        if let Err(e) = check_pair(&pair) {
+            panic!("{tag}: {e}");
+        }
+        if pair.x_disagreement() > worst_x.0 {
+            worst_x = (pair.x_disagreement(), tag);
+        }
+        worst_j = worst_j.max(pair.obj_disagreement());
+        worst_kkt = worst_kkt.max(pair.own_kkt).max(pair.own_kkt_independent);
+    }
+    for v in VARIANTS {
+        let (dx, dj) = check_paper_variant(v);
+        eprintln!("paper {v:?}: U* disagreement {dx:.2e}, J disagreement {dj:.2e}");
+        if dx > worst_x.0 {
+            worst_x = (dx, format!("paper {v:?}"));
+        }
+        worst_j = worst_j.max(dj);
+    }
+    eprintln!(
+        "backend disagreement over {PROBLEMS} random QPs + {} paper variants: \
+         max |x_own - x_cl|_inf / (1 + |x_cl|_inf) = {:.2e} ({}), max objective {:.2e}; \
+         max own KKT residual (random) {:.2e}",
+        VARIANTS.len(),
+        worst_x.0,
+        worst_x.1,
+        worst_j,
+        worst_kkt
+    );
+    assert!(worst_x.0 <= AGREE_TOL && worst_j <= AGREE_TOL);
+}
+
+#[test]
+#[ignore]
+fn zz_explore_infeasible() {
+    let mut runner = TestRunner::deterministic();
+    let mut best: Option<DenseQp> = None;
+    for n in 2..=30usize {
+        for boxed in [true, false] {
+            let strat = infeasible_case_dims(n, boxed);
+            let mut fails_own = 0;
+            let mut fails_cl = 0;
+            for _ in 0..300 {
+                let qp = strat.new_tree(&mut runner).unwrap().current();
+                let st = GoldfarbIdnani::new(qp.n(), qp.m()).solve(&qp, None).status;
+                let sc = ClarabelSolver::new(qp.n(), qp.m()).solve(&qp, None).status;
+                if st != SolveStatus::Infeasible {
+                    fails_own += 1;
+                    if best
+                        .as_ref()
+                        .is_none_or(|b| b.n() * (b.m() + 1) > qp.n() * (qp.m() + 1))
+                    {
+                        best = Some(qp.clone());
+                    }
+                }
+                if sc != SolveStatus::Infeasible {
+                    fails_cl += 1;
+                }
+            }
+            eprintln!(
+                "n = {n} boxed {boxed}: own {fails_own}/300, clarabel {fails_cl}/300 not infeasible"
+            );
+        }
+    }
+    if let Some(q) = best {
+        eprintln!("{}", dump(&q));
+    }
+}
+
+#[test]
+#[ignore]
+fn zz_repro() {
+    let mut qp = DenseQp::zeros(3, 2);
+    qp.p = DMatrix::from_row_slice(
+        3,
+        3,
+        &[
+            0.6910655703106331,
+            -0.16996447382881724,
+            -0.4839517408191417,
+            -0.16996447382881724,
+            3.7746606285229243,
+            1.737962202175369,
+            -0.4839517408191417,
+            1.737962202175369,
+            3.154004194451529,
+        ],
+    );
+    qp.q = nalgebra::DVector::from_vec(vec![
+        0.026609973995592673,
+        9.151787787687798,
+        1.9605393202679164,
+    ]);
+    for i in 0..3 {
+        qp.lb[i] = -1.0;
+        qp.ub[i] = 1.0;
+    }
+    qp.a = DMatrix::from_row_slice(
+        2,
+        3,
+        &[
+            -0.18962000645758273,
+            -0.941871208011213,
+            -0.45750885619342374,
+            -0.2991869447070093,
+            0.8117745040231165,
+            0.4059159242937851,
+        ],
+    );
+    qp.l[0] = -0.6095056091367451;
+    qp.u[0] = 0.9684191703904945;
+    qp.l[1] = 2.516877373023911;
+    let mut s = GoldfarbIdnani::new(3, 2);
+    let info = s.solve(&qp, None);
+    let mut ws = ActiveSet::default();
+    s.active_set(&mut ws);
+    eprintln!(
+        "{info:?}\nx = {:?}\nactive {:?}\nyb {:?} yr {:?}",
+        s.x(),
+        ws,
+        s.y_bounds(),
+        s.y_rows()
+    );
+    let mut cl = ClarabelSolver::new(3, 2);
+    eprintln!("clarabel {:?}", cl.solve(&qp, None).status);
+    // variants: drop row 0 / identity P / no q
+    let mut q2 = qp.clone();
+    q2.l[0] = f64::NEG_INFINITY;
+    q2.u[0] = f64::INFINITY;
+    eprintln!(
+        "without row 0: {:?}",
+        GoldfarbIdnani::new(3, 2).solve(&q2, None).status
+    );
+    let mut q3 = qp.clone();
+    q3.p = DMatrix::identity(3, 3);
+    eprintln!(
+        "P = I: {:?}",
+        GoldfarbIdnani::new(3, 2).solve(&q3, None).status
+    );
+    let mut q4 = qp.clone();
+    q4.q.fill(0.0);
+    eprintln!(
+        "q = 0: {:?}",
+        GoldfarbIdnani::new(3, 2).solve(&q4, None).status
+    );
+}
