@@ -7,6 +7,7 @@ mod io;
 mod model_check;
 mod optimize;
 mod plot;
+mod report;
 mod run;
 
 use std::path::PathBuf;
@@ -23,7 +24,7 @@ use mptrack::scenario::Scenario;
     about = "Model predictive trajectory optimization and TVLQR tracking for on-road vehicles",
     long_about = "Model predictive trajectory optimization and tracking for on-road autonomous \
                   vehicles, after Liu, Paden and Ozguner. With no command, runs the built-in \
-                  default (the paper's trajectory-optimization test) into ./out/optimize."
+                  default: `run` on the evasive lane change of Sec. IV.B, into ./out/run."
 )]
 struct Cli {
     #[command(subcommand)]
@@ -74,7 +75,7 @@ enum Command {
     },
     /// The closed loop (Sec. IV.B): optimizer + TVLQR against the nonlinear plant.
     Run {
-        /// Scenario TOML file; default: the built-in closed-loop scenario.
+        /// Scenario TOML file; default: the built-in evasive lane change (Sec. IV.B).
         scenario: Option<PathBuf>,
         /// Output folder.
         #[arg(long, default_value = "out/run")]
@@ -116,12 +117,13 @@ fn main() -> ExitCode {
 }
 
 fn run(cli: Cli) -> anyhow::Result<()> {
-    let command = cli.command.unwrap_or(Command::Optimize {
+    let command = cli.command.unwrap_or(Command::Run {
         scenario: None,
-        reference: None,
-        out: PathBuf::from("out/optimize"),
+        out: PathBuf::from("out/run"),
+        seed: None,
         solver: None,
-        dump_qp: false,
+        reference: None,
+        compare: false,
     });
     match command {
         Command::Optimize {
@@ -159,7 +161,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         } => {
             let ls = match scenario {
                 Some(p) => io::load_scenario(&p)?,
-                None => default_run_scenario()?,
+                None => io::builtin(Scenario::evasive_lane_change()),
             };
             run::run(
                 &ls,
@@ -175,8 +177,3 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     }
 }
 
-/// The built-in closed-loop scenario: the lane change shipped in `scenarios/`.
-fn default_run_scenario() -> anyhow::Result<io::LoadedScenario> {
-    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../scenarios/lane_change.toml");
-    io::load_scenario(&path)
-}

@@ -7,7 +7,9 @@ use indicatif::{ProgressBar, ProgressStyle};
 use mptrack::control::{Scheme, reference_inputs};
 use mptrack::model::{State, idx};
 use mptrack::qp::SolverKind;
+use mptrack::planner::Plan;
 use mptrack::reference::Reference;
+use mptrack::safety::SafetyMetrics;
 use mptrack::sim::{ClosedLoop, ClosedLoopSettings, Metrics, SimResult};
 use rayon::prelude::*;
 use serde_json::json;
@@ -35,6 +37,8 @@ pub struct Prepared {
     pub settings: ClosedLoopSettings,
     /// Reference (before extension).
     pub reference: Reference,
+    /// The motion plan, when the reference comes from the planner.
+    pub plan: Option<Plan>,
 }
 
 /// Applies the overrides and loads the reference.
@@ -46,11 +50,31 @@ pub fn prepare(ls: &LoadedScenario, o: &RunOptions) -> Result<Prepared> {
     if let Some(s) = o.solver {
         settings.optimizer.solver = s;
     }
+    if o.reference.is_none()
+        && let Some(plan) = ls.scenario.plan()
+    {
+        let plan = plan.with_context(|| format!("motion planner on {}", ls.origin))?;
+        return Ok(Prepared { settings, reference: plan.reference.clone(), plan: Some(plan) });
+    }
     let reference = io::load_reference(ls, o.reference.as_deref())?;
-    Ok(Prepared {
-        settings,
-        reference,
-    })
+    Ok(Prepared { settings, reference, plan: None })
+}
+
+/// `reference_plan.csv`: the planner's reference, `t, s, y, theta, v`.
+pub fn write_plan(path: &Path, plan: &Plan) -> Result<()> {
+    let r = &plan.reference;
+    io::write_csv(
+        path,
+        &["t", "s", "y", "theta", "v"],
+        r.times().iter().zip(r.states()).map(|(t, x)| vec![*t, x[idx::S], x[idx::Y], x[idx::THETA], x[idx::V]]),
+    )
+}
+
+/// Safety metrics of the actual trajectory, when the scenario has a road.
+pub fn safety(ls: &LoadedScenario, res: &SimResult) -> Option<SafetyMetrics> {
+    let sc = &ls.scenario;
+    let (road, host) = (sc.road.as_ref()?, sc.host.as_ref()?);
+    Some(mptrack::safety::evaluate(res.log.iter().map(|r| (r.t, &r.plant)), road, host, &sc.actors))
 }
 
 /// Runs one closed loop with a progress bar (if `show`), returning the loop and result.
@@ -86,11 +110,26 @@ pub fn simulate(p: &Prepared, origin: &str, show: bool) -> Result<(ClosedLoop, S
 pub fn run(ls: &LoadedScenario, o: &RunOptions) -> Result<()> {
     let p = prepare(ls, o)?;
     io::ensure_dir(&o.out)?;
+    if let Some(plan) = &p.plan {
+        write_plan(&o.out.join("reference_plan.csv"), plan)?;
+        println!(
+            "motion plan: {} (cost {:.1}, {} of {} candidates feasible)",
+            plan.maneuver, plan.cost, plan.feasible, plan.candidates
+        );
+    }
     let (cl, res) = simulate(&p, &ls.origin, true)?;
     write_log(&o.out.join("log.csv"), &res)?;
-    io::write_json(&o.out.join("metrics.json"), &metrics_json(&res.metrics))?;
+    let safety = safety(ls, &res);
+    let mut metrics = metrics_json(&res.metrics);
+    if let Some(sm) = &safety {
+        metrics["safety"] = serde_json::to_value(sm)?;
+    }
+    io::write_json(&o.out.join("metrics.json"), &metrics)?;
     plot_run(&o.out, &cl, &res, &p.settings)?;
     print_summary(&ls.origin, &p, &res.metrics);
+    if let Some(sm) = &safety {
+        print_safety(sm);
+    }
     if o.compare {
         compare(ls, &p, &o.out)?;
     }
@@ -138,6 +177,20 @@ fn print_summary(origin: &str, p: &Prepared, m: &Metrics) {
     println!(
         "  max |lateral accel| {:.3} m/s^2, max |jerk| {:.3} m/s^3, max |steer rate| {:.4} rad/s, realtime factor {:.0}",
         m.max_abs_lateral_accel, m.max_abs_jerk, m.max_abs_steer_rate, m.realtime_factor
+    );
+}
+
+fn print_safety(sm: &SafetyMetrics) {
+    let fmt_h = |h: Option<f64>| h.map(|v| format!("{v:.2} s")).unwrap_or_else(|| "none (no leader)".into());
+    println!("  safety (actual trajectory):");
+    for (name, d) in &sm.min_distance {
+        println!("    min distance to {name:<12} {d:>8.3} m");
+    }
+    println!(
+        "    min time headway {} (in lane: {}), overlap: {}",
+        fmt_h(sm.min_time_headway),
+        fmt_h(sm.min_time_headway_settled),
+        if sm.overlap { "YES" } else { "no" }
     );
 }
 
@@ -329,10 +382,7 @@ pub fn compare(ls: &LoadedScenario, p: &Prepared, out: &Path) -> Result<()> {
         .map(|(scheme, label)| {
             let mut settings = p.settings.clone();
             settings.controller.scheme = *scheme;
-            let q = Prepared {
-                settings,
-                reference: p.reference.clone(),
-            };
+            let q = Prepared { settings, reference: p.reference.clone(), plan: None };
             let (_, res) = simulate(&q, &ls.origin, false)?;
             Ok((*scheme, *label, res.metrics))
         })

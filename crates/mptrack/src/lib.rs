@@ -24,6 +24,7 @@ pub mod plant;
 pub mod qp;
 pub mod reference;
 pub mod road;
+pub mod safety;
 pub mod scenario;
 pub mod sim;
 

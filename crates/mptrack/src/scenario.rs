@@ -13,6 +13,8 @@ use crate::lqr::LqrSettings;
 use crate::model::{Input, KinematicParams, NU, NX, State, idx};
 use crate::optimizer::OptimizerSettings;
 use crate::plant::PlantParams;
+use crate::planner::{Plan, PlanError, PlannerParams};
+use crate::road::{Actor, HostParams, RoadParams};
 use crate::reference::{Reference, Segment};
 use crate::sim::{ClosedLoopSettings, SimulationSettings};
 
@@ -75,6 +77,19 @@ pub struct Scenario {
     /// `[simulation]`: duration, seed, initial plant state.
     #[serde(default)]
     pub simulation: SimulationSettings,
+    /// `[road]`: lanes, lane width, speed limit. With `[host]`, the reference comes from
+    /// the motion planner.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub road: Option<RoadParams>,
+    /// `[host]`: the host's initial pose and speed and its size.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub host: Option<HostParams>,
+    /// `[[actors]]`: other road users (rectangles at constant speed; 0 = parked).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub actors: Vec<Actor>,
+    /// `[planner]`: the motion planner.
+    #[serde(default)]
+    pub planner: PlannerParams,
 }
 
 /// Where the reference comes from, once the scenario is parsed.
@@ -118,6 +133,34 @@ impl Scenario {
                     "must be finite",
                 ));
             }
+        }
+        match (&self.road, &self.host, &self.reference) {
+            (Some(_), Some(_), Some(_)) => {
+                return Err(SettingsError::new(
+                    "reference",
+                    "a scenario with [road] and [host] is planned by the motion planner: \
+                     remove [reference] or the [host] section",
+                ));
+            }
+            (None, Some(_), _) => {
+                return Err(SettingsError::new("road", "[host] needs a [road] section"));
+            }
+            (Some(_), None, _) => {
+                return Err(SettingsError::new("host", "[road] needs a [host] section"));
+            }
+            _ => {}
+        }
+        if !self.actors.is_empty() && self.road.is_none() {
+            return Err(SettingsError::new("actors", "[[actors]] need a [road] and a [host]"));
+        }
+        if self.road.is_some() && (self.planner.dt - self.optimizer.dt).abs() > 1e-12 {
+            return Err(SettingsError::new(
+                "planner.dt",
+                format!(
+                    "must equal optimizer.dt = {} s (the planner's rows are the optimizer's grid), got {}",
+                    self.optimizer.dt, self.planner.dt
+                ),
+            ));
         }
         if let Some(r) = &self.reference {
             match (&r.csv, &r.segments) {
@@ -193,8 +236,25 @@ impl Scenario {
             .collect()
     }
 
+    /// Whether the reference comes from the motion planner (`[road]` and `[host]`).
+    pub fn is_planned(&self) -> bool {
+        self.road.is_some() && self.host.is_some()
+    }
+
+    /// Runs the motion planner, when the scenario has a road and a host.
+    pub fn plan(&self) -> Option<Result<Plan, PlanError>> {
+        let (road, host) = (self.road.as_ref()?, self.host.as_ref()?);
+        Some(crate::planner::plan(road, host, &self.actors, &self.planner))
+    }
+
     /// The settings of a closed-loop run of this scenario.
     pub fn closed_loop_settings(&self) -> ClosedLoopSettings {
+        let mut simulation = self.simulation.clone();
+        if simulation.initial_state.is_none()
+            && let Some(h) = &self.host
+        {
+            simulation.initial_state = Some(h.initial_state().into());
+        }
         ClosedLoopSettings {
             vehicle: self.vehicle,
             optimizer: self.optimizer.clone(),
@@ -202,7 +262,7 @@ impl Scenario {
             controller: self.controller,
             plant: self.plant,
             filter: self.filter,
-            simulation: self.simulation.clone(),
+            simulation,
             previous_inputs: self.previous_inputs(),
         }
     }
@@ -244,6 +304,33 @@ impl Scenario {
         }
     }
 
+    /// The evasive lane change of Sec. IV.B (the default of `mptrack run`): two lanes of
+    /// 3.5 m, speed limit 27 m/s; the host in the right lane at 25 m/s; a van (5.5 × 2.1 m)
+    /// pulled over at s = 230 m, y = 1.2 m, partly blocking the right lane; a car cruising
+    /// at 22 m/s in the left lane 30 m ahead, which the host must merge behind with a
+    /// 1.8 s time headway; a 21 s plan, 15 s of closed loop. Equal to
+    /// `scenarios/evasive_lane_change.toml`.
+    pub fn evasive_lane_change() -> Self {
+        let host = HostParams::new([0.0, 1.75, 0.0, 25.0]);
+        let van = Actor::new("van", 230.0, 1.2, 0.0).with_size(5.5, 2.1);
+        let car = Actor::new("car", 30.0, 5.25, 22.0).with_size(4.8, 1.9);
+        Self {
+            name: Some("evasive lane change (Sec. IV.B)".into()),
+            road: Some(RoadParams {
+                lanes: 2,
+                lane_width: 3.5,
+                speed_limit: 27.0,
+            }),
+            host: Some(host),
+            actors: vec![van, car],
+            planner: PlannerParams {
+                horizon: 21.0,
+                ..PlannerParams::default()
+            },
+            ..Self::closed_loop_defaults()
+        }
+    }
+
     /// Defaults for every section, with no reference.
     pub fn closed_loop_defaults() -> Self {
         Self {
@@ -257,6 +344,10 @@ impl Scenario {
             plant: PlantParams::default(),
             filter: FilterParams::default(),
             simulation: SimulationSettings::default(),
+            road: None,
+            host: None,
+            actors: Vec::new(),
+            planner: PlannerParams::default(),
         }
     }
 }
@@ -277,6 +368,21 @@ mod tests {
         assert!(e.to_string().contains("optimizer.beta"), "{e}");
         let e = Scenario::from_toml_str("[optimizer]\ninput_weight = [0.1, -1]\n").unwrap_err();
         assert!(e.to_string().contains("optimizer.input_weight[1]"), "{e}");
+    }
+
+    #[test]
+    fn evasive_file_equals_builtin() {
+        let text = include_str!("../../../scenarios/evasive_lane_change.toml");
+        assert_eq!(Scenario::from_toml_str(text).unwrap(), Scenario::evasive_lane_change());
+    }
+
+    #[test]
+    fn paper_file_equals_builtin() {
+        let text = include_str!("../../../scenarios/paper_trajectory_optimization.toml");
+        assert_eq!(
+            Scenario::from_toml_str(text).unwrap(),
+            Scenario::paper_trajectory_optimization()
+        );
     }
 
     #[test]

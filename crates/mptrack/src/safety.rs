@@ -1,0 +1,60 @@
+//! Safety metrics of a run on a road: clearances to every actor, time headway, overlap.
+//!
+//! For the host at state `x(t)` and each actor `j` at its predicted pose at `t`:
+//! `d_j = min_t dist(F_host(x(t)), F_j(t))`, the smallest Euclidean distance between the
+//! two footprint rectangles (0 when they overlap), and the time headway
+//! `h(t) = g_lead(t) / v(t)` to the nearest actor ahead in the lanes the host occupies.
+//! `min_time_headway_settled` takes the minimum only over the times the host's footprint
+//! lies within one lane (outside lane changes), where the headway rule applies.
+
+use serde::Serialize;
+
+use crate::model::State;
+use crate::road::{Actor, HostParams, RoadParams, actor_footprint, distance, time_headway};
+
+/// Safety metrics (`"safety"` in `metrics.json`).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SafetyMetrics {
+    /// Smallest footprint distance to each actor over the run [m], by actor name.
+    pub min_distance: std::collections::BTreeMap<String, f64>,
+    /// Smallest time headway over the run [s]; `None` when no actor ever leads.
+    pub min_time_headway: Option<f64>,
+    /// Smallest time headway while the host is within one lane [s].
+    pub min_time_headway_settled: Option<f64>,
+    /// Whether the host's footprint overlapped an actor's at any logged time.
+    pub overlap: bool,
+}
+
+/// Evaluates the metrics over `(t, x)` samples of the host's actual trajectory.
+pub fn evaluate<'a>(
+    samples: impl IntoIterator<Item = (f64, &'a State)>,
+    road: &RoadParams,
+    host: &HostParams,
+    actors: &[Actor],
+) -> SafetyMetrics {
+    let mut min_d = vec![f64::INFINITY; actors.len()];
+    let mut h_all = f64::INFINITY;
+    let mut h_settled = f64::INFINITY;
+    for (t, x) in samples {
+        let fp = host.footprint(x);
+        for (j, a) in actors.iter().enumerate() {
+            min_d[j] = min_d[j].min(distance(&fp, &actor_footprint(a, t)));
+        }
+        let h = time_headway(x, host, actors, t, road);
+        h_all = h_all.min(h);
+        if road.lanes_of(&fp).is_some_and(|span| span.first == span.last) {
+            h_settled = h_settled.min(h);
+        }
+    }
+    let finite = |h: f64| if h.is_finite() { Some(h) } else { None };
+    SafetyMetrics {
+        overlap: min_d.iter().any(|d| *d <= 0.0),
+        min_distance: actors
+            .iter()
+            .zip(&min_d)
+            .map(|(a, d)| (a.name.clone(), *d))
+            .collect(),
+        min_time_headway: finite(h_all),
+        min_time_headway_settled: finite(h_settled),
+    }
+}
