@@ -142,6 +142,17 @@ fn variants() -> Vec<(&'static str, Box<dyn Fn(&mut OptimizerSettings)>)> {
     ]
 }
 
+/// The counter itself: a zero from the tests below means something only if it sees
+/// allocations when there are some.
+#[test]
+fn counter_sees_allocations() {
+    let (n, v) = allocations(|| vec![0u8; 64]);
+    assert_eq!(v.len(), 64);
+    assert_eq!(n, 1);
+    let (n, _) = allocations(|| 1 + 1);
+    assert_eq!(n, 0);
+}
+
 #[test]
 fn goldfarb_idnani_solve_allocates_nothing() {
     for (name, edit) in variants() {

@@ -1,0 +1,164 @@
+//! Scenario tests of the closed loop (Sec. IV.B) with physical assertions.
+
+use mptrack::model::{State, idx};
+use mptrack::reference::Reference;
+use mptrack::scenario::Scenario;
+use mptrack::sim::{ClosedLoop, SimResult};
+
+fn scenario_dir() -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenarios")
+}
+
+fn load(name: &str) -> Scenario {
+    let text = std::fs::read_to_string(scenario_dir().join(name)).unwrap();
+    Scenario::from_toml_str(&text).unwrap_or_else(|e| panic!("{name}: {e}"))
+}
+
+fn reference_of(sc: &Scenario) -> Reference {
+    if let Some(plan) = sc.plan() {
+        return plan.expect("shipped scenarios are plannable").reference;
+    }
+    match sc.reference.as_ref().and_then(|r| r.csv.as_ref()) {
+        Some(csv) => {
+            let text = std::fs::read_to_string(scenario_dir().join(csv)).unwrap();
+            Reference::from_csv_str(&text).unwrap()
+        }
+        None => sc.segment_reference().unwrap().unwrap(),
+    }
+}
+
+fn run(sc: &Scenario) -> SimResult {
+    let reference = reference_of(sc);
+    let mut cl = ClosedLoop::new(&sc.closed_loop_settings(), &reference).unwrap();
+    cl.run(&mut |_| {})
+}
+
+/// The targets for the lane change with the default noise.
+const LAT_RMS_TARGET: f64 = 0.05;
+const LAT_MAX_TARGET: f64 = 0.15;
+
+/// Scale of the lateral deviation a steering-measurement error can cause before the loop
+/// reacts: a steering error `e` acting for about one steering-lag time constant
+/// `T = 1/lambda_1` moves the car by `1/2 (v^2 / L) e T^2`; with `e = sigma_delta`
+/// (0.002 rad), v = 25 m/s, L = 2.8 m, T = 0.25 s this is 0.014 m. The noisy run's lateral
+/// RMS may exceed the noise-free one by at most that much.
+fn noise_lateral_scale(sc: &Scenario, v: f64) -> f64 {
+    let t = 1.0 / sc.plant.steer_lag;
+    0.5 * v * v / sc.plant.wheelbase * sc.plant.noise.delta_std * t * t
+}
+
+#[test]
+fn lane_change_with_noise_stays_within_the_lateral_bounds() {
+    let sc = load("lane_change.toml");
+    let noisy = run(&sc);
+    let mut clean_sc = sc.clone();
+    clean_sc.plant.noise.delta_std = 0.0;
+    clean_sc.plant.noise.alpha_std = 0.0;
+    let clean = run(&clean_sc);
+    let m = &noisy.metrics;
+    assert_eq!(m.qp.failures, 0);
+    assert!(m.rms.lat <= LAT_RMS_TARGET, "lateral RMS {}", m.rms.lat);
+    assert!(m.max.lat <= LAT_MAX_TARGET, "lateral max {}", m.max.lat);
+    let scale = noise_lateral_scale(&sc, 25.0);
+    assert!(
+        m.rms.lat <= clean.metrics.rms.lat + scale,
+        "noise adds {} m > {scale} m",
+        m.rms.lat - clean.metrics.rms.lat
+    );
+}
+
+#[test]
+fn same_seed_gives_a_bit_identical_log() {
+    let sc = load("lane_change.toml");
+    let a = run(&sc);
+    let b = run(&sc);
+    assert_eq!(a.log.len(), b.log.len());
+    for (ra, rb) in a.log.iter().zip(&b.log) {
+        // PartialEq on f64 is exact: bit-identical for finite values.
+        assert_eq!(ra, rb, "t = {}", ra.t);
+    }
+    let mut other = sc.clone();
+    other.simulation.seed += 1;
+    let c = run(&other);
+    assert!(a.log.iter().zip(&c.log).any(|(ra, rc)| ra.u_cmd != rc.u_cmd));
+}
+
+/// Rounding of the LTV prediction and the Riccati pass over 15 s: errors of order 1e-12.
+const ZERO_ERROR_TOL: f64 = 1e-9;
+
+#[test]
+fn zero_error_stays_zero_on_a_straight_road_without_noise() {
+    // The plant without drag, rolling resistance or noise equals eq. 2 with the same lags,
+    // so a vehicle on a straight constant-speed reference never leaves it.
+    let mut sc = Scenario::closed_loop_defaults();
+    sc.plant.drag_coefficient = 0.0;
+    sc.plant.rolling_resistance = 0.0;
+    sc.plant.noise.delta_std = 0.0;
+    sc.plant.noise.alpha_std = 0.0;
+    let n = 250;
+    let t: Vec<f64> = (0..=n).map(|k| k as f64 * 0.1).collect();
+    let x: Vec<State> = t.iter().map(|tk| State::new(20.0 * tk, 1.75, 0.0, 0.0, 20.0, 0.0)).collect();
+    let reference = Reference::new(t, x).unwrap();
+    let mut cl = ClosedLoop::new(&sc.closed_loop_settings(), &reference).unwrap();
+    let res = cl.run(&mut |_| {});
+    let m = res.metrics;
+    for e in [m.max.lon, m.max.lat, m.max.heading, m.max.speed] {
+        assert!(e < ZERO_ERROR_TOL, "{m:?}");
+    }
+    for row in &res.log {
+        assert!(row.u_cmd.amax() < ZERO_ERROR_TOL, "t = {}: {:?}", row.t, row.u_cmd);
+        assert!(row.plant[idx::DELTA].abs() < ZERO_ERROR_TOL);
+    }
+}
+
+/// Lateral RMS against the planned reference allowed for the planned scenarios: twice the
+/// single-lane-change target, since the plans brake and steer at once (Sec. IV.B).
+const PLANNED_LAT_RMS_BOUND: f64 = 0.1;
+/// The planner allows the post-merge gap to fall short of the headway rule by 0.25 m for
+/// up to 1 s (`planner.headway_grace`); tracking errors add their longitudinal RMS.
+const HEADWAY_SLACK_S: f64 = 0.1;
+
+#[test]
+fn shipped_planned_scenarios_are_safe_and_tracked() {
+    for name in [
+        "evasive_lane_change.toml",
+        "slow_lead_lane_change.toml",
+        "double_lane_change.toml",
+    ] {
+        let sc = load(name);
+        let res = run(&sc);
+        let m = &res.metrics;
+        assert_eq!(m.qp.failures, 0, "{name}");
+        assert!(m.rms.lat <= PLANNED_LAT_RMS_BOUND, "{name}: lateral RMS {}", m.rms.lat);
+        let (road, host) = (sc.road.as_ref().unwrap(), sc.host.as_ref().unwrap());
+        let safety = mptrack::safety::evaluate(
+            res.log.iter().map(|r| (r.t, &r.plant)),
+            road,
+            host,
+            &sc.actors,
+        );
+        assert!(!safety.overlap, "{name}: {safety:?}");
+        for (actor, d) in &safety.min_distance {
+            assert!(*d >= sc.planner.safety_margin, "{name}: {actor} at {d} m");
+        }
+        if let Some(h) = safety.min_time_headway_settled {
+            assert!(h >= sc.planner.time_headway - HEADWAY_SLACK_S, "{name}: headway {h} s");
+        }
+        // Every logged value is finite: the vehicle never receives NaN.
+        assert!(res.log.iter().all(|r| r.u_cmd.iter().all(|v| v.is_finite())));
+    }
+}
+
+#[test]
+fn evasive_builtin_changes_lanes_before_the_van() {
+    let sc = Scenario::evasive_lane_change();
+    let res = run(&sc);
+    let van = &sc.actors[0];
+    // By the time the host's rear axle reaches the van's rear, it is in the left lane.
+    let row = res
+        .log
+        .iter()
+        .find(|r| r.plant[idx::S] >= van.s - van.length / 2.0 - 5.0)
+        .expect("the host reaches the van within 15 s");
+    assert!(row.plant[idx::Y] > 3.5, "y = {} at s = {}", row.plant[idx::Y], row.plant[idx::S]);
+}
