@@ -1,11 +1,16 @@
-//! `mptrack bench`: build+solve times of the paper test for each backend, cold and warm.
+//! `mptrack bench`: build+solve times of the paper test for each backend, cold and warm;
+//! the TVLQR pass, the control step and the closed loop's realtime factor.
 //!
 //! Speed is measured here (and in `cargo bench`), never asserted in tests.
 
 use std::time::Instant;
 
 use anyhow::Result;
+use mptrack::control::Controller;
+use mptrack::lqr::Tvlqr;
+use mptrack::model::Input;
 use mptrack::optimizer::TrajectoryOptimizer;
+use mptrack::sim::ClosedLoop;
 use mptrack::qp::{SolveStatus, SolverKind};
 use mptrack::scenario::Scenario;
 use serde_json::json;
@@ -73,6 +78,75 @@ pub fn measure(kind: SolverKind, warm: bool, solves: usize) -> Result<Case> {
     })
 }
 
+/// Timing statistics [us] of a sample.
+fn stats(mut v: Vec<f64>) -> serde_json::Value {
+    v.sort_by(f64::total_cmp);
+    let mean = v.iter().sum::<f64>() / v.len().max(1) as f64;
+    json!({"samples": v.len(), "mean_us": mean, "median_us": percentile(&v, 0.5),
+           "p99_us": percentile(&v, 0.99), "max_us": v.last().copied().unwrap_or(f64::NAN)})
+}
+
+/// The TVLQR backward pass (default horizon: 250 steps, 12 states) about the evasive
+/// scenario's planned reference, `passes` times.
+fn measure_tvlqr(passes: usize) -> Result<serde_json::Value> {
+    let sc = Scenario::evasive_lane_change();
+    let plan = sc.plan().expect("built-in has a road")?;
+    let settings = &sc.feedback;
+    let h = settings.horizon_steps(sc.optimizer.horizon_time());
+    let mut lqr = Tvlqr::new(settings, sc.vehicle, h)?;
+    let x: Vec<_> = (0..=h)
+        .map(|k| plan.reference.sample(2.0 + k as f64 * settings.dt))
+        .collect();
+    let u = vec![Input::zeros(); h];
+    let mut samples = Vec::with_capacity(passes);
+    for _ in 0..passes {
+        let t = Instant::now();
+        let status = lqr.update(&x, &u);
+        samples.push(t.elapsed().as_secs_f64() * 1e6);
+        anyhow::ensure!(status.is_updated(), "TVLQR pass failed: {status:?}");
+    }
+    let mut v = stats(samples);
+    v["horizon_steps"] = json!(h);
+    Ok(v)
+}
+
+/// Every control step of the evasive lane change, timed one by one, over `runs` runs; and
+/// the realtime factor of each whole run (controller, sensor and plant at 1 ms).
+fn measure_closed_loop(
+    runs: usize,
+) -> Result<(serde_json::Value, serde_json::Value, serde_json::Value)> {
+    let sc = Scenario::evasive_lane_change();
+    let plan = sc.plan().expect("built-in has a road")?;
+    let settings = sc.closed_loop_settings();
+    let mut plain = Vec::new();
+    let mut replan = Vec::new();
+    let mut factors = Vec::new();
+    for _ in 0..runs {
+        let mut cl = ClosedLoop::new(&settings, &plan.reference)?;
+        let dt = cl.controller.dt();
+        let steps = (cl.duration / dt + 1e-9).floor() as usize;
+        let start = Instant::now();
+        for k in 0..steps {
+            let t = cl.t0 + k as f64 * dt;
+            let y = cl.sensor.measure(&cl.plant.state());
+            let t_step = Instant::now();
+            let out = cl.controller.step(t, &y);
+            let us = t_step.elapsed().as_secs_f64() * 1e6;
+            if out.solve.is_some() {
+                replan.push(us);
+            } else {
+                plain.push(us);
+            }
+            cl.plant.advance(&out.u_cmd, dt);
+        }
+        factors.push(cl.duration / start.elapsed().as_secs_f64());
+    }
+    factors.sort_by(f64::total_cmp);
+    let rf = json!({"runs": runs, "duration_s": settings.simulation.duration,
+        "realtime_factor_median": percentile(&factors, 0.5), "realtime_factor_min": factors[0]});
+    Ok((stats(plain), stats(replan), rf))
+}
+
 /// Runs the benchmark and prints a table or JSON.
 pub fn run(solves: usize, as_json: bool) -> Result<()> {
     let solves = solves.max(1);
@@ -80,16 +154,17 @@ pub fn run(solves: usize, as_json: bool) -> Result<()> {
     for kind in [SolverKind::Own, SolverKind::Clarabel] {
         for warm in [false, true] {
             if !as_json {
-                eprintln!(
-                    "measuring {} {} ({} solves)...",
-                    kind.as_str(),
-                    if warm { "warm" } else { "cold" },
-                    solves
-                );
+                let start = if warm { "warm" } else { "cold" };
+                eprintln!("measuring {} {start} ({solves} solves)...", kind.as_str());
             }
             cases.push(measure(kind, warm, solves)?);
         }
     }
+    if !as_json {
+        eprintln!("measuring the TVLQR pass and the closed loop...");
+    }
+    let tvlqr = measure_tvlqr(solves)?;
+    let (step_plain, step_replan, closed_loop) = measure_closed_loop(20)?;
     let other = |c: &Case| {
         cases
             .iter()
@@ -105,29 +180,57 @@ pub fn run(solves: usize, as_json: bool) -> Result<()> {
                        "p99_us": c.p99_us, "solves": c.solves, "ratio_to_other": other(c)})
             })
             .collect();
-        println!(
-            "{}",
-            serde_json::to_string_pretty(
-                &json!({"problem": "paper trajectory optimization (N = 50, 100 variables, 200 inequalities)", "cases": v})
-            )?
-        );
-    } else {
-        println!("paper test (N = 50: 100 variables, 200 inequalities), build+solve per call");
-        println!(
-            "{:<10} {:<6} {:>12} {:>12} {:>16}",
-            "backend", "start", "median [us]", "p99 [us]", "median / other"
-        );
-        for c in &cases {
-            println!(
-                "{:<10} {:<6} {:>12.1} {:>12.1} {:>16.4}",
-                c.backend,
-                c.start,
-                c.median_us,
-                c.p99_us,
-                other(c)
-            );
-        }
-        println!("(Clarabel has no warm start: its 'warm' rows repeat the cold solve.)");
+        let doc = json!({
+            "problem": "paper trajectory optimization (N = 50, 100 variables, 200 inequalities)",
+            "cases": v,
+            "tvlqr_pass": tvlqr,
+            "control_step": {"feedback_only": step_plain, "with_optimization": step_replan},
+            "closed_loop": closed_loop,
+        });
+        println!("{}", serde_json::to_string_pretty(&doc)?);
+        return Ok(());
     }
+    println!("paper test (N = 50: 100 variables, 200 inequalities), build+solve per call");
+    println!(
+        "{:<10} {:<6} {:>12} {:>12} {:>16}",
+        "backend", "start", "median [us]", "p99 [us]", "median / other"
+    );
+    for c in &cases {
+        println!(
+            "{:<10} {:<6} {:>12.1} {:>12.1} {:>16.4}",
+            c.backend,
+            c.start,
+            c.median_us,
+            c.p99_us,
+            other(c)
+        );
+    }
+    println!("(Clarabel has no warm start: its 'warm' rows repeat the cold solve.)");
+    let f = |v: &serde_json::Value, k: &str| v[k].as_f64().unwrap_or(f64::NAN);
+    println!();
+    println!(
+        "{:<44} {:>12} {:>12} {:>12}",
+        "evasive lane change", "median [us]", "p99 [us]", "max [us]"
+    );
+    let rows = [
+        (format!("TVLQR backward pass ({} steps, 12 states)", tvlqr["horizon_steps"]), &tvlqr),
+        ("control step, feedback only (4 of 5)".to_string(), &step_plain),
+        ("control step with optimization + TVLQR".to_string(), &step_replan),
+    ];
+    for (name, v) in rows {
+        println!(
+            "{name:<44} {:>12.1} {:>12.1} {:>12.1}",
+            f(v, "median_us"),
+            f(v, "p99_us"),
+            f(v, "max_us")
+        );
+    }
+    println!(
+        "closed loop ({} s, plant at 1 ms): realtime factor median {:.0}, min {:.0} over {} runs",
+        closed_loop["duration_s"],
+        f(&closed_loop, "realtime_factor_median"),
+        f(&closed_loop, "realtime_factor_min"),
+        closed_loop["runs"]
+    );
     Ok(())
 }
