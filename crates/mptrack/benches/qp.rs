@@ -88,7 +88,9 @@ fn bench_paper(c: &mut Criterion) {
         })
     });
 
+    // ~5 ms per call: fewer samples, so that 8 s suffice.
     let mut cl = optimizer(&p, SolverKind::Clarabel);
+    g.sample_size(30);
     g.bench_function("clarabel/cold", |b| {
         b.iter(|| {
             cl.reset_warm_start();
@@ -100,6 +102,7 @@ fn bench_paper(c: &mut Criterion) {
     });
 
     let mut own = optimizer(&p, SolverKind::Own);
+    g.sample_size(60);
     g.bench_function("build_only", |b| {
         b.iter(|| {
             own.build(&p.reference, 0.0, &p.x0, &p.u_prev)

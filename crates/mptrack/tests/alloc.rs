@@ -111,9 +111,12 @@ fn paper(edit: impl FnOnce(&mut OptimizerSettings)) -> (Scenario, Reference, Sta
     (sc, reference, x0, u_prev)
 }
 
+/// A named change to the paper's optimizer settings.
+type Variant = (&'static str, Box<dyn Fn(&mut OptimizerSettings)>);
+
 /// The settings variants checked: they exercise bounds only, state rows, rate rows, the
 /// affine Jacobian stages and a higher difference order.
-fn variants() -> Vec<(&'static str, Box<dyn Fn(&mut OptimizerSettings)>)> {
+fn variants() -> Vec<Variant> {
     vec![
         ("paper", Box::new(|_: &mut OptimizerSettings| {})),
         (

@@ -40,22 +40,24 @@ use proptest::test_runner::{RngSeed, TestRunner};
 
 /// Relative KKT residual our solver must reach on a `Solved` problem: the issue's
 /// requirement. A dual active-set method is exact up to rounding (the final point is the
-/// closed-form optimum on the final active set), so the observed residual is ~1e-14; the
-/// requirement leaves about four orders of margin for the condition numbers used here.
+/// closed-form optimum on the final active set): observed ~1e-14 on well-conditioned
+/// problems and at most ~1e-10 at `cond(P) = MAX_COND`, so the bound has margin.
 const KKT_TOL: f64 = 1e-9;
 
 /// Agreement between the two backends, `|x_own - x_cl|_inf / (1 + |x_cl|_inf)`, and the
 /// same measure for the objectives: the requirement. Clarabel stops when its gap
-/// and feasibility residuals reach `clarabel::GAP_TOL = FEAS_TOL = 1e-10` in its
-/// equilibrated space; on a strongly convex QP with condition number below
-/// [`MAX_COND`] its iterate is then within ~1e-8 of the optimum, two orders inside.
+/// and feasibility residuals reach `clarabel::GAP_TOL = FEAS_TOL = 1e-10` (in its
+/// equilibrated space). That implies 1e-6 in x only when every active side carries a
+/// multiplier well above the gap tolerance: an interior-point iterate leaves an active
+/// side with slack ~ mu / y, so a weakly active side (y ~ 1e-4) is missed by ~1e-6
+/// (see `regression_clarabel_inaccurate_with_weakly_active_bound`).
 const AGREE_TOL: f64 = 1e-6;
 
-/// Largest condition number of the random Hessians. Clarabel's accuracy in `x` degrades
-/// with `cond(P)` (its module doc: the unscaled residual reaches 1e-6 near 1e8); 1e6
-/// covers the condensed problems of the paper
-/// with orders to spare (printed by `backend_disagreement_report`) while keeping the
-/// 1e-6 agreement meaningful.
+/// Largest condition number of the random Hessians (exact by construction). From 1 to
+/// 1e6 spans well-conditioned problems to ones where Clarabel's residual tolerance times
+/// `cond(P)` approaches the agreement bound. The paper's condensed Hessians are worse
+/// (cond ~1e7 to 5e7, printed by `backend_disagreement_report`): they are covered by the
+/// paper tests, where few sides are active and those carry large multipliers.
 const MAX_COND: f64 = 1e6;
 
 /// Two solves of the same QP by our solver from different starting active sets end with
@@ -65,8 +67,10 @@ const MAX_COND: f64 = 1e6;
 /// in practice; 1e-9 relative keeps the check far below the backend tolerance.
 const WARM_TOL: f64 = 1e-9;
 
-/// The uniqueness claim on the paper problem (cond(P) ~ 1e3, n = 100): different
-/// warm starts give the same U* to 1e-12 (about 1e4 ulps of |U| ~ 1).
+/// The uniqueness claim on the paper problem (n = 100): different warm starts
+/// give the same U* to 1e-12 (about 1e4 ulps of |U| ~ 1). Every start ends with the
+/// closed-form solve on the same final active set (3 to 31 sides), which differs only in
+/// the order of the active sides.
 const UNIQUE_TOL: f64 = 1e-12;
 
 /// The condensed cost `U'HU + 2F'U + Y` and the direct simulation sum the same O(N^2)
@@ -77,10 +81,12 @@ const CONDENSE_TOL: f64 = 1e-11;
 /// Step of the central differences (relative to `1 + |x_j|`).
 const FD_STEP: f64 = 1e-5;
 
-/// Central differences with step h = 1e-5: truncation `h^2 |f'''| / 6` with `|f'''|` at most
-/// ~v/L * tan'''(0.6) ~ 100 for v <= 40 m/s, |delta| <= 0.6 rad gives ~2e-9; rounding
-/// `eps |f| / h` with |f| <= 40 gives ~1e-9. 1e-7 (absolute, scaled by `1 + |J_ij|`) is
-/// 30x above their sum and still far below any wrong entry (smallest nonzero entry ~0.1).
+/// Central differences with step `h = 1e-5 (1 + |x_j|)`: truncation `h^2 |f'''| / 6`; the
+/// largest third derivative in the sampled domain (L >= 1 m, v <= 40 m/s, |delta| <= 0.6
+/// rad, |theta| <= 3.2 rad) is `v / L tan'''(delta) <= 40 * 7` with `h^2 ~ 2.6e-10`, giving
+/// ~1.2e-8 (the `theta` direction: `v <= 40`, `h^2 ~ 1.8e-9`, ~1.2e-8 too); rounding
+/// `eps |f| / h` with `|f| <= 40` gives ~1e-9. 1e-7 (scaled by `1 + |J_ij|`) is four
+/// times their sum and far below what a wrong term, factor or sign would leave.
 const FD_TOL: f64 = 1e-7;
 
 /// Both linearizations compute the same few-term products in a different order
@@ -187,7 +193,7 @@ fn build_qp(
     let g = DMatrix::from_column_slice(n, n, &g) + DMatrix::identity(n, n) * 1e-3;
     let mut v = g.qr().q();
     let orth = (v.transpose() * &v - DMatrix::identity(n, n)).amax();
-    if !(orth < 1e-12) {
+    if orth.is_nan() || orth >= 1e-12 {
         v = DMatrix::identity(n, n);
     }
     let cond = 10f64.powf(log_cond);
@@ -196,8 +202,8 @@ fn build_qp(
         .map(|i| scale * cond.powf(i as f64 / (n - 1) as f64))
         .collect();
     let mut vl = v.clone();
-    for j in 0..n {
-        vl.column_mut(j).scale_mut(lambda[j]);
+    for (mut col, l) in vl.column_iter_mut().zip(&lambda) {
+        col.scale_mut(*l);
     }
     let p = &vl * v.transpose();
     let p = (&p + p.transpose()) * 0.5;
@@ -343,8 +349,8 @@ fn infeasible_case_dims(n: usize, boxed: bool) -> impl Strategy<Value = DenseQp>
             out.l.rows_mut(0, m0).copy_from(&qp.l);
             out.u.rows_mut(0, m0).copy_from(&qp.u);
             for e in 0..extra {
-                for j in 0..n {
-                    out.a[(m0 + e, j)] = a[j];
+                for (j, aj) in a.iter().enumerate() {
+                    out.a[(m0 + e, j)] = *aj;
                 }
             }
             if boxed {
@@ -1089,21 +1095,13 @@ fn qp_from(
 ) -> DenseQp {
     let (n, m) = (q.len(), l.len());
     let mut qp = DenseQp::zeros(n, m);
-    for i in 0..n {
-        for j in 0..n {
-            qp.p[(i, j)] = p[i][j];
-        }
-        qp.q[i] = q[i];
-        qp.lb[i] = lb[i];
-        qp.ub[i] = ub[i];
-    }
-    for r in 0..m {
-        for j in 0..n {
-            qp.a[(r, j)] = a[r][j];
-        }
-        qp.l[r] = l[r];
-        qp.u[r] = u[r];
-    }
+    qp.p = DMatrix::from_fn(n, n, |i, j| p[i][j]);
+    qp.q.copy_from_slice(q);
+    qp.lb.copy_from_slice(lb);
+    qp.ub.copy_from_slice(ub);
+    qp.a = DMatrix::from_fn(m, n, |r, j| a[r][j]);
+    qp.l.copy_from_slice(l);
+    qp.u.copy_from_slice(u);
     qp
 }
 
