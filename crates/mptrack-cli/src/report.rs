@@ -631,8 +631,8 @@ fn state_at(ts: &[f64], xs: &[State], t: f64) -> State {
 /// at most [`MAX_SNAPSHOT_INTERVALS`] intervals. A multiple within `tol` after `t_last`
 /// (the log stops one feedback step short of the duration) is clamped to `t_last`.
 fn snapshot_times(t_first: f64, t_last: f64, tol: f64) -> Vec<f64> {
-    const STEPS: [f64; 14] = [
-        0.5, 1.0, 2.0, 2.5, 3.0, 5.0, 10.0, 15.0, 20.0, 30.0, 60.0, 120.0, 300.0, 600.0,
+    const STEPS: [f64; 13] = [
+        0.5, 1.0, 2.0, 3.0, 5.0, 10.0, 15.0, 20.0, 30.0, 60.0, 120.0, 300.0, 600.0,
     ];
     let span = t_last - t_first;
     if span <= 0.0 {
@@ -650,7 +650,8 @@ fn snapshot_times(t_first: f64, t_last: f64, tol: f64) -> Vec<f64> {
         if t > t_last + tol {
             break;
         }
-        out.push(t.clamp(t_first, t_last));
+        // `+ 0.0` turns a `-0.0` (from `ceil` of a tiny negative) into `0.0`.
+        out.push(t.clamp(t_first, t_last) + 0.0);
         k += 1.0;
     }
     if out.is_empty() {
@@ -1850,6 +1851,19 @@ mod tests {
         assert_eq!(fmt_fixed(3.50, 2), "3.5");
         assert_eq!(fmt_fixed(120.0, 1), "120");
         assert_eq!(esc("a<b & \"c\"'"), "a&lt;b &amp; &quot;c&quot;&#39;");
+    }
+
+    /// Writes the 15 s synthetic report to `/tmp/report_test.html` for looking at it in a
+    /// browser (`cargo test -p mptrack-cli report_sample -- --ignored`).
+    #[test]
+    #[ignore = "writes /tmp/report_test.html for a visual check"]
+    fn report_sample_for_viewing() {
+        let mut metrics = full_metrics();
+        metrics["safety"]["min_distance"] = json!({"van": 1.372, "sedan": 9.876});
+        let mut input = synthetic(15.0, metrics);
+        input.title = "evasive lane change (synthetic)".into();
+        input.top_view.as_mut().unwrap().actors[1].name = "sedan".into();
+        write_report(Path::new("/tmp/report_test.html"), &input).expect("write");
     }
 
     #[test]

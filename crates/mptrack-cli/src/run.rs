@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use mptrack::control::{Scheme, reference_inputs};
-use mptrack::model::{State, idx};
+use mptrack::model::idx;
 use mptrack::qp::SolverKind;
 use mptrack::planner::Plan;
 use mptrack::reference::Reference;
@@ -455,10 +455,4 @@ pub fn compare(ls: &LoadedScenario, p: &Prepared, out: &Path) -> Result<()> {
         &json!({"scenario": ls.origin, "rows": json_rows}),
     )?;
     Ok(())
-}
-
-/// Column of states (for tests and reports).
-#[allow(dead_code)]
-pub fn state_col(x: &[State], i: usize) -> Vec<f64> {
-    x.iter().map(|s| s[i]).collect()
 }

@@ -10,6 +10,9 @@
 //!
 //! The library does no I/O and never prints; parsing functions take text.
 #![warn(missing_docs)]
+// Numeric kernels index several arrays in lockstep with the paper's indices (k, i, j);
+// iterator chains would hide the notation the module docs state.
+#![allow(clippy::needless_range_loop)]
 
 pub mod control;
 pub mod error;

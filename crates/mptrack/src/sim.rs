@@ -189,6 +189,7 @@ pub struct SimResult {
 /// Runs the closed loop for `duration` seconds from the plant's current state, starting
 /// at time `t0` [s] of the reference.
 /// `progress(fraction)` is called now and then for a progress display.
+#[allow(clippy::too_many_arguments)] // the loop's parts are independent inputs
 pub fn run(
     controller: &mut dyn Controller,
     plant: &mut Plant,

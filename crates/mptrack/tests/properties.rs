@@ -98,7 +98,7 @@ const ARITH_TOL: f64 = 1e-14;
 const STATE_ROW_TOL: f64 = 1e-9;
 
 /// Cases per property: enough to hit bound/row patterns, cheap enough that the file runs
-/// in a few seconds in the dev profile.
+/// in a few seconds in the dev profile. `PROPTEST_CASES=<n>` overrides it.
 const CASES: u32 = 64;
 
 /// Seed of the property tests when `PROPTEST_RNG_SEED` is not set, so that a run in the
@@ -108,7 +108,6 @@ const DEFAULT_SEED: u64 = 0x6d70_7472_6163_6b00;
 
 fn config() -> ProptestConfig {
     let mut c = ProptestConfig {
-        cases: CASES,
         // Never write `proptest-regressions/` into the shared checkout; failures print a
         // copy-pasteable problem instead (see `dump`).
         failure_persistence: None,
@@ -116,6 +115,9 @@ fn config() -> ProptestConfig {
     };
     if std::env::var_os("PROPTEST_RNG_SEED").is_none() {
         c.rng_seed = RngSeed::Fixed(DEFAULT_SEED);
+    }
+    if std::env::var_os("PROPTEST_CASES").is_none() {
+        c.cases = CASES;
     }
     c
 }
@@ -807,8 +809,8 @@ proptest! {
         prop_assert!(case.qp.max_violation(&case.x_feas) == 0.0);
         let pair = solve_both(&case.qp);
         check_pair(&pair).map_err(|e| {
-            TestCaseError::fail(format!("{e} (n = {}, m = {}, cond = {:.1e})",
-                case.qp.n(), case.qp.m(), case.cond))
+            TestCaseError::fail(format!("{e} (n = {}, m = {}, cond = {:.1e})\n{}",
+                case.qp.n(), case.qp.m(), case.cond, dump(&case.qp)))
         })?;
     }
 

@@ -509,11 +509,8 @@ mod tests {
         (h, f, y)
     }
 
-    fn random_case(
-        seed: &mut u64,
-        nn: usize,
-        order: usize,
-    ) -> (
+    /// A random test case: spec, A_k, B_k, c_k, x0, tau_hat, u_prev.
+    type Case = (
         CondenseSpec<NX, NU>,
         Vec<SMatrix<f64, NX, NX>>,
         Vec<SMatrix<f64, NX, NU>>,
@@ -521,7 +518,9 @@ mod tests {
         SVector<f64, NX>,
         Vec<SVector<f64, NX>>,
         Vec<SVector<f64, NU>>,
-    ) {
+    );
+
+    fn random_case(seed: &mut u64, nn: usize, order: usize) -> Case {
         let spec = CondenseSpec {
             horizon: nn,
             q: SVector::from_fn(|_, _| lcg(seed).abs()),

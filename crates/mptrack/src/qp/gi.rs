@@ -117,7 +117,7 @@ pub fn cholesky_in_place(m: &mut DMatrix<f64>, rel_tol: f64) -> Result<(), NotPo
             k += 1;
         }
         let d = data[j * n + j];
-        if !(d > tol) || !d.is_finite() {
+        if d.is_nan() || d <= tol || d.is_infinite() {
             return Err(NotPositiveDefinite { pivot: j, value: d });
         }
         let s = d.sqrt();
@@ -364,7 +364,7 @@ impl GoldfarbIdnani {
             ll += li * li;
         }
         let d = spp - ll;
-        if !(d > self.settings.dep_tol * spp.abs()) {
+        if d.is_nan() || d <= self.settings.dep_tol * spp.abs() {
             return false;
         }
         self.ls[(q, q)] = d.sqrt();
@@ -413,7 +413,7 @@ impl GoldfarbIdnani {
             for k in 0..j {
                 d -= self.ls[(j, k)] * self.ls[(j, k)];
             }
-            if !(d > 0.0) {
+            if d.is_nan() || d <= 0.0 {
                 return false;
             }
             let dj = d.sqrt();
@@ -541,7 +541,7 @@ impl GoldfarbIdnani {
                 self.y_rows[c - n] = y;
             }
         }
-        let kkt = kkt_residual_into(
+        let (kkt, objective) = kkt_residual_into(
             qp,
             self.x.as_slice(),
             self.y_bounds.as_slice(),
@@ -552,7 +552,7 @@ impl GoldfarbIdnani {
         SolveInfo {
             status,
             iterations: iters,
-            objective: qp.objective(self.x.as_slice()),
+            objective,
             kkt,
             solve_time: t0.elapsed(),
         }
@@ -573,8 +573,9 @@ impl GoldfarbIdnani {
     }
 }
 
-/// Allocation-free relative KKT residual (see [`DenseQp::kkt_residual`]); `work_n` and
-/// `work_m` are scratch of length n and m.
+/// Allocation-free relative KKT residual (see [`DenseQp::kkt_residual`]) and objective
+/// `1/2 x'Px + q'x` (sharing the product `Px`); `work_n` and `work_m` are scratch of
+/// length n and m.
 pub fn kkt_residual_into(
     qp: &DenseQp,
     x: &[f64],
@@ -582,7 +583,7 @@ pub fn kkt_residual_into(
     y_rows: &[f64],
     work_n: &mut [f64],
     work_m: &mut [f64],
-) -> KktResidual {
+) -> (KktResidual, f64) {
     let n = qp.n();
     let m = qp.m();
     // work_n = P x
@@ -595,6 +596,10 @@ pub fn kkt_residual_into(
         }
     }
     let px_max = work_n.iter().fold(0.0f64, |a, b| a.max(b.abs()));
+    let mut objective = 0.0;
+    for i in 0..n {
+        objective += x[i] * (0.5 * work_n[i] + qp.q[i]);
+    }
     for i in 0..n {
         work_n[i] += qp.q[i] + y_bounds[i];
     }
@@ -638,11 +643,14 @@ pub fn kkt_residual_into(
     for r in 0..m {
         one(y_rows[r], work_m[r], qp.l[r], qp.u[r]);
     }
-    KktResidual {
-        primal: viol / (1.0 + x_max),
-        dual,
-        complementarity: comp / (scale_d * (1.0 + x_max)),
-    }
+    (
+        KktResidual {
+            primal: viol / (1.0 + x_max),
+            dual,
+            complementarity: comp / (scale_d * (1.0 + x_max)),
+        },
+        objective,
+    )
 }
 
 impl QpSolver for GoldfarbIdnani {
@@ -752,7 +760,7 @@ impl QpSolver for GoldfarbIdnani {
                 }
                 // Full (primal) step length; z'n_p is the Schur complement of p.
                 let zn = self.normal_dot(qp, p, sd, self.z.as_slice());
-                let dependent = !(zn > self.settings.dep_tol * spp.abs());
+                let dependent = zn.is_nan() || zn <= self.settings.dep_tol * spp.abs();
                 let s_p = self.normal_dot(qp, p, sd, self.x.as_slice()) - bp;
                 let t2 = if dependent { f64::INFINITY } else { -s_p / zn };
                 let t = t1.min(t2);
