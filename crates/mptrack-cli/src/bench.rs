@@ -10,9 +10,9 @@ use mptrack::control::Controller;
 use mptrack::lqr::Tvlqr;
 use mptrack::model::Input;
 use mptrack::optimizer::TrajectoryOptimizer;
-use mptrack::sim::ClosedLoop;
 use mptrack::qp::{SolveStatus, SolverKind};
 use mptrack::scenario::Scenario;
+use mptrack::sim::ClosedLoop;
 use serde_json::json;
 
 /// One measured case.
@@ -213,9 +213,21 @@ pub fn run(solves: usize, as_json: bool) -> Result<()> {
         "evasive lane change", "median [us]", "p99 [us]", "max [us]"
     );
     let rows = [
-        (format!("TVLQR backward pass ({} steps, 12 states)", tvlqr["horizon_steps"]), &tvlqr),
-        ("control step, feedback only (4 of 5)".to_string(), &step_plain),
-        ("control step with optimization + TVLQR".to_string(), &step_replan),
+        (
+            format!(
+                "TVLQR backward pass ({} steps, 12 states)",
+                tvlqr["horizon_steps"]
+            ),
+            &tvlqr,
+        ),
+        (
+            "control step, feedback only (4 of 5)".to_string(),
+            &step_plain,
+        ),
+        (
+            "control step with optimization + TVLQR".to_string(),
+            &step_replan,
+        ),
     ];
     for (name, v) in rows {
         println!(

@@ -176,4 +176,3 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         }
     }
 }
-

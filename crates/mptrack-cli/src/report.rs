@@ -101,30 +101,79 @@ const STRIP_GAP_PX: f64 = 14.0;
 const VERGE_M: f64 = 1.0;
 /// Path points closer than this to the last kept one are dropped, px.
 const DECIMATE_PX: f64 = 1.5;
-/// Lateral window of the animation beyond the road edges [m] (room for names and ticks).
-const ANIM_VERGE_M: f64 = 2.2;
+/// Lateral window of the animation beyond the left road edge [m].
+const ANIM_VERGE_LEFT_M: f64 = 1.2;
+/// ... and beyond the right road edge, room for the s tick labels [m].
+const ANIM_VERGE_RIGHT_M: f64 = 2.2;
 /// Where the host sits in the animation window, as a fraction of its width from the left
 /// (a little behind the middle, so more of the road ahead is visible).
 const ANIM_HOST_AT: f64 = 0.4;
 
-/// Host colours: fill, outline (the grey sedan of the paper's screenshots).
-const HOST_COLOR: (&str, &str) = ("#9a9a9a", "#2b2b2b");
-/// Actor colours: fill, outline and text (blue van, yellow sedan, then others).
-const ACTOR_COLORS: [(&str, &str); 6] = [
-    ("#2f6fd0", "#123f85"),
-    ("#f2c200", "#8a6d00"),
-    ("#2ca02c", "#196119"),
-    ("#9467bd", "#5a3a7d"),
-    ("#e377c2", "#8f3f77"),
-    ("#17becf", "#0d6d77"),
+/// How a vehicle is drawn: fill, outline, and the text colour of its labels (on white
+/// in the static view, on the fill in the animation).
+#[derive(Clone, Copy)]
+struct Paint {
+    fill: &'static str,
+    stroke: &'static str,
+    /// Labels on white (a dark shade of the fill, readable).
+    text: &'static str,
+    /// Text drawn on the fill.
+    on_fill: &'static str,
+}
+
+/// The host: the grey sedan of the paper's screenshots.
+const HOST_PAINT: Paint = Paint {
+    fill: "#a6a6a6",
+    stroke: "#2b2b2b",
+    text: "#333333",
+    on_fill: "#111111",
+};
+/// Actors in order: the blue van and the yellow sedan of the screenshots, then others.
+const ACTOR_PAINTS: [Paint; 6] = [
+    Paint {
+        fill: "#2f6fd0",
+        stroke: "#123f85",
+        text: "#123f85",
+        on_fill: "#ffffff",
+    },
+    Paint {
+        fill: "#f2c200",
+        stroke: "#8a6d00",
+        text: "#7a6000",
+        on_fill: "#222222",
+    },
+    Paint {
+        fill: "#2ca02c",
+        stroke: "#196119",
+        text: "#196119",
+        on_fill: "#ffffff",
+    },
+    Paint {
+        fill: "#9467bd",
+        stroke: "#5a3a7d",
+        text: "#5a3a7d",
+        on_fill: "#ffffff",
+    },
+    Paint {
+        fill: "#e377c2",
+        stroke: "#8f3f77",
+        text: "#8f3f77",
+        on_fill: "#222222",
+    },
+    Paint {
+        fill: "#17becf",
+        stroke: "#0d6d77",
+        text: "#0d6d77",
+        on_fill: "#222222",
+    },
 ];
 /// The three paths: (name, colour, SVG dash pattern in px; empty for solid).
 const PATH_PLANNED: (&str, &str, &str) = ("planned (planner reference)", "#111111", "7 5");
 const PATH_NOMINAL: (&str, &str, &str) = ("nominal (trajectory optimization)", "#1b9e77", "2 3");
 const PATH_ACTUAL: (&str, &str, &str) = ("actual (plant)", "#d62728", "");
 
-fn actor_color(i: usize) -> (&'static str, &'static str) {
-    ACTOR_COLORS[i % ACTOR_COLORS.len()]
+fn actor_paint(i: usize) -> Paint {
+    ACTOR_PAINTS[i % ACTOR_PAINTS.len()]
 }
 
 /// Renders the report and writes it to `path`.
@@ -189,7 +238,7 @@ p.lead{max-width:95ch}.note{color:#555;font-size:14px}
 .grid{display:grid;grid-template-columns:repeat(auto-fit,minmax(430px,1fr));gap:8px 26px;align-items:start}
 table{border-collapse:collapse;font-size:14px;margin:4px 0 8px;width:100%}
 th,td{border-bottom:1px solid #e3e3e3;padding:3px 8px;text-align:left;vertical-align:top}
-th{background:#f3f5f8;font-weight:600}td.num{text-align:right;font-variant-numeric:tabular-nums;white-space:nowrap}
+th{background:#f3f5f8;font-weight:600}th.num{text-align:right}td.num{text-align:right;font-variant-numeric:tabular-nums;white-space:nowrap}
 td.unit{color:#555;white-space:nowrap}caption{text-align:left;font-weight:600;padding:2px 0 4px}
 td.bad{background:#fbdada;color:#a40000;font-weight:700}td.warn{background:#fff1c7}
 td.na{color:#888}
@@ -344,7 +393,7 @@ fn results(h: &mut String, m: &Value, top_view: Option<&TopView>) -> anyhow::Res
     // Tracking errors.
     h.push_str(
         "<table><caption>Tracking errors of the plant against the planner reference \
-         (path frame)</caption>\n<tr><th>error</th><th>unit</th><th>RMS</th><th>max |·|</th></tr>\n",
+         (path frame)</caption>\n<tr><th>error</th><th>unit</th><th class=\"num\">RMS</th><th class=\"num\">max |·|</th></tr>\n",
     );
     for (key, name, unit) in [
         ("lon", "longitudinal", "m"),
@@ -364,10 +413,15 @@ fn results(h: &mut String, m: &Value, top_view: Option<&TopView>) -> anyhow::Res
     // Vehicle and inputs.
     h.push_str(
         "<table><caption>Vehicle and inputs</caption>\n\
-         <tr><th>quantity</th><th>unit</th><th>value</th></tr>\n",
+         <tr><th>quantity</th><th>unit</th><th class=\"num\">value</th></tr>\n",
     );
     let rows: [(&str, &str, &str, bool); 6] = [
-        ("max_abs_lateral_accel", "max |lateral acceleration|", "m/s²", false),
+        (
+            "max_abs_lateral_accel",
+            "max |lateral acceleration|",
+            "m/s²",
+            false,
+        ),
         ("max_abs_jerk", "max |jerk|", "m/s³", false),
         ("max_abs_steer_rate", "max |steering rate|", "rad/s", false),
         (
@@ -376,12 +430,26 @@ fn results(h: &mut String, m: &Value, top_view: Option<&TopView>) -> anyhow::Res
             "steps",
             true,
         ),
-        ("resets", "optimizer resets to the measured state", "–", true),
-        ("realtime_factor", "real-time factor (simulated / wall time)", "×", false),
+        (
+            "resets",
+            "optimizer resets to the measured state",
+            "–",
+            true,
+        ),
+        (
+            "realtime_factor",
+            "real-time factor (simulated / wall time)",
+            "×",
+            false,
+        ),
     ];
     for (key, name, unit, warn) in rows {
         let v = m.get(key);
-        let cell = if warn { Cell::count_warn(v) } else { Cell::of(v) };
+        let cell = if warn {
+            Cell::count_warn(v)
+        } else {
+            Cell::of(v)
+        };
         writeln!(
             h,
             "<tr><td>{name}</td><td class=\"unit\">{unit}</td>{}</tr>",
@@ -393,7 +461,7 @@ fn results(h: &mut String, m: &Value, top_view: Option<&TopView>) -> anyhow::Res
     // Optimizer and TVLQR.
     h.push_str(
         "<table><caption>Trajectory optimization (QP) and TVLQR</caption>\n\
-         <tr><th>quantity</th><th>unit</th><th>value</th></tr>\n",
+         <tr><th>quantity</th><th>unit</th><th class=\"num\">value</th></tr>\n",
     );
     for (path, name, unit, warn) in [
         (&["qp", "solves"][..], "QP solves", "–", false),
@@ -403,11 +471,20 @@ fn results(h: &mut String, m: &Value, top_view: Option<&TopView>) -> anyhow::Res
             "–",
             true,
         ),
-        (&["qp", "iterations_max"][..], "QP iterations, max", "–", false),
+        (
+            &["qp", "iterations_max"][..],
+            "QP iterations, max",
+            "–",
+            false,
+        ),
         (&["lqr", "updates"][..], "TVLQR backward passes", "–", false),
     ] {
         let v = lookup(m, path);
-        let cell = if warn { Cell::count_warn(v) } else { Cell::of(v) };
+        let cell = if warn {
+            Cell::count_warn(v)
+        } else {
+            Cell::of(v)
+        };
         writeln!(
             h,
             "<tr><td>{name}</td><td class=\"unit\">{unit}</td>{}</tr>",
@@ -417,7 +494,8 @@ fn results(h: &mut String, m: &Value, top_view: Option<&TopView>) -> anyhow::Res
     h.push_str("</table>\n");
     h.push_str(
         "<table><caption>Computation times (this machine)</caption>\n\
-         <tr><th>step</th><th>unit</th><th>mean</th><th>p50</th><th>p99</th><th>max</th></tr>\n",
+         <tr><th>step</th><th>unit</th><th class=\"num\">mean</th><th class=\"num\">p50</th>\
+         <th class=\"num\">p99</th><th class=\"num\">max</th></tr>\n",
     );
     for (path, name) in [
         (&["qp", "solve_time_us"][..], "QP build + solve"),
@@ -450,14 +528,21 @@ fn results(h: &mut String, m: &Value, top_view: Option<&TopView>) -> anyhow::Res
         }
     }
     if !m.is_object() {
-        h.push_str("<p class=\"note\">The metrics are not a JSON object: every value is n/a.</p>\n");
+        h.push_str(
+            "<p class=\"note\">The metrics are not a JSON object: every value is n/a.</p>\n",
+        );
     }
     if !other.is_empty() {
         h.push_str(
             "<table><caption>Other metrics</caption>\n<tr><th>key</th><th>value</th></tr>\n",
         );
         for (k, v) in other {
-            writeln!(h, "<tr><td><code>{}</code></td>{}</tr>", esc(&k), Cell::of(Some(v)).td())?;
+            writeln!(
+                h,
+                "<tr><td><code>{}</code></td>{}</tr>",
+                esc(&k),
+                Cell::of(Some(v)).td()
+            )?;
         }
         h.push_str("</table>\n");
     }
@@ -470,7 +555,7 @@ fn safety_table(
     top_view: Option<&TopView>,
 ) -> anyhow::Result<()> {
     h.push_str(
-        "<table><caption>Safety</caption>\n<tr><th>quantity</th><th>unit</th><th>value</th></tr>\n",
+        "<table><caption>Safety (distances footprint to footprint)</caption>\n<tr><th>quantity</th><th>unit</th><th class=\"num\">value</th></tr>\n",
     );
     let null = Value::Null;
     let s = safety.unwrap_or(&null);
@@ -496,8 +581,7 @@ fn safety_table(
     for name in &names {
         writeln!(
             h,
-            "<tr><td>min distance to <b>{}</b> (footprint to footprint)</td>\
-             <td class=\"unit\">m</td>{}</tr>",
+            "<tr><td>min distance to <b>{}</b></td><td class=\"unit\">m</td>{}</tr>",
             esc(name),
             Cell::of(dist.and_then(|d| d.get(name))).td()
         )?;
@@ -522,7 +606,7 @@ fn safety_table(
     }
     let overlap = match s.get("overlap") {
         Some(Value::Bool(true)) => Cell {
-            text: "YES: the footprints overlapped".into(),
+            text: "YES: overlap".into(),
             class: "num bad",
         },
         Some(Value::Bool(false)) => Cell {
@@ -704,7 +788,7 @@ fn scene_table(h: &mut String, tv: &TopView) -> anyhow::Result<()> {
             "<tr><td><span style=\"color:{}\">■</span> {}</td><td class=\"num\">{} × {}</td>\
              <td class=\"num\">{}</td><td class=\"num\">{}</td><td class=\"num\">{}</td>\
              <td class=\"num\">{}</td><td class=\"num\">{}</td></tr>",
-            actor_color(i).0,
+            actor_paint(i).fill,
             esc(&a.name),
             fmt_plain(a.length),
             fmt_plain(a.width),
@@ -757,10 +841,12 @@ impl StripMap {
 
 /// A round tick step [m] giving at most about `max_ticks` ticks over `len` metres.
 fn tick_step(len: f64, max_ticks: f64) -> f64 {
-    [1.0, 2.0, 5.0, 10.0, 20.0, 25.0, 50.0, 100.0, 200.0, 500.0, 1000.0]
-        .into_iter()
-        .find(|s| len / s <= max_ticks)
-        .unwrap_or(len / max_ticks)
+    [
+        1.0, 2.0, 5.0, 10.0, 20.0, 25.0, 50.0, 100.0, 200.0, 500.0, 1000.0,
+    ]
+    .into_iter()
+    .find(|s| len / s <= max_ticks)
+    .unwrap_or(len / max_ticks)
 }
 
 fn polygon(fp: &Footprint, map: impl Fn(f64, f64) -> (f64, f64)) -> String {
@@ -780,9 +866,8 @@ fn polygon(fp: &Footprint, map: impl Fn(f64, f64) -> (f64, f64)) -> String {
 /// least [`DECIMATE_PX`] apart.
 fn strip_polylines(xs: &[State], m: &StripMap) -> Vec<String> {
     let inside = |i: usize| m.contains(xs[i][idx::S]);
-    let needed = |i: usize| {
-        inside(i) || (i > 0 && inside(i - 1)) || (i + 1 < xs.len() && inside(i + 1))
-    };
+    let needed =
+        |i: usize| inside(i) || (i > 0 && inside(i - 1)) || (i + 1 < xs.len() && inside(i + 1));
     let mut lines = Vec::new();
     let mut i = 0;
     while i < xs.len() {
@@ -871,7 +956,8 @@ fn static_top_view(h: &mut String, tv: &TopView) -> anyhow::Result<()> {
     let label_rows = 1 + tv.actors.len();
     let labels_px = label_rows as f64 * LABEL_ROW_PX + 4.0;
     let strip_h = labels_px + band_px + TICKS_H_PX + STRIP_GAP_PX;
-    let total_h = LEGEND_H_PX + strips as f64 * strip_h + 6.0;
+    // The last strip's gap holds the axis title `s [m]`.
+    let total_h = LEGEND_H_PX + strips as f64 * strip_h + 8.0;
 
     h.push_str("<figure>\n");
     writeln!(
@@ -965,7 +1051,7 @@ fn static_top_view(h: &mut String, tv: &TopView) -> anyhow::Result<()> {
         writeln!(h, "<g clip-path=\"url(#{clip})\" stroke-width=\"1.2\">")?;
         let to_px = |s: f64, y: f64| (m.x(s), m.y(y));
         for (i, a) in tv.actors.iter().enumerate() {
-            let (fill, stroke) = actor_color(i);
+            let Paint { fill, stroke, .. } = actor_paint(i);
             let times: &[f64] = if is_parked(a) { &snaps[..1] } else { &snaps };
             for (j, &t) in times.iter().enumerate() {
                 let op = if is_parked(a) { 1.0 } else { fade(j) };
@@ -987,9 +1073,9 @@ fn static_top_view(h: &mut String, tv: &TopView) -> anyhow::Result<()> {
                 "<polygon points=\"{}\" fill=\"{}\" fill-opacity=\"{}\" stroke=\"{}\" \
                  stroke-opacity=\"{}\"/>",
                 polygon(&host_footprint(&tv.host, &x), to_px),
-                HOST_COLOR.0,
+                HOST_PAINT.fill,
                 fmt_fixed(0.75 * op, 2),
-                HOST_COLOR.1,
+                HOST_PAINT.stroke,
                 fmt_fixed(op, 2)
             )?;
         }
@@ -1016,15 +1102,29 @@ fn static_top_view(h: &mut String, tv: &TopView) -> anyhow::Result<()> {
             let c = host_footprint(&tv.host, &state_at(&tv.t, &tv.actual, t)).center;
             if m.contains(c.0) && m.x(c.0) - last_x > 46.0 {
                 last_x = m.x(c.0);
-                label(h, m.x(c.0), row_y(0), &format!("host {}", time_label(t)), "#333")?;
+                label(
+                    h,
+                    m.x(c.0),
+                    row_y(0),
+                    m.top,
+                    &format!("host {}", time_label(t)),
+                    "#333",
+                )?;
             }
         }
         for (i, a) in tv.actors.iter().enumerate() {
-            let color = actor_color(i).1;
+            let color = actor_paint(i).text;
             if is_parked(a) {
                 let c = actor_footprint(a, snaps[0]).center;
                 if m.contains(c.0) {
-                    label(h, m.x(c.0), row_y(i + 1), &format!("{} (parked)", a.name), color)?;
+                    label(
+                        h,
+                        m.x(c.0),
+                        row_y(i + 1),
+                        m.top,
+                        &format!("{} (parked)", a.name),
+                        color,
+                    )?;
                 }
                 continue;
             }
@@ -1037,6 +1137,7 @@ fn static_top_view(h: &mut String, tv: &TopView) -> anyhow::Result<()> {
                         h,
                         m.x(c.0),
                         row_y(i + 1),
+                        m.top,
                         &format!("{} {}", a.name, time_label(t)),
                         color,
                     )?;
@@ -1069,14 +1170,6 @@ fn static_top_view(h: &mut String, tv: &TopView) -> anyhow::Result<()> {
             )?;
             s += step;
         }
-        let last_strip = k + 1 == strips;
-        writeln!(
-            h,
-            "<text x=\"{}\" y=\"{}\" text-anchor=\"end\" fill=\"#333\" font-style=\"italic\">{}</text>",
-            fmt_fixed(VIEW_LEFT_PX - 8.0, 1),
-            fmt_fixed(bottom + 16.0, 1),
-            if last_strip || k == 0 { "s [m]" } else { "" }
-        )?;
         for i in 0..=road.lanes {
             let y = i as f64 * road.lane_width;
             writeln!(
@@ -1094,6 +1187,12 @@ fn static_top_view(h: &mut String, tv: &TopView) -> anyhow::Result<()> {
             fmt_fixed(m.top + 0.5 * band_px, 1)
         )?;
     }
+    writeln!(
+        h,
+        "<text x=\"{}\" y=\"{}\" text-anchor=\"middle\" fill=\"#333\" font-style=\"italic\">s [m]</text>",
+        fmt_fixed(VIEW_LEFT_PX + 0.5 * plot_w, 1),
+        fmt_fixed(total_h - 6.0, 1)
+    )?;
     h.push_str("</svg>\n");
     let times: Vec<String> = snaps.iter().map(|&t| fmt_fixed(t, 1)).collect();
     writeln!(
@@ -1119,13 +1218,19 @@ fn dash_attr(dash: &str) -> String {
     }
 }
 
-fn label(h: &mut String, x: f64, y: f64, text: &str, color: &str) -> anyhow::Result<()> {
+/// A label centred at `x` with its baseline at `y`, and a faint leader line from below it
+/// down to `y_to` (the top of the strip), so that it points at its footprint.
+fn label(h: &mut String, x: f64, y: f64, y_to: f64, text: &str, color: &str) -> anyhow::Result<()> {
     writeln!(
         h,
-        "<text x=\"{}\" y=\"{}\" text-anchor=\"middle\" fill=\"{color}\" font-size=\"11.5\">{}</text>",
-        fmt_fixed(x, 1),
+        "<text x=\"{x}\" y=\"{}\" text-anchor=\"middle\" fill=\"{color}\" font-size=\"11.5\">{}</text>\
+         <line x1=\"{x}\" y1=\"{}\" x2=\"{x}\" y2=\"{}\" stroke=\"{color}\" stroke-opacity=\"0.45\" \
+         stroke-dasharray=\"2 2\"/>",
         fmt_fixed(y, 1),
-        esc(text)
+        esc(text),
+        fmt_fixed(y + 3.0, 1),
+        fmt_fixed(y_to, 1),
+        x = fmt_fixed(x, 1),
     )?;
     Ok(())
 }
@@ -1144,12 +1249,12 @@ fn legend(h: &mut String, tv: &TopView) -> anyhow::Result<()> {
             fmt_fixed(y, 1),
             esc(text)
         );
-        x += 40.0 + 6.6 * text.chars().count() as f64;
+        x += 40.0 + 6.4 * text.chars().count() as f64;
     };
-    rect_item(h, HOST_COLOR.0, HOST_COLOR.1, "host");
+    rect_item(h, HOST_PAINT.fill, HOST_PAINT.stroke, "host");
     for (i, a) in tv.actors.iter().enumerate() {
-        let (f, s) = actor_color(i);
-        rect_item(h, f, s, &a.name);
+        let p = actor_paint(i);
+        rect_item(h, p.fill, p.stroke, &a.name);
     }
     for (name, color, dash) in [PATH_PLANNED, PATH_NOMINAL, PATH_ACTUAL] {
         writeln!(
@@ -1165,7 +1270,7 @@ fn legend(h: &mut String, tv: &TopView) -> anyhow::Result<()> {
             fmt_fixed(y, 1),
             esc(name)
         )?;
-        x += 46.0 + 6.6 * name.chars().count() as f64;
+        x += 50.0 + 6.2 * name.chars().count() as f64;
     }
     Ok(())
 }
@@ -1295,8 +1400,8 @@ fn animation(h: &mut String, tv: &TopView) -> anyhow::Result<()> {
     }
     let s_lo = ((s_lo - ANIM_WINDOW_M) / 10.0).floor() * 10.0;
     let s_hi = ((s_hi + ANIM_WINDOW_M) / 10.0).ceil() * 10.0;
-    let vb_y = -(rw + ANIM_VERGE_M);
-    let vb_h = rw + 2.0 * ANIM_VERGE_M;
+    let vb_y = -(rw + ANIM_VERGE_LEFT_M);
+    let vb_h = rw + ANIM_VERGE_LEFT_M + ANIM_VERGE_RIGHT_M;
     let x0 = tv.actual[0][idx::S] - ANIM_HOST_AT * ANIM_WINDOW_M;
 
     writeln!(
@@ -1369,13 +1474,18 @@ fn animation(h: &mut String, tv: &TopView) -> anyhow::Result<()> {
     )?;
     // Vehicles: rectangles centred at the origin, placed by the script.
     for (i, a) in tv.actors.iter().enumerate() {
-        let (fill, stroke) = actor_color(i);
+        let Paint {
+            fill,
+            stroke,
+            on_fill,
+            ..
+        } = actor_paint(i);
         writeln!(
             h,
             "<rect id=\"mpt-anim-actor-{i}\" x=\"{}\" y=\"{}\" width=\"{}\" height=\"{}\" rx=\"0.3\" \
              fill=\"{fill}\" stroke=\"{stroke}\" stroke-width=\"0.1\"/>\
              <text id=\"mpt-anim-actor-label-{i}\" font-size=\"1.1\" text-anchor=\"middle\" \
-             fill=\"#fff\" font-weight=\"600\">{}</text>",
+             fill=\"{on_fill}\" font-weight=\"600\">{}</text>",
             fmt_fixed(-0.5 * a.length, 3),
             fmt_fixed(-0.5 * a.width, 3),
             fmt_fixed(a.length, 3),
@@ -1387,7 +1497,7 @@ fn animation(h: &mut String, tv: &TopView) -> anyhow::Result<()> {
         h,
         "<rect id=\"mpt-anim-host\" x=\"{}\" y=\"{}\" width=\"{}\" height=\"{}\" rx=\"0.3\" \
          fill=\"#d8d8d8\" stroke=\"#111\" stroke-width=\"0.12\"/>\
-         <text id=\"mpt-anim-host-label\" font-size=\"1.1\" text-anchor=\"middle\" fill=\"#fff\" \
+         <text id=\"mpt-anim-host-label\" font-size=\"1.1\" text-anchor=\"middle\" fill=\"#111\" \
          font-weight=\"600\">host</text>",
         fmt_fixed(-0.5 * tv.host.length, 3),
         fmt_fixed(-0.5 * tv.host.width, 3),
@@ -1660,8 +1770,8 @@ mod tests {
             lane_width: LANE_W,
             speed_limit: 27.0,
         };
-        let van = Actor::new("van", 150.0, 0.5 * LANE_W, 0.0).with_size(6.0, 2.2);
-        let car = Actor::new("car<&>", 40.0, 1.5 * LANE_W, 17.0);
+        let van = Actor::new("van", 185.0, 0.5 * LANE_W, 0.0).with_size(6.0, 2.2);
+        let car = Actor::new("car<&>", 45.0, 1.5 * LANE_W, 21.0);
         let tv = TopView {
             road,
             actors: vec![van, car],
@@ -1752,15 +1862,21 @@ mod tests {
         assert!(html.contains("evasive lane change &lt;test&gt;"));
         // Metric values as the tables print them (four significant digits).
         for v in [
-            "0.01230", "0.04560", "0.003210", "0.07890", "0.1234", "0.2468", "812.5",
-            "1502", "95.25", "1.987", "3.456", "42.50", "1.372", "9.876", "1.543", "0.3530",
+            "0.01230", "0.04560", "0.003210", "0.07890", "0.1234", "0.2468", "812.5", "1502",
+            "95.25", "1.987", "3.456", "42.50", "1.372", "9.876", "1.543", "0.3530",
         ] {
             assert!(html.contains(&format!(">{v}<")), "metric value {v} missing");
         }
         assert!(html.contains(">150<") && html.contains(">37<"));
         assert!(html.contains("no leader"), "null headway");
-        assert!(html.contains("class=\"num bad\">YES"), "overlap highlighted");
-        assert!(html.contains("class=\"num warn\">1<"), "a reset is highlighted");
+        assert!(
+            html.contains("class=\"num bad\">YES"),
+            "overlap highlighted"
+        );
+        assert!(
+            html.contains("class=\"num warn\">1<"),
+            "a reset is highlighted"
+        );
         assert!(html.contains("extra.wall_s"));
         // Plan summary escaped.
         assert!(html.contains("lane change 0 → 1"));
@@ -1801,8 +1917,8 @@ mod tests {
         let html = render_report(&synthetic(6.0, json!({}))).expect("render");
         // 8 tracking errors, 6 vehicle rows, 4 counts, 8 times, 2 distances, 2 headways, overlap.
         assert_eq!(html.matches(">n/a<").count(), 31);
-        let html = render_report(&synthetic(6.0, json!({"rms": {"lat": 0.5}, "qp": 3})))
-            .expect("render");
+        let html =
+            render_report(&synthetic(6.0, json!({"rms": {"lat": 0.5}, "qp": 3}))).expect("render");
         assert!(html.contains(">0.5000<"));
         assert!(html.contains(">n/a<"));
         let html = render_report(&synthetic(6.0, Value::Null)).expect("render");
@@ -1836,7 +1952,10 @@ mod tests {
             snapshot_times(0.0, 14.98, 0.03),
             vec![0.0, 3.0, 6.0, 9.0, 12.0, 14.98]
         );
-        assert_eq!(snapshot_times(0.0, 6.0, 0.0), vec![0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0]);
+        assert_eq!(
+            snapshot_times(0.0, 6.0, 0.0),
+            vec![0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0]
+        );
         assert_eq!(snapshot_times(2.0, 2.0, 0.0), vec![2.0]);
     }
 

@@ -6,8 +6,8 @@ use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use mptrack::control::{Scheme, reference_inputs};
 use mptrack::model::idx;
-use mptrack::qp::SolverKind;
 use mptrack::planner::Plan;
+use mptrack::qp::SolverKind;
 use mptrack::reference::Reference;
 use mptrack::safety::SafetyMetrics;
 use mptrack::sim::{ClosedLoop, ClosedLoopSettings, Metrics, SimResult};
@@ -54,10 +54,18 @@ pub fn prepare(ls: &LoadedScenario, o: &RunOptions) -> Result<Prepared> {
         && let Some(plan) = ls.scenario.plan()
     {
         let plan = plan.with_context(|| format!("motion planner on {}", ls.origin))?;
-        return Ok(Prepared { settings, reference: plan.reference.clone(), plan: Some(plan) });
+        return Ok(Prepared {
+            settings,
+            reference: plan.reference.clone(),
+            plan: Some(plan),
+        });
     }
     let reference = io::load_reference(ls, o.reference.as_deref())?;
-    Ok(Prepared { settings, reference, plan: None })
+    Ok(Prepared {
+        settings,
+        reference,
+        plan: None,
+    })
 }
 
 /// `reference_plan.csv`: the planner's reference, `t, s, y, theta, v`.
@@ -66,7 +74,10 @@ pub fn write_plan(path: &Path, plan: &Plan) -> Result<()> {
     io::write_csv(
         path,
         &["t", "s", "y", "theta", "v"],
-        r.times().iter().zip(r.states()).map(|(t, x)| vec![*t, x[idx::S], x[idx::Y], x[idx::THETA], x[idx::V]]),
+        r.times()
+            .iter()
+            .zip(r.states())
+            .map(|(t, x)| vec![*t, x[idx::S], x[idx::Y], x[idx::THETA], x[idx::V]]),
     )
 }
 
@@ -74,7 +85,12 @@ pub fn write_plan(path: &Path, plan: &Plan) -> Result<()> {
 pub fn safety(ls: &LoadedScenario, res: &SimResult) -> Option<SafetyMetrics> {
     let sc = &ls.scenario;
     let (road, host) = (sc.road.as_ref()?, sc.host.as_ref()?);
-    Some(mptrack::safety::evaluate(res.log.iter().map(|r| (r.t, &r.plant)), road, host, &sc.actors))
+    Some(mptrack::safety::evaluate(
+        res.log.iter().map(|r| (r.t, &r.plant)),
+        road,
+        host,
+        &sc.actors,
+    ))
 }
 
 /// Runs one closed loop with a progress bar (if `show`), returning the loop and result.
@@ -181,7 +197,10 @@ fn print_summary(origin: &str, p: &Prepared, m: &Metrics) {
 }
 
 fn print_safety(sm: &SafetyMetrics) {
-    let fmt_h = |h: Option<f64>| h.map(|v| format!("{v:.2} s")).unwrap_or_else(|| "none (no leader)".into());
+    let fmt_h = |h: Option<f64>| {
+        h.map(|v| format!("{v:.2} s"))
+            .unwrap_or_else(|| "none (no leader)".into())
+    };
     println!("  safety (actual trajectory):");
     for (name, d) in &sm.min_distance {
         println!("    min distance to {name:<12} {d:>8.3} m");
@@ -382,7 +401,11 @@ pub fn compare(ls: &LoadedScenario, p: &Prepared, out: &Path) -> Result<()> {
         .map(|(scheme, label)| {
             let mut settings = p.settings.clone();
             settings.controller.scheme = *scheme;
-            let q = Prepared { settings, reference: p.reference.clone(), plan: None };
+            let q = Prepared {
+                settings,
+                reference: p.reference.clone(),
+                plan: None,
+            };
             let (_, res) = simulate(&q, &ls.origin, false)?;
             Ok((*scheme, *label, res.metrics))
         })

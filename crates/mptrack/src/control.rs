@@ -17,8 +17,9 @@
 //! reset thresholds from it. The previous inputs `u(t-1), ..., u(t-M)` of eq. 6 are the
 //! feedforward values actually applied. A solve that is not `Solved` leaves the previous
 //! nominal and feedforward in force (they are indexed by time, so they shift by
-//! themselves; past their end the last values are held), is counted, and the loop carries
-//! on: the command is always finite.
+//! themselves), is counted, and the loop carries on; when there is no previous nominal, or
+//! it has less than half its horizon left, the TVLQR tracks the raw reference with the
+//! reference-derived input until a solve succeeds. The command is always finite.
 //!
 //! Three schemes are available for comparison: the full scheme, the feedforward alone
 //! (no feedback, no resets: the open-loop path of Fig. 1), and the TVLQR alone tracking the
@@ -313,30 +314,35 @@ impl FeedbackFeedforward {
         self.u_ff[i.min(self.u_ff.len() - 1)]
     }
 
+    /// Nominal = the raw reference from `t`, feedforward = the input derived from it with
+    /// eq. 3 without the lags (the feedback-only scheme, and the fallback after failures).
+    fn load_reference_nominal(&mut self, t: f64) {
+        let h = self.u_ff.len();
+        let wb = self.optimizer.params().wheelbase;
+        for i in 0..=h {
+            let ti = t + i as f64 * self.dt_fb;
+            self.x_nom[i] = self.reference.sample(ti);
+            if i < h {
+                let a = self.x_nom[i];
+                let b = self.reference.sample(ti + self.dt_fb);
+                let v = a[idx::V].abs().max(0.1);
+                self.u_ff[i] = Input::new(
+                    wb * (b[idx::THETA] - a[idx::THETA]) / (v * self.dt_fb),
+                    (b[idx::V] - a[idx::V]) / self.dt_fb,
+                );
+            }
+        }
+        self.t_nom = t;
+        self.has_nominal = true;
+    }
+
     /// Runs the optimizer at `t` (or, for the feedback-only scheme, loads the reference)
     /// and the TVLQR pass. Returns the solve report and the LQR time.
     fn replan(&mut self, t: f64, x_est: &State) -> (Option<SolveInfo>, Option<Duration>, bool) {
         let mut reset = false;
         let solve = match self.settings.scheme {
             Scheme::Feedback => {
-                // Nominal = raw reference, feedforward = reference-derived input.
-                let h = self.u_ff.len();
-                let wb = self.optimizer.params().wheelbase;
-                for i in 0..=h {
-                    let ti = t + i as f64 * self.dt_fb;
-                    self.x_nom[i] = self.reference.sample(ti);
-                    if i < h {
-                        let a = self.x_nom[i];
-                        let b = self.reference.sample(ti + self.dt_fb);
-                        let v = a[idx::V].abs().max(0.1);
-                        self.u_ff[i] = Input::new(
-                            wb * (b[idx::THETA] - a[idx::THETA]) / (v * self.dt_fb),
-                            (b[idx::V] - a[idx::V]) / self.dt_fb,
-                        );
-                    }
-                }
-                self.t_nom = t;
-                self.has_nominal = true;
+                self.load_reference_nominal(t);
                 None
             }
             Scheme::Full | Scheme::Feedforward => {
@@ -393,14 +399,11 @@ impl FeedbackFeedforward {
                     self.has_nominal = true;
                 } else {
                     self.failures += 1;
-                    if !self.has_nominal {
-                        // No solution yet: hold the state with zero feedforward.
-                        for x in self.x_nom.iter_mut() {
-                            *x = x0;
-                        }
-                        self.u_ff.fill(Input::zeros());
-                        self.t_nom = t;
-                        self.has_nominal = true;
+                    // Keep the previous nominal while it still covers half its horizon;
+                    // without one (or past that), track the raw reference instead.
+                    let horizon = self.u_ff.len() as f64 * self.dt_fb;
+                    if !self.has_nominal || t - self.t_nom > 0.5 * horizon {
+                        self.load_reference_nominal(t);
                     }
                 }
                 Some(info)
@@ -409,7 +412,8 @@ impl FeedbackFeedforward {
         if self.settings.scheme == Scheme::Feedforward {
             return (solve, None, reset);
         }
-        let updated = solve.is_none_or(|s| s.status == SolveStatus::Solved) || self.k == 0;
+        // A new nominal (a solve, or the reference fallback) sets t_nom = t.
+        let updated = self.t_nom == t || self.k == 0;
         let lqr_time = if updated {
             let t0 = Instant::now();
             let status = self.lqr.update(&self.x_nom, &self.u_ff);

@@ -42,7 +42,10 @@ pub fn evaluate<'a>(
         }
         let h = time_headway(x, host, actors, t, road);
         h_all = h_all.min(h);
-        if road.lanes_of(&fp).is_some_and(|span| span.first == span.last) {
+        if road
+            .lanes_of(&fp)
+            .is_some_and(|span| span.first == span.last)
+        {
             h_settled = h_settled.min(h);
         }
     }

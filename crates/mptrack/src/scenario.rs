@@ -12,10 +12,10 @@ use crate::estimate::FilterParams;
 use crate::lqr::LqrSettings;
 use crate::model::{Input, KinematicParams, NU, NX, State, idx};
 use crate::optimizer::OptimizerSettings;
-use crate::plant::PlantParams;
 use crate::planner::{Plan, PlanError, PlannerParams};
-use crate::road::{Actor, HostParams, RoadParams};
+use crate::plant::PlantParams;
 use crate::reference::{Reference, Segment};
+use crate::road::{Actor, HostParams, RoadParams};
 use crate::sim::{ClosedLoopSettings, SimulationSettings};
 
 /// `[initial]`: the optimizer's initial condition.
@@ -151,7 +151,10 @@ impl Scenario {
             _ => {}
         }
         if !self.actors.is_empty() && self.road.is_none() {
-            return Err(SettingsError::new("actors", "[[actors]] need a [road] and a [host]"));
+            return Err(SettingsError::new(
+                "actors",
+                "[[actors]] need a [road] and a [host]",
+            ));
         }
         if self.road.is_some() && (self.planner.dt - self.optimizer.dt).abs() > 1e-12 {
             return Err(SettingsError::new(
@@ -244,7 +247,12 @@ impl Scenario {
     /// Runs the motion planner, when the scenario has a road and a host.
     pub fn plan(&self) -> Option<Result<Plan, PlanError>> {
         let (road, host) = (self.road.as_ref()?, self.host.as_ref()?);
-        Some(crate::planner::plan(road, host, &self.actors, &self.planner))
+        Some(crate::planner::plan(
+            road,
+            host,
+            &self.actors,
+            &self.planner,
+        ))
     }
 
     /// The settings of a closed-loop run of this scenario.
@@ -373,7 +381,10 @@ mod tests {
     #[test]
     fn evasive_file_equals_builtin() {
         let text = include_str!("../../../scenarios/evasive_lane_change.toml");
-        assert_eq!(Scenario::from_toml_str(text).unwrap(), Scenario::evasive_lane_change());
+        assert_eq!(
+            Scenario::from_toml_str(text).unwrap(),
+            Scenario::evasive_lane_change()
+        );
     }
 
     #[test]

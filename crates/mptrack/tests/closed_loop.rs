@@ -80,7 +80,12 @@ fn same_seed_gives_a_bit_identical_log() {
     let mut other = sc.clone();
     other.simulation.seed += 1;
     let c = run(&other);
-    assert!(a.log.iter().zip(&c.log).any(|(ra, rc)| ra.u_cmd != rc.u_cmd));
+    assert!(
+        a.log
+            .iter()
+            .zip(&c.log)
+            .any(|(ra, rc)| ra.u_cmd != rc.u_cmd)
+    );
 }
 
 /// Rounding of the LTV prediction and the Riccati pass over 15 s: errors of order 1e-12.
@@ -97,7 +102,10 @@ fn zero_error_stays_zero_on_a_straight_road_without_noise() {
     sc.plant.noise.alpha_std = 0.0;
     let n = 250;
     let t: Vec<f64> = (0..=n).map(|k| k as f64 * 0.1).collect();
-    let x: Vec<State> = t.iter().map(|tk| State::new(20.0 * tk, 1.75, 0.0, 0.0, 20.0, 0.0)).collect();
+    let x: Vec<State> = t
+        .iter()
+        .map(|tk| State::new(20.0 * tk, 1.75, 0.0, 0.0, 20.0, 0.0))
+        .collect();
     let reference = Reference::new(t, x).unwrap();
     let mut cl = ClosedLoop::new(&sc.closed_loop_settings(), &reference).unwrap();
     let res = cl.run(&mut |_| {});
@@ -106,7 +114,12 @@ fn zero_error_stays_zero_on_a_straight_road_without_noise() {
         assert!(e < ZERO_ERROR_TOL, "{m:?}");
     }
     for row in &res.log {
-        assert!(row.u_cmd.amax() < ZERO_ERROR_TOL, "t = {}: {:?}", row.t, row.u_cmd);
+        assert!(
+            row.u_cmd.amax() < ZERO_ERROR_TOL,
+            "t = {}: {:?}",
+            row.t,
+            row.u_cmd
+        );
         assert!(row.plant[idx::DELTA].abs() < ZERO_ERROR_TOL);
     }
 }
@@ -129,7 +142,11 @@ fn shipped_planned_scenarios_are_safe_and_tracked() {
         let res = run(&sc);
         let m = &res.metrics;
         assert_eq!(m.qp.failures, 0, "{name}");
-        assert!(m.rms.lat <= PLANNED_LAT_RMS_BOUND, "{name}: lateral RMS {}", m.rms.lat);
+        assert!(
+            m.rms.lat <= PLANNED_LAT_RMS_BOUND,
+            "{name}: lateral RMS {}",
+            m.rms.lat
+        );
         let (road, host) = (sc.road.as_ref().unwrap(), sc.host.as_ref().unwrap());
         let safety = mptrack::safety::evaluate(
             res.log.iter().map(|r| (r.t, &r.plant)),
@@ -142,10 +159,17 @@ fn shipped_planned_scenarios_are_safe_and_tracked() {
             assert!(*d >= sc.planner.safety_margin, "{name}: {actor} at {d} m");
         }
         if let Some(h) = safety.min_time_headway_settled {
-            assert!(h >= sc.planner.time_headway - HEADWAY_SLACK_S, "{name}: headway {h} s");
+            assert!(
+                h >= sc.planner.time_headway - HEADWAY_SLACK_S,
+                "{name}: headway {h} s"
+            );
         }
         // Every logged value is finite: the vehicle never receives NaN.
-        assert!(res.log.iter().all(|r| r.u_cmd.iter().all(|v| v.is_finite())));
+        assert!(
+            res.log
+                .iter()
+                .all(|r| r.u_cmd.iter().all(|v| v.is_finite()))
+        );
     }
 }
 
@@ -160,5 +184,32 @@ fn evasive_builtin_changes_lanes_before_the_van() {
         .iter()
         .find(|r| r.plant[idx::S] >= van.s - van.length / 2.0 - 5.0)
         .expect("the host reaches the van within 15 s");
-    assert!(row.plant[idx::Y] > 3.5, "y = {} at s = {}", row.plant[idx::Y], row.plant[idx::S]);
+    assert!(
+        row.plant[idx::Y] > 3.5,
+        "y = {} at s = {}",
+        row.plant[idx::Y],
+        row.plant[idx::S]
+    );
+}
+
+#[test]
+fn failing_solves_are_counted_and_the_loop_carries_on() {
+    // A state constraint y <= -10 m that no input can satisfy: every solve is infeasible.
+    let mut sc = load("lane_change.toml");
+    sc.optimizer.state_constraints = vec![mptrack::optimizer::StateConstraint {
+        g: [0.0, 1.0, 0.0, 0.0, 0.0, 0.0],
+        h: -10.0,
+    }];
+    let res = run(&sc);
+    let m = &res.metrics;
+    assert!(m.qp.solves > 0);
+    assert_eq!(m.qp.failures, m.qp.solves);
+    assert!(
+        res.log
+            .iter()
+            .all(|r| r.u_cmd.iter().all(|v| v.is_finite()))
+    );
+    // The fallback tracks the raw reference with the TVLQR: the lateral error stays within
+    // the bound of the feedback-only scheme on this scenario (a few cm, see --compare).
+    assert!(m.max.lat < LAT_MAX_TARGET, "lateral max {}", m.max.lat);
 }

@@ -177,6 +177,9 @@ struct QpCase {
 /// of the lower and upper sides around the feasible point.
 type SidePattern = (u8, f64, f64);
 
+/// `P = V diag(lambda) V'` from the random matrix `g` (n×n, column-major), `q = -P x_target`
+/// (so the unconstrained minimum is `x_target`), and sides placed around `x_feas` with the
+/// given patterns and margins (`a` is m×n, row-major).
 #[allow(clippy::too_many_arguments)]
 fn build_qp(
     n: usize,
@@ -434,8 +437,7 @@ fn condense_case() -> impl Strategy<Value = CondenseCase> {
                     vec2(-1.0, -0.01),
                     vec2(0.01, 1.0),
                 ),
-                proptest::option::of((vec2(-0.5, -0.01), vec2(0.01, 0.5)))
-                    .prop_filter("du iff with_du", move |d| d.is_some() == with_du),
+                (vec2(-0.5, -0.01), vec2(0.01, 0.5)),
                 vec((vec(-1.0..1.0f64, NX), -5.0..5.0f64), n_rows),
                 vec(state_strategy(), nn + 1),
                 state_strategy(),
@@ -482,7 +484,7 @@ fn condense_case() -> impl Strategy<Value = CondenseCase> {
                                 r_diff,
                                 u_min,
                                 u_max,
-                                du,
+                                du: with_du.then_some(du),
                                 state_rows: rows
                                     .into_iter()
                                     .map(|(g, h)| StateRow {
@@ -529,8 +531,8 @@ fn stages_of(
 }
 
 /// J of eq. 7 computed directly: tracking cost along `traj`, `||U||_R0^2`, and the
-/// difference costs from explicit repeated differencing of `u(t-M), ..., u(t-1), U`.
-/// Returns `(J, sum of the magnitudes of its terms)`.
+/// difference costs from explicit repeated differencing of `u(t-M), ..., u(t-1), U`
+/// (`u_prev = [u(t-1), u(t-2), ...]`, missing entries zero).
 fn direct_cost(
     q: &SVector<f64, NX>,
     r0: &SVector<f64, NU>,
@@ -1082,8 +1084,9 @@ fn backend_disagreement_report() {
 }
 
 // ---------------------------------------------------------------------------------------
-// Minimal reproducers of failures found by the properties above (shrunk by hand from
-// proptest output). Each states what is expected and what happens instead.
+// Minimal reproducers of failures found by the properties above, or by searches with
+// their generators (smallest failing case kept). Each states what is expected and what
+// happens instead; they fail until the solver in question is fixed.
 // ---------------------------------------------------------------------------------------
 
 fn qp_from(
@@ -1110,16 +1113,19 @@ fn qp_from(
 const INF: f64 = f64::INFINITY;
 
 /// Our solver reports `NumericalError` instead of `Infeasible` (found by
-/// `infeasible_qps_are_reported_by_both`, boxed form, 10-25% of cases with n >= 4).
+/// `infeasible_qps_are_reported_by_both`; in its boxed form, box plus random feasible rows
+/// plus one impossible row, from ~2% of cases at n = 4 to ~25% at n = 30).
 ///
 /// `x0 >= -1`, `x2 <= 1`, `a1'x >= -0.61`, `a2'x >= 2.52` admit no point (Clarabel:
 /// `Infeasible`). The solver adds a2, x0 >= -1, a1 (three sides: a vertex, q = n), then
-/// tries x2 <= 1. With q = n that side is linearly dependent on the active set, so
-/// `z = 0` and, all `r_j < 0`, the method should stop with `Infeasible`. Rounding leaves
-/// `z'n_p` just above `dep_tol * n_p'P^{-1}n_p` (the Schur matrix of the two nearly
-/// parallel rows is ill-conditioned), the full step `t2 = -s_p / z'n_p` is ~1e15, the
-/// multipliers blow up to ~1e16, and `add_constraint` refuses the side because `q >= n`:
-/// `NumericalError` after 4 iterations.
+/// tries x2 <= 1. With q = n every side is linearly dependent on the active set, so in
+/// exact arithmetic `z = 0`; all `r_j < 0` here (the multipliers grow along the step), so
+/// the method should stop with `Infeasible`. Instead the computed `z'n_p` passes the test
+/// `z'n_p > dep_tol * n_p'P^{-1}n_p` (rounding; the two rows are close to dependent once
+/// x0 is fixed), the full step is taken with a huge `t2 = -s_p / z'n_p` (multipliers go
+/// from ~1e4 to ~1e16), and `add_constraint` refuses the side because `q >= n`:
+/// `NumericalError` after 4 iterations. Treating `q == n` as dependent, or a rounding-aware
+/// dependence test, would give `Infeasible`.
 #[test]
 fn regression_own_solver_infeasible_at_a_vertex() {
     let qp = qp_from(
@@ -1154,7 +1160,8 @@ fn regression_own_solver_infeasible_at_a_vertex() {
 
 /// Clarabel 0.11.1 cycles and ends at `MaxIterations` on a 4-variable problem with
 /// `cond(P) ~ 9` whose unconstrained minimum is strictly feasible (found by a search over
-/// small random problems, 1 in ~20000). With `equilibrate_enable = false` it solves in 7
+/// 20000 small problems from the generator, n <= 8, m <= 4; none of 5000 full-size ones
+/// stalled). With `equilibrate_enable = false` it solves in 7
 /// iterations; the upstream report is oxfordcontrol/Clarabel.rs#217 (small QPs fail with
 /// equilibration on). Our solver returns `x = -P^{-1} q` after 0 iterations.
 #[test]
@@ -1224,13 +1231,14 @@ fn regression_clarabel_stalls_on_a_small_qp() {
     );
 }
 
-/// Clarabel reports `Solved` (its KKT residual ~1e-11) but its x is 4.3e-6 away from the
-/// optimum (found by `random_qps_solve_and_backends_agree`; ~0.6% of the random problems
-/// exceed 1e-6, at every condition number). The bound `x1 >= -0.9147` is active with a
-/// tiny multiplier (8.7e-5 against a dual scale of ~23): an interior-point iterate stops
-/// with that slack at ~mu / y ~ 1e-10 / 1e-4, so the 1e-10 gap tolerance does not give
-/// 1e-6 in x. Our point has KKT residual 2e-16 (it is the optimum); the problem is
-/// well-posed (cond(P) = 4.5, no rows).
+/// Clarabel reports `Solved` (its KKT residual ~1e-11) but its `x1` is 4.3e-6 away from
+/// the optimum (2.2e-6 in the relative measure). Found by a search with the generator of
+/// `random_qps_solve_and_backends_agree` restricted to n <= 10, m <= 6, cond(P) < 10; over
+/// the full generator ~0.6% of problems (32 of 5000) exceed 1e-6, at every condition
+/// number. The bound `x1 >= -0.9147` is active with a tiny multiplier (8.7e-5 against a
+/// dual scale of ~23): an interior-point iterate stops with that slack at ~mu / y, so the
+/// 1e-10 gap tolerance does not give 1e-6 in x. Our point has KKT residual 2e-16 (it is
+/// the optimum); the problem is well-posed (cond(P) = 4.5, no rows).
 #[test]
 fn regression_clarabel_inaccurate_with_weakly_active_bound() {
     let qp = qp_from(
@@ -1308,6 +1316,39 @@ fn regression_clarabel_inaccurate_with_weakly_active_bound() {
             -0.22681175433232204,
             -0.38693275295236185,
         ],
+        &[],
+        &[],
+        &[],
+    );
+    let pair = solve_both(&qp);
+    assert_eq!(pair.own_status, SolveStatus::Solved);
+    assert!(pair.own_kkt <= KKT_TOL && pair.own_kkt_independent <= KKT_TOL);
+    assert_eq!(pair.cl_status, SolveStatus::Solved);
+    assert!(
+        pair.x_disagreement() <= AGREE_TOL,
+        "{:e}",
+        pair.x_disagreement()
+    );
+}
+
+/// Clarabel reports `Solved` but its x is 4.1e-6 (relative) away from the optimum of a
+/// 2-variable problem with `cond(P) = 9.8e5` (found by `random_qps_solve_and_backends_agree`
+/// with `PROPTEST_CASES=3000 PROPTEST_RNG_SEED=11`, shrunk by proptest). Its residual
+/// tolerance (1e-10, in the equilibrated space) times `cond(P)` is ~1e-4, so 1e-6 in x is
+/// not implied. The bound is inactive: the optimum is `-P^{-1} q`, which exact rational
+/// arithmetic (Python `fractions`, outside this code) puts at
+/// `(-0.5797731925351687, 1.31e-11)`; ours is `(-0.5797731925311, 2.7e-11)` (error 4e-12,
+/// i.e. `cond * eps`), Clarabel's `(-0.5797712854, 6.46e-6)`.
+#[test]
+fn regression_clarabel_inaccurate_when_ill_conditioned() {
+    let qp = qp_from(
+        &[
+            &[897226.7068497527, -264949.9488402702],
+            &[-264949.9488402702, 78240.48294675541],
+        ],
+        &[520187.99226157356, -153610.8777021797],
+        &[-INF, -0.9875414696821329],
+        &[INF, INF],
         &[],
         &[],
         &[],

@@ -49,18 +49,29 @@ pub struct GiSettings {
     /// Default 1e-12: two orders above the rounding of `n'x` for the sizes used here.
     pub feas_tol: f64,
     /// A side is linearly dependent on the active set when its Schur complement
-    /// `n_p' z <= dep_tol n_p' P^{-1} n_p`. Default 1e-12.
+    /// `n_p' z <= dep_tol n_p' P^{-1} n_p`. Default 1e-10: the Schur complement is a
+    /// difference of two terms of size `n_p' P^{-1} n_p` computed with a relative error of
+    /// about `cond(S) eps`, so smaller values only measure rounding.
     pub dep_tol: f64,
     /// Largest number of add/drop steps. Default `10 (n + m) + 100`.
     pub max_iterations: Option<usize>,
+    /// `Solved` is reported only when the relative KKT residual is at most this.
+    /// Default 1e-9.
+    pub kkt_tol: f64,
+    /// A multiplier above `dual_limit (1 + |q|_inf + max_i P_ii)` means the constraints
+    /// are (numerically) inconsistent: the dual is unbounded, so the primal is infeasible.
+    /// Default 1e10.
+    pub dual_limit: f64,
 }
 
 impl Default for GiSettings {
     fn default() -> Self {
         Self {
             feas_tol: 1e-12,
-            dep_tol: 1e-12,
+            dep_tol: 1e-10,
             max_iterations: None,
+            kkt_tol: 1e-9,
+            dual_limit: 1e10,
         }
     }
 }
@@ -166,6 +177,9 @@ pub struct GoldfarbIdnani {
     x0: DVector<f64>,
     /// `x`, primal iterate, n.
     x: DVector<f64>,
+    /// Copies of the iterate and its multipliers before the final polish.
+    x_iter: DVector<f64>,
+    u_iter: Vec<f64>,
     /// `z`, primal step direction, n.
     z: DVector<f64>,
     /// `w_p = P^{-1} n_p`, n.
@@ -237,6 +251,8 @@ impl GoldfarbIdnani {
             is_active: vec![false; n + m],
             x0: DVector::zeros(n),
             x: DVector::zeros(n),
+            x_iter: DVector::zeros(n),
+            u_iter: Vec::with_capacity(n),
             z: DVector::zeros(n),
             wp: DVector::zeros(n),
             rv: DVector::zeros(n),
@@ -558,6 +574,39 @@ impl GoldfarbIdnani {
         }
     }
 
+    /// No side is violated: polish on the active set (the exact equality-constrained
+    /// optimum, which puts active sides exactly on their bounds), keep whichever of the
+    /// polished and the iterated point has the smaller KKT residual, and report `Solved`
+    /// only if that residual meets `kkt_tol` (an ill-conditioned active set can make both
+    /// inaccurate: then `NumericalError`).
+    fn finish_optimal(&mut self, qp: &DenseQp, iters: usize, t0: Instant) -> SolveInfo {
+        self.x_iter.copy_from(&self.x);
+        self.u_iter.clear();
+        self.u_iter.extend_from_slice(&self.u);
+        self.solve_on_active_set(qp);
+        for ui in self.u.iter_mut() {
+            *ui = ui.max(0.0);
+        }
+        let polished = self.finish(qp, SolveStatus::Solved, iters, t0);
+        let mut info = polished;
+        if polished.kkt.max() > self.settings.kkt_tol {
+            std::mem::swap(&mut self.x, &mut self.x_iter);
+            std::mem::swap(&mut self.u, &mut self.u_iter);
+            let iterated = self.finish(qp, SolveStatus::Solved, iters, t0);
+            if iterated.kkt.max() < polished.kkt.max() {
+                info = iterated;
+            } else {
+                std::mem::swap(&mut self.x, &mut self.x_iter);
+                std::mem::swap(&mut self.u, &mut self.u_iter);
+                info = self.finish(qp, SolveStatus::Solved, iters, t0);
+            }
+        }
+        if info.kkt.max() > self.settings.kkt_tol {
+            info.status = SolveStatus::NumericalError;
+        }
+        info
+    }
+
     fn finish_dims(&mut self, t0: Instant) -> SolveInfo {
         SolveInfo {
             status: SolveStatus::NumericalError,
@@ -680,6 +729,8 @@ impl QpSolver for GoldfarbIdnani {
             self.row_inv_norm[r] = if nrm > 0.0 { 1.0 / nrm } else { 0.0 };
         }
         let max_iter = self.settings.max_iterations.unwrap_or(10 * (n + m) + 100);
+        let max_diag = (0..n).fold(0.0f64, |a, i| a.max(qp.p[(i, i)].abs()));
+        let dual_cap = self.settings.dual_limit * (1.0 + qp.q.amax() + max_diag);
         let mut iters = 0;
         self.x.copy_from(&self.x0);
         // Warm start: add the guessed sides, then drop those with negative multipliers.
@@ -724,12 +775,7 @@ impl QpSolver for GoldfarbIdnani {
         }
         loop {
             let Some((p, sd)) = self.most_violated(qp) else {
-                // Polish: the exact optimum on the final active set.
-                self.solve_on_active_set(qp);
-                for ui in self.u.iter_mut() {
-                    *ui = ui.max(0.0);
-                }
-                return self.finish(qp, SolveStatus::Solved, iters, t0);
+                return self.finish_optimal(qp, iters, t0);
             };
             let bp = self.rhs(qp, p, sd);
             self.compute_wp(qp, p, sd);
@@ -776,6 +822,10 @@ impl QpSolver for GoldfarbIdnani {
                     self.u[i] -= t * self.rv[i];
                 }
                 u_plus += t;
+                if u_plus > dual_cap {
+                    // The dual ascent direction is (numerically) a ray: infeasible.
+                    return self.finish(qp, SolveStatus::Infeasible, iters, t0);
+                }
                 if t2 <= t1 {
                     if !self.add_constraint(qp, p, sd, u_plus) {
                         return self.finish(qp, SolveStatus::NumericalError, iters, t0);
