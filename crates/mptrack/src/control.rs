@@ -87,9 +87,9 @@ pub struct ControllerSettings {
     /// `"nominal"` or `"measured"`. Default `"nominal"`.
     pub initial_state: InitialStateMode,
     /// Reset when the nominal and the filtered state are further apart than this in
-    /// position [m]. Default 1.0.
+    /// position \[m\]. Default 1.0.
     pub reset_position: f64,
-    /// ... or in heading [rad]. Default 0.1.
+    /// ... or in heading \[rad\]. Default 0.1.
     pub reset_heading: f64,
     /// ... or in speed [m/s]. Default 1.0.
     pub reset_speed: f64,
@@ -141,9 +141,9 @@ pub struct ControlOutput {
 
 /// A controller as the simulator sees it: one call per feedback step.
 pub trait Controller {
-    /// The command for the step starting at `t` [s], given the measured state `y`.
+    /// The command for the step starting at `t` \[s\], given the measured state `y`.
     fn step(&mut self, t: f64, y: &State) -> ControlOutput;
-    /// The feedback step [s].
+    /// The feedback step \[s\].
     fn dt(&self) -> f64;
 }
 

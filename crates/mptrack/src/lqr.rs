@@ -81,7 +81,7 @@ use crate::model::{
 /// Number of augmented states, `dim(z) = 2 dim(x)`.
 pub const NZ: usize = 2 * NX;
 
-/// Largest accepted horizon [steps] (2000 s at the paper's 0.02 s); bounds the memory of
+/// Largest accepted horizon \[steps\] (2000 s at the paper's 0.02 s); bounds the memory of
 /// [`Tvlqr::new`].
 pub const MAX_HORIZON: usize = 100_000;
 
@@ -102,9 +102,9 @@ type Half = SMatrix<f64, NU, NX>;
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct LqrSettings {
-    /// Feedback sampling interval `dt` [s]; also the `dt` of `A_fb` and `B`. Default 0.02.
+    /// Feedback sampling interval `dt` \[s\]; also the `dt` of `A_fb` and `B`. Default 0.02.
     pub dt: f64,
-    /// Horizon `N` [steps]. Default `None`: the optimizer's horizon in time (the paper's
+    /// Horizon `N` \[steps\]. Default `None`: the optimizer's horizon in time (the paper's
     /// 5 s, i.e. 250 steps); see [`LqrSettings::horizon_steps`].
     pub horizon: Option<usize>,
     /// `diag Qbar` over the tracking error `x~ = [s, y, theta, delta, v, alpha]`
@@ -201,8 +201,8 @@ impl LqrSettings {
         Ok(())
     }
 
-    /// The horizon `N` [steps]: `horizon` if set, otherwise the optimizer's horizon
-    /// `optimizer_horizon_time` [s] on the feedback grid, `round(T / dt)`, clamped to
+    /// The horizon `N` \[steps\]: `horizon` if set, otherwise the optimizer's horizon
+    /// `optimizer_horizon_time` \[s\] on the feedback grid, `round(T / dt)`, clamped to
     /// `1..=MAX_HORIZON` (5 s at 0.02 s gives 250).
     pub fn horizon_steps(&self, optimizer_horizon_time: f64) -> usize {
         match self.horizon {
@@ -482,12 +482,12 @@ impl Tvlqr {
         &self.settings
     }
 
-    /// The horizon `N` [steps].
+    /// The horizon `N` \[steps\].
     pub fn horizon(&self) -> usize {
         self.gains.len()
     }
 
-    /// The feedback step `dt` [s].
+    /// The feedback step `dt` \[s\].
     pub fn dt(&self) -> f64 {
         self.settings.dt
     }

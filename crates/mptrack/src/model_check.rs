@@ -17,9 +17,9 @@ use crate::model::{Input, KinematicModel, KinematicParams, State, idx};
 /// Settings of the experiment; defaults are the paper's.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ModelCheckSettings {
-    /// Step [s]. Default 0.1.
+    /// Step \[s\]. Default 0.1.
     pub dt: f64,
-    /// Duration [s]. Default 5.
+    /// Duration \[s\]. Default 5.
     pub duration: f64,
     /// Blend coefficient of eq. 3. Default 0.5.
     pub beta: f64,
@@ -44,7 +44,7 @@ impl Default for ModelCheckSettings {
 /// The three trajectories, `duration / dt + 1` rows each.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ModelCheck {
-    /// Times [s].
+    /// Times \[s\].
     pub t: Vec<f64>,
     /// Held inputs (the last row repeats the last input).
     pub u: Vec<Input>,
@@ -59,9 +59,9 @@ pub struct ModelCheck {
 /// Largest deviations of an approximation from the baseline.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Deviation {
-    /// Largest Euclidean distance in the s-y plane [m].
+    /// Largest Euclidean distance in the s-y plane \[m\].
     pub position: f64,
-    /// Largest heading difference [rad].
+    /// Largest heading difference \[rad\].
     pub heading: f64,
     /// Largest speed difference [m/s].
     pub speed: f64,

@@ -46,7 +46,7 @@ pub struct StateConstraint {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct OptimizerSettings {
-    /// Sampling interval `dt` of the reference and of eq. 3 [s]. Default 0.1.
+    /// Sampling interval `dt` of the reference and of eq. 3 \[s\]. Default 0.1.
     pub dt: f64,
     /// Horizon `N` in steps. Default 50 (5 s).
     pub horizon: usize,
@@ -60,7 +60,7 @@ pub struct OptimizerSettings {
     pub input_weight: [f64; NU],
     /// `diag R_1 .. diag R_M`; `M` is the number of rows (may be empty). Default `[[1, 1]]`.
     pub difference_weights: Vec<[f64; NU]>,
-    /// Bounds on `delta_in` [rad]. Default `[-0.1, 0.1]`.
+    /// Bounds on `delta_in` \[rad\]. Default `[-0.1, 0.1]`.
     pub steer_input_limits: [f64; 2],
     /// Bounds on `alpha_in` [m/s^2]. Default `[-4.0, 2.5]`.
     pub accel_input_limits: [f64; 2],
@@ -181,7 +181,7 @@ impl OptimizerSettings {
         Ok(())
     }
 
-    /// Horizon length in time, `N dt` [s].
+    /// Horizon length in time, `N dt` \[s\].
     pub fn horizon_time(&self) -> f64 {
         self.horizon as f64 * self.dt
     }

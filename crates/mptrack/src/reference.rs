@@ -1,6 +1,6 @@
 //! Reference trajectories: the planner's `T_hat = {mu_0, ..., mu_N}` on a time grid.
 //!
-//! A reference holds strictly increasing times `t_k` [s] and full states
+//! A reference holds strictly increasing times `t_k` \[s\] and full states
 //! `x_hat_k = [s, y, theta, delta, v, alpha]`: the planner's `[s, y, theta, v]` augmented
 //! with `delta = alpha = 0` (the equilibrium, as in the paper) unless the source gives them.
 //! Headings are unwrapped on construction so that interpolation never jumps by 2 pi.
@@ -11,7 +11,7 @@ use serde::{Deserialize, Serialize};
 use crate::error::Error;
 use crate::model::{NX, State, idx};
 
-/// Slack on the end times of a reference when checking coverage [s]: a window that ends
+/// Slack on the end times of a reference when checking coverage \[s\]: a window that ends
 /// within a nanosecond of the last row is treated as covered (grid times are sums of dt).
 pub const TIME_SLACK: f64 = 1e-9;
 
@@ -26,22 +26,22 @@ pub struct Reference {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Segment {
-    /// Duration of the segment [s], > 0.
+    /// Duration of the segment \[s\], > 0.
     pub duration: f64,
     /// Speed over the segment [m/s].
     pub speed: f64,
-    /// Steering angle over the segment [rad], |steer| < pi/2.
+    /// Steering angle over the segment \[rad\], |steer| < pi/2.
     pub steer: f64,
 }
 
 /// The path-frame errors of a state against a reference pose.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct PathErrors {
-    /// Longitudinal error along the reference tangent [m] (positive ahead).
+    /// Longitudinal error along the reference tangent \[m\] (positive ahead).
     pub lon: f64,
-    /// Lateral error along the reference normal [m] (positive to the left).
+    /// Lateral error along the reference normal \[m\] (positive to the left).
     pub lat: f64,
-    /// Heading error `theta - theta_ref`, wrapped to (-pi, pi] [rad].
+    /// Heading error `theta - theta_ref`, wrapped to (-pi, pi] \[rad\].
     pub heading: f64,
     /// Speed error `v - v_ref` [m/s].
     pub speed: f64,
@@ -58,7 +58,7 @@ pub fn wrap_angle(a: f64) -> f64 {
 }
 
 impl Reference {
-    /// A reference from times [s] and full states. Checks: at least two rows, equal
+    /// A reference from times \[s\] and full states. Checks: at least two rows, equal
     /// lengths, finite values, strictly increasing times. Headings are unwrapped.
     pub fn new(t: Vec<f64>, mut x: Vec<State>) -> Result<Self, Error> {
         if t.len() != x.len() {
@@ -219,7 +219,7 @@ impl Reference {
         Self::new(t, x)
     }
 
-    /// Row times [s].
+    /// Row times \[s\].
     pub fn times(&self) -> &[f64] {
         &self.t
     }
@@ -229,12 +229,12 @@ impl Reference {
         &self.x
     }
 
-    /// First time [s].
+    /// First time \[s\].
     pub fn t_start(&self) -> f64 {
         self.t[0]
     }
 
-    /// Last time [s].
+    /// Last time \[s\].
     pub fn t_end(&self) -> f64 {
         self.t[self.t.len() - 1]
     }

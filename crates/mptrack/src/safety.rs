@@ -15,11 +15,11 @@ use crate::road::{Actor, HostParams, RoadParams, actor_footprint, distance, time
 /// Safety metrics (`"safety"` in `metrics.json`).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct SafetyMetrics {
-    /// Smallest footprint distance to each actor over the run [m], by actor name.
+    /// Smallest footprint distance to each actor over the run \[m\], by actor name.
     pub min_distance: std::collections::BTreeMap<String, f64>,
-    /// Smallest time headway over the run [s]; `None` when no actor ever leads.
+    /// Smallest time headway over the run \[s\]; `None` when no actor ever leads.
     pub min_time_headway: Option<f64>,
-    /// Smallest time headway while the host is within one lane [s].
+    /// Smallest time headway while the host is within one lane \[s\].
     pub min_time_headway_settled: Option<f64>,
     /// Whether the host's footprint overlapped an actor's at any logged time.
     pub overlap: bool,

@@ -36,7 +36,7 @@ pub struct ReferenceSettings {
     /// CSV file with columns `t, s, y, theta, v` (+ optional `delta, alpha`), relative to
     /// the scenario file.
     pub csv: Option<String>,
-    /// Segments of constant speed [m/s] and steering [rad], each `duration` [s] long.
+    /// Segments of constant speed [m/s] and steering \[rad\], each `duration` \[s\] long.
     pub segments: Option<Vec<Segment>>,
     /// `[s, y, theta]` at `t = 0` for `segments` [m, m, rad]. Default zeros.
     #[serde(default)]

@@ -24,7 +24,7 @@ use crate::reference::{PathErrors, Reference};
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SimulationSettings {
-    /// Duration of the closed-loop run [s]. Default 15 (the paper's first 15 s).
+    /// Duration of the closed-loop run \[s\]. Default 15 (the paper's first 15 s).
     pub duration: f64,
     /// Seed of the measurement noise (ChaCha8). Default 1.
     pub seed: u64,
@@ -62,7 +62,7 @@ impl SimulationSettings {
 /// One feedback step of the log.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LogRow {
-    /// Time [s].
+    /// Time \[s\].
     pub t: f64,
     /// Plant state (alpha: the actual acceleration).
     pub plant: State,
@@ -84,21 +84,21 @@ pub struct LogRow {
     pub saturated: bool,
 }
 
-/// Summary statistics of a sample of durations [us].
+/// Summary statistics of a sample of durations \[us\].
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
 pub struct TimeStats {
-    /// Mean [us].
+    /// Mean \[us\].
     pub mean: f64,
-    /// Median [us].
+    /// Median \[us\].
     pub p50: f64,
-    /// 99th percentile [us].
+    /// 99th percentile \[us\].
     pub p99: f64,
-    /// Largest [us].
+    /// Largest \[us\].
     pub max: f64,
 }
 
 impl TimeStats {
-    /// Statistics of `samples` [us] (zeros for an empty sample).
+    /// Statistics of `samples` \[us\] (zeros for an empty sample).
     pub fn of(samples: &[f64]) -> Self {
         if samples.is_empty() {
             return Self::default();
@@ -118,11 +118,11 @@ impl TimeStats {
 /// The four tracking errors.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
 pub struct ErrorStats {
-    /// Longitudinal [m].
+    /// Longitudinal \[m\].
     pub lon: f64,
-    /// Lateral [m].
+    /// Lateral \[m\].
     pub lat: f64,
-    /// Heading [rad].
+    /// Heading \[rad\].
     pub heading: f64,
     /// Speed [m/s].
     pub speed: f64,
@@ -137,7 +137,7 @@ pub struct QpStats {
     pub failures: usize,
     /// Largest iteration count.
     pub iterations_max: usize,
-    /// Solve times (build + solve) [us].
+    /// Solve times (build + solve) \[us\].
     pub solve_time_us: TimeStats,
 }
 
@@ -146,7 +146,7 @@ pub struct QpStats {
 pub struct LqrStats {
     /// Backward passes.
     pub updates: usize,
-    /// Pass times [us].
+    /// Pass times \[us\].
     pub time_us: TimeStats,
 }
 
@@ -187,7 +187,7 @@ pub struct SimResult {
 }
 
 /// Runs the closed loop for `duration` seconds from the plant's current state, starting
-/// at time `t0` [s] of the reference.
+/// at time `t0` \[s\] of the reference.
 /// `progress(fraction)` is called now and then for a progress display.
 #[allow(clippy::too_many_arguments)] // the loop's parts are independent inputs
 pub fn run(
@@ -300,11 +300,11 @@ pub struct ClosedLoop {
     pub reference: Reference,
     /// Whether the reference had to be extended at constant speed and heading.
     pub extended: bool,
-    /// Start time [s] (the reference's first time).
+    /// Start time \[s\] (the reference's first time).
     pub t0: f64,
-    /// Run duration [s].
+    /// Run duration \[s\].
     pub duration: f64,
-    /// Wheelbase of the prediction model [m] (for lateral acceleration).
+    /// Wheelbase of the prediction model \[m\] (for lateral acceleration).
     pub wheelbase: f64,
 }
 

@@ -81,11 +81,11 @@ pub struct AdaptiveStats {
 #[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
 #[error("adaptive integration stopped at t = {t} after {steps} steps (step size {h})")]
 pub struct AdaptiveFailure {
-    /// Time reached, relative to the start of the interval [s].
+    /// Time reached, relative to the start of the interval \[s\].
     pub t: f64,
     /// Steps taken.
     pub steps: usize,
-    /// Last step size tried [s].
+    /// Last step size tried \[s\].
     pub h: f64,
 }
 

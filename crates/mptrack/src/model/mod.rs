@@ -45,13 +45,13 @@ pub type InputMatrix = SMatrix<f64, NX, NU>;
 
 /// Indices of the state components.
 pub mod idx {
-    /// Longitudinal position `s` [m].
+    /// Longitudinal position `s` \[m\].
     pub const S: usize = 0;
-    /// Lateral position `y` [m].
+    /// Lateral position `y` \[m\].
     pub const Y: usize = 1;
-    /// Heading `theta` [rad].
+    /// Heading `theta` \[rad\].
     pub const THETA: usize = 2;
-    /// Steering angle `delta` [rad].
+    /// Steering angle `delta` \[rad\].
     pub const DELTA: usize = 3;
     /// Speed `v` [m/s].
     pub const V: usize = 4;
@@ -59,7 +59,7 @@ pub mod idx {
     pub const ALPHA: usize = 5;
     /// Names of the state components, in order (also the CSV column names).
     pub const NAMES: [&str; super::NX] = ["s", "y", "theta", "delta", "v", "alpha"];
-    /// Steering input `delta_in` [rad].
+    /// Steering input `delta_in` \[rad\].
     pub const DELTA_IN: usize = 0;
     /// Acceleration input `alpha_in` [m/s^2].
     pub const ALPHA_IN: usize = 1;
@@ -81,7 +81,7 @@ pub trait VehicleModel {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct KinematicParams {
-    /// Wheelbase `L` [m]. Default 2.8.
+    /// Wheelbase `L` \[m\]. Default 2.8.
     pub wheelbase: f64,
     /// Steering response coefficient `lambda_1` [1/s]. Default 4.0.
     pub steer_lag: f64,
