@@ -46,7 +46,7 @@ pub struct ReportInput {
     pub metrics: serde_json::Value,
     /// Free-form key/value lines about the plan (maneuver, cost, planner clearances).
     pub plan_summary: Vec<(String, String)>,
-    /// Figures as SVG strings with a caption each (tracking profile, inputs, errors).
+    /// Figures as `(svg, caption)` pairs (tracking profile, inputs, errors).
     pub figures: Vec<(String, String)>,
     /// Data for the top view, when the scenario has a road.
     pub top_view: Option<TopView>,
@@ -60,23 +60,23 @@ pub struct TopView {
     pub actors: Vec<Actor>,
     /// Host size and initial pose.
     pub host: HostParams,
-    /// Times of the feedback log [s].
+    /// Times of the feedback log (s).
     pub t: Vec<f64>,
     /// Actual plant states at those times.
     pub actual: Vec<State>,
     /// Nominal states at those times.
     pub nominal: Vec<State>,
-    /// The planner's reference: times [s] and states.
+    /// The planner's reference: times (s) and states.
     pub planned_t: Vec<f64>,
     /// The planner's reference states.
     pub planned: Vec<State>,
 }
 
-/// Width of the camera window of the animated top view [m].
+/// Width of the camera window of the animated top view (m).
 pub const ANIM_WINDOW_M: f64 = 80.0;
-/// Sampling interval of the animation data [s] (10 Hz; the player interpolates between).
+/// Sampling interval of the animation data (s) (10 Hz; the player interpolates between).
 pub const ANIM_DT: f64 = 0.1;
-/// Target length of one strip of the static top view [m]; the run is cut into strips of
+/// Target length of one strip of the static top view (m); the run is cut into strips of
 /// about this length so that the view stays at true scale on a page.
 pub const STRIP_TARGET_M: f64 = 120.0;
 /// Most intervals between footprint snapshots in the static top view (so at most 7
@@ -97,13 +97,14 @@ const LABEL_ROW_PX: f64 = 15.0;
 const TICKS_H_PX: f64 = 20.0;
 /// Gap between two strips, px.
 const STRIP_GAP_PX: f64 = 14.0;
-/// Verge drawn beside the road on each side [m].
+/// Verge drawn beside the road on each side (m).
 const VERGE_M: f64 = 1.0;
-/// Path points closer than this to the last kept one are dropped, px.
-const DECIMATE_PX: f64 = 1.5;
-/// Lateral window of the animation beyond the left road edge [m].
+/// Tolerance of the path simplification in the static top view, px: a quarter pixel is
+/// below what a screen shows.
+const SIMPLIFY_PX: f64 = 0.25;
+/// Lateral window of the animation beyond the left road edge (m).
 const ANIM_VERGE_LEFT_M: f64 = 1.2;
-/// ... and beyond the right road edge, room for the s tick labels [m].
+/// ... and beyond the right road edge, room for the s tick labels (m).
 const ANIM_VERGE_RIGHT_M: f64 = 2.2;
 /// Where the host sits in the animation window, as a fraction of its width from the left
 /// (a little behind the middle, so more of the road ahead is visible).
@@ -302,9 +303,9 @@ fn header(h: &mut String, input: &ReportInput) -> anyhow::Result<()> {
 /// The two rates of the scheme, read from the scenario text; the paper's values when the
 /// text does not have them.
 struct Rates {
-    /// `optimizer.dt` [s] (the paper: 0.1).
+    /// `optimizer.dt` (s) (the paper: 0.1).
     optimizer_dt: f64,
-    /// `feedback.dt` [s] (the paper: 0.02).
+    /// `feedback.dt` (s) (the paper: 0.02).
     feedback_dt: f64,
     /// `controller.scheme`, when given.
     scheme: Option<String>,
@@ -534,7 +535,7 @@ fn results(h: &mut String, m: &Value, top_view: Option<&TopView>) -> anyhow::Res
     }
     if !other.is_empty() {
         h.push_str(
-            "<table><caption>Other metrics</caption>\n<tr><th>key</th><th>value</th></tr>\n",
+            "<table><caption>Other metrics</caption>\n<tr><th>key</th><th class=\"num\">value</th></tr>\n",
         );
         for (k, v) in other {
             writeln!(
@@ -588,7 +589,10 @@ fn safety_table(
     }
     for (key, name) in [
         ("min_time_headway", "min time headway to the leader"),
-        ("min_time_headway_settled", "min time headway, settled"),
+        (
+            "min_time_headway_settled",
+            "min time headway while within one lane",
+        ),
     ] {
         // `null` means no actor ever led the host.
         let cell = match s.get(key) {
@@ -815,15 +819,15 @@ fn scene_table(h: &mut String, tv: &TopView) -> anyhow::Result<()> {
 /// both axes.
 #[derive(Clone, Copy)]
 struct StripMap {
-    /// First `s` of the strip [m].
+    /// First `s` of the strip (m).
     s0: f64,
-    /// Last `s` of the strip [m].
+    /// Last `s` of the strip (m).
     s1: f64,
-    /// Scale [px/m].
+    /// Scale (px/m).
     ppm: f64,
     /// Pixel row of the top of the drawn band (`y = road width + VERGE_M`).
     top: f64,
-    /// Top of the drawn band [m].
+    /// Top of the drawn band (m).
     y_top: f64,
 }
 
@@ -839,7 +843,7 @@ impl StripMap {
     }
 }
 
-/// A round tick step [m] giving at most about `max_ticks` ticks over `len` metres.
+/// A round tick step (m) giving at most about `max_ticks` ticks over `len` metres.
 fn tick_step(len: f64, max_ticks: f64) -> f64 {
     [
         1.0, 2.0, 5.0, 10.0, 20.0, 25.0, 50.0, 100.0, 200.0, 500.0, 1000.0,
@@ -862,8 +866,8 @@ fn polygon(fp: &Footprint, map: impl Fn(f64, f64) -> (f64, f64)) -> String {
 }
 
 /// Polylines (point lists) of the rear-axle positions of `xs` that fall in the strip (plus
-/// the neighbours just outside, so the lines reach the strip's edges), thinned to points at
-/// least [`DECIMATE_PX`] apart.
+/// the neighbours just outside, so the lines reach the strip's edges), simplified by
+/// [`simplify`] to within [`SIMPLIFY_PX`].
 fn strip_polylines(xs: &[State], m: &StripMap) -> Vec<String> {
     let inside = |i: usize| m.contains(xs[i][idx::S]);
     let needed =
@@ -875,23 +879,61 @@ fn strip_polylines(xs: &[State], m: &StripMap) -> Vec<String> {
             i += 1;
             continue;
         }
-        let mut pts = String::new();
-        let mut last: Option<(f64, f64)> = None;
-        let mut j = i;
-        while j < xs.len() && needed(j) {
-            let p = (m.x(xs[j][idx::S]), m.y(xs[j][idx::Y]));
-            let end = j + 1 == xs.len() || !needed(j + 1);
-            let far = last.is_none_or(|q| (p.0 - q.0).hypot(p.1 - q.1) >= DECIMATE_PX);
-            if far || end {
-                let _ = write!(pts, "{},{} ", fmt_fixed(p.0, 1), fmt_fixed(p.1, 1));
-                last = Some(p);
-            }
-            j += 1;
+        let mut run = Vec::new();
+        while i < xs.len() && needed(i) {
+            run.push((m.x(xs[i][idx::S]), m.y(xs[i][idx::Y])));
+            i += 1;
         }
-        lines.push(pts.trim_end().to_owned());
-        i = j;
+        let mut pts = String::new();
+        for (k, p) in simplify(&run, SIMPLIFY_PX).into_iter().enumerate() {
+            if k > 0 {
+                pts.push(' ');
+            }
+            let _ = write!(pts, "{},{}", fmt_fixed(p.0, 1), fmt_fixed(p.1, 1));
+        }
+        lines.push(pts);
     }
     lines
+}
+
+/// The Ramer-Douglas-Peucker simplification of a polyline: the fewest of its points such
+/// that every dropped point lies within `tol` of the simplified line (same unit as the
+/// points). Keeps the first and last point.
+fn simplify(p: &[(f64, f64)], tol: f64) -> Vec<(f64, f64)> {
+    if p.len() <= 2 {
+        return p.to_vec();
+    }
+    let mut keep = vec![false; p.len()];
+    keep[0] = true;
+    keep[p.len() - 1] = true;
+    let mut stack = vec![(0, p.len() - 1)];
+    while let Some((a, b)) = stack.pop() {
+        let (ax, ay) = p[a];
+        let (dx, dy) = (p[b].0 - ax, p[b].1 - ay);
+        let len = dx.hypot(dy);
+        let mut worst = (0.0, a);
+        for (k, q) in p.iter().enumerate().take(b).skip(a + 1) {
+            // Distance to the chord a-b (to the point a when the chord is degenerate).
+            let d = if len > 0.0 {
+                ((q.0 - ax) * dy - (q.1 - ay) * dx).abs() / len
+            } else {
+                (q.0 - ax).hypot(q.1 - ay)
+            };
+            if d > worst.0 {
+                worst = (d, k);
+            }
+        }
+        if worst.0 > tol {
+            keep[worst.1] = true;
+            stack.push((a, worst.1));
+            stack.push((worst.1, b));
+        }
+    }
+    p.iter()
+        .zip(keep)
+        .filter(|(_, k)| *k)
+        .map(|(q, _)| *q)
+        .collect()
 }
 
 /// The planned states inside the run's time span (the plan may reach further).
@@ -1717,11 +1759,11 @@ mod tests {
     use super::*;
     use crate::plot::{Figure, Panel, Series, figure_svg_string};
 
-    /// Feedback step of the synthetic run [s] (the paper's TVLQR rate, 50 Hz).
+    /// Feedback step of the synthetic run (s) (the paper's TVLQR rate, 50 Hz).
     const DT_FB: f64 = 0.02;
-    /// Host speed of the synthetic run [m/s].
+    /// Host speed of the synthetic run (m/s).
     const V_HOST: f64 = 20.0;
-    /// Lane width of the synthetic road [m].
+    /// Lane width of the synthetic road (m).
     const LANE_W: f64 = 3.5;
 
     /// A host at 20 m/s changing from lane 0 to lane 1 between t = 4 s and t = 8 s along a
@@ -1957,6 +1999,17 @@ mod tests {
             vec![0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0]
         );
         assert_eq!(snapshot_times(2.0, 2.0, 0.0), vec![2.0]);
+    }
+
+    #[test]
+    fn report_simplify_keeps_corners_and_drops_collinear_points() {
+        let line: Vec<(f64, f64)> = (0..=10).map(|k| (k as f64, 0.0)).collect();
+        assert_eq!(simplify(&line, 0.25), vec![(0.0, 0.0), (10.0, 0.0)]);
+        let corner = [(0.0, 0.0), (1.0, 0.0), (2.0, 0.0), (2.0, 1.0), (2.0, 2.0)];
+        assert_eq!(
+            simplify(&corner, 0.25),
+            vec![(0.0, 0.0), (2.0, 0.0), (2.0, 2.0)]
+        );
     }
 
     #[test]

@@ -16,6 +16,7 @@ use serde_json::json;
 
 use crate::io::{self, LoadedScenario};
 use crate::plot::{Figure, LineStyle, Panel, Series};
+use crate::report::{ReportInput, TopView};
 
 /// Options of `run`.
 pub struct RunOptions {
@@ -141,7 +142,7 @@ pub fn run(ls: &LoadedScenario, o: &RunOptions) -> Result<()> {
         metrics["safety"] = serde_json::to_value(sm)?;
     }
     io::write_json(&o.out.join("metrics.json"), &metrics)?;
-    plot_run(&o.out, &cl, &res, &p.settings)?;
+    let figures = plot_run(&o.out, &cl, &res, &p.settings)?;
     print_summary(&ls.origin, &p, &res.metrics);
     if let Some(sm) = &safety {
         print_safety(sm);
@@ -149,7 +150,9 @@ pub fn run(ls: &LoadedScenario, o: &RunOptions) -> Result<()> {
     if o.compare {
         compare(ls, &p, &o.out)?;
     }
-    println!("wrote {}", o.out.display());
+    let report = o.out.join("report.html");
+    crate::report::write_report(&report, &report_input(ls, o, &p, &res, &metrics, figures)?)?;
+    println!("wrote {}; report: {}", o.out.display(), report.display());
     Ok(())
 }
 
@@ -382,11 +385,97 @@ pub fn run_figures(
     ]
 }
 
-fn plot_run(out: &Path, cl: &ClosedLoop, res: &SimResult, s: &ClosedLoopSettings) -> Result<()> {
+/// Writes the figures as SVG and PNG; returns each figure's SVG text and caption.
+fn plot_run(
+    out: &Path,
+    cl: &ClosedLoop,
+    res: &SimResult,
+    s: &ClosedLoopSettings,
+) -> Result<Vec<(String, String)>> {
+    let mut svgs = Vec::new();
     for (name, fig) in run_figures(cl, res, s) {
-        crate::plot::write_figure(&fig, &out.join(name))?;
+        crate::plot::write_figure(&fig, &out.join(&name))?;
+        let caption = match name.as_str() {
+            "tracking" => {
+                "Tracking profile of the feedback-feedforward scheme: reference, nominal and actual paths in the s-y plane, lateral position and speed over time."
+            }
+            "inputs" => {
+                "Control inputs: the input derived from the reference with eq. 3 without the lags (dashed grey), the feedforward from the trajectory optimization (blue), and the applied input of the closed loop (green dash-dot)."
+            }
+            _ => {
+                "Tracking errors of the plant against the reference in the reference's path frame."
+            }
+        };
+        svgs.push((crate::plot::figure_svg_string(&fig)?, caption.to_string()));
     }
-    Ok(())
+    Ok(svgs)
+}
+
+/// The report's input for a finished run.
+fn report_input(
+    ls: &LoadedScenario,
+    o: &RunOptions,
+    p: &Prepared,
+    res: &SimResult,
+    metrics: &serde_json::Value,
+    figures: Vec<(String, String)>,
+) -> Result<ReportInput> {
+    let mut scenario = ls.scenario.clone();
+    scenario.simulation.seed = p.settings.simulation.seed;
+    scenario.optimizer.solver = p.settings.optimizer.solver;
+    let scenario_toml = toml::to_string(&scenario).context("scenario as TOML")?;
+    let mut plan_summary = Vec::new();
+    if let Some(plan) = &p.plan {
+        plan_summary.push(("maneuver".into(), plan.maneuver.to_string()));
+        plan_summary.push(("plan cost".into(), format!("{:.2}", plan.cost)));
+        plan_summary.push((
+            "candidates".into(),
+            format!("{} feasible of {}", plan.feasible, plan.candidates),
+        ));
+        for (a, d) in scenario.actors.iter().zip(&plan.min_clearance) {
+            plan_summary.push((
+                format!("planned clearance to {}", a.name),
+                format!("{d:.3} m"),
+            ));
+        }
+        let h = |v: f64| {
+            if v.is_finite() {
+                format!("{v:.2} s")
+            } else {
+                "no leader".into()
+            }
+        };
+        plan_summary.push(("planned min time headway".into(), h(plan.min_headway)));
+        plan_summary.push((
+            "planned min time headway after the merge".into(),
+            h(plan.min_headway_after_merge),
+        ));
+    }
+    if o.reference.is_some() {
+        plan_summary.push(("reference".into(), "from --reference".into()));
+    }
+    let top_view = match (&scenario.road, &scenario.host) {
+        (Some(road), Some(host)) => Some(TopView {
+            road: *road,
+            actors: scenario.actors.clone(),
+            host: host.clone(),
+            t: res.log.iter().map(|r| r.t).collect(),
+            actual: res.log.iter().map(|r| r.plant).collect(),
+            nominal: res.log.iter().map(|r| r.nom).collect(),
+            planned_t: p.reference.times().to_vec(),
+            planned: p.reference.states().to_vec(),
+        }),
+        _ => None,
+    };
+    Ok(ReportInput {
+        title: scenario.name.clone().unwrap_or_else(|| ls.origin.clone()),
+        origin: ls.origin.clone(),
+        scenario_toml,
+        metrics: metrics.clone(),
+        plan_summary,
+        figures,
+        top_view,
+    })
 }
 
 /// The three-way comparison: feedforward only, the full scheme, TVLQR on the raw reference.

@@ -1112,20 +1112,18 @@ fn qp_from(
 
 const INF: f64 = f64::INFINITY;
 
-/// Our solver reports `NumericalError` instead of `Infeasible` (found by
-/// `infeasible_qps_are_reported_by_both`; in its boxed form, box plus random feasible rows
-/// plus one impossible row, from ~2% of cases at n = 4 to ~25% at n = 30).
+/// Our solver must report `Infeasible`, not `NumericalError`, when the impossible side
+/// arrives at a vertex (found by `infeasible_qps_are_reported_by_both`). Fixed by the
+/// dual cap of commit 7bcddce; kept as a regression test.
 ///
 /// `x0 >= -1`, `x2 <= 1`, `a1'x >= -0.61`, `a2'x >= 2.52` admit no point (Clarabel:
 /// `Infeasible`). The solver adds a2, x0 >= -1, a1 (three sides: a vertex, q = n), then
 /// tries x2 <= 1. With q = n every side is linearly dependent on the active set, so in
 /// exact arithmetic `z = 0`; all `r_j < 0` here (the multipliers grow along the step), so
-/// the method should stop with `Infeasible`. Instead the computed `z'n_p` passes the test
-/// `z'n_p > dep_tol * n_p'P^{-1}n_p` (rounding; the two rows are close to dependent once
-/// x0 is fixed), the full step is taken with a huge `t2 = -s_p / z'n_p` (multipliers go
-/// from ~1e4 to ~1e16), and `add_constraint` refuses the side because `q >= n`:
-/// `NumericalError` after 4 iterations. Treating `q == n` as dependent, or a rounding-aware
-/// dependence test, would give `Infeasible`.
+/// the method should stop with `Infeasible`. Before the fix the computed `z'n_p` passed
+/// the dependence test (rounding), the full step was taken with a huge
+/// `t2 = -s_p / z'n_p` (multipliers from ~1e4 to ~1e16) and `add_constraint` refused the
+/// side because `q >= n`: `NumericalError` after 4 iterations.
 #[test]
 fn regression_own_solver_infeasible_at_a_vertex() {
     let qp = qp_from(
@@ -1155,6 +1153,127 @@ fn regression_own_solver_infeasible_at_a_vertex() {
     let cl = ClarabelSolver::new(3, 2).solve(&qp, None);
     assert_eq!(cl.status, SolveStatus::Infeasible, "independent reference");
     let own = GoldfarbIdnani::new(3, 2).solve(&qp, None);
+    assert_eq!(own.status, SolveStatus::Infeasible, "{own:?}");
+}
+
+/// The same mechanism as `regression_own_solver_infeasible_at_a_vertex`, still failing
+/// after commit 7bcddce: `NumericalError` after 8 iterations instead of `Infeasible`.
+/// Found by `infeasible_qps_are_reported_by_both` (boxed form) and a search of 44000
+/// boxed cases with n <= 13 (smallest failing case, sides greedily removed while it still
+/// fails); after the fix the rate is ~0.1% of boxed cases at n <= 13 and ~0.5% at n = 30.
+///
+/// The active set reaches a vertex (q = n = 7: x0, x1, x6 >= -1, x3, x4 <= 1 and both
+/// rows); the next side is dependent in exact arithmetic, but the step is taken anyway.
+/// It inflates the *active* multipliers to ~1e15-1e16 (`u -= t r` with a huge `r`), while
+/// the dual cap `1e10 (1 + |q|_inf + max P_ii) ~ 5e12` is tested only on the new side's
+/// `u_plus = t`, which stays below it; then `add_constraint` refuses the side because
+/// `q >= n`. A side added at `q == n` is always dependent, so treating that case as
+/// dependent (`t2 = inf`), or capping every multiplier, would give `Infeasible`.
+#[test]
+fn regression_own_solver_infeasible_at_a_vertex_below_the_dual_cap() {
+    let qp = qp_from(
+        &[
+            &[
+                109.58986570484102,
+                25.374532398469107,
+                -19.62864709285605,
+                44.130171530467365,
+                56.36026384198825,
+                -13.252633367609585,
+                -70.2746795884342,
+            ],
+            &[
+                25.374532398469107,
+                106.22859327011902,
+                -46.8584082826562,
+                -32.93550156066155,
+                46.79680134110889,
+                49.45863283564985,
+                -121.08760118976194,
+            ],
+            &[
+                -19.62864709285605,
+                -46.8584082826562,
+                79.36732758974618,
+                45.197160612985385,
+                5.381043859688478,
+                -12.893057781584075,
+                67.55191241189262,
+            ],
+            &[
+                44.130171530467365,
+                -32.93550156066155,
+                45.197160612985385,
+                89.39440202138307,
+                29.831061793501597,
+                -23.92256110530461,
+                16.135623680424338,
+            ],
+            &[
+                56.36026384198825,
+                46.79680134110889,
+                5.381043859688478,
+                29.831061793501597,
+                68.65285028217077,
+                21.804126314901666,
+                -60.75908864569973,
+            ],
+            &[
+                -13.252633367609585,
+                49.45863283564985,
+                -12.893057781584075,
+                -23.92256110530461,
+                21.804126314901666,
+                76.17222086808664,
+                -26.591226863030844,
+            ],
+            &[
+                -70.2746795884342,
+                -121.08760118976194,
+                67.55191241189262,
+                16.135623680424338,
+                -60.75908864569973,
+                -26.591226863030844,
+                200.44767048782333,
+            ],
+        ],
+        &[
+            -125.93280412642002,
+            -125.17071279796625,
+            54.625971723839044,
+            49.91003020602686,
+            -65.21819606519,
+            64.59117933424103,
+            299.7504481651315,
+        ],
+        &[-1.0, -1.0, -INF, -INF, -INF, -1.0, -1.0],
+        &[INF, INF, INF, 1.0, 1.0, INF, INF],
+        &[
+            &[
+                -0.21659829766483357,
+                0.020949038571222933,
+                0.888301792414445,
+                -0.15455469860351237,
+                0.35656292771813625,
+                0.8995121724032176,
+                -0.0029207822139301386,
+            ],
+            &[
+                -0.8172836655552442,
+                -0.9775715190749945,
+                -0.3186869530199513,
+                0.15582936540885908,
+                0.8881174373100515,
+                -0.3230360754877684,
+                -0.7491074724467431,
+            ],
+        ],
+        &[-1.29050395487288, 5.229632488303612],
+        &[INF, INF],
+    );
+    let cl = ClarabelSolver::new(7, 2).solve(&qp, None);
+    assert_eq!(cl.status, SolveStatus::Infeasible, "independent reference");
+    let own = GoldfarbIdnani::new(7, 2).solve(&qp, None);
     assert_eq!(own.status, SolveStatus::Infeasible, "{own:?}");
 }
 
