@@ -281,7 +281,11 @@ impl TrajectoryOptimizer {
             tau_hat: vec![State::zeros(); nn + 1],
             nominal: vec![State::zeros(); nn + 1],
             feedforward: vec![Input::zeros(); nn],
-            warm: ActiveSet::default(),
+            // Full size from the start, so that the first solve does not grow it.
+            warm: ActiveSet {
+                bounds: vec![0; qp.n()],
+                rows: vec![0; qp.m()],
+            },
             warm_shifted: ActiveSet {
                 bounds: vec![0; qp.n()],
                 rows: vec![0; qp.m()],

@@ -45,6 +45,9 @@ use super::{ActiveSet, DenseQp, INF_BOUND, KktResidual, QpSolver, SolveInfo, Sol
 /// `1e-12` failed about 1% of the ill-conditioned cases and `1e-13` several percent
 /// (Clarabel then stalls on its `1e-8` static KKT regularization and reports
 /// `AlmostSolved` or `InsufficientProgress`). `1e-10` keeps two orders of margin.
+/// Rounds of active-set correction in the polish.
+const POLISH_ROUNDS: usize = 5;
+
 /// Clarabel measures this in its equilibrated space: the unscaled residual of
 /// [`DenseQp::kkt_residual`] is about `5e-10` on well-conditioned problems but can reach
 /// `1e-6` when `P` is very ill-conditioned.
@@ -267,6 +270,112 @@ impl ClarabelSolver {
     }
 }
 
+impl ClarabelSolver {
+    /// Solution polishing (as OSQP does): guess the active sides from the interior-point
+    /// solution (a side is active when its scaled multiplier exceeds its scaled slack),
+    /// solve the equality-constrained KKT system `[P N; N' 0] [x; z] = [-q; b_A]` by LU
+    /// (`N` holds the active normals `sign a`, so `P x + q + N z = 0`),
+    /// and keep the result if it is feasible, has multipliers of the right sign and a
+    /// smaller KKT residual. An interior point stops at a distance ~ mu / y from weakly
+    /// active sides and ~ cond(P) tol from the optimum; the polished point does not.
+    fn polish(&mut self, qp: &DenseQp, rows: &[ConicRow], kkt: &mut KktResidual) {
+        let n = self.n;
+        let px_max = (0..n)
+            .map(|i| (0..n).map(|j| qp.p[(i, j)] * self.x[j]).sum::<f64>().abs())
+            .fold(0.0, f64::max);
+        let dual_scale = 1.0 + px_max.max(qp.q.amax());
+        // Active sides: (normal a, sign, rhs) with sign * a'x = rhs on the side.
+        let mut act: Vec<(Origin, f64, f64)> = Vec::new();
+        for row in rows {
+            let (y, ax) = match row.origin {
+                Origin::Bound(i) => (self.y_bounds[i], self.x[i]),
+                Origin::Row(r) => (
+                    self.y_rows[r],
+                    (0..n).map(|j| qp.a[(r, j)] * self.x[j]).sum(),
+                ),
+            };
+            let slack = (row.rhs - row.sign * ax).max(0.0) / (1.0 + row.rhs.abs());
+            if row.equality || (y * row.sign).max(0.0) / dual_scale > slack {
+                act.push((row.origin, row.sign, row.rhs));
+            }
+        }
+        // A few rounds of a primal-dual active-set correction: drop sides whose multiplier
+        // has the wrong sign, add sides the polished point violates.
+        for _ in 0..POLISH_ROUNDS {
+            let k = act.len();
+            if k > n {
+                return;
+            }
+            let mut kk = nalgebra::DMatrix::<f64>::zeros(n + k, n + k);
+            let mut rhs = nalgebra::DVector::<f64>::zeros(n + k);
+            kk.view_mut((0, 0), (n, n)).copy_from(&qp.p);
+            for i in 0..n {
+                rhs[i] = -qp.q[i];
+            }
+            for (c, (origin, sign, b)) in act.iter().enumerate() {
+                for j in 0..n {
+                    let a = match origin {
+                        Origin::Bound(i) => f64::from(u8::from(*i == j)),
+                        Origin::Row(r) => qp.a[(*r, j)],
+                    };
+                    kk[(n + c, j)] = sign * a;
+                    kk[(j, n + c)] = sign * a;
+                }
+                rhs[n + c] = *b;
+            }
+            let Some(sol) = kk.lu().solve(&rhs) else {
+                return;
+            };
+            if !sol.iter().all(|v| v.is_finite()) {
+                return;
+            }
+            let x: Vec<f64> = sol.rows(0, n).iter().copied().collect();
+            let mut yb = vec![0.0; n];
+            let mut yr = vec![0.0; self.m];
+            // P x + q + sign a z = 0: z >= 0 is needed on inequality sides.
+            let mut wrong_sign = Vec::new();
+            for (c, (origin, sign, _)) in act.iter().enumerate() {
+                let z = sol[n + c];
+                let equality = rows.iter().any(|r| r.equality && r.origin == *origin);
+                if !equality && z < -ACTIVE_DUAL_REL * dual_scale {
+                    wrong_sign.push(c);
+                }
+                match origin {
+                    Origin::Bound(i) => yb[*i] += sign * z,
+                    Origin::Row(r) => yr[*r] += sign * z,
+                }
+            }
+            let mut violated = Vec::new();
+            for row in rows {
+                let ax: f64 = match row.origin {
+                    Origin::Bound(i) => x[i],
+                    Origin::Row(r) => (0..n).map(|j| qp.a[(r, j)] * x[j]).sum(),
+                };
+                let in_set = act
+                    .iter()
+                    .any(|(o, sg, _)| *o == row.origin && *sg == row.sign);
+                if !in_set && row.sign * ax - row.rhs > ACTIVE_SLACK_REL * (1.0 + row.rhs.abs()) {
+                    violated.push((row.origin, row.sign, row.rhs));
+                }
+            }
+            if wrong_sign.is_empty() && violated.is_empty() {
+                let polished = qp.kkt_residual(&x, &yb, &yr);
+                if polished.max() < kkt.max() {
+                    self.x.copy_from_slice(&x);
+                    self.y_bounds.copy_from_slice(&yb);
+                    self.y_rows.copy_from_slice(&yr);
+                    *kkt = polished;
+                }
+                return;
+            }
+            for c in wrong_sign.into_iter().rev() {
+                act.remove(c);
+            }
+            act.extend(violated);
+        }
+    }
+}
+
 impl QpSolver for ClarabelSolver {
     fn name(&self) -> &'static str {
         "clarabel"
@@ -348,20 +457,34 @@ impl QpSolver for ClarabelSolver {
             cones.push(SupportedConeT::NonnegativeConeT(k - k_eq));
         }
 
-        let settings = DefaultSettings {
-            verbose: false,
-            max_iter: MAX_ITER,
-            tol_gap_abs: GAP_TOL,
-            tol_gap_rel: GAP_TOL,
-            tol_feas: FEAS_TOL,
-            ..DefaultSettings::default()
-        };
         let q: Vec<f64> = qp.q.iter().copied().collect();
-        let mut solver = match DefaultSolver::new(&p_u, &q, &a_c, &b, &cones, settings) {
-            Ok(s) => s,
-            Err(_) => return self.refuse(started),
-        };
-        solver.solve();
+        // Clarabel 0.11 can cycle to its iteration limit on small, well-conditioned QPs when
+        // it equilibrates (upstream issue oxfordcontrol/Clarabel.rs#217): retry without.
+        let mut iterations = 0;
+        let mut solver = None;
+        for equilibrate in [true, false] {
+            let settings = DefaultSettings {
+                verbose: false,
+                max_iter: MAX_ITER,
+                tol_gap_abs: GAP_TOL,
+                tol_gap_rel: GAP_TOL,
+                tol_feas: FEAS_TOL,
+                equilibrate_enable: equilibrate,
+                ..DefaultSettings::default()
+            };
+            let mut sv = match DefaultSolver::new(&p_u, &q, &a_c, &b, &cones, settings) {
+                Ok(s) => s,
+                Err(_) => return self.refuse(started),
+            };
+            sv.solve();
+            iterations += sv.solution.iterations as usize;
+            let st = Self::map_status(sv.solution.status);
+            solver = Some(sv);
+            if matches!(st, SolveStatus::Solved | SolveStatus::Infeasible) {
+                break;
+            }
+        }
+        let solver = solver.expect("the loop runs at least once");
         let sol = &solver.solution;
         let status = Self::map_status(sol.status);
 
@@ -375,7 +498,9 @@ impl QpSolver for ClarabelSolver {
                 Origin::Row(r) => self.y_rows[r] += y,
             }
         }
+        let mut kkt = qp.kkt_residual(&self.x, &self.y_bounds, &self.y_rows);
         if status == SolveStatus::Solved {
+            self.polish(qp, &rows, &mut kkt);
             self.mark_active(qp, &rows);
         } else {
             self.clear_active();
@@ -383,9 +508,9 @@ impl QpSolver for ClarabelSolver {
 
         SolveInfo {
             status,
-            iterations: sol.iterations as usize,
+            iterations,
             objective: qp.objective(&self.x),
-            kkt: qp.kkt_residual(&self.x, &self.y_bounds, &self.y_rows),
+            kkt,
             solve_time: started.elapsed(),
         }
     }

@@ -806,7 +806,9 @@ impl QpSolver for GoldfarbIdnani {
                 }
                 // Full (primal) step length; z'n_p is the Schur complement of p.
                 let zn = self.normal_dot(qp, p, sd, self.z.as_slice());
-                let dependent = zn.is_nan() || zn <= self.settings.dep_tol * spp.abs();
+                // With n sides active (a vertex) every further side is dependent in exact
+                // arithmetic, whatever the rounded Schur complement says.
+                let dependent = q >= n || zn.is_nan() || zn <= self.settings.dep_tol * spp.abs();
                 let s_p = self.normal_dot(qp, p, sd, self.x.as_slice()) - bp;
                 let t2 = if dependent { f64::INFINITY } else { -s_p / zn };
                 let t = t1.min(t2);
@@ -822,7 +824,8 @@ impl QpSolver for GoldfarbIdnani {
                     self.u[i] -= t * self.rv[i];
                 }
                 u_plus += t;
-                if u_plus > dual_cap {
+                let u_max = self.u.iter().fold(u_plus, |m, &v| m.max(v));
+                if u_max > dual_cap {
                     // The dual ascent direction is (numerically) a ray: infeasible.
                     return self.finish(qp, SolveStatus::Infeasible, iters, t0);
                 }
