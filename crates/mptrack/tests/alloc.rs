@@ -269,3 +269,30 @@ fn clarabel_allocations_are_reported() {
     );
     assert!(n > 0, "the Clarabel backend is documented to allocate");
 }
+
+/// The whole control step of the feedback-feedforward scheme (filter, optimizer every
+/// fifth step, TVLQR pass, feedback law) and the plant and sensor allocate nothing after
+/// setup, over the whole evasive lane change.
+#[test]
+fn control_step_allocates_nothing() {
+    use mptrack::control::Controller;
+    let sc = Scenario::evasive_lane_change();
+    let plan = sc.plan().unwrap().unwrap();
+    let mut cl =
+        mptrack::sim::ClosedLoop::new(&sc.closed_loop_settings(), &plan.reference).unwrap();
+    let dt = cl.controller.dt();
+    let steps = (cl.duration / dt).round() as usize;
+    let mut replans = 0;
+    for k in 0..steps {
+        let t = cl.t0 + k as f64 * dt;
+        let (n, out) = allocations(|| {
+            let y = cl.sensor.measure(&cl.plant.state());
+            let out = cl.controller.step(t, &y);
+            cl.plant.advance(&out.u_cmd, dt);
+            out
+        });
+        assert_eq!(n, 0, "step {k} (t = {t:.2} s) allocated {n} times");
+        replans += usize::from(out.solve.is_some());
+    }
+    assert_eq!(replans, steps / 5, "the optimizer ran every fifth step");
+}
