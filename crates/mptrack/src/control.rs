@@ -110,9 +110,9 @@ impl Default for ControllerSettings {
 impl ControllerSettings {
     /// Checks the thresholds; errors name `controller.<field>`.
     pub fn validate(&self) -> Result<(), SettingsError> {
-        crate::model::positive("controller.reset_position", self.reset_position)?;
-        crate::model::positive("controller.reset_heading", self.reset_heading)?;
-        crate::model::positive("controller.reset_speed", self.reset_speed)
+        crate::error::positive("controller.reset_position", self.reset_position)?;
+        crate::error::positive("controller.reset_heading", self.reset_heading)?;
+        crate::error::positive("controller.reset_speed", self.reset_speed)
     }
 }
 

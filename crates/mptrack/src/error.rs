@@ -41,3 +41,36 @@ pub enum Error {
     #[error("{0}")]
     Parse(String),
 }
+
+/// `Ok` if `value` is finite and `> 0`, else an error naming `field`.
+pub(crate) fn positive(field: impl Into<String>, value: f64) -> Result<(), SettingsError> {
+    if value.is_finite() && value > 0.0 {
+        Ok(())
+    } else {
+        Err(SettingsError::new(
+            field,
+            format!("must be a finite positive number, got {value}"),
+        ))
+    }
+}
+
+/// `Ok` if `value` is finite and `>= 0`, else an error naming `field`.
+pub(crate) fn non_negative(field: impl Into<String>, value: f64) -> Result<(), SettingsError> {
+    if value.is_finite() && value >= 0.0 {
+        Ok(())
+    } else {
+        Err(SettingsError::new(
+            field,
+            format!("must be finite and >= 0, got {value}"),
+        ))
+    }
+}
+
+/// `Ok` if `value` is finite, else an error naming `field`.
+pub(crate) fn finite(field: impl Into<String>, value: f64) -> Result<(), SettingsError> {
+    if value.is_finite() {
+        Ok(())
+    } else {
+        Err(SettingsError::new(field, format!("must be finite, got {value}")))
+    }
+}

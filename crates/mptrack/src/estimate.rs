@@ -43,7 +43,8 @@
 use serde::{Deserialize, Serialize};
 
 use crate::error::SettingsError;
-use crate::model::{Input, State, idx, positive};
+use crate::error::{non_negative, positive};
+use crate::model::{Input, State, idx};
 
 /// Which filter the filtering block runs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -106,17 +107,6 @@ impl FilterParams {
         non_negative("filter.alpha_process_std", self.alpha_process_std)?;
         positive("filter.delta_measurement_std", self.delta_measurement_std)?;
         positive("filter.alpha_measurement_std", self.alpha_measurement_std)
-    }
-}
-
-fn non_negative(field: &'static str, value: f64) -> Result<(), SettingsError> {
-    if value.is_finite() && value >= 0.0 {
-        Ok(())
-    } else {
-        Err(SettingsError::new(
-            field,
-            format!("must be a finite non-negative number, got {value}"),
-        ))
     }
 }
 

@@ -94,17 +94,6 @@ impl Default for OptimizerSettings {
     }
 }
 
-fn nonneg(field: String, v: f64) -> Result<(), SettingsError> {
-    if v.is_finite() && v >= 0.0 {
-        Ok(())
-    } else {
-        Err(SettingsError::new(
-            field,
-            format!("must be finite and >= 0, got {v}"),
-        ))
-    }
-}
-
 fn interval(field: &str, v: [f64; 2], must_contain_zero: bool) -> Result<(), SettingsError> {
     if !(v[0].is_finite() && v[1].is_finite() && v[0] < v[1]) {
         return Err(SettingsError::new(
@@ -124,7 +113,7 @@ fn interval(field: &str, v: [f64; 2], must_contain_zero: bool) -> Result<(), Set
 impl OptimizerSettings {
     /// Checks every field; the error names it as `optimizer.<field>`.
     pub fn validate(&self) -> Result<(), SettingsError> {
-        crate::model::positive("optimizer.dt", self.dt)?;
+        crate::error::positive("optimizer.dt", self.dt)?;
         if self.horizon == 0 || self.horizon > 2000 {
             return Err(SettingsError::new(
                 "optimizer.horizon",
@@ -138,14 +127,14 @@ impl OptimizerSettings {
             ));
         }
         for (i, w) in self.state_weight.iter().enumerate() {
-            nonneg(format!("optimizer.state_weight[{i}]"), *w)?;
+            crate::error::non_negative(format!("optimizer.state_weight[{i}]"), *w)?;
         }
         for (i, w) in self.input_weight.iter().enumerate() {
-            nonneg(format!("optimizer.input_weight[{i}]"), *w)?;
+            crate::error::non_negative(format!("optimizer.input_weight[{i}]"), *w)?;
         }
         for (r, row) in self.difference_weights.iter().enumerate() {
             for (i, w) in row.iter().enumerate() {
-                nonneg(format!("optimizer.difference_weights[{r}][{i}]"), *w)?;
+                crate::error::non_negative(format!("optimizer.difference_weights[{r}][{i}]"), *w)?;
             }
         }
         interval(

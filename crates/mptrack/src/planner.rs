@@ -112,12 +112,12 @@ use std::fmt;
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-use crate::error::{Error, SettingsError};
+use crate::error::{Error, SettingsError, finite, non_negative, positive};
 use crate::model::State;
 use crate::reference::Reference;
 use crate::road::{
     Actor, Extent, Footprint, HostParams, LaneSpan, Relative, RoadParams, SPEED_EPS, distance,
-    finite, positive, relative_extents, validate_actors,
+    relative_extents, validate_actors,
 };
 pub use crate::road::{actor_footprint, host_footprint, time_headway};
 
@@ -371,17 +371,6 @@ impl PlannerParams {
     /// Number of steps `N = ceil(horizon / dt)`.
     pub fn steps(&self) -> usize {
         ((self.horizon / self.dt - GRID_SLACK).ceil() as usize).max(1)
-    }
-}
-
-fn non_negative(field: impl Into<String>, value: f64) -> Result<(), SettingsError> {
-    if value.is_finite() && value >= 0.0 {
-        Ok(())
-    } else {
-        Err(SettingsError::new(
-            field,
-            format!("must be finite and >= 0, got {value}"),
-        ))
     }
 }
 

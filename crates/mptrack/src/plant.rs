@@ -48,7 +48,8 @@ use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
 
 use crate::error::SettingsError;
-use crate::model::{Input, State, idx, positive};
+use crate::error::{non_negative, positive};
+use crate::model::{Input, State, idx};
 
 /// Standard gravity `g` [m/s^2] (ISO 80000-3).
 pub const GRAVITY: f64 = 9.80665;
@@ -236,17 +237,6 @@ impl PlantParams {
         let k3 = self.derivative(&(z + k2 * (0.5 * h)), u);
         let k4 = self.derivative(&(z + k3 * h), u);
         z + (k1 + (k2 + k3) * 2.0 + k4) * (h / 6.0)
-    }
-}
-
-fn non_negative(field: &'static str, value: f64) -> Result<(), SettingsError> {
-    if value.is_finite() && value >= 0.0 {
-        Ok(())
-    } else {
-        Err(SettingsError::new(
-            field,
-            format!("must be a finite non-negative number, got {value}"),
-        ))
     }
 }
 

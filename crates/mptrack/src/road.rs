@@ -64,7 +64,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::error::SettingsError;
+use crate::error::{SettingsError, finite, positive};
 use crate::model::{State, idx};
 
 /// Speeds below this are treated as standstill when dividing by a speed (m/s): a host
@@ -610,28 +610,6 @@ pub fn time_headway(
 // ---------------------------------------------------------------------------------------
 // Validation helpers
 // ---------------------------------------------------------------------------------------
-
-pub(crate) fn positive(field: impl Into<String>, value: f64) -> Result<(), SettingsError> {
-    if value.is_finite() && value > 0.0 {
-        Ok(())
-    } else {
-        Err(SettingsError::new(
-            field,
-            format!("must be a finite positive number, got {value}"),
-        ))
-    }
-}
-
-pub(crate) fn finite(field: impl Into<String>, value: f64) -> Result<(), SettingsError> {
-    if value.is_finite() {
-        Ok(())
-    } else {
-        Err(SettingsError::new(
-            field,
-            format!("must be finite, got {value}"),
-        ))
-    }
-}
 
 #[cfg(test)]
 mod tests {

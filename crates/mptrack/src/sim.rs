@@ -46,7 +46,7 @@ impl Default for SimulationSettings {
 impl SimulationSettings {
     /// Checks the fields; errors name `simulation.<field>`.
     pub fn validate(&self) -> Result<(), SettingsError> {
-        crate::model::positive("simulation.duration", self.duration)?;
+        crate::error::positive("simulation.duration", self.duration)?;
         if let Some(x) = self.initial_state
             && let Some(i) = (0..NX).find(|&i| !x[i].is_finite())
         {

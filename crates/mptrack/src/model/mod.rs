@@ -28,6 +28,8 @@ use nalgebra::{SMatrix, SVector};
 use serde::{Deserialize, Serialize};
 
 use crate::error::SettingsError;
+// Re-exported for modules that validate through `model` (the helper lives in `error`).
+pub(crate) use crate::error::positive;
 
 /// Number of states, `dim(x)`.
 pub const NX: usize = 6;
@@ -105,17 +107,6 @@ impl KinematicParams {
         positive("vehicle.wheelbase", self.wheelbase)?;
         positive("vehicle.steer_lag", self.steer_lag)?;
         positive("vehicle.accel_lag", self.accel_lag)
-    }
-}
-
-pub(crate) fn positive(field: &'static str, value: f64) -> Result<(), SettingsError> {
-    if value.is_finite() && value > 0.0 {
-        Ok(())
-    } else {
-        Err(SettingsError::new(
-            field,
-            format!("must be a finite positive number, got {value}"),
-        ))
     }
 }
 
