@@ -1,10 +1,24 @@
-//! Times the parts of one build+solve of the paper test (development aid).
+//! Times the parts of one build+solve of the paper test (development aid): the fastest of
+//! 200 batches of 20 calls each, which is robust to a busy machine.
 //!
 //! `cargo run --release -p mptrack --example profile_parts`
 use mptrack::optimizer::TrajectoryOptimizer;
-use mptrack::qp::gi::cholesky_in_place;
+use mptrack::qp::QpSolver;
+use mptrack::qp::gi::{GoldfarbIdnani, cholesky_in_place};
 use mptrack::scenario::Scenario;
 use std::time::Instant;
+
+fn best_us(mut f: impl FnMut()) -> f64 {
+    let mut best = f64::INFINITY;
+    for _ in 0..200 {
+        let t = Instant::now();
+        for _ in 0..20 {
+            f();
+        }
+        best = best.min(t.elapsed().as_secs_f64() / 20.0 * 1e6);
+    }
+    best
+}
 
 fn main() -> Result<(), mptrack::Error> {
     let sc = Scenario::paper_trajectory_optimization();
@@ -12,41 +26,25 @@ fn main() -> Result<(), mptrack::Error> {
     let x0 = sc.initial_state(&reference, 0.0);
     let mut opt = TrajectoryOptimizer::new(sc.optimizer.clone(), sc.vehicle)?;
     let up = sc.previous_inputs();
-    let reps = 2000;
-    let t0 = Instant::now();
-    for _ in 0..reps {
-        opt.build(&reference, 0.0, &x0, &up)?;
-    }
-    println!(
-        "build: {:.1} us",
-        t0.elapsed().as_secs_f64() / reps as f64 * 1e6
-    );
-    let mut m = opt.qp().p.clone();
-    let t0 = Instant::now();
-    for _ in 0..reps {
-        m.copy_from(&opt.qp().p);
+    opt.build(&reference, 0.0, &x0, &up)?;
+    let qp = opt.qp().clone();
+    let build = best_us(|| opt.build(&reference, 0.0, &x0, &up).unwrap());
+    let mut m = qp.p.clone();
+    let chol = best_us(|| {
+        m.copy_from(&qp.p);
         cholesky_in_place(&mut m, 1e-13).unwrap();
-    }
-    println!(
-        "cholesky: {:.1} us",
-        t0.elapsed().as_secs_f64() / reps as f64 * 1e6
-    );
-    let t0 = Instant::now();
-    for _ in 0..reps {
+    });
+    let mut gi = GoldfarbIdnani::new(qp.n(), qp.m());
+    let solve = best_us(|| {
+        gi.solve(&qp, None);
+    });
+    let cold = best_us(|| {
         opt.reset_warm_start();
-        opt.solve(&reference, 0.0, &x0, &up)?;
-    }
-    println!(
-        "build+solve cold: {:.1} us",
-        t0.elapsed().as_secs_f64() / reps as f64 * 1e6
-    );
-    let t0 = Instant::now();
-    for _ in 0..reps {
-        opt.solve(&reference, 0.0, &x0, &up)?;
-    }
-    println!(
-        "build+solve warm: {:.1} us",
-        t0.elapsed().as_secs_f64() / reps as f64 * 1e6
-    );
+        opt.solve(&reference, 0.0, &x0, &up).unwrap();
+    });
+    let warm = best_us(|| {
+        opt.solve(&reference, 0.0, &x0, &up).unwrap();
+    });
+    println!("fastest per call [us]: build {build:.1}, cholesky {chol:.1}, GI solve {solve:.1}, build+solve cold {cold:.1}, warm {warm:.1}");
     Ok(())
 }

@@ -221,12 +221,27 @@ fn backward_solve(l: &DMatrix<f64>, b: &mut [f64]) {
     let ld = l.as_slice();
     for i in (0..n).rev() {
         let col = &ld[i * n + i + 1..i * n + n];
-        let mut s = b[i];
-        for (li, xi) in col.iter().zip(&b[i + 1..n]) {
-            s -= li * xi;
-        }
-        b[i] = s / ld[i * n + i];
+        b[i] = (b[i] - dot(col, &b[i + 1..n])) / ld[i * n + i];
     }
+}
+
+/// `a . b` with four independent partial sums: the backward solves are chains of dot
+/// products, and one accumulator would make them wait on the adder's latency.
+#[inline]
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let mut acc = [0.0; 4];
+    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        for k in 0..4 {
+            acc[k] += x[k] * y[k];
+        }
+    }
+    let mut tail = 0.0;
+    for (x, y) in ra.iter().zip(rb) {
+        tail += x * y;
+    }
+    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
 }
 
 impl GoldfarbIdnani {
