@@ -509,24 +509,33 @@ pub fn compare(ls: &LoadedScenario, p: &Prepared, out: &Path) -> Result<()> {
         ls.origin, p.settings.simulation.seed
     );
     println!(
-        "{:<32} {:>9} {:>9} {:>9} {:>11} {:>9} {:>9} {:>8}",
-        "scheme", "lat RMS", "lat max", "lon RMS", "head RMS", "spd RMS", "QP fail", "resets"
+        "{:<32} {:>9} {:>9} {:>9} {:>11} {:>9} {:>11} {:>9} {:>8}",
+        "scheme",
+        "lat RMS",
+        "lat max",
+        "lon RMS",
+        "head RMS",
+        "spd RMS",
+        "lat RMS",
+        "QP fail",
+        "resets"
     );
     println!(
-        "{:<32} {:>9} {:>9} {:>9} {:>11} {:>9} {:>9} {:>8}",
-        "", "[m]", "[m]", "[m]", "[rad]", "[m/s]", "", ""
+        "{:<32} {:>9} {:>9} {:>9} {:>11} {:>9} {:>11} {:>9} {:>8}",
+        "", "[m]", "[m]", "[m]", "[rad]", "[m/s]", "to nom [m]", "", ""
     );
     let mut csv_rows = Vec::new();
     let mut json_rows = Vec::new();
     for (scheme, label, m) in &rows {
         println!(
-            "{:<32} {:>9.4} {:>9.4} {:>9.4} {:>11.5} {:>9.4} {:>9} {:>8}",
+            "{:<32} {:>9.4} {:>9.4} {:>9.4} {:>11.5} {:>9.4} {:>11.4} {:>9} {:>8}",
             label,
             m.rms.lat,
             m.max.lat,
             m.rms.lon,
             m.rms.heading,
             m.rms.speed,
+            m.rms_to_nominal.lat,
             m.qp.failures,
             m.resets
         );
@@ -546,6 +555,7 @@ pub fn compare(ls: &LoadedScenario, p: &Prepared, out: &Path) -> Result<()> {
         "max_speed",
         "qp_failures",
         "resets",
+        "rms_lat_to_nominal",
     ])?;
     for (s, m) in csv_rows {
         w.write_record([
@@ -559,6 +569,7 @@ pub fn compare(ls: &LoadedScenario, p: &Prepared, out: &Path) -> Result<()> {
             io::format_num(m.max.speed),
             m.qp.failures.to_string(),
             m.resets.to_string(),
+            io::format_num(m.rms_to_nominal.lat),
         ])?;
     }
     w.flush()?;

@@ -131,7 +131,7 @@ pub struct ControlOutput {
     pub x_est: State,
     /// The nominal state at this step.
     pub x_nom: State,
-    /// The report of the optimizer if it ran in this step.
+    /// The report of the optimizer if it ran in this step (`solve_time`: build + solve).
     pub solve: Option<SolveInfo>,
     /// Time of the TVLQR backward pass if it ran in this step.
     pub lqr_time: Option<Duration>,
@@ -370,13 +370,16 @@ impl FeedbackFeedforward {
                     self.u_prev.rotate_right(1);
                     self.u_prev[0] = applied;
                 }
-                let info = match self.optimizer.solve(&self.reference, t, &x0, &self.u_prev) {
+                let started = Instant::now();
+                let mut info = match self.optimizer.solve(&self.reference, t, &x0, &self.u_prev) {
                     Ok(info) => info,
                     Err(_) => SolveInfo {
                         status: SolveStatus::NumericalError,
                         ..Default::default()
                     },
                 };
+                // Report the whole trajectory optimization: build (eq. 3, condensing) + solve.
+                info.solve_time = started.elapsed();
                 if info.status == SolveStatus::Solved {
                     self.u_ff_opt.copy_from_slice(self.optimizer.feedforward());
                     let nominal = self.optimizer.nominal();

@@ -137,7 +137,7 @@ pub struct QpStats {
     pub failures: usize,
     /// Largest iteration count.
     pub iterations_max: usize,
-    /// Solve times (build + solve) \[us\].
+    /// Build + solve times of the trajectory optimization \[us\].
     pub solve_time_us: TimeStats,
 }
 
@@ -157,6 +157,11 @@ pub struct Metrics {
     pub rms: ErrorStats,
     /// Largest absolute path-frame errors.
     pub max: ErrorStats,
+    /// RMS of the plant's errors against the nominal trajectory (in the nominal's path
+    /// frame): how well the feedback tracks what the optimizer planned.
+    pub rms_to_nominal: ErrorStats,
+    /// Largest absolute errors against the nominal.
+    pub max_to_nominal: ErrorStats,
     /// Optimizer statistics.
     pub qp: QpStats,
     /// TVLQR statistics.
@@ -248,26 +253,33 @@ pub fn run(
     // Error statistics.
     let n = log.len().max(1) as f64;
     let mut sq = ErrorStats::default();
-    for row in &log {
-        let e = row.err;
+    let mut sq_nom = ErrorStats::default();
+    let acc = |sq: &mut ErrorStats, mx: &mut ErrorStats, e: &PathErrors| {
         sq.lon += e.lon * e.lon;
         sq.lat += e.lat * e.lat;
         sq.heading += e.heading * e.heading;
         sq.speed += e.speed * e.speed;
-        m.max.lon = m.max.lon.max(e.lon.abs());
-        m.max.lat = m.max.lat.max(e.lat.abs());
-        m.max.heading = m.max.heading.max(e.heading.abs());
-        m.max.speed = m.max.speed.max(e.speed.abs());
+        mx.lon = mx.lon.max(e.lon.abs());
+        mx.lat = mx.lat.max(e.lat.abs());
+        mx.heading = mx.heading.max(e.heading.abs());
+        mx.speed = mx.speed.max(e.speed.abs());
+    };
+    for row in &log {
+        acc(&mut sq, &mut m.max, &row.err);
+        let e_nom = crate::reference::path_errors(&row.nom, &row.plant);
+        acc(&mut sq_nom, &mut m.max_to_nominal, &e_nom);
         let x = row.plant;
         let lat_acc = x[idx::V] * x[idx::V] * x[idx::DELTA].tan() / wheelbase;
         m.max_abs_lateral_accel = m.max_abs_lateral_accel.max(lat_acc.abs());
     }
-    m.rms = ErrorStats {
+    let rms = |sq: &ErrorStats| ErrorStats {
         lon: (sq.lon / n).sqrt(),
         lat: (sq.lat / n).sqrt(),
         heading: (sq.heading / n).sqrt(),
         speed: (sq.speed / n).sqrt(),
     };
+    m.rms = rms(&sq);
+    m.rms_to_nominal = rms(&sq_nom);
     for w in log.windows(2) {
         let (a, b) = (&w[0].plant, &w[1].plant);
         m.max_abs_jerk = m
