@@ -45,6 +45,8 @@ fn main() -> Result<(), mptrack::Error> {
     let warm = best_us(|| {
         opt.solve(&reference, 0.0, &x0, &up).unwrap();
     });
-    println!("fastest per call [us]: build {build:.1}, cholesky {chol:.1}, GI solve {solve:.1}, build+solve cold {cold:.1}, warm {warm:.1}");
+    println!(
+        "fastest per call [us]: build {build:.1}, cholesky {chol:.1}, GI solve {solve:.1}, build+solve cold {cold:.1}, warm {warm:.1}"
+    );
     Ok(())
 }

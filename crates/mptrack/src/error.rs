@@ -71,6 +71,9 @@ pub(crate) fn finite(field: impl Into<String>, value: f64) -> Result<(), Setting
     if value.is_finite() {
         Ok(())
     } else {
-        Err(SettingsError::new(field, format!("must be finite, got {value}")))
+        Err(SettingsError::new(
+            field,
+            format!("must be finite, got {value}"),
+        ))
     }
 }

@@ -50,9 +50,15 @@
 //! K  = S^{-1} G,    P_k = Qbar + Az' P Az - G' K
 //! ```
 //!
-//! (`Az' P Bz K = G' S^{-1} G`, so the last line is the recursion above). `T`, `A'T` and
-//! `V` run over the nonzeros of `A` only; all other terms are masked copies and the rank-2
-//! correction `G' K`.
+//! (`Az' P Bz K = G' S^{-1} G`, so the last line is the recursion above). With
+//! `X12 = V' + C P22` the top-left block is `A'T + C V + X12 C`. `T`, `A'T = T'A` and `V`
+//! run over the nonzeros of `A` only (about 80 multiply-adds each); every product with `C`
+//! is a masked copy, `S^{-1}` is an explicit 2×2 inverse and `G' K` a rank-2 update: about
+//! 700 flops per step instead of 5000. A test checks the gains against a plain dense
+//! recursion.
+//!
+//! The paper writes `A_fb(t) = df/dx` of the continuous model; the discrete error model
+//! needs the Euler step `I + dt df/dx`, which is what [`jacobian_stage`] returns.
 //!
 //! # Signs and grid
 //!
@@ -61,7 +67,10 @@
 //!   to [`Tvlqr::update`]. `A_fb(k)` is evaluated at `(x_nom[k], u_ff[k])`; `x_nom[N]`, if
 //!   given, is not used (the terminal cost is `Pbar`).
 //! * `v~(k)` enters `u_fb(k)`; afterwards `v~(k+1) = v~(k) + C x~(k)`
-//!   ([`Tvlqr::next_integral`]).
+//!   ([`Tvlqr::next_integral`]). The heading error should be wrapped to `(-pi, pi]` by
+//!   the caller.
+//! * An integrator that is off, or on with zero weight (the default for all but `s`), gets
+//!   exactly zero gain when `Pbar = Qbar`: it never acts on `x~` or on the cost.
 //!
 //! # Memory
 //!
@@ -72,10 +81,10 @@
 use nalgebra::{SMatrix, SVector};
 use serde::{Deserialize, Serialize};
 
-use crate::error::SettingsError;
+use crate::error::{SettingsError, non_negative, positive};
 use crate::linearize::{jacobian_stage, paper_b};
 use crate::model::{
-    Input, InputMatrix, KinematicModel, KinematicParams, NU, NX, State, StateMatrix, positive,
+    Input, InputMatrix, KinematicModel, KinematicParams, NU, NX, State, StateMatrix,
 };
 
 /// Number of augmented states, `dim(z) = 2 dim(x)`.
@@ -94,8 +103,8 @@ pub type AugInputMatrix = SMatrix<f64, NZ, NU>;
 /// Feedback gain `K_k`, 2×12 (`u_fb = -K_k z`).
 pub type Gain = SMatrix<f64, NU, NZ>;
 
-/// 2×6 blocks of `G` and `K`.
-type Half = SMatrix<f64, NU, NX>;
+/// A 2×6 block of `G` or `K` stored by rows: `m[u]` is row `u`.
+type Rows = [[f64; NX]; NU];
 
 /// Settings of the TVLQR feedback (`[feedback]` in a scenario file). Defaults are the
 /// paper's (Sec. IV.B).
@@ -144,28 +153,6 @@ impl Default for LqrSettings {
     }
 }
 
-fn nonneg(field: String, v: f64) -> Result<(), SettingsError> {
-    if v.is_finite() && v >= 0.0 {
-        Ok(())
-    } else {
-        Err(SettingsError::new(
-            field,
-            format!("must be finite and >= 0, got {v}"),
-        ))
-    }
-}
-
-fn strictly_positive(field: String, v: f64) -> Result<(), SettingsError> {
-    if v.is_finite() && v > 0.0 {
-        Ok(())
-    } else {
-        Err(SettingsError::new(
-            field,
-            format!("must be finite and > 0, got {v}"),
-        ))
-    }
-}
-
 fn horizon_in_range(steps: usize) -> Result<(), SettingsError> {
     if (1..=MAX_HORIZON).contains(&steps) {
         Ok(())
@@ -185,17 +172,17 @@ impl LqrSettings {
             horizon_in_range(n)?;
         }
         for (i, w) in self.error_weight.iter().enumerate() {
-            nonneg(format!("feedback.error_weight[{i}]"), *w)?;
+            non_negative(format!("feedback.error_weight[{i}]"), *w)?;
         }
         for (i, w) in self.integral_weight.iter().enumerate() {
-            nonneg(format!("feedback.integral_weight[{i}]"), *w)?;
+            non_negative(format!("feedback.integral_weight[{i}]"), *w)?;
         }
         for (i, w) in self.input_weight.iter().enumerate() {
-            strictly_positive(format!("feedback.input_weight[{i}]"), *w)?;
+            positive(format!("feedback.input_weight[{i}]"), *w)?;
         }
         if let Some(p) = &self.terminal_weight {
             for (i, w) in p.iter().enumerate() {
-                strictly_positive(format!("feedback.terminal_weight[{i}]"), *w)?;
+                positive(format!("feedback.terminal_weight[{i}]"), *w)?;
             }
         }
         Ok(())
@@ -321,35 +308,39 @@ impl Nonzeros {
     }
 }
 
-/// `out = m A` over the nonzeros of `A`.
+/// The columns of a 6×6 matrix: `cols(m)[c][r] = m[(r, c)]` (nalgebra is column-major).
+fn cols(m: &StateMatrix) -> &[[f64; NX]; NX] {
+    &m.data.0
+}
+
+fn cols_mut(m: &mut StateMatrix) -> &mut [[f64; NX]; NX] {
+    &mut m.data.0
+}
+
+/// `y += alpha x` on a column.
+fn axpy(y: &mut [f64; NX], alpha: f64, x: &[f64; NX]) {
+    for (yi, xi) in y.iter_mut().zip(x) {
+        *yi += alpha * xi;
+    }
+}
+
+/// `out = m A` over the nonzeros of `A`: column `c` of `out` gets `a_rc m[:, r]`.
 fn mul_sparse_into(out: &mut StateMatrix, m: &StateMatrix, a: &Nonzeros) {
     out.fill(0.0);
+    let (out, m) = (cols_mut(out), cols(m));
     for l in 0..a.len {
-        let (r, c, v) = (a.row[l], a.col[l], a.val[l]);
-        for i in 0..NX {
-            out[(i, c)] += m[(i, r)] * v;
-        }
+        axpy(&mut out[a.col[l]], a.val[l], &m[a.row[l]]);
     }
 }
 
-/// `out = m' A` over the nonzeros of `A`.
-fn tr_mul_sparse_into(out: &mut StateMatrix, m: &StateMatrix, a: &Nonzeros) {
-    out.fill(0.0);
-    for l in 0..a.len {
-        let (r, c, v) = (a.row[l], a.col[l], a.val[l]);
-        for i in 0..NX {
-            out[(i, c)] += m[(r, i)] * v;
-        }
-    }
-}
-
-/// `out = B' m` (2×6) over the nonzeros of `B`.
-fn bt_mul_into(out: &mut Half, b: &Nonzeros, m: &StateMatrix) {
-    out.fill(0.0);
+/// `out = B' m` (2×6, by rows) over the nonzeros of `B`: row `u` gets `b_ru m[r, :]`.
+fn bt_mul_into(out: &mut Rows, b: &Nonzeros, m: &StateMatrix) {
+    *out = [[0.0; NX]; NU];
+    let m = cols(m);
     for l in 0..b.len {
-        let (r, u, v) = (b.row[l], b.col[l], b.val[l]);
-        for j in 0..NX {
-            out[(u, j)] += v * m[(r, j)];
+        let (r, row, v) = (b.row[l], &mut out[b.col[l]], b.val[l]);
+        for (o, mc) in row.iter_mut().zip(m) {
+            *o += v * mc[r];
         }
     }
 }
@@ -374,15 +365,22 @@ struct Workspace {
     p22: StateMatrix,
     /// `T = P11 A`, then `W1 = T + P12 C` (the top-left block of `P Az`), 6×6.
     t: StateMatrix,
-    /// `A' P11 A`, then the top-left block of `Az' P Az`, 6×6.
-    x11: StateMatrix,
+    /// A transpose buffer (`T'`, then `P12'`), 6×6.
+    tr: StateMatrix,
     /// `V = P12' A`, 6×6.
     v: StateMatrix,
-    /// The top-right block of `Az' P Az`, `V' + C P22`, 6×6.
+    /// `V' = A' P12`, 6×6.
+    vt: StateMatrix,
+    /// The top-left block of `Az' P Az`, `A'T + C V + X12 C`, 6×6.
+    x11: StateMatrix,
+    /// The top-right block of `Az' P Az`, `X12 = V' + C P22`, 6×6.
     x12: StateMatrix,
-    /// `G1 = B' W1`, `G2 = B' P12`, 2×6 each.
-    g1: Half,
-    g2: Half,
+    /// `G1 = B' W1`, `G2 = B' P12`, 2×6 by rows.
+    g1: Rows,
+    g2: Rows,
+    /// `K1 = S^{-1} G1`, `K2 = S^{-1} G2`, 2×6 by rows.
+    k1: Rows,
+    k2: Rows,
     /// Nonzeros of `A_fb(k)`.
     a_nz: Nonzeros,
 }
@@ -394,11 +392,15 @@ impl Workspace {
             p12: StateMatrix::zeros(),
             p22: StateMatrix::zeros(),
             t: StateMatrix::zeros(),
-            x11: StateMatrix::zeros(),
+            tr: StateMatrix::zeros(),
             v: StateMatrix::zeros(),
+            vt: StateMatrix::zeros(),
+            x11: StateMatrix::zeros(),
             x12: StateMatrix::zeros(),
-            g1: Half::zeros(),
-            g2: Half::zeros(),
+            g1: [[0.0; NX]; NU],
+            g2: [[0.0; NX]; NU],
+            k1: [[0.0; NX]; NU],
+            k2: [[0.0; NX]; NU],
             a_nz: Nonzeros::empty(),
         }
     }
@@ -588,6 +590,9 @@ impl Tvlqr {
 /// One step of the structured recursion (module doc): reads `P_{k+1}` from `ws`, writes
 /// `K_k` into `gain` and `P_k` into `ws`. Returns `false` (with `ws` and `gain`
 /// unspecified) if `S` is not positive definite or `K_k` is not finite.
+///
+/// With `X12 = V' + C P22`, the top-left block `A'T + V'C + C V + C P22 C` of `Az' P Az`
+/// is `A'T + C V + X12 C`; `C` is a 0/1 diagonal, so every `C` product is a masked copy.
 fn riccati_step(
     ws: &mut Workspace,
     b_nz: &Nonzeros,
@@ -598,17 +603,30 @@ fn riccati_step(
     gain: &mut Gain,
 ) -> bool {
     let a = &ws.a_nz;
-    // T = P11 A; A' P11 A = T' A; V = P12' A.
+    // T = P11 A; A'T = A' P11 A = T' A; V = P12' A; V'.
     mul_sparse_into(&mut ws.t, &ws.p11, a);
-    tr_mul_sparse_into(&mut ws.x11, &ws.t, a);
-    tr_mul_sparse_into(&mut ws.v, &ws.p12, a);
-    for j in 0..NX {
-        for i in 0..NX {
-            let (ci, cj) = (c[i], c[j]);
-            ws.x11[(i, j)] += ws.v[(j, i)] * cj + ci * ws.v[(i, j)] + ci * cj * ws.p22[(i, j)];
-            ws.x12[(i, j)] = ws.v[(j, i)] + ci * ws.p22[(i, j)];
-            // W1 = T + P12 C, in place of T.
-            ws.t[(i, j)] += ws.p12[(i, j)] * cj;
+    ws.t.transpose_to(&mut ws.tr);
+    mul_sparse_into(&mut ws.x11, &ws.tr, a);
+    ws.p12.transpose_to(&mut ws.tr);
+    mul_sparse_into(&mut ws.v, &ws.tr, a);
+    ws.v.transpose_to(&mut ws.vt);
+    {
+        let (x11, x12, t) = (
+            cols_mut(&mut ws.x11),
+            cols_mut(&mut ws.x12),
+            cols_mut(&mut ws.t),
+        );
+        let (v, vt, p12, p22) = (cols(&ws.v), cols(&ws.vt), cols(&ws.p12), cols(&ws.p22));
+        for j in 0..NX {
+            for i in 0..NX {
+                x12[j][i] = vt[j][i] + c[i] * p22[j][i];
+                x11[j][i] += c[i] * v[j][i];
+            }
+            if c[j] != 0.0 {
+                axpy(&mut x11[j], 1.0, &x12[j]);
+                // W1 = T + P12 C, in place of T.
+                axpy(&mut t[j], 1.0, &p12[j]);
+            }
         }
     }
     bt_mul_into(&mut ws.g1, b_nz, &ws.t);
@@ -625,23 +643,47 @@ fn riccati_step(
     if !(det.is_finite() && det > 0.0 && s[(0, 0)] > 0.0) {
         return false;
     }
-    let s_inv = SMatrix::<f64, NU, NU>::new(s[(1, 1)], -s[(0, 1)], -s[(1, 0)], s[(0, 0)]) / det;
-    let k1: Half = s_inv * ws.g1;
-    let k2: Half = s_inv * ws.g2;
-    if !(k1.iter().all(|v| v.is_finite()) && k2.iter().all(|v| v.is_finite())) {
+    let s_inv = [
+        [s[(1, 1)] / det, -s[(0, 1)] / det],
+        [-s[(1, 0)] / det, s[(0, 0)] / det],
+    ];
+    for u in 0..NU {
+        for j in 0..NX {
+            ws.k1[u][j] = s_inv[u][0] * ws.g1[0][j] + s_inv[u][1] * ws.g1[1][j];
+            ws.k2[u][j] = s_inv[u][0] * ws.g2[0][j] + s_inv[u][1] * ws.g2[1][j];
+        }
+    }
+    let finite = ws.k1.iter().chain(&ws.k2).flatten().all(|v| v.is_finite());
+    if !finite {
         return false;
     }
-    gain.fixed_view_mut::<NU, NX>(0, 0).copy_from(&k1);
-    gain.fixed_view_mut::<NU, NX>(0, NX).copy_from(&k2);
-    // P_k = Qbar + Az' P Az - G' K, block by block, overwriting P_{k+1}.
+    let gc = &mut gain.data.0;
     for j in 0..NX {
-        for i in 0..NX {
-            let (g1i, g2i) = (ws.g1.column(i), ws.g2.column(i));
-            let (k1j, k2j) = (k1.column(j), k2.column(j));
-            let d = if i == j { 1.0 } else { 0.0 };
-            ws.p11[(i, j)] = d * q_x[i] + ws.x11[(i, j)] - g1i.dot(&k1j);
-            ws.p12[(i, j)] = ws.x12[(i, j)] - g1i.dot(&k2j);
-            ws.p22[(i, j)] += d * q_v[i] - g2i.dot(&k2j);
+        for u in 0..NU {
+            gc[j][u] = ws.k1[u][j];
+            gc[NX + j][u] = ws.k2[u][j];
+        }
+    }
+    // P_k = Qbar + Az' P Az - G' K, block by block, overwriting P_{k+1}; column j of
+    // G1' K1 is sum_u G1[u, :]' K1[u, j].
+    {
+        let (p11, p12, p22) = (
+            cols_mut(&mut ws.p11),
+            cols_mut(&mut ws.p12),
+            cols_mut(&mut ws.p22),
+        );
+        let (x11, x12) = (cols(&ws.x11), cols(&ws.x12));
+        let (g1, g2, k1, k2) = (&ws.g1, &ws.g2, &ws.k1, &ws.k2);
+        for j in 0..NX {
+            p11[j] = x11[j];
+            p12[j] = x12[j];
+            for u in 0..NU {
+                axpy(&mut p11[j], -k1[u][j], &g1[u]);
+                axpy(&mut p12[j], -k2[u][j], &g1[u]);
+                axpy(&mut p22[j], -k2[u][j], &g2[u]);
+            }
+            p11[j][j] += q_x[j];
+            p22[j][j] += q_v[j];
         }
     }
     symmetrize(&mut ws.p11);
@@ -652,13 +694,13 @@ fn riccati_step(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::model::idx;
+    use crate::model::{VehicleModel, idx};
     use nalgebra::DMatrix;
     use proptest::prelude::*;
     use rand::{RngExt, SeedableRng};
     use rand_chacha::ChaCha8Rng;
 
-    /// Speed of the straight-road nominal [m/s].
+    /// Speed of the straight-road nominal \[m/s\].
     const V0: f64 = 20.0;
 
     fn straight(n: usize, dt: f64) -> (Vec<State>, Vec<Input>) {
@@ -688,16 +730,24 @@ mod tests {
         b
     }
 
-    /// The augmented system restricted to `x~` and the integrators that are on (the others
-    /// have identity dynamics, are never fed and stay at zero): `(Az, Bz, Qbar, active)`
-    /// where `active` lists the indices of the kept states in `z`.
+    /// The augmented system restricted to `x~` and the integrators that are on and weighted:
+    /// `(Az, Bz, Qbar, active)`, `active` the indices of the kept states in `z`. With
+    /// `Pbar = Qbar` the dropped integrators are inert: one that is off has identity
+    /// dynamics and is never fed; one that is on but unweighted is fed by `x~` but feeds
+    /// neither `x~` nor the cost, so its rows and columns of `P_k` stay zero and its gain
+    /// column is zero. Keeping them would make the DARE ill-posed (uncontrollable unit
+    /// modes: six integrators cannot be steered independently by two inputs).
     fn reduced_system(
         s: &LqrSettings,
         a: &DMatrix<f64>,
         b: &DMatrix<f64>,
     ) -> (DMatrix<f64>, DMatrix<f64>, DMatrix<f64>, Vec<usize>) {
         let mut active: Vec<usize> = (0..NX).collect();
-        active.extend((0..NX).filter(|i| s.integrate[*i]).map(|i| NX + i));
+        active.extend(
+            (0..NX)
+                .filter(|i| s.integrate[*i] && s.integral_weight[*i] > 0.0)
+                .map(|i| NX + i),
+        );
         let n = active.len();
         let mut az = DMatrix::zeros(n, n);
         az.view_mut((0, 0), (NX, NX)).copy_from(a);
@@ -764,8 +814,12 @@ mod tests {
             .unwrap()
     }
 
+    /// Spectral radius from a real Schur form (iteration-capped: nalgebra's uncapped
+    /// `complex_eigenvalues` may not return on repeated unit eigenvalues).
     fn spectral_radius(m: &DMatrix<f64>) -> f64 {
-        m.complex_eigenvalues()
+        nalgebra::Schur::try_new(m.clone(), f64::EPSILON, SCHUR_MAX_ITER)
+            .expect("Schur form")
+            .complex_eigenvalues()
             .iter()
             .map(|l| l.norm())
             .fold(0.0, f64::max)
@@ -815,15 +869,522 @@ mod tests {
     /// Relative residual of the SDA solution: rounding of 7×7 products of entries ~1e4.
     const DARE_RESIDUAL_TOL: f64 = 1e-10;
 
-    #[test]
-    fn print_dare() {
-        let mut s = LqrSettings::default();
-        s.integrate = [true, false, false, false, false, false];
-        for n in [250, 1000, 3000, 6000, 10000] {
-            let r = dare_comparison(&s, n);
-            println!("n={n} {:?}", r);
-            let r = dare_comparison(&LqrSettings::default(), n);
-            println!("default n={n} {:?}", r);
+    /// Iteration cap of the Schur decomposition (typically a few dozen sweeps for 12×12).
+    const SCHUR_MAX_ITER: usize = 100_000;
+
+    /// Horizon of the DARE comparison \[steps\] (60 s at 0.02 s).
+    const DARE_HORIZON: usize = 3000;
+    /// The gain error of a finite horizon decays like `rho^(2N)`; on the straight road the
+    /// slowest closed-loop mode (the integral of `s`) has `rho ≈ 0.9968`, so
+    /// `rho^(2·3000) ≈ 5e-9` (prefactor observed ≈ 0.2) on top of ~1e-15 rounding.
+    const DARE_GAIN_TOL: f64 = 1e-8;
+
+    fn only_s_integrator() -> LqrSettings {
+        LqrSettings {
+            integrate: [true, false, false, false, false, false],
+            ..Default::default()
         }
+    }
+
+    #[test]
+    fn long_horizon_gain_equals_sda_dare_gain_with_the_weighted_integrator_only() {
+        let (err, off, rho, doublings) = dare_comparison(&only_s_integrator(), DARE_HORIZON);
+        assert!(
+            rho.powi(2 * DARE_HORIZON as i32) < DARE_GAIN_TOL,
+            "rho = {rho}: the horizon no longer justifies the tolerance"
+        );
+        assert!(
+            err < DARE_GAIN_TOL,
+            "relative gain error {err} ({doublings} doublings)"
+        );
+        assert_eq!(off, 0.0, "integrators that are off must get zero gain");
+    }
+
+    #[test]
+    fn long_horizon_gain_equals_sda_dare_gain_with_the_default_integrators() {
+        // C = I: the five unweighted integrators get exactly zero gain and the rest equals
+        // the DARE gain of the 7-state problem (see `reduced_system`).
+        let (err, off, rho, _) = dare_comparison(&LqrSettings::default(), DARE_HORIZON);
+        assert!(
+            rho.powi(2 * DARE_HORIZON as i32) < DARE_GAIN_TOL,
+            "rho = {rho}"
+        );
+        assert!(err < DARE_GAIN_TOL, "relative gain error {err}");
+        assert_eq!(off, 0.0, "unweighted integrators must get zero gain");
+    }
+
+    /// Closed-loop `Az - Bz K_0` on the straight road, dense 12×12.
+    fn lti_closed_loop(settings: &LqrSettings) -> DMatrix<f64> {
+        let p = KinematicParams::default();
+        let mut lqr = Tvlqr::new(settings, p, DARE_HORIZON).unwrap();
+        let (x_nom, u_ff) = straight(DARE_HORIZON, settings.dt);
+        assert!(lqr.update(&x_nom, &u_ff).is_updated());
+        let a = StateMatrix::from_fn(|i, j| straight_a(&p, settings.dt, V0)[(i, j)]);
+        let (az, bz) = augmented(&a, lqr.b(), &settings.integrate);
+        let acl = az - bz * lqr.gain(0);
+        DMatrix::from_fn(NZ, NZ, |i, j| acl[(i, j)])
+    }
+
+    /// Margin below 1 that a stable eigenvalue must keep (the slowest is ≈ 0.9968; a
+    /// marginal one would be 1 to rounding, ~1e-15).
+    const STABILITY_MARGIN: f64 = 1e-3;
+
+    #[test]
+    fn lti_closed_loop_is_schur_stable_on_the_active_states() {
+        for settings in [only_s_integrator(), LqrSettings::default()] {
+            let acl = lti_closed_loop(&settings);
+            let (_, _, _, active) = reduced_system(
+                &settings,
+                &DMatrix::identity(NX, NX),
+                &DMatrix::zeros(NX, NU),
+            );
+            let sub = acl.select_rows(&active).select_columns(&active);
+            let rho = spectral_radius(&sub);
+            assert!(rho < 1.0 - STABILITY_MARGIN, "active spectral radius {rho}");
+            // The column of an inert integrator (off, or on but unweighted) is exactly e_j
+            // (zero gain, identity dynamics), so the matrix is block triangular and its
+            // spectrum is the active block's plus an eigenvalue 1 per inert integrator:
+            // never driven back, which is harmless because nothing reads it.
+            for j in (0..NZ).filter(|j| !active.contains(j)) {
+                for i in 0..NZ {
+                    assert_eq!(acl[(i, j)], f64::from(u8::from(i == j)), "Acl[{i},{j}]");
+                }
+            }
+        }
+    }
+
+    /// The paper's lateral accuracy target, 1 cm.
+    const LATERAL_TARGET: f64 = 0.01;
+
+    #[test]
+    fn half_metre_lateral_error_decays_below_one_centimetre_within_five_seconds() {
+        let settings = LqrSettings::default();
+        let p = KinematicParams::default();
+        let n = settings.horizon_steps(5.0);
+        let mut lqr = Tvlqr::new(&settings, p, n).unwrap();
+        let (x_nom, u_ff) = straight(n, settings.dt);
+        assert!(lqr.update(&x_nom, &u_ff).is_updated());
+        let a = StateMatrix::from_fn(|i, j| straight_a(&p, settings.dt, V0)[(i, j)]);
+        let mut x_err = State::zeros();
+        x_err[idx::Y] = 0.5;
+        let mut v_int = State::zeros();
+        // Every sample of the last second (t in [4, 5] s) must be within the target.
+        let last_second = n - (1.0 / settings.dt).round() as usize;
+        for k in 0..n {
+            let u = lqr.feedback(k, &x_err, &v_int);
+            v_int = lqr.next_integral(&v_int, &x_err);
+            x_err = a * x_err + lqr.b() * u;
+            if k + 1 >= last_second {
+                let t = (k + 1) as f64 * settings.dt;
+                assert!(
+                    x_err[idx::Y].abs() < LATERAL_TARGET,
+                    "y({t} s) = {}",
+                    x_err[idx::Y]
+                );
+            }
+        }
+    }
+
+    /// A plain dense Riccati recursion over 12×12 `DMatrix` (module doc, first form),
+    /// with `Az(k)` assembled entry by entry.
+    fn dense_gains(
+        settings: &LqrSettings,
+        p: &KinematicParams,
+        x_nom: &[State],
+        u_ff: &[Input],
+    ) -> Vec<DMatrix<f64>> {
+        let n = u_ff.len();
+        let model = KinematicModel::new(*p);
+        let dt = settings.dt;
+        let bz = DMatrix::from_fn(
+            NZ,
+            NU,
+            |i, j| if i < NX { dense_b(p, dt)[(i, j)] } else { 0.0 },
+        );
+        let q = DMatrix::from_diagonal(&nalgebra::DVector::from_column_slice(
+            settings.q_bar_diagonal().as_slice(),
+        ));
+        let r = DMatrix::from_diagonal(&nalgebra::DVector::from_column_slice(
+            &settings.input_weight,
+        ));
+        let mut pk = DMatrix::from_diagonal(&nalgebra::DVector::from_column_slice(
+            settings.p_bar_diagonal().as_slice(),
+        ));
+        let mut gains = vec![DMatrix::zeros(NU, NZ); n];
+        for k in (0..n).rev() {
+            let jx = model.jacobian_x(&x_nom[k], &u_ff[k]);
+            let az = DMatrix::from_fn(NZ, NZ, |i, j| match (i < NX, j < NX) {
+                (true, true) => f64::from(u8::from(i == j)) + dt * jx[(i, j)],
+                (true, false) => 0.0,
+                (false, true) => f64::from(u8::from(i - NX == j && settings.integrate[j])),
+                (false, false) => f64::from(u8::from(i == j)),
+            });
+            let s = &r + bz.transpose() * &pk * &bz;
+            let kk = s.lu().solve(&(bz.transpose() * &pk * &az)).unwrap();
+            let next = &q + az.transpose() * &pk * (&az - &bz * &kk);
+            pk = (&next + next.transpose()) * 0.5;
+            gains[k] = kk;
+        }
+        gains
+    }
+
+    /// A random time-varying nominal: pose, steering, speed and acceleration drawn per
+    /// stage (so `A_fb(k)` has all its nonzeros and changes every step).
+    fn random_nominal(rng: &mut ChaCha8Rng, n: usize) -> (Vec<State>, Vec<Input>) {
+        let x = (0..=n)
+            .map(|_| {
+                State::new(
+                    rng.random_range(-100.0..100.0),
+                    rng.random_range(-5.0..5.0),
+                    rng.random_range(-0.8..0.8),
+                    rng.random_range(-0.4..0.4),
+                    rng.random_range(0.0..35.0),
+                    rng.random_range(-4.0..3.0),
+                )
+            })
+            .collect();
+        let u = (0..n)
+            .map(|_| Input::new(rng.random_range(-0.1..0.1), rng.random_range(-4.0..2.5)))
+            .collect();
+        (x, u)
+    }
+
+    fn random_settings(rng: &mut ChaCha8Rng) -> LqrSettings {
+        let mut s = LqrSettings::default();
+        for w in &mut s.error_weight {
+            *w = rng.random_range(0.0..20.0);
+        }
+        for w in &mut s.integral_weight {
+            *w = if rng.random_bool(0.5) {
+                rng.random_range(0.0..1e-2)
+            } else {
+                0.0
+            };
+        }
+        for w in &mut s.input_weight {
+            *w = rng.random_range(0.1..10.0);
+        }
+        for c in &mut s.integrate {
+            *c = rng.random_bool(0.7);
+        }
+        if rng.random_bool(0.5) {
+            let mut p = [0.0; NZ];
+            for w in &mut p {
+                *w = rng.random_range(1e-3..50.0);
+            }
+            s.terminal_weight = Some(p);
+        }
+        s
+    }
+
+    /// Both passes evaluate the same recursion with sums in a different order; rounding
+    /// enters at ~1e-16 relative per step and is not amplified by the (contractive)
+    /// Riccati map: over 64 seeds of 250 steps the worst was 8e-15; 1000× margin.
+    const EQUIVALENCE_TOL: f64 = 1e-11;
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(32))]
+
+        #[test]
+        fn structured_pass_equals_dense_riccati(seed in any::<u64>()) {
+            let mut rng = ChaCha8Rng::seed_from_u64(seed);
+            let settings = random_settings(&mut rng);
+            let p = KinematicParams::default();
+            let n = 250;
+            let (x_nom, u_ff) = random_nominal(&mut rng, n);
+            let mut lqr = Tvlqr::new(&settings, p, n).unwrap();
+            prop_assert!(lqr.update(&x_nom, &u_ff).is_updated());
+            let dense = dense_gains(&settings, &p, &x_nom, &u_ff);
+            let scale = dense.iter().map(|k| k.amax()).fold(0.0, f64::max);
+            for (k, kd) in dense.iter().enumerate() {
+                let kf = DMatrix::from_fn(NU, NZ, |i, j| lqr.gain(k)[(i, j)]);
+                let err = (kf - kd).amax() / scale;
+                prop_assert!(err < EQUIVALENCE_TOL, "stage {}: relative error {}", k, err);
+            }
+        }
+    }
+
+    #[test]
+    fn augmented_has_the_block_form() {
+        let a = StateMatrix::from_fn(|i, j| (i * NX + j) as f64 + 1.0);
+        let b = InputMatrix::from_fn(|i, j| (i + 10 * j) as f64 + 0.5);
+        let mask = [true, false, true, false, false, true];
+        let (az, bz) = augmented(&a, &b, &mask);
+        for i in 0..NZ {
+            for j in 0..NZ {
+                let expected = match (i < NX, j < NX) {
+                    (true, true) => a[(i, j)],
+                    (true, false) => 0.0,
+                    (false, true) => f64::from(u8::from(i - NX == j && mask[j])),
+                    (false, false) => f64::from(u8::from(i == j)),
+                };
+                assert_eq!(az[(i, j)], expected, "Az[{i},{j}]");
+            }
+            for j in 0..NU {
+                assert_eq!(bz[(i, j)], if i < NX { b[(i, j)] } else { 0.0 });
+            }
+        }
+    }
+
+    #[test]
+    fn feedback_is_minus_gain_times_z_and_the_index_clamps() {
+        let settings = LqrSettings::default();
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let (x_nom, u_ff) = random_nominal(&mut rng, 20);
+        let mut lqr = Tvlqr::new(&settings, KinematicParams::default(), 20).unwrap();
+        assert!(!lqr.has_gains());
+        assert!(lqr.update(&x_nom, &u_ff).is_updated());
+        assert!(lqr.has_gains());
+        assert_eq!(lqr.horizon(), 20);
+        assert_eq!(lqr.gain(19), lqr.gain(1000));
+        let x_err = State::new(0.3, -0.2, 0.01, 0.002, -0.5, 0.1);
+        let v_int = State::new(2.0, 1.0, 0.0, 0.0, -1.0, 0.0);
+        let mut z = AugState::zeros();
+        z.fixed_rows_mut::<NX>(0).copy_from(&x_err);
+        z.fixed_rows_mut::<NX>(NX).copy_from(&v_int);
+        for k in [0, 5, 19, 25] {
+            let u = lqr.feedback(k, &x_err, &v_int);
+            assert_eq!(u, -(lqr.gain(k) * z));
+        }
+    }
+
+    #[test]
+    fn next_integral_applies_the_mask() {
+        let settings = LqrSettings {
+            integrate: [true, false, true, false, false, false],
+            ..Default::default()
+        };
+        let lqr = Tvlqr::new(&settings, KinematicParams::default(), 1).unwrap();
+        let v = lqr.next_integral(&State::repeat(1.0), &State::repeat(2.0));
+        assert_eq!(v, State::new(3.0, 1.0, 3.0, 1.0, 1.0, 1.0));
+    }
+
+    #[test]
+    fn terminal_state_is_optional() {
+        let settings = LqrSettings::default();
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        let (x_nom, u_ff) = random_nominal(&mut rng, 30);
+        let mut with = Tvlqr::new(&settings, KinematicParams::default(), 30).unwrap();
+        let mut without = with.clone();
+        assert!(with.update(&x_nom, &u_ff).is_updated());
+        assert!(without.update(&x_nom[..30], &u_ff).is_updated());
+        assert_eq!(with.gains(), without.gains());
+        assert_eq!(with.cost_to_go(), without.cost_to_go());
+    }
+
+    #[test]
+    fn short_or_non_finite_input_keeps_the_previous_gains() {
+        let settings = LqrSettings::default();
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let (mut x_nom, mut u_ff) = random_nominal(&mut rng, 40);
+        let mut lqr = Tvlqr::new(&settings, KinematicParams::default(), 40).unwrap();
+        assert_eq!(lqr.update(&x_nom, &u_ff), LqrStatus::Updated);
+        let (gains, p0) = (lqr.gains().to_vec(), *lqr.cost_to_go());
+
+        let short = lqr.update(&x_nom[..39], &u_ff);
+        assert_eq!(
+            short,
+            LqrStatus::ShortInput {
+                needed: 40,
+                x_nom: 39,
+                u_ff: 40
+            }
+        );
+        x_nom[7][idx::Y] = f64::NAN;
+        assert_eq!(lqr.update(&x_nom, &u_ff), LqrStatus::NonFinite { stage: 7 });
+        x_nom[7][idx::Y] = 0.0;
+        u_ff[3][0] = f64::INFINITY;
+        assert_eq!(lqr.update(&x_nom, &u_ff), LqrStatus::NonFinite { stage: 3 });
+        u_ff[3][0] = 0.0;
+        // Finite but absurd: the recursion overflows; reported, not a panic.
+        for x in &mut x_nom {
+            x[idx::V] = 1e200;
+        }
+        assert!(matches!(
+            lqr.update(&x_nom, &u_ff),
+            LqrStatus::NonFinite { .. }
+        ));
+        assert_eq!(lqr.gains(), &gains[..]);
+        assert_eq!(lqr.cost_to_go(), &p0);
+    }
+
+    #[test]
+    fn horizon_defaults_to_the_optimizer_horizon() {
+        let s = LqrSettings::default();
+        assert_eq!(s.horizon_steps(5.0), 250);
+        assert_eq!(s.horizon_steps(f64::NAN), 1);
+        let s = LqrSettings {
+            horizon: Some(40),
+            ..s
+        };
+        assert_eq!(s.horizon_steps(5.0), 40);
+    }
+
+    #[test]
+    fn defaults_are_the_papers() {
+        let s = LqrSettings::default();
+        let q: Vec<f64> = s.q_bar_diagonal().iter().copied().collect();
+        // Sec. IV.B's eleven entries and our trailing zero.
+        assert_eq!(
+            q,
+            [
+                10.0, 5.0, 10.0, 1.0, 10.0, 1e-4, 1e-4, 0.0, 0.0, 0.0, 0.0, 0.0
+            ]
+        );
+        assert_eq!(s.input_weight, [1.0, 5.0]);
+        assert_eq!(s.dt, 0.02);
+        assert_eq!(s.p_bar_diagonal(), s.q_bar_diagonal());
+        assert_eq!(s.integrate, [true; NX]);
+        assert!(s.validate().is_ok());
+    }
+
+    #[test]
+    fn validate_names_the_field() {
+        let d = LqrSettings::default;
+        let cases: Vec<(LqrSettings, &str)> = vec![
+            (LqrSettings { dt: 0.0, ..d() }, "feedback.dt"),
+            (
+                LqrSettings {
+                    horizon: Some(0),
+                    ..d()
+                },
+                "feedback.horizon",
+            ),
+            (
+                LqrSettings {
+                    error_weight: [1.0, 1.0, -1.0, 1.0, 1.0, 1.0],
+                    ..d()
+                },
+                "feedback.error_weight[2]",
+            ),
+            (
+                LqrSettings {
+                    integral_weight: [f64::NAN, 0.0, 0.0, 0.0, 0.0, 0.0],
+                    ..d()
+                },
+                "feedback.integral_weight[0]",
+            ),
+            (
+                LqrSettings {
+                    input_weight: [1.0, f64::INFINITY],
+                    ..d()
+                },
+                "feedback.input_weight[1]",
+            ),
+            (
+                LqrSettings {
+                    terminal_weight: Some([1.0; NZ]).map(|mut p| {
+                        p[9] = 0.0;
+                        p
+                    }),
+                    ..d()
+                },
+                "feedback.terminal_weight[9]",
+            ),
+        ];
+        for (s, field) in cases {
+            assert_eq!(s.validate().unwrap_err().field, field);
+            let e = Tvlqr::new(&s, KinematicParams::default(), 10).unwrap_err();
+            assert_eq!(e.field, field);
+        }
+        let e = Tvlqr::new(&d(), KinematicParams::default(), 0).unwrap_err();
+        assert_eq!(e.field, "feedback.horizon");
+        let bad = KinematicParams {
+            wheelbase: -1.0,
+            ..Default::default()
+        };
+        assert_eq!(
+            Tvlqr::new(&d(), bad, 10).unwrap_err().field,
+            "vehicle.wheelbase"
+        );
+    }
+
+    #[test]
+    fn zero_input_weight_is_rejected() {
+        for i in 0..NU {
+            let mut s = LqrSettings::default();
+            s.input_weight[i] = 0.0;
+            assert_eq!(
+                s.validate().unwrap_err().field,
+                format!("feedback.input_weight[{i}]")
+            );
+        }
+    }
+
+    #[test]
+    fn positive_definite_terminal_weight_is_accepted() {
+        let s = LqrSettings {
+            terminal_weight: Some([1e-3; NZ]),
+            ..Default::default()
+        };
+        assert!(s.validate().is_ok());
+        assert_eq!(s.p_bar_diagonal(), AugState::repeat(1e-3));
+    }
+
+    #[test]
+    fn settings_round_trip_through_toml() {
+        let d = LqrSettings::default();
+        let text = toml::to_string(&d).unwrap();
+        assert_eq!(toml::from_str::<LqrSettings>(&text).unwrap(), d);
+        assert_eq!(toml::from_str::<LqrSettings>("").unwrap(), d);
+        let s = LqrSettings {
+            horizon: Some(100),
+            terminal_weight: Some([2.0; NZ]),
+            integrate: [true, false, false, false, false, false],
+            ..d.clone()
+        };
+        let text = toml::to_string(&s).unwrap();
+        assert_eq!(toml::from_str::<LqrSettings>(&text).unwrap(), s);
+        let partial: LqrSettings = toml::from_str("dt = 0.01\ninput_weight = [2.0, 3.0]").unwrap();
+        assert_eq!(
+            partial,
+            LqrSettings {
+                dt: 0.01,
+                input_weight: [2.0, 3.0],
+                ..d
+            }
+        );
+        let e = toml::from_str::<LqrSettings>("error_weigth = [1, 1, 1, 1, 1, 1]").unwrap_err();
+        assert!(e.to_string().contains("error_weigth"), "{e}");
+    }
+
+    /// Prints the time of one full backward pass (run with
+    /// `cargo test -p mptrack --release lqr -- --ignored --nocapture`). Asserts nothing
+    /// about time: speed is measured, never tested.
+    #[test]
+    #[ignore]
+    fn timing_report_only() {
+        let settings = LqrSettings::default();
+        let n = settings.horizon_steps(5.0);
+        // A curving, accelerating nominal: A_fb(k) has all its nonzeros.
+        let x_nom: Vec<State> = (0..=n)
+            .map(|k| {
+                let t = k as f64 * settings.dt;
+                State::new(
+                    20.0 * t,
+                    0.5 * t.sin(),
+                    0.1 * t.cos(),
+                    0.02 * t.sin(),
+                    20.0 + t,
+                    0.3,
+                )
+            })
+            .collect();
+        let u_ff = vec![Input::new(0.02, 0.3); n];
+        let mut lqr = Tvlqr::new(&settings, KinematicParams::default(), n).unwrap();
+        let reps = 2000;
+        let mut best = f64::INFINITY;
+        let start = std::time::Instant::now();
+        for _ in 0..reps {
+            let t0 = std::time::Instant::now();
+            assert!(lqr.update(&x_nom, &u_ff).is_updated());
+            best = best.min(t0.elapsed().as_secs_f64());
+        }
+        let mean = start.elapsed().as_secs_f64() / reps as f64;
+        println!(
+            "TVLQR backward pass, N = {n}: mean {:.1} us, best {:.1} us",
+            mean * 1e6,
+            best * 1e6
+        );
     }
 }

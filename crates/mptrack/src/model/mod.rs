@@ -27,9 +27,7 @@ pub mod integrate;
 use nalgebra::{SMatrix, SVector};
 use serde::{Deserialize, Serialize};
 
-use crate::error::SettingsError;
-// Re-exported for modules that validate through `model` (the helper lives in `error`).
-pub(crate) use crate::error::positive;
+use crate::error::{SettingsError, positive};
 
 /// Number of states, `dim(x)`.
 pub const NX: usize = 6;
