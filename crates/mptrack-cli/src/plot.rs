@@ -97,7 +97,9 @@ pub struct Polygon {
 impl Polygon {
     /// The rectangle of `length` along heading `heading` (rad, from the +x axis towards
     /// +y) and `width` across it, centred at `(cx, cy)`. With `equal_aspect` it is drawn
-    /// undistorted. Lengths in the unit of the axes (m on a top view).
+    /// undistorted. Lengths in the unit of the axes (m on a top view). (The report draws
+    /// its top views itself; this stays for the tests of the polygon drawing.)
+    #[cfg(test)]
     pub fn oriented_rect(center: (f64, f64), length: f64, width: f64, heading: f64) -> Self {
         let (s, c) = heading.sin_cos();
         let (hl, hw) = (0.5 * length, 0.5 * width);
@@ -118,6 +120,7 @@ impl Polygon {
 
 /// Where a panel's legend goes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[allow(dead_code)] // the full set of corners; the CLI's figures use two of them so far
 pub enum LegendPosition {
     /// Inside the plot, top right.
     #[default]

@@ -15,7 +15,7 @@ use rayon::prelude::*;
 use serde_json::json;
 
 use crate::io::{self, LoadedScenario};
-use crate::plot::{Figure, LineStyle, Panel, Series};
+use crate::plot::{Figure, LegendPosition, LineStyle, Panel, Series};
 use crate::report::{ReportInput, TopView};
 
 /// Options of `run`.
@@ -297,7 +297,10 @@ pub fn run_figures(
         .with_style(LineStyle::DashDot)
         .with_color(2),
     );
+    // Lane changes to the left leave the lower right of these panels empty.
+    sy.legend = LegendPosition::LowerRight;
     let mut yt = Panel::new("Lateral position", "t [s]", "y [m]");
+    yt.legend = LegendPosition::LowerRight;
     yt.series.push(
         Series::new("reference", t.clone(), ref_sel(idx::Y))
             .with_style(LineStyle::Dashed)
@@ -458,7 +461,7 @@ fn report_input(
         (Some(road), Some(host)) => Some(TopView {
             road: *road,
             actors: scenario.actors.clone(),
-            host: host.clone(),
+            host: *host,
             t: res.log.iter().map(|r| r.t).collect(),
             actual: res.log.iter().map(|r| r.plant).collect(),
             nominal: res.log.iter().map(|r| r.nom).collect(),
