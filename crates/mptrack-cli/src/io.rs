@@ -56,7 +56,8 @@ pub fn read_reference_csv(path: &Path) -> Result<Reference> {
     Reference::from_csv_str(&text).with_context(|| format!("in reference file {}", path.display()))
 }
 
-/// The scenario's reference: `override_csv` if given, else the scenario's `[reference]`.
+/// The scenario's reference: `override_csv` if given, else the scenario's `[reference]`,
+/// else the motion planner's (scenarios with `[road]` and `[host]`).
 pub fn load_reference(ls: &LoadedScenario, override_csv: Option<&Path>) -> Result<Reference> {
     if let Some(p) = override_csv {
         return read_reference_csv(p);
@@ -71,10 +72,16 @@ pub fn load_reference(ls: &LoadedScenario, override_csv: Option<&Path>) -> Resul
             .segment_reference()
             .expect("segments source")
             .with_context(|| format!("reference.segments of {}", ls.origin)),
-        None => bail!(
-            "{} has no [reference] section and no --reference file was given",
-            ls.origin
-        ),
+        None => match ls.scenario.plan() {
+            Some(plan) => Ok(plan
+                .with_context(|| format!("motion planner on {}", ls.origin))?
+                .reference),
+            None => bail!(
+                "{} has no [reference] section (nor [road] and [host] for the planner) and no \
+                 --reference file was given",
+                ls.origin
+            ),
+        },
     }
 }
 
