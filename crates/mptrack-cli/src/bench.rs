@@ -21,9 +21,9 @@ pub struct Case {
     pub backend: &'static str,
     /// `cold` or `warm`.
     pub start: &'static str,
-    /// Median build+solve time [us].
+    /// Median build+solve time \[us\].
     pub median_us: f64,
-    /// 99th percentile [us].
+    /// 99th percentile \[us\].
     pub p99_us: f64,
     /// Number of solves.
     pub solves: usize,
@@ -78,7 +78,7 @@ pub fn measure(kind: SolverKind, warm: bool, solves: usize) -> Result<Case> {
     })
 }
 
-/// Timing statistics [us] of a sample.
+/// Timing statistics \[us\] of a sample.
 fn stats(mut v: Vec<f64>) -> serde_json::Value {
     v.sort_by(f64::total_cmp);
     let mean = v.iter().sum::<f64>() / v.len().max(1) as f64;

@@ -177,7 +177,7 @@ pub struct FeedbackFeedforward {
     ratio: usize,
     /// Feedback steps taken.
     k: usize,
-    /// Time at which the current nominal starts [s].
+    /// Time at which the current nominal starts \[s\].
     t_nom: f64,
     /// Nominal on the feedback grid, `H + 1` states.
     x_nom: Vec<State>,
