@@ -39,7 +39,7 @@ fn expect_error(o: &Output, needles: &[&str]) {
 }
 
 #[test]
-fn default_run_writes_the_paper_test_outputs() {
+fn optimize_writes_the_paper_test_outputs() {
     let dir = tempfile::tempdir().unwrap();
     let o = mptrack(&["optimize", "--out", "o", "--dump-qp"], dir.path());
     assert!(o.status.success(), "{}", stderr(&o));
@@ -206,4 +206,87 @@ fn bad_inputs_name_file_and_field() {
     }
     let o = mptrack(&["optimize", "does_not_exist.toml"], d);
     expect_error(&o, &["does_not_exist.toml"]);
+}
+
+#[test]
+fn run_writes_log_metrics_plots_report_and_comparison() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = mptrack(&["run", "--out", "r", "--compare"], dir.path());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = dir.path().join("r");
+    let (h, n) = csv_header_and_rows(&out.join("log.csv"));
+    // 15 s at 0.02 s.
+    assert_eq!(n, 750);
+    let mut want = vec!["t".to_string()];
+    for pre in ["", "est_", "nom_", "ref_"] {
+        for s in ["s", "y", "theta", "delta", "v", "alpha"] {
+            want.push(format!("{pre}{s}"));
+        }
+    }
+    for c in [
+        "delta_ff",
+        "alpha_ff",
+        "delta_fb",
+        "alpha_fb",
+        "delta_cmd",
+        "alpha_cmd",
+        "e_lon",
+        "e_lat",
+        "e_heading",
+        "e_speed",
+    ] {
+        want.push(c.to_string());
+    }
+    assert_eq!(h, want);
+    let m: serde_json::Value =
+        serde_json::from_str(&fs::read_to_string(out.join("metrics.json")).unwrap()).unwrap();
+    for k in ["lon", "lat", "heading", "speed"] {
+        assert!(m["rms"][k].is_number() && m["max"][k].is_number(), "{k}");
+    }
+    for k in ["solves", "failures", "iterations_max"] {
+        assert!(m["qp"][k].is_number(), "qp.{k}");
+    }
+    for k in ["mean", "p50", "p99", "max"] {
+        assert!(m["qp"]["solve_time_us"][k].is_number() && m["lqr"]["time_us"][k].is_number());
+    }
+    for k in [
+        "max_abs_lateral_accel",
+        "max_abs_jerk",
+        "max_abs_steer_rate",
+        "input_limit_violations",
+        "realtime_factor",
+    ] {
+        assert!(m[k].is_number(), "{k}");
+    }
+    assert_eq!(m["safety"]["overlap"], false);
+    assert!(m["safety"]["min_distance"]["van"].as_f64().unwrap() > 0.5);
+    let (h, n) = csv_header_and_rows(&out.join("reference_plan.csv"));
+    assert_eq!(h, ["t", "s", "y", "theta", "v"]);
+    assert!(n > 150);
+    let report = fs::read_to_string(out.join("report.html")).unwrap();
+    assert!(report.contains("<svg") && !report.contains("src=\"http"));
+    let (h, n) = csv_header_and_rows(&out.join("compare.csv"));
+    assert_eq!(h[0], "scheme");
+    assert_eq!(n, 3);
+    for f in [
+        "tracking.svg",
+        "tracking.png",
+        "inputs.png",
+        "errors.png",
+        "compare.json",
+    ] {
+        assert!(out.join(f).exists(), "{f}");
+    }
+    assert!(String::from_utf8_lossy(&o.stdout).contains("report"));
+}
+
+#[test]
+fn a_scene_the_planner_cannot_solve_is_an_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = "[road]\nlanes = 2\n[host]\nstate = [0.0, 1.75, 0.0, 25.0]\n\
+                 [[actors]]\nname = \"a\"\ns = 120.0\ny = 1.75\n\
+                 [[actors]]\nname = \"b\"\ns = 120.0\ny = 5.25\n";
+    fs::write(dir.path().join("blocked.toml"), scene).unwrap();
+    let o = mptrack(&["run", "blocked.toml", "--out", "r"], dir.path());
+    expect_error(&o, &["blocked.toml", "no feasible candidate"]);
 }
