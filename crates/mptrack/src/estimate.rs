@@ -68,9 +68,12 @@ pub struct FilterParams {
     /// Time constant `tau` of the low-pass filter \[s\]. Default 0.05 (cut-off
     /// `1 / (2 pi tau) ≈ 3.2 Hz`, above the ~0.6 Hz bandwidth of the steering lag).
     pub lowpass_tau: f64,
-    /// Process noise `sigma_w` of the steering lag [rad/sqrt(s)]. Default 0.005: with the
-    /// default measurement noise and `dt = 0.02 s` the steady gain is `K ≈ 0.24` and the
-    /// estimate's std dev about half the measurement's.
+    /// Process noise `sigma_w` of the steering lag [rad/sqrt(s)]. Default 0.002: the plant's
+    /// steering follows the same first-order lag as the model (up to its rate limit), so
+    /// the model is trusted; with the default measurement noise and `dt = 0.02 s` the steady
+    /// gain is `K ≈ 0.08` and the estimate's std dev about 0.28 of the measurement's. That
+    /// halves the noise the TVLQR's steering-error gain passes to the command compared with
+    /// 0.005 (`K ≈ 0.24`), at the same tracking error on the shipped scenarios.
     pub delta_process_std: f64,
     /// Process noise `sigma_w` of the acceleration lag [m/s^2/sqrt(s)]. Default 0.3: the
     /// actual acceleration departs from the lag model by drag and rolling resistance; at
@@ -90,7 +93,7 @@ impl Default for FilterParams {
         Self {
             kind: FilterKind::Kalman,
             lowpass_tau: 0.05,
-            delta_process_std: 0.005,
+            delta_process_std: 0.002,
             alpha_process_std: 0.3,
             delta_measurement_std: 0.002,
             alpha_measurement_std: 0.1,
