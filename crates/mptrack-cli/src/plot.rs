@@ -309,13 +309,13 @@ fn validate(fig: &Figure) -> anyhow::Result<()> {
             }
         }
         for (name, r) in [("x_range", panel.x_range), ("y_range", panel.y_range)] {
-            if let Some((lo, hi)) = r {
-                if !(lo.is_finite() && hi.is_finite() && lo < hi) {
-                    bail!(
-                        "panel {p} ({:?}): {name} ({lo}, {hi}) is not an increasing finite range",
-                        panel.title
-                    );
-                }
+            if let Some((lo, hi)) = r
+                && !(lo.is_finite() && hi.is_finite() && lo < hi)
+            {
+                bail!(
+                    "panel {p} ({:?}): {name} ({lo}, {hi}) is not an increasing finite range",
+                    panel.title
+                );
             }
         }
     }

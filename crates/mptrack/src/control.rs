@@ -439,7 +439,7 @@ impl Controller for FeedbackFeedforward {
 
     fn step(&mut self, t: f64, y: &State) -> ControlOutput {
         let x_est = self.filter.update(y, &self.u_last);
-        let (solve, lqr_time, reset) = if self.k % self.ratio == 0 {
+        let (solve, lqr_time, reset) = if self.k.is_multiple_of(self.ratio) {
             self.replan(t, &x_est)
         } else {
             (None, None, false)

@@ -808,10 +808,11 @@ impl<'a> Planner<'a> {
                 }
                 None => violation_since = None,
             }
-            if let Some(j) = binding {
-                if self.v_along[j].abs() < PARKED_SPEED && (v < STANDSTILL_SPEED || k == n) {
-                    return Err(reject(Reason::Blocked { actor: j }));
-                }
+            if let Some(j) = binding
+                && self.v_along[j].abs() < PARKED_SPEED
+                && (v < STANDSTILL_SPEED || k == n)
+            {
+                return Err(reject(Reason::Blocked { actor: j }));
             }
             if k == n {
                 break;

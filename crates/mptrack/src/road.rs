@@ -578,10 +578,10 @@ pub fn nearest_leader(
         if !road.lanes_of(&fp).is_some_and(|l| l.intersects(&lanes)) {
             continue;
         }
-        if let Relative::Ahead(gap) = relative(host_fp, &fp) {
-            if best.is_none_or(|b| gap < b.gap) {
-                best = Some(Neighbour { index, gap });
-            }
+        if let Relative::Ahead(gap) = relative(host_fp, &fp)
+            && best.is_none_or(|b| gap < b.gap)
+        {
+            best = Some(Neighbour { index, gap });
         }
     }
     best

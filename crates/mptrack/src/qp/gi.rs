@@ -572,8 +572,7 @@ impl GoldfarbIdnani {
                 self.y_rows[c - n] = y;
             }
         }
-        let (kkt, objective) = kkt_residual_into(
-            qp,
+        let (kkt, objective) = qp.kkt_residual_into(
             self.x.as_slice(),
             self.y_bounds.as_slice(),
             self.y_rows.as_slice(),
@@ -635,86 +634,6 @@ impl GoldfarbIdnani {
             solve_time: t0.elapsed(),
         }
     }
-}
-
-/// Allocation-free relative KKT residual (see [`DenseQp::kkt_residual`]) and objective
-/// `1/2 x'Px + q'x` (sharing the product `Px`); `work_n` and `work_m` are scratch of
-/// length n and m.
-pub fn kkt_residual_into(
-    qp: &DenseQp,
-    x: &[f64],
-    y_bounds: &[f64],
-    y_rows: &[f64],
-    work_n: &mut [f64],
-    work_m: &mut [f64],
-) -> (KktResidual, f64) {
-    let n = qp.n();
-    let m = qp.m();
-    // work_n = P x
-    work_n.fill(0.0);
-    for j in 0..n {
-        let col = qp.p.column(j);
-        let xj = x[j];
-        for i in 0..n {
-            work_n[i] += col[i] * xj;
-        }
-    }
-    let px_max = work_n.iter().fold(0.0f64, |a, b| a.max(b.abs()));
-    let mut objective = 0.0;
-    for i in 0..n {
-        objective += x[i] * (0.5 * work_n[i] + qp.q[i]);
-    }
-    for i in 0..n {
-        work_n[i] += qp.q[i] + y_bounds[i];
-    }
-    work_m.fill(0.0);
-    for j in 0..n {
-        let col = qp.a.column(j);
-        let mut s = 0.0;
-        for r in 0..m {
-            work_m[r] += col[r] * x[j];
-            s += col[r] * y_rows[r];
-        }
-        work_n[j] += s;
-    }
-    let scale_d = 1.0 + px_max.max(qp.q.amax());
-    let x_max = x.iter().fold(0.0f64, |a, b| a.max(b.abs()));
-    let dual = work_n.iter().fold(0.0f64, |a, b| a.max(b.abs())) / scale_d;
-    let mut viol: f64 = 0.0;
-    let mut comp: f64 = 0.0;
-    let mut one = |y: f64, val: f64, lo: f64, hi: f64| {
-        viol = viol.max(lo - val).max(val - hi);
-        let c = if y > 0.0 {
-            if hi < INF_BOUND {
-                y * (hi - val).abs()
-            } else {
-                y * scale_d
-            }
-        } else if y < 0.0 {
-            if lo > -INF_BOUND {
-                -y * (val - lo).abs()
-            } else {
-                -y * scale_d
-            }
-        } else {
-            0.0
-        };
-        comp = comp.max(c);
-    };
-    for i in 0..n {
-        one(y_bounds[i], x[i], qp.lb[i], qp.ub[i]);
-    }
-    for r in 0..m {
-        one(y_rows[r], work_m[r], qp.l[r], qp.u[r]);
-    }
-    (
-        KktResidual {
-            primal: viol / (1.0 + x_max),
-            dual,
-            complementarity: comp / (scale_d * (1.0 + x_max)),
-        },
-        objective,
-    )
 }
 
 impl QpSolver for GoldfarbIdnani {

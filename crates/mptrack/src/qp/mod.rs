@@ -109,57 +109,90 @@ impl DenseQp {
     /// |q|_inf))`, primal violation `/ (1 + |x|_inf)`, and the complementarity and dual-sign
     /// residuals (a multiplier on an inactive side times its slack, scaled like stationarity).
     pub fn kkt_residual(&self, x: &[f64], y_bounds: &[f64], y_rows: &[f64]) -> KktResidual {
+        let mut work_n = vec![0.0; self.n()];
+        let mut work_m = vec![0.0; self.m()];
+        self.kkt_residual_into(x, y_bounds, y_rows, &mut work_n, &mut work_m)
+            .0
+    }
+
+    /// [`DenseQp::kkt_residual`] without allocating, together with the objective
+    /// `1/2 x'Px + q'x` (they share the product `Px`); `work_n` and `work_m` are scratch
+    /// of length n and m.
+    pub fn kkt_residual_into(
+        &self,
+        x: &[f64],
+        y_bounds: &[f64],
+        y_rows: &[f64],
+        work_n: &mut [f64],
+        work_m: &mut [f64],
+    ) -> (KktResidual, f64) {
         let n = self.n();
         let m = self.m();
-        let mut stat = vec![0.0; n];
-        let mut px_max: f64 = 0.0;
-        for i in 0..n {
-            let px: f64 = (0..n).map(|j| self.p[(i, j)] * x[j]).sum();
-            px_max = px_max.max(px.abs());
-            stat[i] = px + self.q[i] + y_bounds[i];
-        }
-        let mut ax = vec![0.0; m];
-        for r in 0..m {
-            ax[r] = (0..n).map(|j| self.a[(r, j)] * x[j]).sum();
+        // work_n = P x
+        work_n.fill(0.0);
+        for j in 0..n {
+            let col = self.p.column(j);
+            let xj = x[j];
             for i in 0..n {
-                stat[i] += self.a[(r, i)] * y_rows[r];
+                work_n[i] += col[i] * xj;
             }
+        }
+        let px_max = work_n.iter().fold(0.0f64, |a, b| a.max(b.abs()));
+        let mut objective = 0.0;
+        for i in 0..n {
+            objective += x[i] * (0.5 * work_n[i] + self.q[i]);
+        }
+        for i in 0..n {
+            work_n[i] += self.q[i] + y_bounds[i];
+        }
+        work_m.fill(0.0);
+        for j in 0..n {
+            let col = self.a.column(j);
+            let mut s = 0.0;
+            for r in 0..m {
+                work_m[r] += col[r] * x[j];
+                s += col[r] * y_rows[r];
+            }
+            work_n[j] += s;
         }
         let scale_d = 1.0 + px_max.max(self.q.amax());
         let x_max = x.iter().fold(0.0f64, |a, b| a.max(b.abs()));
-        let dual = stat.iter().fold(0.0f64, |a, b| a.max(b.abs())) / scale_d;
-        let primal = self.max_violation(x) / (1.0 + x_max);
-        // Complementarity: y > 0 needs x at its upper side, y < 0 at its lower side.
-        let comp_one = |y: f64, val: f64, lo: f64, hi: f64| -> f64 {
-            if y > 0.0 {
-                if hi.is_finite() {
+        let dual = work_n.iter().fold(0.0f64, |a, b| a.max(b.abs())) / scale_d;
+        let mut viol: f64 = 0.0;
+        let mut comp: f64 = 0.0;
+        let mut one = |y: f64, val: f64, lo: f64, hi: f64| {
+            viol = viol.max(lo - val).max(val - hi);
+            let c = if y > 0.0 {
+                if hi < INF_BOUND {
                     y * (hi - val).abs()
                 } else {
-                    y.abs() * scale_d
+                    y * scale_d
                 }
             } else if y < 0.0 {
-                if lo.is_finite() {
+                if lo > -INF_BOUND {
                     -y * (val - lo).abs()
                 } else {
-                    y.abs() * scale_d
+                    -y * scale_d
                 }
             } else {
                 0.0
-            }
+            };
+            comp = comp.max(c);
         };
-        let mut comp: f64 = 0.0;
         for i in 0..n {
-            comp = comp.max(comp_one(y_bounds[i], x[i], self.lb[i], self.ub[i]));
+            one(y_bounds[i], x[i], self.lb[i], self.ub[i]);
         }
         for r in 0..m {
-            comp = comp.max(comp_one(y_rows[r], ax[r], self.l[r], self.u[r]));
+            one(y_rows[r], work_m[r], self.l[r], self.u[r]);
         }
-        let comp = comp / (scale_d * (1.0 + x_max));
-        KktResidual {
-            primal,
-            dual,
-            complementarity: comp,
-        }
+        (
+            KktResidual {
+                primal: viol / (1.0 + x_max),
+                dual,
+                complementarity: comp / (scale_d * (1.0 + x_max)),
+            },
+            objective,
+        )
     }
 }
 
