@@ -12,7 +12,7 @@ use mptrack::model::Input;
 use mptrack::optimizer::TrajectoryOptimizer;
 use mptrack::qp::{SolveStatus, SolverKind};
 use mptrack::scenario::Scenario;
-use mptrack::sim::ClosedLoop;
+use mptrack::sim::{ClosedLoop, TimeStats, percentile};
 use serde_json::json;
 
 /// One measured case.
@@ -27,15 +27,6 @@ pub struct Case {
     pub p99_us: f64,
     /// Number of solves.
     pub solves: usize,
-}
-
-/// Percentile `p` in [0, 1] of sorted samples (nearest rank).
-pub fn percentile(sorted: &[f64], p: f64) -> f64 {
-    if sorted.is_empty() {
-        return f64::NAN;
-    }
-    let rank = (p * sorted.len() as f64).ceil() as usize;
-    sorted[rank.clamp(1, sorted.len()) - 1]
 }
 
 /// Times `solves` build+solve calls of the paper test.
@@ -79,11 +70,10 @@ pub fn measure(kind: SolverKind, warm: bool, solves: usize) -> Result<Case> {
 }
 
 /// Timing statistics \[us\] of a sample.
-fn stats(mut v: Vec<f64>) -> serde_json::Value {
-    v.sort_by(f64::total_cmp);
-    let mean = v.iter().sum::<f64>() / v.len().max(1) as f64;
-    json!({"samples": v.len(), "mean_us": mean, "median_us": percentile(&v, 0.5),
-           "p99_us": percentile(&v, 0.99), "max_us": v.last().copied().unwrap_or(f64::NAN)})
+fn stats(v: Vec<f64>) -> serde_json::Value {
+    let t = TimeStats::of(&v);
+    json!({"samples": v.len(), "mean_us": t.mean, "median_us": t.p50,
+           "p99_us": t.p99, "max_us": t.max})
 }
 
 /// The TVLQR backward pass (default horizon: 250 steps, 12 states) about the evasive

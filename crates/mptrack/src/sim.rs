@@ -105,14 +105,22 @@ impl TimeStats {
         }
         let mut s = samples.to_vec();
         s.sort_by(f64::total_cmp);
-        let pick = |p: f64| s[((p * s.len() as f64).ceil() as usize).clamp(1, s.len()) - 1];
         Self {
             mean: s.iter().sum::<f64>() / s.len() as f64,
-            p50: pick(0.5),
-            p99: pick(0.99),
+            p50: percentile(&s, 0.5),
+            p99: percentile(&s, 0.99),
             max: s[s.len() - 1],
         }
     }
+}
+
+/// Percentile `p` in \[0, 1\] of sorted samples, by nearest rank (NaN when empty).
+pub fn percentile(sorted: &[f64], p: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    let rank = (p * sorted.len() as f64).ceil() as usize;
+    sorted[rank.clamp(1, sorted.len()) - 1]
 }
 
 /// The four tracking errors.
