@@ -153,15 +153,20 @@ pub trait Controller {
 pub fn reference_inputs(r: &Reference, t0: f64, dt: f64, n: usize, wheelbase: f64) -> Vec<Input> {
     (0..n)
         .map(|k| {
-            let a = r.sample(t0 + k as f64 * dt);
-            let b = r.sample(t0 + (k + 1) as f64 * dt);
-            let v = a[idx::V].abs().max(0.1);
-            Input::new(
-                wheelbase * (b[idx::THETA] - a[idx::THETA]) / (v * dt),
-                (b[idx::V] - a[idx::V]) / dt,
-            )
+            let t = t0 + k as f64 * dt;
+            derived_input(&r.sample(t), &r.sample(t + dt), dt, wheelbase)
         })
         .collect()
+}
+
+/// The input that takes reference state `a` to `b` in `dt` by eq. 3 without the lags
+/// (speeds below 0.1 m/s count as 0.1 m/s in the steering quotient).
+fn derived_input(a: &State, b: &State, dt: f64, wheelbase: f64) -> Input {
+    let v = a[idx::V].abs().max(0.1);
+    Input::new(
+        wheelbase * (b[idx::THETA] - a[idx::THETA]) / (v * dt),
+        (b[idx::V] - a[idx::V]) / dt,
+    )
 }
 
 /// The paper's feedback-feedforward controller.
@@ -323,13 +328,8 @@ impl FeedbackFeedforward {
             let ti = t + i as f64 * self.dt_fb;
             self.x_nom[i] = self.reference.sample(ti);
             if i < h {
-                let a = self.x_nom[i];
-                let b = self.reference.sample(ti + self.dt_fb);
-                let v = a[idx::V].abs().max(0.1);
-                self.u_ff[i] = Input::new(
-                    wb * (b[idx::THETA] - a[idx::THETA]) / (v * self.dt_fb),
-                    (b[idx::V] - a[idx::V]) / self.dt_fb,
-                );
+                let next = self.reference.sample(ti + self.dt_fb);
+                self.u_ff[i] = derived_input(&self.x_nom[i], &next, self.dt_fb, wb);
             }
         }
         self.t_nom = t;

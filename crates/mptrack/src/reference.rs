@@ -256,6 +256,15 @@ impl Reference {
         self.x[lo] + (self.x[hi] - self.x[lo]) * w
     }
 
+    /// The reference at `t` with the lag states at rest (`delta = alpha = 0`): the default
+    /// initial state of the optimizer and of the plant.
+    pub fn rest_state(&self, t: f64) -> State {
+        let mut x = self.sample(t);
+        x[idx::DELTA] = 0.0;
+        x[idx::ALPHA] = 0.0;
+        x
+    }
+
     /// Whether `[t0, t1]` is covered.
     pub fn covers(&self, t0: f64, t1: f64) -> bool {
         t0 >= self.t_start() - TIME_SLACK && t1 <= self.t_end() + TIME_SLACK

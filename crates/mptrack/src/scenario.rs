@@ -213,12 +213,7 @@ impl Scenario {
     pub fn initial_state(&self, reference: &Reference, t0: f64) -> State {
         match self.initial.state {
             Some(x) => State::from(x),
-            None => {
-                let mut x = reference.sample(t0);
-                x[idx::DELTA] = 0.0;
-                x[idx::ALPHA] = 0.0;
-                x
-            }
+            None => reference.rest_state(t0),
         }
     }
 

@@ -365,12 +365,7 @@ impl ClosedLoop {
         let reference = reference.extended_to(t_need, s.optimizer.dt);
         let x0 = match s.simulation.initial_state {
             Some(x) => State::from(x),
-            None => {
-                let mut x = reference.sample(t0);
-                x[idx::DELTA] = 0.0;
-                x[idx::ALPHA] = 0.0;
-                x
-            }
+            None => reference.rest_state(t0),
         };
         let plant = Plant::new(s.plant, &x0)?;
         let sensor = Sensor::new(s.plant.noise, s.simulation.seed)?;
