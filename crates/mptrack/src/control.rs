@@ -10,16 +10,50 @@
 //! u = sat(u_ff(t) + u_fb),   u_fb = -K_k [x_err; v_int],   v_int <- v_int + C x_err
 //! ```
 //!
-//! The optimizer's initial state is, by default, the nominal state at `t` of the previous
-//! solution (the feedforward path of Fig. 1 has no arrow from the vehicle), or the filtered
-//! measured state (`initial_state = "measured"`); in both modes the scheme resets to the
-//! measured state (and clears the integrator) when the nominal drifts further than the
-//! reset thresholds from it. The previous inputs `u(t-1), ..., u(t-M)` of eq. 6 are the
-//! feedforward values actually applied. A solve that is not `Solved` leaves the previous
-//! nominal and feedforward in force (they are indexed by time, so they shift by
-//! themselves), is counted, and the loop carries on; when there is no previous nominal, or
-//! it has less than half its horizon left, the TVLQR tracks the raw reference with the
-//! reference-derived input until a solve succeeds. The command is always finite.
+//! Replanning is driven by time: the optimizer runs at the first step whose `t` reaches the
+//! next optimizer instant `t_0 + j dt`, so a loop that jitters or drops ticks replans on
+//! schedule.
+//!
+//! # Frames
+//! With `optimizer.frame = "path"` the scheme works in the Frenet coordinates of the
+//! reference's own path ([`crate::path`]): the reference, the measured state, the nominal and
+//! the errors are all `[sigma, d, theta_e, delta, v, alpha]`, the optimizer uses eq. 3 (or the
+//! Jacobian) in that frame and the TVLQR the Jacobian of [`crate::linearize::FrenetModel`].
+//! Inputs are frame-free. What the controller reports ([`ControlOutput`]) is in world
+//! coordinates.
+//!
+//! # Initial state and resets
+//! The optimizer's initial state is the nominal state at `t` of the previous solution (the
+//! feedforward path of Fig. 1 has no arrow from the vehicle; `initial_state = "nominal"`), or
+//! the filtered measured state (`"measured"`); in both modes the scheme resets to the measured
+//! state (and clears the integrator) when the nominal drifts further than the reset
+//! thresholds from it. The previous inputs `u(t-1), ..., u(t-M)` of eq. 6 are the feedforward
+//! values actually applied; after a reset `u(t-1)` is the command actually applied (clipped
+//! into the optimizer's box), so that the rate costs start from what the car does and the new
+//! plan does not jump back into saturation.
+//!
+//! # Saturation
+//! * **Headroom**: the optimizer plans its feedforward inside the input box narrowed by
+//!   `controller.headroom` on each side, so that the feedback keeps authority around it.
+//! * **Anti-windup** (`controller.anti_windup = "conditional"`): the integrator does not
+//!   integrate in a step whose command was clipped when integrating would push the clipped
+//!   channel further into its limit (conditional integration).
+//!
+//! # Dead time
+//! With `vehicle.steer_delay = d_1` and `vehicle.accel_delay = d_2`, a command sent at `t`
+//! acts at `t + d_i`. The controller keeps the commands in flight, predicts the state at
+//! `t + d_i` with eq. 2 (RK4 from `x_est`, each channel driven by the commands sent `d_i`
+//! earlier), and computes channel `i` of the command against the nominal at `t + d_i`:
+//! `u_i = u_ff,i(t + d_i) - K_i(t + d_i) [x_pred(t + d_i) - x_nom(t + d_i); v_int]`. The filter is
+//! driven by the commands acting on the plant now. The integrator integrates the error of the
+//! later of the two predictions.
+//!
+//! # Failures
+//! A solve that is not `Solved` leaves the previous nominal and feedforward in force (they
+//! are indexed by time, so they shift by themselves), is counted, and the loop carries on;
+//! when there is no previous nominal, or it has less than half its horizon left, the TVLQR
+//! tracks the raw reference with the reference-derived input until a solve succeeds. The
+//! command is always finite.
 //!
 //! Three schemes are available for comparison: the full scheme, the feedforward alone
 //! (no feedback, no resets: the open-loop path of Fig. 1), and the TVLQR alone tracking the
@@ -36,11 +70,21 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, SettingsError};
 use crate::estimate::{Filter, FilterParams};
+use crate::linearize::Frame;
 use crate::lqr::{LqrSettings, Tvlqr};
-use crate::model::{Input, NU, State, idx};
+use crate::model::{Input, KinematicModel, NU, State, idx, integrate::rk4_step};
 use crate::optimizer::{OptimizerSettings, TrajectoryOptimizer};
+use crate::path::Path;
 use crate::qp::{SolveInfo, SolveStatus};
 use crate::reference::{Reference, path_errors, wrap_angle};
+
+/// Longest RK4 step of the dead-time prediction \[s\]: eq. 2 over 0.1 s at 5 ms is exact
+/// to ~1e-9 m, far below the measurement noise.
+const PREDICT_DT: f64 = 5e-3;
+
+/// Slack on the optimizer instants, as a fraction of the feedback step: a step within this
+/// of the next instant replans (grid times are sums of dt).
+const SCHEDULE_SLACK: f64 = 1e-6;
 
 /// Where the optimizer's initial state comes from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -51,6 +95,18 @@ pub enum InitialStateMode {
     Nominal,
     /// The filtered measured state.
     Measured,
+}
+
+/// How the integrator of the TVLQR treats a saturated command.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum AntiWindup {
+    /// Conditional integration: no integration in a step whose clipped channel the
+    /// integral would push further into its limit.
+    #[default]
+    Conditional,
+    /// Always integrate (the paper).
+    None,
 }
 
 /// Which parts of the scheme run.
@@ -93,6 +149,12 @@ pub struct ControllerSettings {
     pub reset_heading: f64,
     /// ... or in speed [m/s]. Default 1.0.
     pub reset_speed: f64,
+    /// Headroom `[steer, accel]` \[rad, m/s^2\] left to the feedback: the optimizer plans
+    /// within the `[optimizer]` input limits narrowed by this on each side. Default
+    /// `[0.01, 0.25]` (a tenth of the paper's steering box); `[0, 0]` is the paper.
+    pub headroom: [f64; NU],
+    /// `"conditional"` or `"none"` (the paper). Default `"conditional"`.
+    pub anti_windup: AntiWindup,
 }
 
 impl Default for ControllerSettings {
@@ -103,6 +165,8 @@ impl Default for ControllerSettings {
             reset_position: 1.0,
             reset_heading: 0.1,
             reset_speed: 1.0,
+            headroom: [0.01, 0.25],
+            anti_windup: AntiWindup::Conditional,
         }
     }
 }
@@ -112,7 +176,9 @@ impl ControllerSettings {
     pub fn validate(&self) -> Result<(), SettingsError> {
         crate::error::positive("controller.reset_position", self.reset_position)?;
         crate::error::positive("controller.reset_heading", self.reset_heading)?;
-        crate::error::positive("controller.reset_speed", self.reset_speed)
+        crate::error::positive("controller.reset_speed", self.reset_speed)?;
+        crate::error::non_negative("controller.headroom[0]", self.headroom[0])?;
+        crate::error::non_negative("controller.headroom[1]", self.headroom[1])
     }
 }
 
@@ -169,23 +235,94 @@ fn derived_input(a: &State, b: &State, dt: f64, wheelbase: f64) -> Input {
     )
 }
 
-/// The paper's feedback-feedforward controller.
+/// The commands sent in the last `capacity` feedback steps, newest last: what is in flight
+/// through the dead times.
+#[derive(Debug, Clone)]
+struct CommandHistory {
+    /// `(t_sent, u)` in a ring, `len <= capacity`.
+    ring: Vec<(f64, Input)>,
+    /// Index of the oldest entry.
+    head: usize,
+    len: usize,
+    /// What acted before the first command was sent.
+    initial: Input,
+}
+
+impl CommandHistory {
+    fn new(capacity: usize, initial: Input) -> Self {
+        Self {
+            ring: vec![(f64::NEG_INFINITY, initial); capacity.max(1)],
+            head: 0,
+            len: 0,
+            initial,
+        }
+    }
+
+    fn push(&mut self, t: f64, u: Input) {
+        let cap = self.ring.len();
+        if self.len < cap {
+            self.ring[(self.head + self.len) % cap] = (t, u);
+            self.len += 1;
+        } else {
+            self.ring[self.head] = (t, u);
+            self.head = (self.head + 1) % cap;
+        }
+    }
+
+    /// The newest command sent at or before `tau` (the initial input before the first).
+    fn at(&self, tau: f64) -> Input {
+        let cap = self.ring.len();
+        for j in (0..self.len).rev() {
+            let (ts, u) = self.ring[(self.head + j) % cap];
+            if ts <= tau + 1e-9 {
+                return u;
+            }
+        }
+        self.initial
+    }
+
+    /// The input acting at time `tau` through the dead times `delay = [d_1, d_2]`:
+    /// channel `i` is the command sent at `tau - d_i`.
+    fn acting(&self, tau: f64, delay: &[f64; NU]) -> Input {
+        Input::new(
+            self.at(tau - delay[0])[idx::DELTA_IN],
+            self.at(tau - delay[1])[idx::ALPHA_IN],
+        )
+    }
+}
+
+/// The paper's feedback-feedforward controller (module doc).
 pub struct FeedbackFeedforward {
     settings: ControllerSettings,
-    reference: Reference,
+    /// The reference in world coordinates.
+    world: Reference,
+    /// The reference in the working frame (path coordinates, or `world` again).
+    local: Reference,
+    /// The reference's path in the path frame.
+    path: Option<Path>,
+    /// Projection hint: the path interval of the last measured state.
+    hint: usize,
     optimizer: TrajectoryOptimizer,
     lqr: Tvlqr,
     filter: Filter,
+    /// Eq. 2 for the dead-time prediction.
+    model: KinematicModel,
+    /// `[steer_delay, accel_delay]` \[s\].
+    delay: [f64; NU],
+    history: CommandHistory,
     dt_fb: f64,
     dt_opt: f64,
     /// Feedback steps per optimizer step.
     ratio: usize,
-    /// Feedback steps taken.
-    k: usize,
+    /// Time of the first step, and optimizer instants passed since \[s\].
+    t_first: Option<f64>,
+    plans: u64,
     /// Time at which the current nominal starts \[s\].
     t_nom: f64,
-    /// Nominal on the feedback grid, `H + 1` states.
+    /// Nominal on the feedback grid, `H + 1` states (working frame).
     x_nom: Vec<State>,
+    /// Path curvature `(kappa, d kappa / d sigma)` at each nominal state (path frame).
+    kappa_nom: Vec<(f64, f64)>,
     /// Feedforward on the feedback grid, `H` inputs.
     u_ff: Vec<Input>,
     /// Feedforward on the optimizer grid of the current solution, N inputs.
@@ -196,10 +333,13 @@ pub struct FeedbackFeedforward {
     v_int: State,
     /// Integrator mask `C`.
     c_mask: [bool; 6],
-    /// Input limits.
+    /// Input limits of the command.
     u_min: Input,
     u_max: Input,
-    /// Last command (drives the filter).
+    /// Input limits of the optimizer (narrowed by the headroom).
+    u_min_opt: Input,
+    u_max_opt: Input,
+    /// Last command sent.
     u_last: Input,
     has_nominal: bool,
     failures: usize,
@@ -216,8 +356,9 @@ impl std::fmt::Debug for FeedbackFeedforward {
 }
 
 impl FeedbackFeedforward {
-    /// Sets up the scheme. The reference must cover the whole run plus one horizon (see
-    /// [`Reference::extended_to`]); the feedback dt must divide the optimizer dt.
+    /// Sets up the scheme. The reference (world coordinates) must cover the whole run plus
+    /// one horizon (see [`Reference::extended_to`]); the feedback dt must divide the
+    /// optimizer dt; the headroom must leave a box that contains 0.
     pub fn new(
         settings: ControllerSettings,
         optimizer_settings: OptimizerSettings,
@@ -229,9 +370,18 @@ impl FeedbackFeedforward {
     ) -> Result<Self, Error> {
         settings.validate()?;
         lqr_settings.validate()?;
+        optimizer_settings.validate()?;
+        params.validate()?;
         let dt_opt = optimizer_settings.dt;
         let dt_fb = lqr_settings.dt;
         let ratio_f = dt_opt / dt_fb;
+        if !(ratio_f.is_finite() && ratio_f >= 0.5 && ratio_f <= 1e6) {
+            return Err(SettingsError::new(
+                "feedback.dt",
+                format!("must divide optimizer.dt = {dt_opt} s into whole steps, got {dt_fb} s"),
+            )
+            .into());
+        }
         let ratio = ratio_f.round() as usize;
         if ratio == 0 || (ratio_f - ratio as f64).abs() > 1e-9 * ratio_f {
             return Err(SettingsError::new(
@@ -241,33 +391,84 @@ impl FeedbackFeedforward {
             .into());
         }
         let m = optimizer_settings.order();
-        let u_min = Input::new(
-            optimizer_settings.steer_input_limits[0],
-            optimizer_settings.accel_input_limits[0],
+        let lim = [
+            optimizer_settings.steer_input_limits,
+            optimizer_settings.accel_input_limits,
+        ];
+        let u_min = Input::new(lim[0][0], lim[1][0]);
+        let u_max = Input::new(lim[0][1], lim[1][1]);
+        let mut opt_settings = optimizer_settings;
+        for (i, name) in ["steer_input_limits", "accel_input_limits"]
+            .iter()
+            .enumerate()
+        {
+            let h = settings.headroom[i];
+            let (lo, hi) = (lim[i][0] + h, lim[i][1] - h);
+            if !(lo <= 0.0 && hi >= 0.0 && lo < hi) {
+                return Err(SettingsError::new(
+                    format!("controller.headroom[{i}]"),
+                    format!(
+                        "{h} leaves optimizer.{name} = {:?} without a box around 0",
+                        lim[i]
+                    ),
+                )
+                .into());
+            }
+            if i == 0 {
+                opt_settings.steer_input_limits = [lo, hi];
+            } else {
+                opt_settings.accel_input_limits = [lo, hi];
+            }
+        }
+        let u_min_opt = Input::new(
+            opt_settings.steer_input_limits[0],
+            opt_settings.accel_input_limits[0],
         );
-        let u_max = Input::new(
-            optimizer_settings.steer_input_limits[1],
-            optimizer_settings.accel_input_limits[1],
+        let u_max_opt = Input::new(
+            opt_settings.steer_input_limits[1],
+            opt_settings.accel_input_limits[1],
         );
-        let horizon = lqr_settings.horizon_steps(optimizer_settings.horizon_time());
-        let n_opt = optimizer_settings.horizon;
-        let optimizer = TrajectoryOptimizer::new(optimizer_settings, params)?;
+        let (path, local) = match opt_settings.frame {
+            Frame::World => (None, reference.clone()),
+            Frame::Path => {
+                let path = Path::from_reference(&reference)?;
+                let local = path.frenet_reference(&reference)?;
+                (Some(path), local)
+            }
+        };
+        let horizon = lqr_settings.horizon_steps(opt_settings.horizon_time());
+        let n_opt = opt_settings.horizon;
+        let optimizer = TrajectoryOptimizer::new(opt_settings, params)?;
         let lqr = Tvlqr::new(lqr_settings, params, horizon)?;
         let filter = Filter::new(filter_params, params.steer_lag, params.accel_lag, dt_fb)?;
         let mut u_prev: Vec<Input> = previous_inputs.iter().copied().take(m).collect();
         u_prev.resize(m, Input::zeros());
+        let delay = [params.steer_delay, params.accel_delay];
+        let in_flight = (delay[0].max(delay[1]) / dt_fb).ceil() as usize + 2;
+        let initial = previous_inputs
+            .first()
+            .copied()
+            .unwrap_or_else(Input::zeros);
         Ok(Self {
             settings,
-            reference,
+            world: reference,
+            local,
+            path,
+            hint: 0,
             optimizer,
             lqr,
             filter,
+            model: KinematicModel::new(params),
+            delay,
+            history: CommandHistory::new(in_flight, initial),
             dt_fb,
             dt_opt,
             ratio,
-            k: 0,
+            t_first: None,
+            plans: 0,
             t_nom: 0.0,
             x_nom: vec![State::zeros(); horizon + 1],
+            kappa_nom: vec![(0.0, 0.0); horizon + 1],
             u_ff: vec![Input::zeros(); horizon],
             u_ff_opt: vec![Input::zeros(); n_opt],
             u_prev,
@@ -275,21 +476,28 @@ impl FeedbackFeedforward {
             c_mask: lqr_settings.integrate,
             u_min,
             u_max,
-            u_last: Input::zeros(),
+            u_min_opt,
+            u_max_opt,
+            u_last: initial,
             has_nominal: false,
             failures: 0,
             lqr_failures: 0,
         })
     }
 
-    /// The trajectory optimizer (its last solution, settings, QP).
+    /// The trajectory optimizer (its last solution, settings, QP; in the working frame).
     pub fn optimizer(&self) -> &TrajectoryOptimizer {
         &self.optimizer
     }
 
-    /// The reference being tracked.
+    /// The reference being tracked (world coordinates).
     pub fn reference(&self) -> &Reference {
-        &self.reference
+        &self.world
+    }
+
+    /// The reference's path, in the path frame.
+    pub fn path(&self) -> Option<&Path> {
+        self.path.as_ref()
     }
 
     /// Optimizer solves that did not return `Solved`.
@@ -300,6 +508,22 @@ impl FeedbackFeedforward {
     /// TVLQR passes that met a non-finite value (the previous gains were kept).
     pub fn lqr_failures(&self) -> usize {
         self.lqr_failures
+    }
+
+    /// A working-frame state in world coordinates.
+    fn to_world(&self, x: &State) -> State {
+        match &self.path {
+            Some(p) => p.to_world(x),
+            None => *x,
+        }
+    }
+
+    /// A world state in the working frame; `hint` tracks the path interval.
+    fn to_local(&self, x: &State, hint: &mut usize) -> State {
+        match &self.path {
+            Some(p) => p.to_frenet(x, hint),
+            None => *x,
+        }
     }
 
     /// The nominal state at time `t` (interpolated on the feedback grid; held past its end).
@@ -314,42 +538,97 @@ impl FeedbackFeedforward {
         self.x_nom[i] + (self.x_nom[i + 1] - self.x_nom[i]) * w
     }
 
-    fn feedforward_at(&self, t: f64) -> Input {
-        let i = ((t - self.t_nom) / self.dt_fb + 1e-9).floor().max(0.0) as usize;
-        self.u_ff[i.min(self.u_ff.len() - 1)]
+    /// Index of the feedback-grid sample holding `t`.
+    fn grid_index(&self, t: f64) -> usize {
+        ((t - self.t_nom) / self.dt_fb + 1e-9).floor().max(0.0) as usize
     }
 
-    /// Nominal = the raw reference from `t`, feedforward = the input derived from it with
-    /// eq. 3 without the lags (the feedback-only scheme, and the fallback after failures).
+    fn feedforward_at(&self, t: f64) -> Input {
+        self.u_ff[self.grid_index(t).min(self.u_ff.len() - 1)]
+    }
+
+    /// Curvature of the path at each nominal state (path frame).
+    fn update_nominal_curvature(&mut self) {
+        if let Some(p) = &self.path {
+            for (k, x) in self.kappa_nom.iter_mut().zip(self.x_nom.iter()) {
+                *k = p.curvature(x[idx::S]);
+            }
+        }
+    }
+
+    /// Nominal = the raw reference from `t`, feedforward = the input derived from the world
+    /// reference with eq. 3 without the lags (the feedback-only scheme, and the fallback
+    /// after failures).
     fn load_reference_nominal(&mut self, t: f64) {
         let h = self.u_ff.len();
         let wb = self.optimizer.params().wheelbase;
         for i in 0..=h {
             let ti = t + i as f64 * self.dt_fb;
-            self.x_nom[i] = self.reference.sample(ti);
+            self.x_nom[i] = self.local.sample(ti);
             if i < h {
-                let next = self.reference.sample(ti + self.dt_fb);
-                self.u_ff[i] = derived_input(&self.x_nom[i], &next, self.dt_fb, wb);
+                let (a, b) = (self.world.sample(ti), self.world.sample(ti + self.dt_fb));
+                self.u_ff[i] = derived_input(&a, &b, self.dt_fb, wb);
             }
         }
         self.t_nom = t;
         self.has_nominal = true;
     }
 
+    /// The state at `t + delay[i]` for each channel, predicted with eq. 2 from `x` at `t`
+    /// through the commands in flight (module doc). Allocates nothing.
+    fn predict(&self, x: &State, t: f64) -> [State; NU] {
+        let (d_lo, d_hi) = (
+            self.delay[0].min(self.delay[1]),
+            self.delay[0].max(self.delay[1]),
+        );
+        let mut z = *x;
+        let mut tau = t;
+        let mut at_lo = z;
+        for (target, store) in [(d_lo, true), (d_hi, false)] {
+            let span = t + target - tau;
+            if span > 0.0 {
+                let n = (span / PREDICT_DT).ceil().max(1.0) as usize;
+                let h = span / n as f64;
+                for _ in 0..n {
+                    let u = self.history.acting(tau + 0.5 * h, &self.delay);
+                    z = rk4_step(&self.model, &z, &u, h);
+                    tau += h;
+                }
+            }
+            if store {
+                at_lo = z;
+            }
+        }
+        if self.delay[0] <= self.delay[1] {
+            [at_lo, z]
+        } else {
+            [z, at_lo]
+        }
+    }
+
     /// Runs the optimizer at `t` (or, for the feedback-only scheme, loads the reference)
-    /// and the TVLQR pass. Returns the solve report and the LQR time.
-    fn replan(&mut self, t: f64, x_est: &State) -> (Option<SolveInfo>, Option<Duration>, bool) {
+    /// and the TVLQR pass. `x_est` is the filtered state at `t` in world coordinates and
+    /// `x_loc` the same in the working frame. Returns the solve report, the LQR time and
+    /// whether a reset happened.
+    fn replan(
+        &mut self,
+        t: f64,
+        x_est: &State,
+        x_loc: &State,
+    ) -> (Option<SolveInfo>, Option<Duration>, bool) {
         let mut reset = false;
+        let mut new_nominal = false;
         let solve = match self.settings.scheme {
             Scheme::Feedback => {
                 self.load_reference_nominal(t);
+                new_nominal = true;
                 None
             }
             Scheme::Full | Scheme::Feedforward => {
-                let mut x0 = *x_est;
+                let mut x0 = *x_loc;
                 if self.has_nominal {
                     let nom = self.nominal_at(t);
-                    let e = path_errors(&nom, x_est);
+                    let e = path_errors(&self.to_world(&nom), x_est);
                     let far = e.lon.hypot(e.lat) > self.settings.reset_position
                         || e.heading.abs() > self.settings.reset_heading
                         || e.speed.abs() > self.settings.reset_speed;
@@ -364,14 +643,23 @@ impl FeedbackFeedforward {
                         self.v_int = State::zeros();
                     }
                 }
-                // The applied feedforward of the last optimizer interval becomes u(t-1).
+                // The applied feedforward of the last optimizer interval becomes u(t-1);
+                // after a reset, the command actually applied (inside the optimizer's box).
                 if self.has_nominal && !self.u_prev.is_empty() {
-                    let applied = self.feedforward_at(t - 0.5 * self.dt_opt);
+                    let applied = if reset {
+                        let u = self.history.acting(t, &self.delay);
+                        Input::new(
+                            u[0].clamp(self.u_min_opt[0], self.u_max_opt[0]),
+                            u[1].clamp(self.u_min_opt[1], self.u_max_opt[1]),
+                        )
+                    } else {
+                        self.feedforward_at(t - 0.5 * self.dt_opt)
+                    };
                     self.u_prev.rotate_right(1);
                     self.u_prev[0] = applied;
                 }
                 let started = Instant::now();
-                let mut info = match self.optimizer.solve(&self.reference, t, &x0, &self.u_prev) {
+                let mut info = match self.optimizer.solve(&self.local, t, &x0, &self.u_prev) {
                     Ok(info) => info,
                     Err(_) => SolveInfo {
                         status: SolveStatus::NumericalError,
@@ -400,6 +688,7 @@ impl FeedbackFeedforward {
                     }
                     self.t_nom = t;
                     self.has_nominal = true;
+                    new_nominal = true;
                 } else {
                     self.failures += 1;
                     // Keep the previous nominal while it still covers half its horizon;
@@ -407,6 +696,7 @@ impl FeedbackFeedforward {
                     let horizon = self.u_ff.len() as f64 * self.dt_fb;
                     if !self.has_nominal || t - self.t_nom > 0.5 * horizon {
                         self.load_reference_nominal(t);
+                        new_nominal = true;
                     }
                 }
                 Some(info)
@@ -415,11 +705,11 @@ impl FeedbackFeedforward {
         if self.settings.scheme == Scheme::Feedforward {
             return (solve, None, reset);
         }
-        // A new nominal (a solve, or the reference fallback) sets t_nom = t.
-        let updated = self.t_nom == t || self.k == 0;
-        let lqr_time = if updated {
+        let lqr_time = if new_nominal {
+            self.update_nominal_curvature();
             let t0 = Instant::now();
-            let status = self.lqr.update(&self.x_nom, &self.u_ff);
+            let curvature = self.path.as_ref().map(|_| &self.kappa_nom[..]);
+            let status = self.lqr.update_on_path(&self.x_nom, &self.u_ff, curvature);
             if !status.is_updated() {
                 // The previous gains stay in force (see `Tvlqr::update`).
                 self.lqr_failures += 1;
@@ -438,37 +728,86 @@ impl Controller for FeedbackFeedforward {
     }
 
     fn step(&mut self, t: f64, y: &State) -> ControlOutput {
-        let x_est = self.filter.update(y, &self.u_last);
-        let (solve, lqr_time, reset) = if self.k.is_multiple_of(self.ratio) {
-            self.replan(t, &x_est)
+        // The filter is driven by what acted on the plant over the step that just ended.
+        let acting = self.history.acting(t - self.dt_fb, &self.delay);
+        let x_est = self.filter.update(y, &acting);
+        let mut hint = self.hint;
+        if self.t_first.is_none()
+            && let Some(p) = &self.path
+        {
+            hint = p.project_nearest([x_est[idx::S], x_est[idx::Y]]).segment;
+        }
+        let x_loc = self.to_local(&x_est, &mut hint);
+        self.hint = hint;
+        let t_first = *self.t_first.get_or_insert(t);
+        let next_plan = t_first + self.plans as f64 * self.dt_opt;
+        let (solve, lqr_time, reset) = if t >= next_plan - SCHEDULE_SLACK * self.dt_fb {
+            // Every instant passed is consumed, so dropped ticks do not queue replans.
+            self.plans = ((t - t_first) / self.dt_opt + SCHEDULE_SLACK).floor() as u64 + 1;
+            self.replan(t, &x_est, &x_loc)
         } else {
             (None, None, false)
         };
-        self.k += 1;
-        let x_nom = self.nominal_at(t);
-        let u_ff = self.feedforward_at(t);
+        let delayed = self.delay[0] > 0.0 || self.delay[1] > 0.0;
+        // Each channel acts at t + d_i: its error and feedforward are taken there.
+        let x_pred = if delayed {
+            let pred = self.predict(&x_est, t);
+            let mut h = self.hint;
+            [
+                self.to_local(&pred[0], &mut h),
+                self.to_local(&pred[1], &mut h),
+            ]
+        } else {
+            [x_loc, x_loc]
+        };
+        let mut u_ff = Input::zeros();
         let mut u_fb = Input::zeros();
-        if self.settings.scheme != Scheme::Feedforward {
-            let mut x_err = x_est - x_nom;
-            x_err[idx::THETA] = wrap_angle(x_err[idx::THETA]);
-            let kk = ((t - self.t_nom) / self.dt_fb + 1e-9).floor().max(0.0) as usize;
-            u_fb = self.lqr.feedback(kk, &x_err, &self.v_int);
-            for i in 0..6 {
-                if self.c_mask[i] {
-                    self.v_int[i] += x_err[i];
+        let mut x_err_int = State::zeros();
+        let mut k_int = 0;
+        for i in 0..NU {
+            let ti = t + self.delay[i];
+            u_ff[i] = self.feedforward_at(ti)[i];
+            if self.settings.scheme != Scheme::Feedforward {
+                let mut x_err = x_pred[i] - self.nominal_at(ti);
+                x_err[idx::THETA] = wrap_angle(x_err[idx::THETA]);
+                let kk = self.grid_index(ti);
+                u_fb[i] = self.lqr.feedback(kk, &x_err, &self.v_int)[i];
+                if self.delay[i] >= self.delay[1 - i] {
+                    x_err_int = x_err;
+                    k_int = kk;
                 }
             }
         }
         let raw = u_ff + u_fb;
         let mut u_cmd = Input::zeros();
         let mut saturated = false;
+        let mut excess = Input::zeros();
         for i in 0..NU {
             let v = if raw[i].is_finite() { raw[i] } else { u_ff[i] };
             let v = if v.is_finite() { v } else { 0.0 };
             u_cmd[i] = v.clamp(self.u_min[i], self.u_max[i]);
             saturated |= u_cmd[i] != raw[i];
+            excess[i] = v - u_cmd[i];
         }
+        if self.settings.scheme != Scheme::Feedforward {
+            let mut dv = State::zeros();
+            for i in 0..6 {
+                if self.c_mask[i] {
+                    dv[i] = x_err_int[i];
+                }
+            }
+            // Conditional integration: the change of the integral's command, -K_v dv.
+            let winds_up = self.settings.anti_windup == AntiWindup::Conditional && saturated && {
+                let du = self.lqr.feedback(k_int, &State::zeros(), &dv);
+                (0..NU).any(|i| excess[i] != 0.0 && du[i] * excess[i] > 0.0)
+            };
+            if !winds_up {
+                self.v_int += dv;
+            }
+        }
+        self.history.push(t, u_cmd);
         self.u_last = u_cmd;
+        let x_nom = self.to_world(&self.nominal_at(t));
         ControlOutput {
             u_cmd,
             u_ff,

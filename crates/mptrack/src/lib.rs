@@ -22,6 +22,7 @@ pub mod lqr;
 pub mod model;
 pub mod model_check;
 pub mod optimizer;
+pub mod path;
 pub mod planner;
 pub mod plant;
 pub mod qp;

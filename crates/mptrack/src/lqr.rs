@@ -82,7 +82,7 @@ use nalgebra::{SMatrix, SVector};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{SettingsError, non_negative, positive};
-use crate::linearize::{jacobian_stage, paper_b};
+use crate::linearize::{FrenetModel, jacobian_stage, paper_b};
 use crate::model::{
     Input, InputMatrix, KinematicModel, KinematicParams, NU, NX, State, StateMatrix,
 };
@@ -514,7 +514,33 @@ impl Tvlqr {
     /// # Memory
     /// Allocates nothing.
     pub fn update(&mut self, x_nom: &[State], u_ff: &[Input]) -> LqrStatus {
+        self.update_on_path(x_nom, u_ff, None)
+    }
+
+    /// [`Tvlqr::update`] in the path frame ([`crate::path`]): `x_nom` and `u_ff` are in path
+    /// coordinates and `curvature[k] = (kappa, d kappa / d sigma)` of the path at
+    /// `x_nom[k]`; `A_fb(k)` is then the Jacobian of [`FrenetModel`]. `None` is the world
+    /// frame ([`Tvlqr::update`]). A curvature slice shorter than `N` is reported as
+    /// [`LqrStatus::ShortInput`] with its length in the `u_ff` field.
+    ///
+    /// # Memory
+    /// Allocates nothing.
+    pub fn update_on_path(
+        &mut self,
+        x_nom: &[State],
+        u_ff: &[Input],
+        curvature: Option<&[(f64, f64)]>,
+    ) -> LqrStatus {
         let n = self.gains.len();
+        if let Some(c) = curvature
+            && c.len() < n
+        {
+            return LqrStatus::ShortInput {
+                needed: n,
+                x_nom: x_nom.len(),
+                u_ff: c.len(),
+            };
+        }
         if x_nom.len() < n || u_ff.len() < n {
             return LqrStatus::ShortInput {
                 needed: n,
@@ -534,7 +560,18 @@ impl Tvlqr {
         ws.p12.fill(0.0);
         ws.p22 = StateMatrix::from_diagonal(&self.p_bar.fixed_rows::<NX>(NX));
         for k in (0..n).rev() {
-            let stage = jacobian_stage(&self.model, self.settings.dt, &x_nom[k], &u_ff[k]);
+            let stage = match curvature {
+                None => jacobian_stage(&self.model, self.settings.dt, &x_nom[k], &u_ff[k]),
+                Some(c) => {
+                    let m = FrenetModel {
+                        params: self.model.params,
+                        kappa: c[k].0,
+                        dkappa: c[k].1,
+                        sigma_0: x_nom[k][crate::model::idx::S],
+                    };
+                    jacobian_stage(&m, self.settings.dt, &x_nom[k], &u_ff[k])
+                }
+            };
             ws.a_nz.set_from(&stage.a);
             let gain = &mut self.gains_work[k];
             if !riccati_step(ws, &self.b_nz, &self.c, &self.q_x, &self.q_v, &self.r, gain) {

@@ -22,7 +22,9 @@ use nalgebra::SVector;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, SettingsError};
-use crate::linearize::{Linearization, jacobian_stage, paper_stage};
+use crate::linearize::{
+    Frame, FrenetModel, Linearization, jacobian_stage, paper_stage, path_paper_stage,
+};
 use crate::model::{
     Input, InputMatrix, KinematicModel, KinematicParams, NU, NX, State, StateMatrix, idx,
 };
@@ -54,6 +56,10 @@ pub struct OptimizerSettings {
     pub beta: f64,
     /// `"paper"` (eq. 3) or `"jacobian"`. Default `"paper"`.
     pub linearization: Linearization,
+    /// Coordinates of the prediction model: `"path"` (along the reference's own path, where
+    /// eq. 3 holds at any heading; [`crate::path`]) or `"world"` (the paper's inertial frame,
+    /// valid for small headings only). Default `"world"`.
+    pub frame: Frame,
     /// `diag Q` over `s, y, theta, delta, v, alpha`. Default `[10, 10, 10, 0, 10, 0]`.
     pub state_weight: [f64; NX],
     /// `diag R0` over `delta_in, alpha_in`. Default `[0.1, 0.1]`.
@@ -81,6 +87,7 @@ impl Default for OptimizerSettings {
             horizon: 50,
             beta: 0.5,
             linearization: Linearization::Paper,
+            frame: Frame::World,
             state_weight: [10.0, 10.0, 10.0, 0.0, 10.0, 0.0],
             input_weight: [0.1, 0.1],
             difference_weights: vec![[1.0, 1.0]],
@@ -324,15 +331,39 @@ impl TrajectoryOptimizer {
             )));
         }
         let dt = self.settings.dt;
+        let frame = self.settings.frame;
+        if reference.is_path_frame() != (frame == Frame::Path) {
+            return Err(Error::Reference(format!(
+                "optimizer.frame = \"{}\" but the reference is in {} coordinates \
+                 (path::Path::frenet_reference converts a world reference)",
+                frame.as_str(),
+                if reference.is_path_frame() {
+                    "path"
+                } else {
+                    "world"
+                }
+            )));
+        }
         reference.window_into(t, dt, &mut self.tau_hat)?;
         let p = self.model.params;
         for k in 0..self.settings.horizon {
             let xr = &self.tau_hat[k];
-            let st = match self.settings.linearization {
-                Linearization::Paper => paper_stage(&p, self.settings.beta, dt, xr),
-                Linearization::Jacobian => {
-                    let ur = Input::new(xr[idx::DELTA], xr[idx::ALPHA]);
-                    jacobian_stage(&self.model, dt, xr, &ur)
+            let (kappa, dkappa) = reference.curvature(t + dt * k as f64).unwrap_or((0.0, 0.0));
+            let ur = Input::new(xr[idx::DELTA], xr[idx::ALPHA]);
+            let st = match (frame, self.settings.linearization) {
+                (Frame::World, Linearization::Paper) => paper_stage(&p, self.settings.beta, dt, xr),
+                (Frame::World, Linearization::Jacobian) => jacobian_stage(&self.model, dt, xr, &ur),
+                (Frame::Path, Linearization::Paper) => {
+                    path_paper_stage(&p, self.settings.beta, dt, xr, kappa)
+                }
+                (Frame::Path, Linearization::Jacobian) => {
+                    let m = FrenetModel {
+                        params: p,
+                        kappa,
+                        dkappa,
+                        sigma_0: xr[idx::S],
+                    };
+                    jacobian_stage(&m, dt, xr, &ur)
                 }
             };
             self.a[k] = st.a;

@@ -20,6 +20,9 @@ pub const TIME_SLACK: f64 = 1e-9;
 pub struct Reference {
     t: Vec<f64>,
     x: Vec<State>,
+    /// Path curvature at each row \[1/m\]: present when the states are in path coordinates
+    /// (see [`crate::path::Path::frenet_reference`]).
+    kappa: Option<Vec<f64>>,
 }
 
 /// A piecewise-constant segment of speed and steering (Sec. IV.A of the paper).
@@ -100,7 +103,50 @@ impl Reference {
             let d = x[k][idx::THETA] - x[k - 1][idx::THETA];
             x[k][idx::THETA] = x[k - 1][idx::THETA] + wrap_angle(d);
         }
-        Ok(Self { t, x })
+        Ok(Self { t, x, kappa: None })
+    }
+
+    /// The same reference marked as being in path coordinates, with the path curvature
+    /// `kappa_k` \[1/m\] at each row. Errors on a length mismatch or a non-finite value.
+    pub fn with_curvature(mut self, kappa: Vec<f64>) -> Result<Self, Error> {
+        if kappa.len() != self.t.len() {
+            return Err(Error::Reference(format!(
+                "{} curvatures for {} rows",
+                kappa.len(),
+                self.t.len()
+            )));
+        }
+        if let Some(k) = kappa.iter().position(|v| !v.is_finite()) {
+            return Err(Error::Reference(format!(
+                "row {}: curvature is not finite",
+                k + 1
+            )));
+        }
+        self.kappa = Some(kappa);
+        Ok(self)
+    }
+
+    /// Whether the states are in path coordinates (the reference carries a curvature).
+    pub fn is_path_frame(&self) -> bool {
+        self.kappa.is_some()
+    }
+
+    /// The path curvature at time `t` \[1/m\] (interpolated like [`Reference::sample`]), and
+    /// its slope along the arc length `d kappa / d sigma` \[1/m^2\] on the interval holding
+    /// `t`; `None` for a reference in world coordinates.
+    pub fn curvature(&self, t: f64) -> Option<(f64, f64)> {
+        let kappa = self.kappa.as_ref()?;
+        let n = self.t.len();
+        let hi = self.t.partition_point(|&ti| ti <= t).clamp(1, n - 1);
+        let lo = hi - 1;
+        let w = ((t - self.t[lo]) / (self.t[hi] - self.t[lo])).clamp(0.0, 1.0);
+        let ds = self.x[hi][idx::S] - self.x[lo][idx::S];
+        let slope = if ds.abs() > 1e-9 {
+            (kappa[hi] - kappa[lo]) / ds
+        } else {
+            0.0
+        };
+        Some((kappa[lo] + (kappa[hi] - kappa[lo]) * w, slope))
     }
 
     /// Parses a CSV text with a header row. Columns are found by name: `t, s, y, theta, v`
@@ -311,6 +357,9 @@ impl Reference {
             x[idx::ALPHA] = 0.0;
             r.t.push(tk);
             r.x.push(x);
+            if let Some(kappa) = r.kappa.as_mut() {
+                kappa.push(0.0);
+            }
             if tk >= t_end - TIME_SLACK {
                 break;
             }

@@ -474,6 +474,7 @@ fn condense_case() -> impl Strategy<Value = CondenseCase> {
                                 wheelbase,
                                 steer_lag,
                                 accel_lag,
+                                ..Default::default()
                             },
                             beta,
                             dt,
@@ -919,7 +920,7 @@ proptest! {
         u in vec2(-0.6, 0.6).prop_map(|u| Input::new(u[0], 6.0 * u[1])),
         (wheelbase, steer_lag, accel_lag) in (1.0..4.0f64, 0.5..8.0f64, 0.5..5.0f64),
     ) {
-        let m = KinematicModel::new(KinematicParams { wheelbase, steer_lag, accel_lag });
+        let m = KinematicModel::new(KinematicParams { wheelbase, steer_lag, accel_lag, ..Default::default() });
         let ja = m.jacobian_x(&x, &u);
         let jb = m.jacobian_u(&x, &u);
         for j in 0..NX {
@@ -955,7 +956,7 @@ proptest! {
         dt in 0.01..0.3f64,
         (wheelbase, steer_lag, accel_lag) in (1.0..4.0f64, 0.5..8.0f64, 0.5..5.0f64),
     ) {
-        let p = KinematicParams { wheelbase, steer_lag, accel_lag };
+        let p = KinematicParams { wheelbase, steer_lag, accel_lag, ..Default::default() };
         let xr = State::new(s, y, 0.0, 0.0, v, alpha);
         let paper = paper_stage(&p, beta, dt, &xr);
         let jac = jacobian_stage(&KinematicModel::new(p), dt, &xr, &Input::new(0.0, alpha));

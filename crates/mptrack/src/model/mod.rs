@@ -87,7 +87,15 @@ pub struct KinematicParams {
     pub steer_lag: f64,
     /// Acceleration response coefficient `lambda_2` [1/s]. Default 2.5.
     pub accel_lag: f64,
+    /// Dead time of the steering command \[s\] the controller compensates: a command sent
+    /// at `t` acts from `t + steer_delay`. In `[0, MAX_DELAY]`. Default 0 (the paper's model).
+    pub steer_delay: f64,
+    /// Dead time of the acceleration command \[s\], likewise. Default 0.
+    pub accel_delay: f64,
 }
+
+/// Largest dead time a model or plant accepts \[s\] (real actuators: 0.05-0.15 s).
+pub const MAX_DELAY: f64 = 1.0;
 
 impl Default for KinematicParams {
     fn default() -> Self {
@@ -95,6 +103,8 @@ impl Default for KinematicParams {
             wheelbase: 2.8,
             steer_lag: 4.0,
             accel_lag: 2.5,
+            steer_delay: 0.0,
+            accel_delay: 0.0,
         }
     }
 }
@@ -104,8 +114,22 @@ impl KinematicParams {
     pub fn validate(&self) -> Result<(), SettingsError> {
         positive("vehicle.wheelbase", self.wheelbase)?;
         positive("vehicle.steer_lag", self.steer_lag)?;
-        positive("vehicle.accel_lag", self.accel_lag)
+        positive("vehicle.accel_lag", self.accel_lag)?;
+        delay("vehicle.steer_delay", self.steer_delay)?;
+        delay("vehicle.accel_delay", self.accel_delay)
     }
+}
+
+/// Checks a dead time: finite, in `[0, MAX_DELAY]` \[s\].
+pub fn delay(field: &str, d: f64) -> Result<(), SettingsError> {
+    crate::error::non_negative(field, d)?;
+    if d > MAX_DELAY {
+        return Err(SettingsError::new(
+            field,
+            format!("must be at most {MAX_DELAY} s, got {d}"),
+        ));
+    }
+    Ok(())
 }
 
 /// The kinematic bicycle model with first-order actuator lags (eq. 2).
