@@ -57,7 +57,7 @@ wheelbase L = 2.8 m of the prediction model.
    acceleration lowest. The rear axle is straight and on the gate centre-line inside the
    gates, where the lateral room per side is 0.5 (gate width - w): 0.215 m, 0.305 m and
    0.395 m; the front axle enters sections 3 and 5 while the rear one still turns, and
-   overshoots the centre-line by less than 0.15 m there (tests/manoeuvres.rs checks both
+   is off the centre-line by less than 0.07 m there (tests/manoeuvres.rs checks both
    axles' wheels against the cone lines). The pose is the path's: theta = atan(dy/ds),
    kappa = y'' / (1 + y'^2)^(3/2), and s(t) is integrated so that |(ds/dt, dy/dt)| = v
    (RK4 on ds/dt = v / sqrt(1 + y'(s)^2), 1 ms steps). 25 s of reference cover a 15 s closed
