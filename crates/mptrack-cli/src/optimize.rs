@@ -4,8 +4,10 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Result, bail};
+use mptrack::linearize::Frame;
 use mptrack::model::{State, idx};
 use mptrack::optimizer::TrajectoryOptimizer;
+use mptrack::path::Path as RefPath;
 use mptrack::qp::{DenseQp, INF_BOUND, SolveStatus, SolverKind};
 use serde_json::json;
 
@@ -33,8 +35,32 @@ pub fn run(ls: &LoadedScenario, o: &OptimizeOptions) -> Result<()> {
         settings.solver = s;
     }
     let t0 = reference.t_start();
-    let x0 = sc.initial_state(&reference, t0);
+    let x0_world = sc.initial_state(&reference, t0);
     let u_prev = sc.previous_inputs();
+    // In the path frame the optimizer works on the reference in path coordinates; what is
+    // written out is converted back to world coordinates.
+    let path = match settings.frame {
+        Frame::World => None,
+        Frame::Path => Some(RefPath::from_reference(&reference)?),
+    };
+    let (reference, x0) = match &path {
+        None => (reference, x0_world),
+        Some(p) => {
+            let hint = &mut p
+                .project_nearest([x0_world[idx::S], x0_world[idx::Y]])
+                .segment;
+            (
+                p.frenet_reference(&reference)?,
+                p.to_frenet(&x0_world, hint),
+            )
+        }
+    };
+    let to_world = |xs: &[State]| -> Vec<State> {
+        match &path {
+            None => xs.to_vec(),
+            Some(p) => xs.iter().map(|x| p.to_world(x)).collect(),
+        }
+    };
     let mut opt = TrajectoryOptimizer::new(settings.clone(), sc.vehicle)?;
     opt.build(&reference, t0, &x0, &u_prev).map_err(|e| {
         anyhow::anyhow!(
@@ -87,8 +113,10 @@ pub fn run(ls: &LoadedScenario, o: &OptimizeOptions) -> Result<()> {
     }
     let dt = settings.dt;
     let times: Vec<f64> = (0..=settings.horizon).map(|k| t0 + k as f64 * dt).collect();
-    io::write_states_csv(&o.out.join("reference.csv"), &times, opt.reference_window())?;
-    io::write_states_csv(&o.out.join("nominal.csv"), &times, opt.nominal())?;
+    let reference_window = to_world(opt.reference_window());
+    let nominal = to_world(opt.nominal());
+    io::write_states_csv(&o.out.join("reference.csv"), &times, &reference_window)?;
+    io::write_states_csv(&o.out.join("nominal.csv"), &times, &nominal)?;
     io::write_csv(
         &o.out.join("feedforward.csv"),
         &["t", "delta_in", "alpha_in"],
@@ -100,8 +128,8 @@ pub fn run(ls: &LoadedScenario, o: &OptimizeOptions) -> Result<()> {
     plot(
         &o.out,
         &times,
-        opt.reference_window(),
-        opt.nominal(),
+        &reference_window,
+        &nominal,
         opt.feedforward(),
         &settings,
     )?;

@@ -58,7 +58,9 @@ pub struct OptimizerSettings {
     pub linearization: Linearization,
     /// Coordinates of the prediction model: `"path"` (along the reference's own path, where
     /// eq. 3 holds at any heading; [`crate::path`]) or `"world"` (the paper's inertial frame,
-    /// valid for small headings only). Default `"world"`.
+    /// valid for small headings only). Default `"path"`: measured across the shipped and
+    /// standard manoeuvres it tracks 2-100 times closer (docs/scenario.md); the paper's
+    /// setting is `"world"`.
     pub frame: Frame,
     /// `diag Q` over `s, y, theta, delta, v, alpha`. Default `[10, 10, 10, 0, 10, 0]`.
     pub state_weight: [f64; NX],
@@ -87,7 +89,7 @@ impl Default for OptimizerSettings {
             horizon: 50,
             beta: 0.5,
             linearization: Linearization::Paper,
-            frame: Frame::World,
+            frame: Frame::Path,
             state_weight: [10.0, 10.0, 10.0, 0.0, 10.0, 0.0],
             input_weight: [0.1, 0.1],
             difference_weights: vec![[1.0, 1.0]],

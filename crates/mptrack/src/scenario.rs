@@ -9,6 +9,7 @@ use serde::{Deserialize, Serialize};
 use crate::control::ControllerSettings;
 use crate::error::{Error, SettingsError};
 use crate::estimate::FilterParams;
+use crate::linearize::Frame;
 use crate::lqr::LqrSettings;
 use crate::model::{Input, KinematicParams, NU, NX, State, idx};
 use crate::optimizer::OptimizerSettings;
@@ -293,7 +294,11 @@ impl Scenario {
         Self {
             name: Some("paper trajectory optimization (Sec. IV.A)".into()),
             vehicle: KinematicParams::default(),
-            optimizer: OptimizerSettings::default(),
+            // The paper's QP: eq. 3 in the world frame.
+            optimizer: OptimizerSettings {
+                frame: Frame::World,
+                ..Default::default()
+            },
             initial: InitialSettings {
                 state: Some([0.0, 0.0, 0.0, 0.0, 20.0, 0.0]),
                 previous_inputs: vec![[0.0, 0.0]],
