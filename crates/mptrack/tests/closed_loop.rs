@@ -213,3 +213,94 @@ fn failing_solves_are_counted_and_the_loop_carries_on() {
     // the bound of the feedback-only scheme on this scenario (a few cm, see --compare).
     assert!(m.max.lat < LAT_MAX_TARGET, "lateral max {}", m.max.lat);
 }
+
+/// The target on the R = 100 m curve.
+const CURVE_LAT_RMS_TARGET: f64 = 0.05;
+
+#[test]
+fn curve_at_any_heading_is_tracked_in_the_path_frame() {
+    use mptrack::control::InitialStateMode;
+    use mptrack::linearize::Frame;
+    let sc = load("curve_r100.toml");
+    let m = run(&sc).metrics;
+    assert_eq!(m.qp.failures, 0);
+    assert_eq!(m.resets, 0, "resets on the curve");
+    assert_eq!(m.input_limit_violations, 0, "saturated steps on the curve");
+    assert!(
+        m.rms.lat <= CURVE_LAT_RMS_TARGET,
+        "lateral RMS {}",
+        m.rms.lat
+    );
+    // The paper's formulation (eq. 3 in world coordinates, nominal initial state) is the
+    // defect the path frame removes: at 1.25 rad of heading it is more than ten times worse.
+    let mut paper = sc.clone();
+    paper.optimizer.frame = Frame::World;
+    paper.controller.initial_state = InitialStateMode::Nominal;
+    let p = run(&paper).metrics;
+    assert!(
+        p.rms.lat > 10.0 * m.rms.lat,
+        "world {} vs path {}",
+        p.rms.lat,
+        m.rms.lat
+    );
+}
+
+/// A saturated recovery: the car starts `OFFSET` m to the right of a straight reference,
+/// so that the feedback asks for more than the steering box. Without oscillation means: the
+/// lateral error crosses zero at most once, overshoots by less than a tenth of the offset,
+/// and the command leaves the limit for good within `RECOVERY_TIME`.
+const OFFSET: f64 = 2.0;
+const RECOVERY_TIME: f64 = 4.0;
+/// Band around zero for counting crossings: a hundredth of the offset \[m\].
+const BAND: f64 = 0.01 * OFFSET;
+
+#[test]
+fn saturated_recovery_without_windup_or_oscillation() {
+    let mut sc = load("lane_change.toml");
+    sc.simulation.duration = 10.0;
+    let reference = {
+        let seg = mptrack::reference::Segment {
+            duration: 20.0,
+            speed: 20.0,
+            steer: 0.0,
+        };
+        Reference::from_segments([0.0, 0.0, 0.0], &[seg], 0.1, 2.8).unwrap()
+    };
+    let mut s = sc.closed_loop_settings();
+    s.simulation.initial_state = Some([0.0, -OFFSET, 0.0, 0.0, 20.0, 0.0]);
+    s.plant.noise.delta_std = 0.0;
+    s.plant.noise.alpha_std = 0.0;
+    // A tight box, so that recovering from the offset must saturate.
+    s.optimizer.steer_input_limits = [-0.03, 0.03];
+    s.controller.headroom = [0.005, 0.25];
+    let mut cl = ClosedLoop::new(&s, &reference).unwrap();
+    let r = cl.run(&mut |_| {});
+    let lat: Vec<f64> = r.log.iter().map(|row| row.err.lat).collect();
+    let sat_steps = r.log.iter().filter(|row| row.saturated).count();
+    assert!(sat_steps > 0, "the recovery must saturate to test anything");
+    let last_sat = r.log.iter().rposition(|row| row.saturated).unwrap();
+    assert!(
+        r.log[last_sat].t <= RECOVERY_TIME,
+        "saturated until {}",
+        r.log[last_sat].t
+    );
+    // Zero crossings of the error outside a band of BAND m (the noise-free loop settles
+    // into it; the noise would make crossings inside it meaningless).
+    let signs: Vec<f64> = lat
+        .iter()
+        .filter(|e| e.abs() > BAND)
+        .map(|e| e.signum())
+        .collect();
+    let crossings = signs.windows(2).filter(|w| w[0] != w[1]).count();
+    assert!(
+        crossings <= 1,
+        "lateral error crosses zero {crossings} times"
+    );
+    let overshoot = lat.iter().cloned().fold(0.0f64, f64::max);
+    assert!(overshoot < 0.1 * OFFSET, "overshoot {overshoot}");
+    assert!(
+        lat.last().unwrap().abs() < 0.05,
+        "final error {}",
+        lat.last().unwrap()
+    );
+}
