@@ -35,13 +35,39 @@
 //! make the right-hand side only piecewise smooth, so across a switch RK4 is locally of lower
 //! order; the 1 ms step keeps that error far below the measurement noise.
 //!
+//! **Models.** `plant.model` chooses the vehicle: `"kinematic"` (default) is the model
+//! above; `"single_track"` ([`single_track`]) adds lateral and yaw dynamics with a
+//! magic-formula tyre per axle ([`tyre`]), on the very same actuators and powertrain
+//! ([`PlantParams::actuator_rates`], [`PlantParams::actuator_force`]), and reports the
+//! same 6-state.
+//!
+//! **Dead time.** `plant.steer_delay` and `plant.accel_delay` (`d_1, d_2`, default 0) are
+//! pure transport delays on the two commands: the actuators receive
+//! `u_applied(t) = [delta_in(t - d_1), alpha_in(t - d_2)]`. A command given to
+//! [`Plant::advance`] at time `t_k` is held (zero-order hold) until the next call, so
+//! `u_applied` is piecewise constant with switches at `t_k + d_i`; `advance` integrates up to
+//! each switch inside its interval and restarts its RK4 substeps there (every segment is
+//! cut into the fewest equal substeps not longer than `integration_dt`). So the delay is
+//! exact for any `d_i`, multiple of `integration_dt` or not, to floating-point rounding;
+//! when `d_i` is a multiple of the call interval the substeps are the undelayed ones. The
+//! one rounding: a command whose release comes less than `integration_dt` after the
+//! previous command in flight replaces that one (a command held for less than one
+//! integration step is lost). Before the first command is released the actuators receive
+//! the command that holds their initial state (`delta_in = delta(0)`, `alpha_in = a_r(0)`).
+//! With both delays 0 the plant is bit for bit the undelayed one.
+//!
 //! [`Sensor`] adds independent Gaussian noise to each component of the 6-state.
 //!
 //! # Memory
-//! [`Plant`] and [`Sensor`] hold fixed-size data only; [`Plant::advance`] and
-//! [`Sensor::measure`] allocate nothing.
+//! [`Plant::new`] allocates the delay lines' ring buffers (`d_i / integration_dt + 2`
+//! entries each); otherwise [`Plant`] and [`Sensor`] hold fixed-size data, and
+//! [`Plant::advance`] and [`Sensor::measure`] allocate nothing.
 
-use nalgebra::SVector;
+mod delay;
+pub mod single_track;
+pub mod tyre;
+
+use nalgebra::{SVector, Vector2};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
@@ -51,11 +77,29 @@ use crate::error::SettingsError;
 use crate::error::{non_negative, positive};
 use crate::model::{Input, State, idx};
 
+use delay::DelayLine;
+pub use single_track::{AxleForces, SingleTrackParams, SingleTrackState};
+
 /// Standard gravity `g` [m/s^2] (ISO 80000-3).
 pub const GRAVITY: f64 = 9.80665;
 
 /// Largest allowed internal integration step \[s\].
 pub const MAX_INTEGRATION_DT: f64 = 1e-3;
+
+/// Largest allowed dead time `plant.steer_delay`, `plant.accel_delay` \[s\] (real steering
+/// and powertrain controllers have 0.05-0.15 s; the cap bounds the delay buffers).
+pub const MAX_DELAY: f64 = 1.0;
+
+/// The vehicle model of the plant (`plant.model`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PlantModel {
+    /// The kinematic model of the module doc (eq. 2 with saturations and a force balance).
+    #[default]
+    Kinematic,
+    /// The dynamic single-track model with tyres ([`single_track`]).
+    SingleTrack,
+}
 
 /// A duration within this relative amount of a multiple of the internal step is not given an
 /// extra substep (so that `0.02 / 1e-3` gives 20 substeps despite rounding).
@@ -121,6 +165,15 @@ pub struct PlantParams {
     pub integration_dt: f64,
     /// Measurement noise of the [`Sensor`] (`plant.noise` in a scenario file).
     pub noise: NoiseParams,
+    /// The vehicle model: `"kinematic"` (default) or `"single_track"`.
+    pub model: PlantModel,
+    /// Dead time `d_1` of the steering command \[s\], in [0, 1] (module doc). Default 0.
+    pub steer_delay: f64,
+    /// Dead time `d_2` of the acceleration command \[s\], in [0, 1]. Default 0.
+    pub accel_delay: f64,
+    /// Parameters of the single-track model (`[plant.single_track]`); validated always,
+    /// used only with `model = "single_track"`.
+    pub single_track: SingleTrackParams,
 }
 
 impl Default for PlantParams {
@@ -142,6 +195,10 @@ impl Default for PlantParams {
             power_min_speed: 1.0,
             integration_dt: 1e-3,
             noise: NoiseParams::default(),
+            model: PlantModel::Kinematic,
+            steer_delay: 0.0,
+            accel_delay: 0.0,
+            single_track: SingleTrackParams::default(),
         }
     }
 }
@@ -179,6 +236,19 @@ impl PlantParams {
                 ),
             ));
         }
+        for (field, d) in [
+            ("plant.steer_delay", self.steer_delay),
+            ("plant.accel_delay", self.accel_delay),
+        ] {
+            non_negative(field, d)?;
+            if d > MAX_DELAY {
+                return Err(SettingsError::new(
+                    field,
+                    format!("must be at most {MAX_DELAY} s, got {d}"),
+                ));
+            }
+        }
+        self.single_track.validate(self.wheelbase)?;
         self.noise.validate()
     }
 
@@ -208,46 +278,74 @@ impl PlantParams {
     /// including the standstill rule.
     pub fn acceleration(&self, z: &PlantState) -> f64 {
         let v = z[idx::V].max(0.0);
-        let a = (self.actuator_force(z[A_R], v) - self.aero_force(v) - self.rolling_force())
-            / self.mass;
-        if z[idx::V] <= 0.0 { a.max(0.0) } else { a }
+        self.net_accel(self.actuator_force(z[A_R], v), z[idx::V])
     }
 
-    /// The right-hand side `z' = f(z, u)` (module doc).
+    /// Longitudinal acceleration `(f - F_aero(v) - F_roll) / m` [m/s^2] for the force `f`
+    /// \[N\] at the speed state `v` [m/s], with the standstill rule (`>= 0` while `v <= 0`).
+    pub fn net_accel(&self, f: f64, v: f64) -> f64 {
+        let v_pos = v.max(0.0);
+        let a = (f - self.aero_force(v_pos) - self.rolling_force()) / self.mass;
+        if v <= 0.0 { a.max(0.0) } else { a }
+    }
+
+    /// The actuator rates `(delta', a_r')` [rad/s, m/s^3] at steering angle `delta` and
+    /// request `a_r` under the applied input `u`: the steering lag with its angle and rate
+    /// limits, and the acceleration-request lag (module doc). Shared by both models.
+    pub fn actuator_rates(&self, delta: f64, a_r: f64, u: &Input) -> (f64, f64) {
+        let delta_cmd = u[idx::DELTA_IN].clamp(-self.max_steer, self.max_steer);
+        let rate = self.max_steer_rate;
+        (
+            (self.steer_lag * (delta_cmd - delta)).clamp(-rate, rate),
+            self.accel_lag * (u[idx::ALPHA_IN] - a_r),
+        )
+    }
+
+    /// The right-hand side `z' = f(z, u)` of the kinematic model (module doc).
     fn derivative(&self, z: &PlantState, u: &Input) -> PlantState {
         let (theta, delta) = (z[idx::THETA], z[idx::DELTA]);
         let v = z[idx::V].max(0.0);
-        let delta_cmd = u[idx::DELTA_IN].clamp(-self.max_steer, self.max_steer);
-        let rate = self.max_steer_rate;
         let (st, ct) = theta.sin_cos();
+        let (d_rate, a_rate) = self.actuator_rates(delta, z[A_R], u);
         PlantState::new(
             v * ct,
             v * st,
             v / self.wheelbase * delta.tan(),
-            (self.steer_lag * (delta_cmd - delta)).clamp(-rate, rate),
+            d_rate,
             self.acceleration(z),
-            self.accel_lag * (u[idx::ALPHA_IN] - z[A_R]),
+            a_rate,
         )
     }
+}
 
-    /// One classical RK4 step of length `h` with `u` held.
-    fn rk4_step(&self, z: &PlantState, u: &Input, h: f64) -> PlantState {
-        let k1 = self.derivative(z, u);
-        let k2 = self.derivative(&(z + k1 * (0.5 * h)), u);
-        let k3 = self.derivative(&(z + k2 * (0.5 * h)), u);
-        let k4 = self.derivative(&(z + k3 * h), u);
-        z + (k1 + (k2 + k3) * 2.0 + k4) * (h / 6.0)
-    }
+/// One classical RK4 step of length `h` of `z' = f(z)`.
+fn rk4_step<const N: usize>(
+    f: impl Fn(&SVector<f64, N>) -> SVector<f64, N>,
+    z: &SVector<f64, N>,
+    h: f64,
+) -> SVector<f64, N> {
+    let k1 = f(z);
+    let k2 = f(&(z + k1 * (0.5 * h)));
+    let k3 = f(&(z + k2 * (0.5 * h)));
+    let k4 = f(&(z + k3 * h));
+    z + (k1 + (k2 + k3) * 2.0 + k4) * (h / 6.0)
 }
 
 /// The nonlinear test vehicle (module doc), advanced in time by [`Plant::advance`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct Plant {
     params: PlantParams,
-    /// `z`, the internal state.
+    /// `z`, the internal state (both models).
     z: PlantState,
+    /// `[v_y, r]`, the single-track model's lateral states (m/s, rad/s); unused by the
+    /// kinematic model.
+    lateral: Vector2<f64>,
     /// Simulated time since construction \[s\].
     t: f64,
+    /// Dead time of `delta_in`.
+    steer_line: DelayLine,
+    /// Dead time of `alpha_in`.
+    accel_line: DelayLine,
 }
 
 impl Plant {
@@ -257,10 +355,16 @@ impl Plant {
     /// `a_r = alpha + (F_aero(v) + F_roll) / m`. If that needs more than the powertrain or
     /// brakes can give at `v`, [`Plant::state`] reports the saturated acceleration instead. At
     /// `v = 0` an `alpha <= 0` means the car is held (`a_r = alpha`, reported `alpha = 0`).
+    /// The single-track model starts on its kinematic lateral states (`r = v tan(delta) /
+    /// L`, `v_y = l_r r`), so its initial `alpha` differs from `initial[alpha]` by the small
+    /// tyre-drag and `r v_y` terms.
     ///
     /// Errors name the parameter (`plant.<field>`) or the initial component
     /// (`plant.initial.<name>`): every component must be finite, `v >= 0` and
     /// `|delta| <= max_steer`.
+    ///
+    /// # Memory
+    /// Allocates the two delay lines (none when the delays are 0).
     pub fn new(params: PlantParams, initial: &State) -> Result<Self, SettingsError> {
         params.validate()?;
         for (i, name) in idx::NAMES.iter().enumerate() {
@@ -296,7 +400,16 @@ impl Plant {
         };
         let mut z = *initial;
         z[A_R] = a_r;
-        Ok(Self { params, z, t: 0.0 })
+        let (v_y, r) = single_track::kinematic_lateral(&params, v, delta);
+        let spacing = params.integration_dt;
+        Ok(Self {
+            params,
+            z,
+            lateral: Vector2::new(v_y, r),
+            t: 0.0,
+            steer_line: DelayLine::new(params.steer_delay, spacing, delta),
+            accel_line: DelayLine::new(params.accel_delay, spacing, a_r),
+        })
     }
 
     /// The parameters.
@@ -305,16 +418,72 @@ impl Plant {
     }
 
     /// The true 6-state `[s, y, theta, delta, v, alpha]` of eq. 2's layout, with `alpha` the
-    /// actual longitudinal acceleration `v'` [m/s^2] (not the actuator request).
+    /// actual longitudinal acceleration `v'` [m/s^2] (not the actuator request). For the
+    /// single-track model `s, y, theta` is the rear-axle pose and `v` the body-frame
+    /// longitudinal speed ([`single_track`]).
     pub fn state(&self) -> State {
         let mut x = self.z;
-        x[idx::ALPHA] = self.params.acceleration(&self.z);
+        x[idx::ALPHA] = match self.params.model {
+            PlantModel::Kinematic => self.params.acceleration(&self.z),
+            PlantModel::SingleTrack => {
+                single_track::derivative(&self.params, &self.single_track_state(), &self.applied())
+                    [idx::V]
+            }
+        };
         x
     }
 
-    /// The internal state `z = [s, y, theta, delta, v, a_r]`.
+    /// The internal state `z = [s, y, theta, delta, v, a_r]` (both models).
     pub fn internal_state(&self) -> &PlantState {
         &self.z
+    }
+
+    /// The single-track state `[s, y, theta, delta, v, a_r, v_y, r]`; for the kinematic
+    /// model `v_y, r` are the kinematic values `l_r r, v tan(delta) / L`.
+    pub fn single_track_state(&self) -> SingleTrackState {
+        let (v_y, r) = self.lateral_states();
+        let z = &self.z;
+        SingleTrackState::from([z[0], z[1], z[2], z[3], z[4], z[5], v_y, r])
+    }
+
+    /// `(v_y, r)`: body-frame lateral velocity of the CG [m/s] and yaw rate [rad/s].
+    fn lateral_states(&self) -> (f64, f64) {
+        match self.params.model {
+            PlantModel::Kinematic => {
+                single_track::kinematic_lateral(&self.params, self.z[idx::V], self.z[idx::DELTA])
+            }
+            PlantModel::SingleTrack => (self.lateral[0], self.lateral[1]),
+        }
+    }
+
+    /// Yaw rate `r` \[rad/s\] (kinematic model: `v tan(delta) / L`).
+    pub fn yaw_rate(&self) -> f64 {
+        self.lateral_states().1
+    }
+
+    /// Body-frame lateral velocity `v_y` of the centre of gravity [m/s] (kinematic model:
+    /// `l_r r` with `l_r` from `[plant.single_track]`).
+    pub fn lateral_velocity(&self) -> f64 {
+        self.lateral_states().0
+    }
+
+    /// Body-frame lateral velocity of the rear axle `v_yr = v_y - l_r r` [m/s]: the sideways
+    /// slide that the paper's kinematic model leaves out (0 for the kinematic model).
+    pub fn rear_lateral_velocity(&self) -> f64 {
+        let (v_y, r) = self.lateral_states();
+        v_y - (self.params.wheelbase - self.params.single_track.cg_to_front_axle) * r
+    }
+
+    /// Slip angles `(alpha_f, alpha_r)` \[rad\] and the rest of the tyre model's evaluation
+    /// (single-track model at `v > 0`); `None` for the kinematic model or at standstill.
+    pub fn axle_forces(&self) -> Option<AxleForces> {
+        (self.params.model == PlantModel::SingleTrack && self.z[idx::V] > 0.0)
+            .then(|| single_track::axle_forces(&self.params, &self.single_track_state()))
+    }
+
+    /// The input acting on the actuators now, after the dead times.
+    pub fn applied(&self) -> Input {
+        Input::new(self.steer_line.current(), self.accel_line.current())
     }
 
     /// Simulated time since construction \[s\].
@@ -322,8 +491,11 @@ impl Plant {
         self.t
     }
 
-    /// Advances the plant by `duration` \[s\] with `u` held constant (zero-order hold), in
-    /// `ceil(duration / integration_dt)` equal RK4 substeps. A zero duration does nothing.
+    /// Advances the plant by `duration` \[s\] with the command `u` held constant from now on
+    /// (zero-order hold), delayed by the dead times (module doc). Each stretch of constant
+    /// applied input is integrated in `ceil(length / integration_dt)` equal RK4 substeps;
+    /// without dead time that is `ceil(duration / integration_dt)` substeps. A zero duration
+    /// only records the command.
     ///
     /// # Panics
     /// If `duration` is negative or not finite.
@@ -335,17 +507,65 @@ impl Plant {
             duration.is_finite() && duration >= 0.0,
             "Plant::advance: duration must be finite and non-negative, got {duration}"
         );
+        self.steer_line.push(self.t, u[idx::DELTA_IN]);
+        self.accel_line.push(self.t, u[idx::ALPHA_IN]);
         if duration == 0.0 {
             return;
         }
-        let ratio = duration / self.params.integration_dt;
-        let n = (ratio * (1.0 - SUBSTEP_SLACK)).ceil().max(1.0);
-        let h = duration / n;
-        for _ in 0..n as u64 {
-            self.z = self.params.rk4_step(&self.z, u, h);
-            self.z[idx::V] = self.z[idx::V].max(0.0);
+        // Release times closer than this to a segment's start count as reached.
+        let slack = SUBSTEP_SLACK * self.params.integration_dt;
+        let mut elapsed = 0.0;
+        loop {
+            let now = self.t + elapsed;
+            self.steer_line.release_until(now + slack);
+            self.accel_line.release_until(now + slack);
+            let remaining = duration - elapsed;
+            let next = match (
+                self.steer_line.next_release(),
+                self.accel_line.next_release(),
+            ) {
+                (Some(a), Some(b)) => Some(a.min(b)),
+                (a, b) => a.or(b),
+            };
+            match next.map(|t_r| t_r - now) {
+                Some(seg) if seg < remaining - slack => {
+                    self.integrate(seg);
+                    elapsed += seg;
+                }
+                _ => {
+                    self.integrate(remaining);
+                    break;
+                }
+            }
         }
         self.t += duration;
+    }
+
+    /// Integrates `length > 0` \[s\] under the applied input, in equal RK4 substeps not
+    /// longer than `integration_dt`, clamping `v >= 0` after each.
+    fn integrate(&mut self, length: f64) {
+        let ratio = length / self.params.integration_dt;
+        let n = (ratio * (1.0 - SUBSTEP_SLACK)).ceil().max(1.0);
+        let h = length / n;
+        let u = self.applied();
+        let p = &self.params;
+        match p.model {
+            PlantModel::Kinematic => {
+                for _ in 0..n as u64 {
+                    self.z = rk4_step(|z| p.derivative(z, &u), &self.z, h);
+                    self.z[idx::V] = self.z[idx::V].max(0.0);
+                }
+            }
+            PlantModel::SingleTrack => {
+                let mut x = self.single_track_state();
+                for _ in 0..n as u64 {
+                    x = rk4_step(|x| single_track::derivative(p, x, &u), &x, h);
+                    x[idx::V] = x[idx::V].max(0.0);
+                }
+                self.z = x.fixed_rows::<6>(0).into_owned();
+                self.lateral = Vector2::new(x[single_track::V_Y], x[single_track::R]);
+            }
+        }
     }
 }
 
