@@ -91,9 +91,9 @@ const SCHEDULE_SLACK: f64 = 1e-6;
 #[serde(rename_all = "lowercase")]
 pub enum InitialStateMode {
     /// The previous nominal at `t` (Fig. 1), with resets past the thresholds.
+    #[default]
     Nominal,
     /// The filtered measured state.
-    #[default]
     Measured,
 }
 
@@ -140,10 +140,11 @@ impl Scheme {
 pub struct ControllerSettings {
     /// `"full"`, `"feedforward"` or `"feedback"`. Default `"full"`.
     pub scheme: Scheme,
-    /// `"measured"` or `"nominal"` (the paper). Default `"measured"`: measured across the
-    /// shipped and standard manoeuvres it tracks 3-10 times closer, because the nominal
-    /// drifts with the prediction model's errors (no drag, lags) and the feedback has to
-    /// pull the car back onto it.
+    /// `"nominal"` (the paper) or `"measured"`. Default `"nominal"`. On the kinematic plant
+    /// `"measured"` tracks 3-10 times closer (the nominal drifts with the prediction model's
+    /// errors and the feedback pulls the car back onto it), but on the single-track plant it
+    /// closes a second, model-based loop around the TVLQR that oscillates at the steering
+    /// limit on the ISO 3888-1 lane change and the lane-change scenario (docs/scenario.md).
     pub initial_state: InitialStateMode,
     /// Reset when the nominal and the filtered state are further apart than this in
     /// position \[m\]. Default 1.0.
@@ -164,7 +165,7 @@ impl Default for ControllerSettings {
     fn default() -> Self {
         Self {
             scheme: Scheme::Full,
-            initial_state: InitialStateMode::Measured,
+            initial_state: InitialStateMode::Nominal,
             reset_position: 1.0,
             reset_heading: 0.1,
             reset_speed: 1.0,

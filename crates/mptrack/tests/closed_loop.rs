@@ -304,3 +304,30 @@ fn saturated_recovery_without_windup_or_oscillation() {
         lat.last().unwrap()
     );
 }
+
+/// Dead time of 100 ms on both commands of the plant (real steering and powertrain
+/// controllers have 50-150 ms).
+const DEAD_TIME: f64 = 0.1;
+
+#[test]
+fn dead_time_compensation_beats_the_uncompensated_loop() {
+    let mut sc = load("curve_r100.toml");
+    sc.plant.steer_delay = DEAD_TIME;
+    sc.plant.accel_delay = DEAD_TIME;
+    let blind = run(&sc).metrics;
+    sc.vehicle.steer_delay = DEAD_TIME;
+    sc.vehicle.accel_delay = DEAD_TIME;
+    let compensated = run(&sc).metrics;
+    assert_eq!(compensated.qp.failures, 0);
+    assert!(
+        compensated.rms.lat <= 2.0 * CURVE_LAT_RMS_TARGET,
+        "compensated lateral RMS {}",
+        compensated.rms.lat
+    );
+    assert!(
+        compensated.rms.lat * 10.0 < blind.rms.lat,
+        "compensated {} vs uncompensated {}",
+        compensated.rms.lat,
+        blind.rms.lat
+    );
+}
