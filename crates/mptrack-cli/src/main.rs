@@ -9,6 +9,7 @@ mod optimize;
 mod plot;
 mod report;
 mod run;
+mod sweep;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -103,6 +104,9 @@ enum Command {
         #[arg(long, default_value_t = 1000)]
         solves: usize,
     },
+    /// Monte Carlo over seeds, varied scenario keys and schemes; shards and merge
+    /// (docs/sweep.md).
+    Sweep(sweep::SweepArgs),
 }
 
 fn main() -> ExitCode {
@@ -151,6 +155,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             model_check::run(&mptrack::model::KinematicParams::default(), &out)
         }
         Command::Bench { json, solves } => bench::run(solves, json),
+        Command::Sweep(args) => sweep::main(args),
         Command::Run {
             scenario,
             out,
