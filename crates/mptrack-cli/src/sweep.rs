@@ -1299,6 +1299,14 @@ mod tests {
     }
 
     #[test]
+    fn fnv1a64_matches_the_published_test_vectors() {
+        // From the FNV reference test suite (Fowler, Noll, Vo; draft-eastlake-fnv).
+        assert_eq!(fnv1a64(""), 0xcbf2_9ce4_8422_2325);
+        assert_eq!(fnv1a64("a"), 0xaf63_dc4c_8601_ec8c);
+        assert_eq!(fnv1a64("foobar"), 0x8594_4171_f739_67e8);
+    }
+
+    #[test]
     fn draws_depend_on_seed_and_key_only() {
         let a: Vary = "plant.steer_lag=uniform(2,4)".parse().unwrap();
         let b: Vary = "plant.accel_lag=uniform(2,4)".parse().unwrap();
