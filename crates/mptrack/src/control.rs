@@ -53,9 +53,9 @@ pub enum InitialStateMode {
     Measured,
 }
 
-/// Which parts of the scheme run.
+/// Which parts of the scheme run, or which baseline controller replaces it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
+#[serde(rename_all = "snake_case")]
 pub enum Scheme {
     /// Trajectory optimization + TVLQR (the paper's scheme).
     #[default]
@@ -65,6 +65,13 @@ pub enum Scheme {
     /// The TVLQR alone about the raw reference, with the reference-derived input as
     /// feedforward; no trajectory optimization.
     Feedback,
+    /// Baseline: pure pursuit + PI speed loop ([`crate::baseline::pure_pursuit`]).
+    PurePursuit,
+    /// Baseline: Stanley + PI speed loop ([`crate::baseline::stanley`]).
+    Stanley,
+    /// Baseline: Autoware-style lateral linear MPC + PID speed loop
+    /// ([`crate::baseline::lateral_mpc`]).
+    LateralMpc,
 }
 
 impl Scheme {
@@ -74,6 +81,9 @@ impl Scheme {
             Scheme::Full => "full",
             Scheme::Feedforward => "feedforward",
             Scheme::Feedback => "feedback",
+            Scheme::PurePursuit => "pure_pursuit",
+            Scheme::Stanley => "stanley",
+            Scheme::LateralMpc => "lateral_mpc",
         }
     }
 }
@@ -82,7 +92,8 @@ impl Scheme {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ControllerSettings {
-    /// `"full"`, `"feedforward"` or `"feedback"`. Default `"full"`.
+    /// `"full"`, `"feedforward"` or `"feedback"`, or a baseline: `"pure_pursuit"`,
+    /// `"stanley"`, `"lateral_mpc"` (see [`crate::baseline`]). Default `"full"`.
     pub scheme: Scheme,
     /// `"nominal"` or `"measured"`. Default `"nominal"`.
     pub initial_state: InitialStateMode,
@@ -341,7 +352,8 @@ impl FeedbackFeedforward {
     fn replan(&mut self, t: f64, x_est: &State) -> (Option<SolveInfo>, Option<Duration>, bool) {
         let mut reset = false;
         let solve = match self.settings.scheme {
-            Scheme::Feedback => {
+            // The baselines are built by `crate::baseline`, never with this scheme.
+            Scheme::Feedback | Scheme::PurePursuit | Scheme::Stanley | Scheme::LateralMpc => {
                 self.load_reference_nominal(t);
                 None
             }

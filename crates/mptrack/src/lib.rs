@@ -14,6 +14,7 @@
 // iterator chains would hide the notation the module docs state.
 #![allow(clippy::needless_range_loop)]
 
+pub mod baseline;
 pub mod control;
 pub mod error;
 pub mod estimate;

@@ -6,6 +6,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::baseline::BaselineSettings;
 use crate::control::ControllerSettings;
 use crate::error::{Error, SettingsError};
 use crate::estimate::FilterParams;
@@ -68,6 +69,10 @@ pub struct Scenario {
     /// `[controller]`: how feedforward and feedback are combined.
     #[serde(default)]
     pub controller: ControllerSettings,
+    /// `[baseline]`: the baseline controllers (`[controller] scheme = "pure_pursuit"`,
+    /// `"stanley"`, `"lateral_mpc"`). Omitted from written files when all defaults.
+    #[serde(default, skip_serializing_if = "BaselineSettings::is_default")]
+    pub baseline: BaselineSettings,
     /// `[plant]`: the nonlinear test vehicle (with `[plant.noise]`).
     #[serde(default)]
     pub plant: PlantParams,
@@ -115,6 +120,7 @@ impl Scenario {
         self.optimizer.validate()?;
         self.feedback.validate()?;
         self.controller.validate()?;
+        self.baseline.validate()?;
         self.plant.validate()?;
         self.filter.validate()?;
         self.simulation.validate()?;
@@ -263,6 +269,7 @@ impl Scenario {
             optimizer: self.optimizer.clone(),
             feedback: self.feedback.clone(),
             controller: self.controller,
+            baseline: self.baseline,
             plant: self.plant,
             filter: self.filter,
             simulation,
@@ -344,6 +351,7 @@ impl Scenario {
             reference: None,
             feedback: LqrSettings::default(),
             controller: ControllerSettings::default(),
+            baseline: BaselineSettings::default(),
             plant: PlantParams::default(),
             filter: FilterParams::default(),
             simulation: SimulationSettings::default(),

@@ -11,7 +11,8 @@ use std::time::{Duration, Instant};
 
 use serde::{Deserialize, Serialize};
 
-use crate::control::{Controller, ControllerSettings, FeedbackFeedforward};
+use crate::baseline::{Baseline, BaselineSettings, Setup};
+use crate::control::{ControlOutput, Controller, ControllerSettings, FeedbackFeedforward, Scheme};
 use crate::error::{Error, SettingsError};
 use crate::estimate::FilterParams;
 use crate::lqr::LqrSettings;
@@ -308,10 +309,53 @@ pub fn run(
     }
 }
 
+/// The controller of a closed loop, chosen by `[controller] scheme`.
+#[derive(Debug)]
+pub enum LoopController {
+    /// The paper's feedback-feedforward scheme (`full`, `feedforward`, `feedback`).
+    Tracking(Box<FeedbackFeedforward>),
+    /// A baseline (`pure_pursuit`, `stanley`, `lateral_mpc`).
+    Baseline(Baseline),
+}
+
+impl LoopController {
+    /// The feedback-feedforward scheme, if that is what runs.
+    pub fn tracking(&self) -> Option<&FeedbackFeedforward> {
+        match self {
+            LoopController::Tracking(c) => Some(c),
+            LoopController::Baseline(_) => None,
+        }
+    }
+
+    /// The baseline, if one runs.
+    pub fn baseline(&self) -> Option<&Baseline> {
+        match self {
+            LoopController::Tracking(_) => None,
+            LoopController::Baseline(b) => Some(b),
+        }
+    }
+}
+
+impl Controller for LoopController {
+    fn step(&mut self, t: f64, y: &State) -> ControlOutput {
+        match self {
+            LoopController::Tracking(c) => c.step(t, y),
+            LoopController::Baseline(c) => c.step(t, y),
+        }
+    }
+
+    fn dt(&self) -> f64 {
+        match self {
+            LoopController::Tracking(c) => c.dt(),
+            LoopController::Baseline(c) => c.dt(),
+        }
+    }
+}
+
 /// Everything a closed-loop run needs, assembled from settings.
 pub struct ClosedLoop {
     /// The controller.
-    pub controller: FeedbackFeedforward,
+    pub controller: LoopController,
     /// The plant.
     pub plant: Plant,
     /// The sensor.
@@ -339,6 +383,8 @@ pub struct ClosedLoopSettings {
     pub feedback: LqrSettings,
     /// Scheme.
     pub controller: ControllerSettings,
+    /// The baseline controllers (used when the scheme is one of them).
+    pub baseline: BaselineSettings,
     /// Plant.
     pub plant: PlantParams,
     /// Filter.
@@ -359,7 +405,8 @@ impl ClosedLoop {
         let horizon = s
             .optimizer
             .horizon_time()
-            .max(s.feedback.dt * s.feedback.horizon_steps(s.optimizer.horizon_time()) as f64);
+            .max(s.feedback.dt * s.feedback.horizon_steps(s.optimizer.horizon_time()) as f64)
+            .max(s.baseline.lateral_mpc.dt * s.baseline.lateral_mpc.horizon as f64);
         let t_need = t0 + s.simulation.duration + horizon + s.optimizer.dt;
         let extended = t_need > reference.t_end();
         let reference = reference.extended_to(t_need, s.optimizer.dt);
@@ -369,15 +416,41 @@ impl ClosedLoop {
         };
         let plant = Plant::new(s.plant, &x0)?;
         let sensor = Sensor::new(s.plant.noise, s.simulation.seed)?;
-        let controller = FeedbackFeedforward::new(
-            s.controller,
-            s.optimizer.clone(),
-            s.vehicle,
-            &s.feedback,
-            s.filter,
-            reference.clone(),
-            &s.previous_inputs,
-        )?;
+        let controller = match s.controller.scheme {
+            Scheme::Full | Scheme::Feedforward | Scheme::Feedback => {
+                LoopController::Tracking(Box::new(FeedbackFeedforward::new(
+                    s.controller,
+                    s.optimizer.clone(),
+                    s.vehicle,
+                    &s.feedback,
+                    s.filter,
+                    reference.clone(),
+                    &s.previous_inputs,
+                )?))
+            }
+            scheme @ (Scheme::PurePursuit | Scheme::Stanley | Scheme::LateralMpc) => {
+                s.feedback.validate()?;
+                let setup = Setup {
+                    vehicle: s.vehicle,
+                    filter: s.filter,
+                    u_min: Input::new(
+                        s.optimizer.steer_input_limits[0],
+                        s.optimizer.accel_input_limits[0],
+                    ),
+                    u_max: Input::new(
+                        s.optimizer.steer_input_limits[1],
+                        s.optimizer.accel_input_limits[1],
+                    ),
+                    dt: s.feedback.dt,
+                };
+                LoopController::Baseline(Baseline::new(
+                    scheme,
+                    &s.baseline,
+                    &setup,
+                    reference.clone(),
+                )?)
+            }
+        };
         Ok(Self {
             controller,
             plant,
