@@ -3,6 +3,7 @@
 //! With no arguments it runs the built-in default; see `mptrack --help`.
 
 mod bench;
+mod compare;
 mod io;
 mod model_check;
 mod optimize;
@@ -89,10 +90,27 @@ enum Command {
         /// Reference CSV overriding the scenario's.
         #[arg(long)]
         reference: Option<PathBuf>,
-        /// Also run (a) feedforward only, (b) the full scheme, (c) TVLQR on the raw
-        /// reference, and print and save one table.
+        /// Also run every scheme (as `compare` does) and print and save one table.
         #[arg(long)]
         compare: bool,
+    },
+    /// Every scheme (the paper's three and the baselines) on the same scenario, plant and
+    /// seed: one table in compare.csv, compare.json and compare.md.
+    Compare {
+        /// Scenario TOML file; default: the built-in evasive lane change (Sec. IV.B).
+        scenario: Option<PathBuf>,
+        /// Output folder.
+        #[arg(long, default_value = "out/compare")]
+        out: PathBuf,
+        /// Seed of the measurement noise (overrides simulation.seed).
+        #[arg(long)]
+        seed: Option<u64>,
+        /// QP backend of the optimizer (overrides optimizer.solver).
+        #[arg(long, value_enum)]
+        solver: Option<SolverArg>,
+        /// Reference CSV overriding the scenario's.
+        #[arg(long)]
+        reference: Option<PathBuf>,
     },
     /// Benchmarks: build+solve of the paper test for each backend, cold and warm.
     Bench {
@@ -151,6 +169,27 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             model_check::run(&mptrack::model::KinematicParams::default(), &out)
         }
         Command::Bench { json, solves } => bench::run(solves, json),
+        Command::Compare {
+            scenario,
+            out,
+            seed,
+            solver,
+            reference,
+        } => {
+            let ls = match scenario {
+                Some(p) => io::load_scenario(&p)?,
+                None => io::builtin(Scenario::evasive_lane_change()),
+            };
+            compare::run(
+                &ls,
+                &compare::CompareOptions {
+                    out,
+                    seed,
+                    solver: solver.map(Into::into),
+                    reference,
+                },
+            )
+        }
         Command::Run {
             scenario,
             out,

@@ -4,15 +4,13 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
-use mptrack::control::{Scheme, reference_inputs};
+use mptrack::control::reference_inputs;
 use mptrack::model::idx;
 use mptrack::planner::Plan;
 use mptrack::qp::SolverKind;
 use mptrack::reference::Reference;
 use mptrack::safety::SafetyMetrics;
 use mptrack::sim::{ClosedLoop, ClosedLoopSettings, Metrics, SimResult};
-use rayon::prelude::*;
-use serde_json::json;
 
 use crate::io::{self, LoadedScenario};
 use crate::plot::{Figure, LegendPosition, LineStyle, Panel, Series};
@@ -26,7 +24,7 @@ pub struct RunOptions {
     pub seed: Option<u64>,
     /// Backend override.
     pub solver: Option<SolverKind>,
-    /// Run the three-way comparison.
+    /// Run every scheme and write the comparison table.
     pub compare: bool,
     /// Reference CSV overriding the scenario's.
     pub reference: Option<PathBuf>,
@@ -481,104 +479,7 @@ fn report_input(
     })
 }
 
-/// The three-way comparison: feedforward only, the full scheme, TVLQR on the raw reference.
+/// Every scheme on the same plant and seed: see [`crate::compare::table`].
 pub fn compare(ls: &LoadedScenario, p: &Prepared, out: &Path) -> Result<()> {
-    let schemes = [
-        (Scheme::Feedforward, "(a) feedforward only"),
-        (Scheme::Full, "(b) full scheme"),
-        (Scheme::Feedback, "(c) TVLQR on the raw reference"),
-    ];
-    let results: Vec<Result<(Scheme, &str, Metrics)>> = schemes
-        .par_iter()
-        .map(|(scheme, label)| {
-            let mut settings = p.settings.clone();
-            settings.controller.scheme = *scheme;
-            let q = Prepared {
-                settings,
-                reference: p.reference.clone(),
-                plan: None,
-            };
-            let (_, res) = simulate(&q, &ls.origin, false)?;
-            Ok((*scheme, *label, res.metrics))
-        })
-        .collect();
-    let mut rows = Vec::new();
-    for r in results {
-        rows.push(r?);
-    }
-    println!();
-    println!(
-        "comparison on {} (same seed {}):",
-        ls.origin, p.settings.simulation.seed
-    );
-    println!(
-        "{:<32} {:>9} {:>9} {:>9} {:>11} {:>9} {:>11} {:>9} {:>8}",
-        "scheme",
-        "lat RMS",
-        "lat max",
-        "lon RMS",
-        "head RMS",
-        "spd RMS",
-        "lat RMS",
-        "QP fail",
-        "resets"
-    );
-    println!(
-        "{:<32} {:>9} {:>9} {:>9} {:>11} {:>9} {:>11} {:>9} {:>8}",
-        "", "[m]", "[m]", "[m]", "[rad]", "[m/s]", "to nom [m]", "", ""
-    );
-    let mut csv_rows = Vec::new();
-    let mut json_rows = Vec::new();
-    for (scheme, label, m) in &rows {
-        println!(
-            "{:<32} {:>9.4} {:>9.4} {:>9.4} {:>11.5} {:>9.4} {:>11.4} {:>9} {:>8}",
-            label,
-            m.rms.lat,
-            m.max.lat,
-            m.rms.lon,
-            m.rms.heading,
-            m.rms.speed,
-            m.rms_to_nominal.lat,
-            m.qp.failures,
-            m.resets
-        );
-        csv_rows.push((scheme.as_str(), *m));
-        json_rows
-            .push(json!({"scheme": scheme.as_str(), "label": label, "metrics": metrics_json(m)}));
-    }
-    let mut w = csv::Writer::from_path(out.join("compare.csv"))?;
-    w.write_record([
-        "scheme",
-        "rms_lat",
-        "max_lat",
-        "rms_lon",
-        "max_lon",
-        "rms_heading",
-        "rms_speed",
-        "max_speed",
-        "qp_failures",
-        "resets",
-        "rms_lat_to_nominal",
-    ])?;
-    for (s, m) in csv_rows {
-        w.write_record([
-            s.to_string(),
-            io::format_num(m.rms.lat),
-            io::format_num(m.max.lat),
-            io::format_num(m.rms.lon),
-            io::format_num(m.max.lon),
-            io::format_num(m.rms.heading),
-            io::format_num(m.rms.speed),
-            io::format_num(m.max.speed),
-            m.qp.failures.to_string(),
-            m.resets.to_string(),
-            io::format_num(m.rms_to_nominal.lat),
-        ])?;
-    }
-    w.flush()?;
-    io::write_json(
-        &out.join("compare.json"),
-        &json!({"scenario": ls.origin, "rows": json_rows}),
-    )?;
-    Ok(())
+    crate::compare::table(ls, p, out).map(|_| ())
 }

@@ -296,3 +296,35 @@ fn control_step_allocates_nothing() {
     }
     assert_eq!(replans, steps / 5, "the optimizer ran every fifth step");
 }
+
+/// The baselines' control steps (filter, path projection, speed loop; for the lateral MPC
+/// also linearization, condensing and the warm-started QP solve every step) allocate
+/// nothing after setup, over the whole evasive lane change.
+#[test]
+fn baseline_steps_allocate_nothing() {
+    use mptrack::control::{Controller, Scheme};
+    let sc = Scenario::evasive_lane_change();
+    let plan = sc.plan().unwrap().unwrap();
+    for scheme in [Scheme::PurePursuit, Scheme::Stanley, Scheme::LateralMpc] {
+        let mut s = sc.closed_loop_settings();
+        s.controller.scheme = scheme;
+        let mut cl = mptrack::sim::ClosedLoop::new(&s, &plan.reference).unwrap();
+        let dt = cl.controller.dt();
+        let steps = (cl.duration / dt).round() as usize;
+        for k in 0..steps {
+            let t = cl.t0 + k as f64 * dt;
+            let (n, _) = allocations(|| {
+                let y = cl.sensor.measure(&cl.plant.state());
+                let out = cl.controller.step(t, &y);
+                cl.plant.advance(&out.u_cmd, dt);
+                out
+            });
+            assert_eq!(
+                n,
+                0,
+                "{}: step {k} (t = {t:.2} s) allocated {n} times",
+                scheme.as_str()
+            );
+        }
+    }
+}

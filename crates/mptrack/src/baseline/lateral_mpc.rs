@@ -170,7 +170,11 @@ impl std::fmt::Debug for LateralMpc {
 impl LateralMpc {
     /// Sets up the controller on `reference` (which must cover the run plus one horizon)
     /// and allocates every buffer.
-    pub fn new(settings: &BaselineSettings, setup: &Setup, reference: Reference) -> Result<Self, Error> {
+    pub fn new(
+        settings: &BaselineSettings,
+        setup: &Setup,
+        reference: Reference,
+    ) -> Result<Self, Error> {
         let s = settings.lateral_mpc;
         s.validate()?;
         let n = s.horizon;
@@ -324,7 +328,11 @@ impl Controller for LateralMpc {
         let u_prev = self.common.u_last[idx::DELTA_IN];
         self.linearize(proj.t);
         self.condense(u_prev);
-        let warm = if self.has_warm { Some(&self.warm) } else { None };
+        let warm = if self.has_warm {
+            Some(&self.warm)
+        } else {
+            None
+        };
         let mut info = self.solver.solve(&self.qp, warm);
         info.solve_time = started.elapsed();
         let delta = if info.status == SolveStatus::Solved {
@@ -359,8 +367,7 @@ mod tests {
     #[test]
     fn condensed_prediction_equals_stage_by_stage_simulation() {
         let reference = arc_reference(20.0, 80.0, 0.1, 200);
-        let mut c =
-            LateralMpc::new(&BaselineSettings::default(), &setup(), reference).unwrap();
+        let mut c = LateralMpc::new(&BaselineSettings::default(), &setup(), reference).unwrap();
         c.x0 = Vector3::new(0.3, -0.02, 0.01);
         c.linearize(1.0);
         c.condense(0.0);
@@ -380,8 +387,7 @@ mod tests {
     #[test]
     fn straight_reference_with_zero_error_gives_zero_steering() {
         let reference = arc_reference(20.0, f64::INFINITY, 0.1, 300);
-        let mut c =
-            LateralMpc::new(&BaselineSettings::default(), &setup(), reference).unwrap();
+        let mut c = LateralMpc::new(&BaselineSettings::default(), &setup(), reference).unwrap();
         for k in 0..100 {
             let t = 0.02 * k as f64;
             let out = c.step(t, &State::new(20.0 * t, 0.0, 0.0, 0.0, 20.0, 0.0));
@@ -396,6 +402,9 @@ mod tests {
             horizon: 0,
             ..Default::default()
         };
-        assert_eq!(s.validate().unwrap_err().field, "baseline.lateral_mpc.horizon");
+        assert_eq!(
+            s.validate().unwrap_err().field,
+            "baseline.lateral_mpc.horizon"
+        );
     }
 }

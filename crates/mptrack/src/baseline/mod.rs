@@ -102,6 +102,8 @@ pub(crate) struct Common {
     u_min: Input,
     u_max: Input,
     dt: f64,
+    /// Preview of the acceleration feedforward \[s\].
+    preview: f64,
     wheelbase: f64,
     /// Last command (drives the filter; `u(t-1)` of the MPC's rate limit).
     u_last: Input,
@@ -125,6 +127,7 @@ impl Common {
             u_min: setup.u_min,
             u_max: setup.u_max,
             dt: setup.dt,
+            preview: speed.preview,
             wheelbase: setup.vehicle.wheelbase,
             u_last: Input::zeros(),
         })
@@ -135,10 +138,12 @@ impl Common {
         self.filter.update(y, &self.u_last)
     }
 
-    /// `(v_ref(t), a_ref(t))`, `a_ref` a central difference over one feedback step.
+    /// `(v_ref(t), a_ref(t + t_pre))`, `a_ref` a central difference over one feedback
+    /// step, `t_pre` = `[baseline.speed] preview`.
     fn speed_target(&self, t: f64) -> (f64, f64) {
         let h = 0.5 * self.dt;
-        let a = (self.reference.sample(t + h)[idx::V] - self.reference.sample(t - h)[idx::V])
+        let tp = t + self.preview;
+        let a = (self.reference.sample(tp + h)[idx::V] - self.reference.sample(tp - h)[idx::V])
             / self.dt;
         (self.reference.sample(t)[idx::V], a)
     }

@@ -35,9 +35,11 @@ use crate::reference::Reference;
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PurePursuitSettings {
-    /// Look-ahead per unit speed `k_v` \[s\]. Default 0.6 (measured: the smallest lateral RMS
-    /// on `scenarios/lane_change.toml` and the evasive lane change among 0.3-1.5 s with the
-    /// 0.25 s steering lag; shorter look-aheads oscillate).
+    /// Look-ahead per unit speed `k_v` \[s\]. Default 0.3 (measured over
+    /// `scenarios/lane_change.toml`, `double_lane_change.toml` and the evasive lane change
+    /// among 0.1-1.5 s: the lateral RMS grows with `k_v` above 0.25 s (the car cuts the
+    /// corners) and the loop oscillates at the steering limit below 0.15 s against the
+    /// 0.25 s steering lag; 0.3 s keeps a factor 2 from that).
     pub lookahead_gain: f64,
     /// Look-ahead at standstill `l_0` \[m\]. Default 2.0.
     pub lookahead_offset: f64,
@@ -50,7 +52,7 @@ pub struct PurePursuitSettings {
 impl Default for PurePursuitSettings {
     fn default() -> Self {
         Self {
-            lookahead_gain: 0.6,
+            lookahead_gain: 0.3,
             lookahead_offset: 2.0,
             lookahead_min: 3.0,
             lookahead_max: 40.0,
@@ -112,7 +114,11 @@ pub struct PurePursuit {
 
 impl PurePursuit {
     /// Sets up the controller on `reference` (which must cover the run).
-    pub fn new(settings: &BaselineSettings, setup: &Setup, reference: Reference) -> Result<Self, Error> {
+    pub fn new(
+        settings: &BaselineSettings,
+        setup: &Setup,
+        reference: Reference,
+    ) -> Result<Self, Error> {
         settings.pure_pursuit.validate()?;
         let path = Path::rear(&reference);
         Ok(Self {
@@ -182,7 +188,10 @@ mod tests {
             let proj = path.project(q);
             let g = path.lookahead(&proj, q, bs.pure_pursuit.lookahead(10.0));
             let (gamma, delta) = steering(q, x[idx::THETA], g, 2.8);
-            assert!((gamma * r - 1.0).abs() < CURVATURE_TOL, "vertex {j}: {gamma}");
+            assert!(
+                (gamma * r - 1.0).abs() < CURVATURE_TOL,
+                "vertex {j}: {gamma}"
+            );
             assert!((delta - (2.8 / r).atan()).abs() < CURVATURE_TOL);
         }
     }
@@ -206,6 +215,6 @@ mod tests {
         assert_eq!(s.lookahead(0.0), 3.0);
         assert_eq!(s.lookahead(-5.0), 3.0);
         assert_eq!(s.lookahead(100.0), 40.0);
-        assert!((s.lookahead(20.0) - 14.0).abs() < 1e-12);
+        assert!((s.lookahead(20.0) - 8.0).abs() < 1e-12);
     }
 }

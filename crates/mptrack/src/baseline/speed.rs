@@ -30,23 +30,30 @@ pub struct SpeedSettings {
     /// Proportional gain `k_p` [1/s]: acceleration per unit speed error. Default 1.0 (a
     /// speed-error time constant of 1 s, slow against the 0.4 s acceleration lag).
     pub kp: f64,
-    /// Integral gain `k_i` [1/s^2]. Default 0.1 (the integrator's zero at 0.1 rad/s, a
-    /// decade below the proportional bandwidth).
+    /// Integral gain `k_i` [1/s^2]. Default 0.3 (measured with `k_p = 1` and `preview =
+    /// 0.4` over `scenarios/lane_change.toml`, `double_lane_change.toml` and the evasive
+    /// lane change among 0.1-1: it halves the along-track error of 0.1 and never
+    /// saturates the acceleration box; larger `k_p` or `k_i` do).
     pub ki: f64,
     /// Derivative gain `k_d` \[-\]. Default 0 (the derivative of the speed error is the
     /// acceleration error, which the reference feedforward already supplies).
     pub kd: f64,
     /// Bound on the integral `|I|` \[m\]. Default 5.
     pub integral_limit: f64,
+    /// Preview `t_pre` of the feedforward \[s\]: `a_ref` is taken at `t + t_pre`.
+    /// Default 0.4, the time constant `1 / lambda_2` of the default acceleration lag,
+    /// which the preview compensates for references whose acceleration ramps.
+    pub preview: f64,
 }
 
 impl Default for SpeedSettings {
     fn default() -> Self {
         Self {
             kp: 1.0,
-            ki: 0.1,
+            ki: 0.3,
             kd: 0.0,
             integral_limit: 5.0,
+            preview: 0.4,
         }
     }
 }
@@ -57,7 +64,8 @@ impl SpeedSettings {
         non_negative(format!("{section}.kp"), self.kp)?;
         non_negative(format!("{section}.ki"), self.ki)?;
         non_negative(format!("{section}.kd"), self.kd)?;
-        positive(format!("{section}.integral_limit"), self.integral_limit)
+        positive(format!("{section}.integral_limit"), self.integral_limit)?;
+        non_negative(format!("{section}.preview"), self.preview)
     }
 }
 
@@ -116,13 +124,13 @@ mod tests {
     #[test]
     fn pi_law_by_hand() {
         let mut l = SpeedLoop::new(SpeedSettings::default());
-        // e = 2: 0.5 + 1.0 * 2 + 0.1 * 0 = 2.5; then I = 2 * 0.02 = 0.04.
+        // e = 2: 0.5 + 1.0 * 2 + 0.3 * 0 = 2.5; then I = 2 * 0.02 = 0.04.
         let a = l.step(20.0, 0.5, 18.0, 0.02, -4.0, 2.5);
         assert!((a - 2.5).abs() < ARITH_TOL);
         assert!((l.integral() - 0.04).abs() < ARITH_TOL);
-        // Second step: 0.5 + 2 + 0.1 * 0.04 = 2.504 > 2.5 with e > 0: no integration.
+        // Second step: 0.5 + 2 + 0.3 * 0.04 = 2.512 > 2.5 with e > 0: no integration.
         let a = l.step(20.0, 0.5, 18.0, 0.02, -4.0, 2.5);
-        assert!((a - 2.504).abs() < ARITH_TOL);
+        assert!((a - 2.512).abs() < ARITH_TOL);
         assert!((l.integral() - 0.04).abs() < ARITH_TOL);
     }
 }

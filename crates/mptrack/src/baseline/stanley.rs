@@ -36,9 +36,11 @@ use crate::reference::{Reference, wrap_angle};
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct StanleySettings {
-    /// Cross-track gain `k` [1/s]. Default 1.0 (measured: among 0.5-5 it gives the
-    /// smallest lateral RMS on `scenarios/lane_change.toml` and the evasive lane change
-    /// with the 0.25 s steering lag, which larger gains set oscillating).
+    /// Cross-track gain `k` [1/s]. Default 3.0 (measured over
+    /// `scenarios/lane_change.toml`, `double_lane_change.toml` and the evasive lane change
+    /// among 0.5-40: the lateral RMS falls with `k` up to 5, and from 8 on the loop
+    /// oscillates at the steering limit against the 0.25 s steering lag; 3 keeps a factor
+    /// 2.7 from that).
     pub gain: f64,
     /// Softening speed `k_soft` [m/s]. Default 1.0.
     pub softening: f64,
@@ -47,7 +49,7 @@ pub struct StanleySettings {
 impl Default for StanleySettings {
     fn default() -> Self {
         Self {
-            gain: 1.0,
+            gain: 3.0,
             softening: 1.0,
         }
     }
@@ -78,7 +80,11 @@ pub struct Stanley {
 
 impl Stanley {
     /// Sets up the controller on `reference` (which must cover the run).
-    pub fn new(settings: &BaselineSettings, setup: &Setup, reference: Reference) -> Result<Self, Error> {
+    pub fn new(
+        settings: &BaselineSettings,
+        setup: &Setup,
+        reference: Reference,
+    ) -> Result<Self, Error> {
         settings.stanley.validate()?;
         let path = Path::front(&reference, setup.vehicle.wheelbase);
         Ok(Self {
@@ -138,7 +144,11 @@ mod tests {
         let reference = arc_reference(9.0, f64::INFINITY, 0.1, 100);
         let mut c = Stanley::new(&bs, &s, reference).unwrap();
         let out = c.step(0.0, &State::new(3.0, 0.5, 0.0, 0.0, 9.0, 0.0));
-        assert!((out.u_cmd[0] + 0.124_354_994_546_761_4).abs() < LAW_TOL, "{}", out.u_cmd[0]);
+        assert!(
+            (out.u_cmd[0] + 0.124_354_994_546_761_4).abs() < LAW_TOL,
+            "{}",
+            out.u_cmd[0]
+        );
         // Heading error alone: the car turned 0.05 rad left of the path steers 0.05 right.
         let mut c = Stanley::new(&bs, &s, arc_reference(9.0, f64::INFINITY, 0.1, 100)).unwrap();
         let th: f64 = 0.05;
@@ -175,6 +185,10 @@ mod tests {
         // from chords: (theta_{j+1} - theta_{j-1}) / (2 chord) overestimates 1/R by the
         // relative (d phi)^2 / 24 = (1.5 / 60)^2 / 24 = 2.6e-5, i.e. 1e-6 rad of steer.
         const CHORD_TOL: f64 = 1e-5;
-        assert!((out.u_cmd[0] - (2.8 / r).atan()).abs() < CHORD_TOL, "{}", out.u_cmd[0]);
+        assert!(
+            (out.u_cmd[0] - (2.8 / r).atan()).abs() < CHORD_TOL,
+            "{}",
+            out.u_cmd[0]
+        );
     }
 }
