@@ -267,7 +267,7 @@ fn run_writes_log_metrics_plots_report_and_comparison() {
     assert!(report.contains("<svg") && !report.contains("src=\"http"));
     let (h, n) = csv_header_and_rows(&out.join("compare.csv"));
     assert_eq!(h[0], "scheme");
-    assert_eq!(n, 3);
+    assert_eq!(n, 6);
     for f in [
         "tracking.svg",
         "tracking.png",
@@ -289,4 +289,80 @@ fn a_scene_the_planner_cannot_solve_is_an_error() {
     fs::write(dir.path().join("blocked.toml"), scene).unwrap();
     let o = mptrack(&["run", "blocked.toml", "--out", "r"], dir.path());
     expect_error(&o, &["blocked.toml", "no feasible candidate"]);
+}
+
+#[test]
+fn compare_writes_one_table_over_every_scheme() {
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenarios/lane_change.toml");
+    let o = mptrack(
+        &[
+            "compare",
+            scenario.to_str().unwrap(),
+            "--out",
+            "c",
+            "--seed",
+            "3",
+        ],
+        dir.path(),
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = dir.path().join("c");
+    let schemes = [
+        "feedforward",
+        "full",
+        "feedback",
+        "pure_pursuit",
+        "stanley",
+        "lateral_mpc",
+    ];
+    let (h, n) = csv_header_and_rows(&out.join("compare.csv"));
+    // The columns of earlier versions first, unchanged, then the new ones.
+    let want = [
+        "scheme",
+        "rms_lat",
+        "max_lat",
+        "rms_lon",
+        "max_lon",
+        "rms_heading",
+        "rms_speed",
+        "max_speed",
+        "qp_failures",
+        "resets",
+        "rms_lat_to_nominal",
+        "max_abs_lateral_accel",
+        "max_abs_jerk",
+        "max_abs_steer_rate",
+        "saturated_steps",
+        "qp_solves",
+        "solve_time_p50_us",
+        "solve_time_p99_us",
+    ];
+    assert_eq!(h, want);
+    assert_eq!(n, schemes.len());
+    let text = fs::read_to_string(out.join("compare.csv")).unwrap();
+    assert!(!text.to_lowercase().contains("nan"), "{text}");
+    let j: serde_json::Value =
+        serde_json::from_str(&fs::read_to_string(out.join("compare.json")).unwrap()).unwrap();
+    assert_eq!(j["seed"], 3);
+    let rows = j["rows"].as_array().unwrap();
+    for (row, scheme) in rows.iter().zip(schemes) {
+        assert_eq!(row["scheme"], scheme);
+        for c in &want[1..16] {
+            assert!(row[*c].is_number(), "{scheme}.{c}");
+        }
+        let qp = ["feedforward", "full", "lateral_mpc"].contains(&scheme);
+        for c in ["solve_time_p50_us", "solve_time_p99_us"] {
+            assert_eq!(row[c].is_number(), qp, "{scheme}.{c}");
+            assert_eq!(row[c].is_null(), !qp, "{scheme}.{c}");
+        }
+        assert!(row["metrics"]["rms"]["lat"].is_number());
+    }
+    assert_eq!(j["units"]["rms_lat"], "m");
+    let md = fs::read_to_string(out.join("compare.md")).unwrap();
+    for scheme in schemes {
+        assert!(md.contains(&format!("| {scheme} |")), "{md}");
+    }
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(stdout.contains("lateral MPC"), "{stdout}");
 }
