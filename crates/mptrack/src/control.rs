@@ -109,9 +109,9 @@ pub enum AntiWindup {
     None,
 }
 
-/// Which parts of the scheme run.
+/// Which parts of the scheme run, or which baseline controller replaces it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
+#[serde(rename_all = "snake_case")]
 pub enum Scheme {
     /// Trajectory optimization + TVLQR (the paper's scheme).
     #[default]
@@ -121,6 +121,13 @@ pub enum Scheme {
     /// The TVLQR alone about the raw reference, with the reference-derived input as
     /// feedforward; no trajectory optimization.
     Feedback,
+    /// Baseline: pure pursuit + PI speed loop ([`crate::baseline::pure_pursuit`]).
+    PurePursuit,
+    /// Baseline: Stanley + PI speed loop ([`crate::baseline::stanley`]).
+    Stanley,
+    /// Baseline: Autoware-style lateral linear MPC + PID speed loop
+    /// ([`crate::baseline::lateral_mpc`]).
+    LateralMpc,
 }
 
 impl Scheme {
@@ -130,6 +137,9 @@ impl Scheme {
             Scheme::Full => "full",
             Scheme::Feedforward => "feedforward",
             Scheme::Feedback => "feedback",
+            Scheme::PurePursuit => "pure_pursuit",
+            Scheme::Stanley => "stanley",
+            Scheme::LateralMpc => "lateral_mpc",
         }
     }
 }
@@ -138,7 +148,8 @@ impl Scheme {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ControllerSettings {
-    /// `"full"`, `"feedforward"` or `"feedback"`. Default `"full"`.
+    /// `"full"`, `"feedforward"` or `"feedback"`, or a baseline: `"pure_pursuit"`,
+    /// `"stanley"`, `"lateral_mpc"` (see [`crate::baseline`]). Default `"full"`.
     pub scheme: Scheme,
     /// `"nominal"` (the paper) or `"measured"`. Default `"nominal"`. On the kinematic plant
     /// `"measured"` tracks 3-10 times closer (the nominal drifts with the prediction model's
@@ -623,7 +634,8 @@ impl FeedbackFeedforward {
         let mut reset = false;
         let mut new_nominal = false;
         let solve = match self.settings.scheme {
-            Scheme::Feedback => {
+            // The baselines are built by `crate::baseline`, never with this scheme.
+            Scheme::Feedback | Scheme::PurePursuit | Scheme::Stanley | Scheme::LateralMpc => {
                 self.load_reference_nominal(t);
                 new_nominal = true;
                 None
