@@ -390,7 +390,7 @@ impl FeedbackFeedforward {
         let dt_opt = optimizer_settings.dt;
         let dt_fb = lqr_settings.dt;
         let ratio_f = dt_opt / dt_fb;
-        if !(ratio_f.is_finite() && ratio_f >= 0.5 && ratio_f <= 1e6) {
+        if !(0.5..=1e6).contains(&ratio_f) {
             return Err(SettingsError::new(
                 "feedback.dt",
                 format!("must divide optimizer.dt = {dt_opt} s into whole steps, got {dt_fb} s"),

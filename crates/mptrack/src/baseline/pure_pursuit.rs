@@ -174,12 +174,14 @@ mod tests {
         let r = 50.0;
         let reference = arc_reference(10.0, r, 0.1, 400);
         let chord = 2.0 * r * (8.0 / (2.0 * r)).sin();
-        let mut bs = BaselineSettings::default();
-        bs.pure_pursuit = PurePursuitSettings {
-            lookahead_gain: 0.0,
-            lookahead_offset: chord,
-            lookahead_min: 1.0,
-            lookahead_max: 100.0,
+        let bs = BaselineSettings {
+            pure_pursuit: PurePursuitSettings {
+                lookahead_gain: 0.0,
+                lookahead_offset: chord,
+                lookahead_min: 1.0,
+                lookahead_max: 100.0,
+            },
+            ..Default::default()
         };
         let mut path = Path::rear(&reference);
         for j in [0usize, 17, 100] {
