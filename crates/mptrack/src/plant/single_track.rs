@@ -11,8 +11,9 @@
 //!
 //! ```text
 //! F      = clamp(F(a_r, v), ±mu m g)                  powertrain/brake force at the tyres
-//! a_x    = (F - F_aero(v) - F_roll) / m               quasi-static longitudinal acceleration
-//! F_zf   = m (g l_r - a_x h) / L,  F_zr = m (g l_f + a_x h) / L      (each clamped >= 0)
+//! a_x    = (F_xf cos(delta) - F_yf sin(delta) + F_xr - F_aero(v) - F_roll) / m
+//!                                                     body-axis acceleration of the CG
+//! F_zf   = m (g l_r - a_x h) / L,  F_zr = m (g l_f + a_x h) / L      (quasi-static, >= 0)
 //! F_xi   = F F_zi / (F_zf + F_zr)                     ideal (load-proportional) split
 //! k      = sqrt(1 - (F / (mu m g))^2)                 friction ellipse, same on both axles
 //! alpha_f = delta - atan2(v_y + l_f r, v),  alpha_r = -atan2(v_y - l_r r, v)
@@ -34,8 +35,9 @@
 //! `|F| / (mu m g)` of their friction and the ellipse factor `k` is the same on both; the
 //! longitudinal force is taken as commanded (no wheel-slip dynamics) but clipped at the road's
 //! `mu m g` (inactive at the defaults, where 4 and 8 m/s^2 are below `mu g = 10.3` m/s^2);
-//! the load transfer uses `a_x` from the force balance along the body axis, without the small
-//! tyre-drag and `r v_y` terms, which keeps it explicit (no algebraic loop).
+//! the load transfer is quasi-static (no pitch dynamics), and since `a_x` depends on the
+//! loads through `F_yf`, one fixed-point pass resolves it, which keeps the right-hand side
+//! explicit.
 //!
 //! **Low speed.** The slip angles are singular at `v -> 0`. Below `blend_speed_low` the
 //! plant uses the kinematic equations (rear-axle velocity along the heading, `theta' = v
@@ -207,14 +209,29 @@ fn tyre_force(p: &PlantParams, a_r: f64, v: f64) -> f64 {
     p.actuator_force(a_r, v).clamp(-f_max, f_max)
 }
 
-/// The axle forces at state `z`; needs `v > 0`.
+/// The axle forces at state `z`; needs `v > 0`. The load transfer uses the body-axis
+/// acceleration `a_x = (F_xf cos(delta) - F_yf sin(delta) + F_xr - F_aero - F_roll) / m`,
+/// which depends on the loads through `F_yf`: one fixed-point pass from the loads at
+/// `a_x0 = (F - F_aero - F_roll) / m` (module doc). The pass's loop gain is about
+/// `(F_yf / F_zf) sin(delta) h / L < 0.05`, so the residual is under 5 % of the tyre-drag
+/// term `F_yf sin(delta) / m`.
 pub(crate) fn axle_forces(p: &PlantParams, z: &SingleTrackState) -> AxleForces {
+    let v = z[idx::V];
+    let f = tyre_force(p, z[A_R], v.max(0.0));
+    let first = forces_at(p, z, f, p.net_accel(f, v));
+    let (sd, cd) = z[idx::DELTA].sin_cos();
+    let body_x = first.fx_f * cd - first.fy_f * sd + first.fx_r;
+    let a_x = (body_x - p.aero_force(v) - p.rolling_force()) / p.mass;
+    forces_at(p, z, f, a_x)
+}
+
+/// The axle forces at state `z` for the longitudinal tyre force `f` \[N\] and the load
+/// transfer of the acceleration `a_x` [m/s^2] (module doc).
+fn forces_at(p: &PlantParams, z: &SingleTrackState, f: f64, a_x: f64) -> AxleForces {
     let st = &p.single_track;
     let (m, wheelbase, mu) = (p.mass, p.wheelbase, st.friction);
     let (lf, lr) = (st.cg_to_front_axle, wheelbase - st.cg_to_front_axle);
     let (delta, v, v_y, r) = (z[idx::DELTA], z[idx::V], z[V_Y], z[R]);
-    let f = tyre_force(p, z[A_R], v.max(0.0));
-    let a_x = p.net_accel(f, v);
     let fz_f = (m * (GRAVITY * lr - a_x * st.cg_height) / wheelbase).max(0.0);
     let fz_r = (m * (GRAVITY * lf + a_x * st.cg_height) / wheelbase).max(0.0);
     let share = f / (fz_f + fz_r);
@@ -236,7 +253,7 @@ pub(crate) fn axle_forces(p: &PlantParams, z: &SingleTrackState) -> AxleForces {
 
 /// The kinematic values `(v_yk, r_k) = (l_r r_k, v tan(delta) / L)` of the lateral states.
 pub(crate) fn kinematic_lateral(p: &PlantParams, v: f64, delta: f64) -> (f64, f64) {
-    let r = v * delta.tan() / p.wheelbase;
+    let r = v / p.wheelbase * delta.tan();
     ((p.wheelbase - p.single_track.cg_to_front_axle) * r, r)
 }
 
@@ -298,4 +315,291 @@ pub(crate) fn derivative(p: &PlantParams, z: &SingleTrackState, u: &Input) -> Si
         return k;
     }
     k + (dynamic(p, z, u) - k) * w
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::State;
+    use crate::plant::{Plant, PlantModel};
+
+    /// Control interval of the tests \[s\] (the simulator's TVLQR rate).
+    const DT: f64 = 0.02;
+    /// How far below the steady-state friction limit the ramp's peak may stay: the magic
+    /// formula is within 0.3 % of `D` over +-0.02 rad around its peak slip, and the ramp
+    /// (0.015 rad/s of steering) passes that in ~1 s, slowly against the ~0.05 s lateral
+    /// modes; 1 % covers both.
+    const SATURATION_SHORTFALL: f64 = 0.01;
+    /// Gain of the tests' proportional speed hold [1/s].
+    const SPEED_GAIN: f64 = 2.0;
+
+    fn single_track(st: SingleTrackParams) -> PlantParams {
+        PlantParams {
+            model: PlantModel::SingleTrack,
+            single_track: st,
+            ..Default::default()
+        }
+    }
+
+    /// The default car with a front axle of `factor` times the stiffness: it understeers.
+    fn understeering(factor: f64) -> SingleTrackParams {
+        let mut st = SingleTrackParams::default();
+        st.front_tyre.b *= factor;
+        st
+    }
+
+    /// Acceleration command that holds `v_ref` against the resistances (P control).
+    fn hold_speed(p: &Plant, v_ref: f64) -> f64 {
+        let params = p.params();
+        let v = p.internal_state()[idx::V];
+        (params.aero_force(v) + params.rolling_force()) / params.mass + SPEED_GAIN * (v_ref - v)
+    }
+
+    /// Cornering stiffnesses `(C_af, C_ar)` [N/rad] at the plant's current axle loads.
+    fn stiffnesses(p: &Plant) -> (f64, f64) {
+        let st = &p.params().single_track;
+        let f = p.axle_forces().unwrap();
+        (
+            st.front_tyre.cornering_stiffness(st.friction * f.fz_f),
+            st.rear_tyre.cornering_stiffness(st.friction * f.fz_r),
+        )
+    }
+
+    /// Runs a steady turn at `v` with the steering command `delta_in` for `t_end` seconds.
+    fn steady_turn(params: PlantParams, v: f64, delta_in: f64, t_end: f64) -> Plant {
+        let mut p = Plant::new(params, &State::new(0.0, 0.0, 0.0, 0.0, v, 0.0)).unwrap();
+        for _ in 0..(t_end / DT).round() as usize {
+            let u = Input::new(delta_in, hold_speed(&p, v));
+            p.advance(&u, DT);
+        }
+        p
+    }
+
+    /// Second-order terms the linear slip analysis leaves out, relative to the slip angle:
+    /// the magic formula's cubic term `c_3 (B alpha)^2` with `c_3 = (1 + E) / 3 + C^2 / 6`
+    /// (Taylor expansion of `sin(C atan(...))`), the `cos(delta)` of the front force
+    /// (`delta^2 / 2`), and `atan(x) = x - x^3 / 3` in the slip definitions (`x^2 / 3`, `x`
+    /// the slip angle or `delta`). Returns `sum_i (c_3 (B_i alpha_i)^2 + delta^2) alpha_i`
+    /// plus the front drive force's share of the lateral load: `F_xf sin(delta)` relieves
+    /// `F_yf`, moving `alpha_f` by `F_xf tan(delta) / C_af`.
+    fn second_order_slip(p: &Plant, alpha: (f64, f64), delta: f64) -> f64 {
+        let st = &p.params().single_track;
+        let c3 = |t: &MagicFormula| (1.0 + t.e) / 3.0 + t.c * t.c / 6.0;
+        let term = |t: &MagicFormula, a: f64| (c3(t) * (t.b * a).powi(2) + delta * delta) * a.abs();
+        let drive = p.axle_forces().map_or(0.0, |f| {
+            (f.fx_f * delta.tan()).abs() / st.front_tyre.cornering_stiffness(st.friction * f.fz_f)
+        });
+        term(&st.front_tyre, alpha.0) + term(&st.rear_tyre, alpha.1) + drive
+    }
+
+    #[test]
+    fn default_geometry_follows_the_bmw_320i() {
+        let st = SingleTrackParams::default();
+        let (l, lf) = (2.8, st.cg_to_front_axle);
+        // l_f / L and the dynamic index I_z / (m l_f l_r) of CommonRoad's vehicle 2.
+        assert!((lf / l - 1.1562 / 2.5789).abs() < 1e-12);
+        let index = st.yaw_inertia / (1600.0 * lf * (l - lf));
+        let bmw_index = 1791.6 / (1093.3 * 1.1562 * 1.4227);
+        assert!((index - bmw_index).abs() < 1e-12, "{index} vs {bmw_index}");
+        assert!(st.validate(l).is_ok());
+    }
+
+    #[test]
+    fn small_lateral_acceleration_steady_turn_agrees_with_kinematic_plant() {
+        // a_y = 0.5 m/s^2 at 10 m/s: R = 200 m.
+        let (v, a_y) = (10.0, 0.5);
+        let l = PlantParams::default().wheelbase;
+        let delta_in = (l * a_y / (v * v)).atan();
+        let kin = steady_turn(PlantParams::default(), v, delta_in, 15.0);
+        for st in [SingleTrackParams::default(), understeering(0.7)] {
+            let p = steady_turn(single_track(st), v, delta_in, 15.0);
+            let x = p.state();
+            let (c_af, c_ar) = stiffnesses(&p);
+            // Predicted slip angles: each axle carries its yaw-balance share of m a_y, at
+            // the reached a_y = v r (the understeering car turns less than aimed).
+            let (m, lf) = (p.params().mass, st.cg_to_front_axle);
+            let lr = l - lf;
+            let a = x[idx::V] * p.yaw_rate();
+            let alpha_f = m * lr / l * a / c_af;
+            let alpha_r = m * lf / l * a / c_ar;
+            let slack = second_order_slip(&p, (alpha_f, alpha_r), x[idx::DELTA]);
+            // Yaw rate against the kinematic law at the same speed and steering angle:
+            // L r / v = delta - (alpha_f - alpha_r) (small angles).
+            let r_k = kinematic_lateral(p.params(), x[idx::V], x[idx::DELTA]).1;
+            let dr = (p.yaw_rate() - r_k).abs();
+            let bound_r = v / l * ((alpha_f - alpha_r).abs() + slack);
+            assert!(dr <= bound_r, "yaw rate off by {dr} > {bound_r}");
+            // Sideways slide of the rear axle: v_yr = -v tan(alpha_r).
+            let slide = p.rear_lateral_velocity() + v * alpha_r;
+            assert!(slide.abs() <= v * slack, "rear slide off by {slide}");
+            // Same speed and steering to the speed loop's and the tyre drag's effect:
+            // the drag F_yf sin(delta) ~ m a_y delta l_r / L costs v' / k_v in speed.
+            let drag = m * a_y * delta_in * lr / l / m;
+            assert!((x[idx::V] - kin.state()[idx::V]).abs() <= drag / SPEED_GAIN);
+            assert_eq!(x[idx::DELTA], kin.state()[idx::DELTA]);
+        }
+    }
+
+    #[test]
+    fn gentle_slalom_agrees_with_kinematic_plant() {
+        // Sine steer of 0.5 Hz at 15 m/s, peak lateral acceleration ~ 0.5 m/s^2.
+        let (v, a_peak, f_hz) = (15.0, 0.5, 0.5);
+        let base = PlantParams::default();
+        let l = base.wheelbase;
+        let omega = 2.0 * std::f64::consts::PI * f_hz;
+        // Steering lag gain at omega: 1 / sqrt(1 + (omega / lambda_1)^2).
+        let gain = 1.0 / (1.0 + (omega / base.steer_lag).powi(2)).sqrt();
+        let amp = l * a_peak / (v * v) / gain;
+        let st = SingleTrackParams::default();
+        let x0 = State::new(0.0, 0.0, 0.0, 0.0, v, 0.0);
+        let mut kin = Plant::new(base, &x0).unwrap();
+        let mut dynp = Plant::new(single_track(st), &x0).unwrap();
+        let (mut dtheta_max, mut dy_max, mut r_max) = (0.0_f64, 0.0_f64, 0.0_f64);
+        let mut slide_max = 0.0_f64;
+        for k in 0..(8.0 / DT) as usize {
+            let t = k as f64 * DT;
+            let d = amp * (omega * t).sin();
+            kin.advance(&Input::new(d, hold_speed(&kin, v)), DT);
+            dynp.advance(&Input::new(d, hold_speed(&dynp, v)), DT);
+            let (a, b) = (kin.state(), dynp.state());
+            dtheta_max = dtheta_max.max((a[idx::THETA] - b[idx::THETA]).abs());
+            dy_max = dy_max.max((a[idx::Y] - b[idx::Y]).abs());
+            r_max = r_max.max(dynp.yaw_rate().abs());
+            slide_max = slide_max.max(dynp.rear_lateral_velocity().abs());
+        }
+        // From m a_y = F_yf + F_yr and I_z r' = l_f F_yf - l_r F_yr (small angles),
+        // alpha_f - alpha_r = K a_y + I_z r' / L (1/C_af + 1/C_ar); the car is neutral
+        // (K = 0), so theta - theta_k = v / L * int(alpha_f - alpha_r) = c (r - r(0)) with
+        // c = v I_z / L^2 (1/C_af + 1/C_ar), and |r - r(0)| <= 2 max |r|.
+        let (m, g, mu) = (base.mass, GRAVITY, st.friction);
+        let lf = st.cg_to_front_axle;
+        let lr = l - lf;
+        let c_af = st.front_tyre.cornering_stiffness(mu * m * g * lr / l);
+        let c_ar = st.rear_tyre.cornering_stiffness(mu * m * g * lf / l);
+        let c = v * st.yaw_inertia / (l * l) * (1.0 / c_af + 1.0 / c_ar);
+        let a_max = v * r_max;
+        let alpha_r = (m * lf / l * a_max + st.yaw_inertia * omega * r_max / l) / c_ar;
+        let alpha_f = (m * lr / l * a_max + st.yaw_inertia * omega * r_max / l) / c_af;
+        let rel = 1.0 + second_order_slip(&dynp, (alpha_f, alpha_r), amp) / (alpha_f + alpha_r);
+        let bound_theta = c * 2.0 * r_max * rel;
+        assert!(dtheta_max <= bound_theta, "{dtheta_max} > {bound_theta}");
+        // The rear axle slides sideways at v_yr = -v alpha_r.
+        assert!(
+            slide_max <= v * alpha_r * rel,
+            "{slide_max} > {}",
+            v * alpha_r
+        );
+        // Lateral offset: y - y_k = int(v (theta - theta_k) + v_yr); both terms oscillate
+        // at omega, and the heading itself swings by at most 2 max|r| / omega, so
+        // |y - y_k| <= v c 2 (2 r_max / omega) + 2 v alpha_r / omega.
+        let bound_y = (v * c * 4.0 * r_max / omega + 2.0 * v * alpha_r / omega) * rel;
+        assert!(dy_max <= bound_y, "{dy_max} > {bound_y}");
+    }
+
+    #[test]
+    fn steady_cornering_gives_the_analytic_understeer_gradient() {
+        let v = 15.0;
+        for st in [SingleTrackParams::default(), understeering(0.7)] {
+            let params = single_track(st);
+            let (m, l, lf) = (params.mass, params.wheelbase, st.cg_to_front_axle);
+            let lr = l - lf;
+            for a_y in [0.5, 1.0, 2.0, 3.0] {
+                // Aim with the static-load gradient, then measure.
+                let c_f0 = st
+                    .front_tyre
+                    .cornering_stiffness(st.friction * m * GRAVITY * lr / l);
+                let c_r0 = st
+                    .rear_tyre
+                    .cornering_stiffness(st.friction * m * GRAVITY * lf / l);
+                let k0 = m / l * (lr / c_f0 - lf / c_r0);
+                let delta_in = l * a_y / (v * v) + k0 * a_y;
+                let p = steady_turn(params, v, delta_in, 15.0);
+                let x = p.state();
+                let (vx, r, delta) = (x[idx::V], p.yaw_rate(), x[idx::DELTA]);
+                let (c_af, c_ar) = stiffnesses(&p);
+                let k = m / l * (lr / c_af - lf / c_ar);
+                let a = vx * r; // steady state: v_y' = 0
+                let predicted = l * r / vx + k * a;
+                let alpha = (m * lr / l * a / c_af, m * lf / l * a / c_ar);
+                let tol = second_order_slip(&p, alpha, delta);
+                assert!(
+                    (delta - predicted).abs() <= tol,
+                    "a_y {a}: delta {delta} vs L/R + K a_y = {predicted} (tol {tol})"
+                );
+                if st == SingleTrackParams::default() {
+                    // Same normalised tyre on both axles: neutral steer at the static loads.
+                    assert!(k0.abs() <= 1e-12 * m / l * lr / c_f0, "K = {k0}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn ramp_steer_saturates_at_mu_g() {
+        let v = 20.0;
+        for st in [SingleTrackParams::default(), understeering(0.7)] {
+            let params = single_track(st);
+            let mu_g = st.friction * GRAVITY;
+            let x0 = State::new(0.0, 0.0, 0.0, 0.0, v, 0.0);
+            let mut p = Plant::new(params, &x0).unwrap();
+            let (mut a_max, mut at_max) = (0.0_f64, None);
+            // 0.015 rad/s: quasi-static against the 0.25 s steering lag and the ~0.05 s
+            // lateral modes; 20 s reach 0.3 rad, well past the peak slip of 0.15 rad.
+            for k in 0..1000 {
+                let d = 0.015 * k as f64 * DT;
+                p.advance(&Input::new(d, hold_speed(&p, v)), DT);
+                let f = p.axle_forces().unwrap();
+                let delta = p.internal_state()[idx::DELTA];
+                let a_y = (f.fx_f * delta.sin() + f.fy_f * delta.cos() + f.fy_r) / params.mass;
+                if a_y > a_max {
+                    a_max = a_y;
+                    at_max = Some((f, delta));
+                }
+            }
+            let (f, delta) = at_max.unwrap();
+            // Upper bound: each axle's force is at most mu F_zi and F_zf + F_zr = m g.
+            assert!(a_max <= mu_g * (1.0 + 1e-12), "{a_max} > mu g = {mu_g}");
+            // Lower bound: in the yaw balance each axle carries its share of m a_y, so the
+            // axle that saturates first (at k mu F_zi, k the ellipse factor of the speed
+            // hold's drive force) caps a_y at k mu g_i, g_i = F_zf L / (m l_r) or
+            // F_zr L / (m l_f) (longitudinal load transfer moves g_i off g); the front force
+            // also turns by delta.
+            let (l, lf) = (params.wheelbase, st.cg_to_front_axle);
+            let g_f = f.fz_f * l / (params.mass * (l - lf));
+            let g_r = f.fz_r * l / (params.mass * lf);
+            let usage = (f.fx_f + f.fx_r) / (st.friction * params.mass * GRAVITY);
+            let ellipse = (1.0 - usage * usage).sqrt();
+            let lower =
+                st.friction * ellipse * g_f.min(g_r) * delta.cos() * (1.0 - SATURATION_SHORTFALL);
+            assert!(a_max >= lower, "{a_max} < {lower} (mu g = {mu_g})");
+        }
+    }
+
+    #[test]
+    fn starts_from_standstill_like_the_kinematic_plant_and_stops_again() {
+        let x0 = State::new(0.0, 0.0, 0.0, 0.1, 0.0, 0.0);
+        let mut kin = Plant::new(PlantParams::default(), &x0).unwrap();
+        let mut dynp = Plant::new(single_track(SingleTrackParams::default()), &x0).unwrap();
+        let u = Input::new(0.1, 1.0);
+        let low = SingleTrackParams::default().blend_speed_low;
+        // Below blend_speed_low both plants integrate the same kinematic equations.
+        while dynp.state()[idx::V] < low * 0.9 {
+            kin.advance(&u, DT);
+            dynp.advance(&u, DT);
+            assert_eq!(kin.internal_state(), dynp.internal_state());
+        }
+        for _ in 0..250 {
+            dynp.advance(&u, DT);
+            assert!(dynp.single_track_state().iter().all(|c| c.is_finite()));
+        }
+        assert!(dynp.state()[idx::V] > 5.0);
+        // Brake to a stop: the car stays stopped and its yaw rate decays to zero.
+        for _ in 0..500 {
+            dynp.advance(&Input::new(0.1, -6.0), DT);
+        }
+        let x = dynp.state();
+        assert_eq!(x[idx::V], 0.0);
+        assert_eq!(x[idx::ALPHA], 0.0);
+        assert!(dynp.yaw_rate().abs() < 1e-12, "{}", dynp.yaw_rate());
+    }
 }
