@@ -296,3 +296,26 @@ fn control_step_allocates_nothing() {
     }
     assert_eq!(replans, steps / 5, "the optimizer ran every fifth step");
 }
+
+/// The single-track plant with dead time on both commands allocates nothing after
+/// `Plant::new` (the delay lines' buffers are allocated there).
+#[test]
+fn single_track_plant_with_dead_time_allocates_nothing() {
+    use mptrack::plant::{Plant, PlantModel, PlantParams};
+    let params = PlantParams {
+        model: PlantModel::SingleTrack,
+        steer_delay: 0.1,
+        accel_delay: 0.15,
+        ..Default::default()
+    };
+    let mut plant = Plant::new(params, &State::new(0.0, 0.0, 0.0, 0.0, 0.5, 0.0)).unwrap();
+    for k in 0..1000 {
+        let t = k as f64 * 0.02;
+        let u = Input::new(0.05 * (1.1 * t).sin(), 1.0 * (0.3 * t).cos());
+        let (n, _) = allocations(|| {
+            plant.advance(&u, 0.02);
+            (plant.state(), plant.axle_forces())
+        });
+        assert_eq!(n, 0, "step {k} allocated {n} times");
+    }
+}

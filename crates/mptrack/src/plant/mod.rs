@@ -971,6 +971,151 @@ mod tests {
         assert!(toml::from_str::<PlantParams>("masss = 1.0").is_err());
     }
 
+    /// Two delayed runs whose release times fall inside a call interval cut their RK4
+    /// segments at `t_s + d` computed in floating point; the segment lengths differ from the
+    /// split run's by ~1e-16 s, which moves states of speed <= 15 m/s by ~1e-14 m per
+    /// segment. 1e-9 leaves room for the accumulation over the run.
+    const DELAY_ROUNDING_TOL: f64 = 1e-9;
+
+    fn with_model(model: PlantModel) -> PlantParams {
+        PlantParams {
+            model,
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn zero_delay_is_the_plain_zero_order_hold_rk4() {
+        // The loop of the undelayed plant, written out: ceil(dt / h) RK4 steps of the
+        // kinematic right-hand side with the command held.
+        let params = PlantParams::default();
+        let x0 = State::new(0.0, 0.0, 0.0, 0.0, 12.0, 0.0);
+        let mut p = Plant::new(params, &x0).unwrap();
+        let mut z = *p.internal_state();
+        for k in 0..300 {
+            let t = k as f64 * 0.02;
+            let u = Input::new(0.05 * (1.3 * t).sin(), 1.5 * (0.7 * t).cos());
+            p.advance(&u, 0.02);
+            for _ in 0..20 {
+                z = rk4_step(|z| params.derivative(z, &u), &z, 0.02 / 20.0);
+                z[idx::V] = z[idx::V].max(0.0);
+            }
+            assert_eq!(*p.internal_state(), z, "step {k}");
+        }
+    }
+
+    #[test]
+    fn a_delayed_step_appears_exactly_delay_later() {
+        let dt = 0.02;
+        let t_step = 1.0;
+        // 0.1 s: a multiple of the call interval; 0.033 s: of integration_dt only;
+        // 0.0333 s: of neither.
+        for model in [PlantModel::Kinematic, PlantModel::SingleTrack] {
+            for channel in [idx::DELTA_IN, idx::ALPHA_IN] {
+                for d in [0.1, 0.033, 0.0333] {
+                    let mut delayed = with_model(model);
+                    if channel == idx::DELTA_IN {
+                        delayed.steer_delay = d;
+                    } else {
+                        delayed.accel_delay = d;
+                    }
+                    let x0 = State::new(0.0, 0.0, 0.0, 0.0, 15.0, 0.0);
+                    let mut a = Plant::new(delayed, &x0).unwrap();
+                    let mut b = Plant::new(with_model(model), &x0).unwrap();
+                    // Before the step: the command that holds the initial actuator state.
+                    let hold = a.applied();
+                    assert_eq!(hold, Input::new(0.0, b.internal_state()[A_R]));
+                    let mut stepped = hold;
+                    stepped[channel] += if channel == idx::DELTA_IN { 0.05 } else { 1.0 };
+                    let n = (2.0 / dt) as usize;
+                    let k_step = (t_step / dt) as usize;
+                    for k in 0..n {
+                        let t = k as f64 * dt;
+                        a.advance(if k < k_step { &hold } else { &stepped }, dt);
+                        // b gets the step at t_step + d, splitting its interval there.
+                        let t_b = t_step + d;
+                        if t + dt <= t_b + 1e-12 {
+                            b.advance(&hold, dt);
+                        } else if t >= t_b - 1e-12 {
+                            b.advance(&stepped, dt);
+                        } else {
+                            b.advance(&hold, t_b - t);
+                            b.advance(&stepped, t + dt - t_b);
+                        }
+                        let (za, zb) = (a.single_track_state(), b.single_track_state());
+                        if (d / dt - (d / dt).round()).abs() < 1e-9 {
+                            assert_eq!(za, zb, "{model:?} channel {channel} d {d} step {k}");
+                        } else {
+                            let e = (za - zb).amax();
+                            assert!(e < DELAY_ROUNDING_TOL, "{model:?} {channel} {d} {k}: {e}");
+                        }
+                        // Nothing moves the actuator before the release.
+                        if t + dt <= t_step + d {
+                            assert_eq!(a.applied(), hold);
+                        }
+                    }
+                    assert_eq!(a.applied(), stepped);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn delays_are_validated() {
+        for (steer, accel, field) in [
+            (1.5, 0.0, "plant.steer_delay"),
+            (-0.1, 0.0, "plant.steer_delay"),
+            (0.0, f64::NAN, "plant.accel_delay"),
+            (0.0, MAX_DELAY + 1e-9, "plant.accel_delay"),
+        ] {
+            let p = PlantParams {
+                steer_delay: steer,
+                accel_delay: accel,
+                ..Default::default()
+            };
+            assert_eq!(p.validate().unwrap_err().field, field);
+        }
+        let p = PlantParams {
+            steer_delay: MAX_DELAY,
+            accel_delay: 0.15,
+            ..Default::default()
+        };
+        assert!(p.validate().is_ok());
+    }
+
+    #[test]
+    fn single_track_params_are_validated_and_parsed() {
+        let mut p = PlantParams::default();
+        p.single_track.cg_to_front_axle = p.wheelbase;
+        assert_eq!(
+            p.validate().unwrap_err().field,
+            "plant.single_track.cg_to_front_axle"
+        );
+        let mut p = PlantParams::default();
+        p.single_track.blend_speed_high = p.single_track.blend_speed_low;
+        assert_eq!(
+            p.validate().unwrap_err().field,
+            "plant.single_track.blend_speed_high"
+        );
+        let mut p = PlantParams::default();
+        p.single_track.rear_tyre.c = 0.0;
+        assert_eq!(
+            p.validate().unwrap_err().field,
+            "plant.single_track.rear_tyre.c"
+        );
+        let text = "model = \"single_track\"\nsteer_delay = 0.1\n[single_track]\n\
+                    friction = 0.5\n[single_track.front_tyre]\nb = 10.0\n";
+        let p: PlantParams = toml::from_str(text).unwrap();
+        assert_eq!(p.model, PlantModel::SingleTrack);
+        assert_eq!(p.steer_delay, 0.1);
+        assert_eq!(p.single_track.friction, 0.5);
+        assert_eq!(p.single_track.front_tyre.b, 10.0);
+        assert_eq!(p.single_track.rear_tyre, tyre::MagicFormula::default());
+        assert!(toml::from_str::<PlantParams>("model = \"dynamic\"").is_err());
+        assert!(toml::from_str::<PlantParams>("[single_track]\nmu = 1.0").is_err());
+        assert!(toml::from_str::<PlantParams>("[single_track.rear_tyre]\nd = 1.0").is_err());
+    }
+
     #[test]
     fn sensor_is_deterministic_per_seed() {
         let x = State::new(1.0, 2.0, 0.1, 0.02, 10.0, 0.5);
