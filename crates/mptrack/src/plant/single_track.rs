@@ -104,7 +104,7 @@ pub struct SingleTrackParams {
     /// Distance `l_f` from the CG to the front axle \[m\], in (0, `plant.wheelbase`); `l_r =
     /// L - l_f`. Default 1.2553 (`0.4483 L`, the BMW 320i's ratio).
     pub cg_to_front_axle: f64,
-    /// Yaw moment of inertia `I_z` [kg m^2]. Default 3093 (type doc).
+    /// Yaw moment of inertia `I_z` [kg m^2]. Default 3091 (type doc).
     pub yaw_inertia: f64,
     /// CG height `h` above the road \[m\], for the longitudinal load transfer. Default 0.5749
     /// (the BMW 320i's).
