@@ -315,7 +315,7 @@ pub enum LoopController {
     /// The paper's feedback-feedforward scheme (`full`, `feedforward`, `feedback`).
     Tracking(Box<FeedbackFeedforward>),
     /// A baseline (`pure_pursuit`, `stanley`, `lateral_mpc`).
-    Baseline(Baseline),
+    Baseline(Box<Baseline>),
 }
 
 impl LoopController {
@@ -443,12 +443,12 @@ impl ClosedLoop {
                     ),
                     dt: s.feedback.dt,
                 };
-                LoopController::Baseline(Baseline::new(
+                LoopController::Baseline(Box::new(Baseline::new(
                     scheme,
                     &s.baseline,
                     &setup,
                     reference.clone(),
-                )?)
+                )?))
             }
         };
         Ok(Self {

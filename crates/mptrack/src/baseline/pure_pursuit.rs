@@ -174,12 +174,14 @@ mod tests {
         let r = 50.0;
         let reference = arc_reference(10.0, r, 0.1, 400);
         let chord = 2.0 * r * (8.0 / (2.0 * r)).sin();
-        let mut bs = BaselineSettings::default();
-        bs.pure_pursuit = PurePursuitSettings {
-            lookahead_gain: 0.0,
-            lookahead_offset: chord,
-            lookahead_min: 1.0,
-            lookahead_max: 100.0,
+        let bs = BaselineSettings {
+            pure_pursuit: PurePursuitSettings {
+                lookahead_gain: 0.0,
+                lookahead_offset: chord,
+                lookahead_min: 1.0,
+                lookahead_max: 100.0,
+            },
+            ..Default::default()
         };
         let mut path = Path::rear(&reference);
         for j in [0usize, 17, 100] {
@@ -214,7 +216,7 @@ mod tests {
         let s = PurePursuitSettings::default();
         assert_eq!(s.lookahead(0.0), 3.0);
         assert_eq!(s.lookahead(-5.0), 3.0);
-        assert_eq!(s.lookahead(100.0), 40.0);
+        assert_eq!(s.lookahead(200.0), 40.0);
         assert!((s.lookahead(20.0) - 8.0).abs() < 1e-12);
     }
 }

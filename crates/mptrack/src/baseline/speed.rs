@@ -5,16 +5,20 @@
 //! of the reference over one feedback step),
 //!
 //! ```text
-//! alpha_in = a_ref + k_p e + k_i I + k_d (e - e_prev) / dt,     I <- I + e dt
+//! alpha_in = a_ref(t + t_pre) + k_p e + k_i I + k_d (e - e_prev) / dt,     I <- I + e dt
 //! ```
+//!
+//! The preview `t_pre` compensates the first-order acceleration lag `1 / lambda_2` of the
+//! car for a reference acceleration that ramps (a lag delays a ramp by its time constant).
 //!
 //! `I = integral of e dt` is the along-track position error of the car against the
 //! time-indexed reference, so the integral term also pulls the car back to where the
 //! reference is at time `t`. **Anti-windup** (conditional integration): `I` is not
 //! integrated in a step whose command is beyond the acceleration box in the direction
 //! `e` pushes it, and it is clamped to `±integral_limit`. The derivative term starts at
-//! zero in the first step. Pure pursuit and Stanley use it with `k_d = 0` (a PI loop),
-//! the lateral MPC with its own gains (a PID loop).
+//! zero in the first step. All three baselines run this loop with the same
+//! `[baseline.speed]` gains, so that a comparison differs in the lateral law only: a PI
+//! loop at the default `k_d = 0`, a PID loop with `k_d > 0`.
 //!
 //! # Memory
 //! Scalars only; nothing allocates.

@@ -133,10 +133,12 @@ mod tests {
     fn steer_for_a_cross_track_error_by_hand() {
         // k = 2.5, k_soft = 1, v = 9 m/s, the front axle 0.5 m LEFT of a straight path,
         // heading along it: delta = -atan(2.5 * 0.5 / 10) = -atan(0.125) = -0.124354994546761.
-        let mut bs = BaselineSettings::default();
-        bs.stanley = StanleySettings {
-            gain: 2.5,
-            softening: 1.0,
+        let bs = BaselineSettings {
+            stanley: StanleySettings {
+                gain: 2.5,
+                softening: 1.0,
+            },
+            ..Default::default()
         };
         let mut s = setup();
         s.u_min[0] = -1.0;
