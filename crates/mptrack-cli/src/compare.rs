@@ -248,7 +248,11 @@ fn markdown(origin: &str, seed: u64, rows: &[Row]) -> String {
     let cs = cells();
     let mut s = format!("Comparison on {origin} (same plant and seed {seed}).\n\n| scheme |");
     for (h, u, _) in &cs {
-        let _ = write!(s, " {h} {u} |");
+        let _ = if u.is_empty() {
+            write!(s, " {h} |")
+        } else {
+            write!(s, " {h} {u} |")
+        };
     }
     s.push_str("\n|---|");
     for _ in &cs {
