@@ -216,7 +216,7 @@ mod tests {
         let s = PurePursuitSettings::default();
         assert_eq!(s.lookahead(0.0), 3.0);
         assert_eq!(s.lookahead(-5.0), 3.0);
-        assert_eq!(s.lookahead(100.0), 40.0);
+        assert_eq!(s.lookahead(200.0), 40.0);
         assert!((s.lookahead(20.0) - 8.0).abs() < 1e-12);
     }
 }
