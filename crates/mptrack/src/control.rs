@@ -454,7 +454,7 @@ impl FeedbackFeedforward {
         let horizon = lqr_settings.horizon_steps(opt_settings.horizon_time());
         let n_opt = opt_settings.horizon;
         let optimizer = TrajectoryOptimizer::new(opt_settings, params)?;
-        let lqr = Tvlqr::new(lqr_settings, params, horizon)?;
+        let lqr = Tvlqr::new(lqr_settings, lqr_settings.design_params(&params), horizon)?;
         let filter = Filter::new(filter_params, params.steer_lag, params.accel_lag, dt_fb)?;
         let mut u_prev: Vec<Input> = previous_inputs.iter().copied().take(m).collect();
         u_prev.resize(m, Input::zeros());

@@ -137,6 +137,13 @@ pub struct LqrSettings {
     /// Which error components are integrated, `C = diag(integrate)`. Default all `true`
     /// (`C = I`, as in the paper). An integrator that is off stays at zero.
     pub integrate: [bool; NX],
+    /// `[f_1, f_2]`, in (0, 1]: the error model `A_fb`, `B` uses the actuator lags
+    /// `f_1 lambda_1`, `f_2 lambda_2` of `[vehicle]` (the optimizer keeps the vehicle's).
+    /// A TVLQR designed for a slower actuator than the nominal one stays stable when the
+    /// real one is slower (measured: a steering 30 % slower than the model's makes the
+    /// paper's design oscillate at the steering limit on the single-track plant), and loses
+    /// little when it is faster. Default `[0.7, 1.0]`; `[1, 1]` is the paper.
+    pub design_lag_factor: [f64; NU],
 }
 
 impl Default for LqrSettings {
@@ -149,6 +156,7 @@ impl Default for LqrSettings {
             input_weight: [1.0, 5.0],
             terminal_weight: None,
             integrate: [true; NX],
+            design_lag_factor: [0.7, 1.0],
         }
     }
 }
@@ -185,7 +193,26 @@ impl LqrSettings {
                 positive(format!("feedback.terminal_weight[{i}]"), *w)?;
             }
         }
+        for (i, f) in self.design_lag_factor.iter().enumerate() {
+            positive(format!("feedback.design_lag_factor[{i}]"), *f)?;
+            if *f > 1.0 {
+                return Err(SettingsError::new(
+                    format!("feedback.design_lag_factor[{i}]"),
+                    format!("must be in (0, 1], got {f}"),
+                ));
+            }
+        }
         Ok(())
+    }
+
+    /// The vehicle parameters the error model is designed with: the lags scaled by
+    /// `design_lag_factor`.
+    pub fn design_params(&self, vehicle: &KinematicParams) -> KinematicParams {
+        KinematicParams {
+            steer_lag: vehicle.steer_lag * self.design_lag_factor[0],
+            accel_lag: vehicle.accel_lag * self.design_lag_factor[1],
+            ..*vehicle
+        }
     }
 
     /// The horizon `N` \[steps\]: `horizon` if set, otherwise the optimizer's horizon

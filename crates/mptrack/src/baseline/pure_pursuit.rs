@@ -35,11 +35,12 @@ use crate::reference::Reference;
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PurePursuitSettings {
-    /// Look-ahead per unit speed `k_v` \[s\]. Default 0.3 (measured over
-    /// `scenarios/lane_change.toml`, `double_lane_change.toml` and the evasive lane change
-    /// among 0.1-1.5 s: the lateral RMS grows with `k_v` above 0.25 s (the car cuts the
-    /// corners) and the loop oscillates at the steering limit below 0.15 s against the
-    /// 0.25 s steering lag; 0.3 s keeps a factor 2 from that).
+    /// Look-ahead per unit speed `k_v` \[s\]. Default 0.6, measured on the single-track
+    /// plant (the plant the comparison is judged on) over the six shipped closed-loop
+    /// scenarios among 0.3-1.5 s: at 0.3 s (the best value on the kinematic plant, where
+    /// the loop oscillates below 0.15 s) the tyre dynamics make it oscillate at the steering
+    /// limit on the lane change, the curve and the ISO lane change (4.9-10 m RMS); 0.5 s
+    /// still does on the ISO lane change; above 0.6 s the car cuts the corners more.
     pub lookahead_gain: f64,
     /// Look-ahead at standstill `l_0` \[m\]. Default 2.0.
     pub lookahead_offset: f64,
@@ -52,7 +53,7 @@ pub struct PurePursuitSettings {
 impl Default for PurePursuitSettings {
     fn default() -> Self {
         Self {
-            lookahead_gain: 0.3,
+            lookahead_gain: 0.6,
             lookahead_offset: 2.0,
             lookahead_min: 3.0,
             lookahead_max: 40.0,
@@ -217,6 +218,7 @@ mod tests {
         assert_eq!(s.lookahead(0.0), 3.0);
         assert_eq!(s.lookahead(-5.0), 3.0);
         assert_eq!(s.lookahead(200.0), 40.0);
-        assert!((s.lookahead(20.0) - 8.0).abs() < 1e-12);
+        // k_v v + l_0 = 0.6 * 20 + 2.
+        assert!((s.lookahead(20.0) - 14.0).abs() < 1e-12);
     }
 }

@@ -36,11 +36,12 @@ use crate::reference::{Reference, wrap_angle};
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct StanleySettings {
-    /// Cross-track gain `k` [1/s]. Default 3.0 (measured over
-    /// `scenarios/lane_change.toml`, `double_lane_change.toml` and the evasive lane change
-    /// among 0.5-40: the lateral RMS falls with `k` up to 5, and from 8 on the loop
-    /// oscillates at the steering limit against the 0.25 s steering lag; 3 keeps a factor
-    /// 2.7 from that).
+    /// Cross-track gain `k` [1/s]. Default 1.0, measured on the single-track plant (the
+    /// plant the comparison is judged on) over the six shipped closed-loop scenarios among
+    /// 0.8-3: at 3 (the best value on the kinematic plant, where the loop oscillates from
+    /// 8 on) the tyre dynamics make it oscillate at the steering limit on the lane change,
+    /// the curve and the double lane change (2.7-22 m RMS); 1.0 tracks them to 0.04-0.24 m.
+    /// No gain tried keeps the ISO 3888-1 lane change at 60 km/h stable.
     pub gain: f64,
     /// Softening speed `k_soft` [m/s]. Default 1.0.
     pub softening: f64,
@@ -49,7 +50,7 @@ pub struct StanleySettings {
 impl Default for StanleySettings {
     fn default() -> Self {
         Self {
-            gain: 3.0,
+            gain: 1.0,
             softening: 1.0,
         }
     }
