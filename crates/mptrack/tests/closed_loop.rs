@@ -331,3 +331,23 @@ fn dead_time_compensation_beats_the_uncompensated_loop() {
         blind.rms.lat
     );
 }
+
+/// Lag mismatch: the single-track plant's steering 30 % slower than the model's
+/// (`lambda_1` = 2.8 vs 4.0 1/s). The bound on the ISO 3888-1 lane change is 10 cm;
+/// the paper's design (`design_lag_factor = [1, 1]`) oscillates at the steering limit there,
+/// which this test also shows (more than ten times the bound).
+const ISO_LAT_RMS_TARGET: f64 = 0.10;
+
+#[test]
+fn slower_steering_than_the_model_stays_stable_on_the_single_track_plant() {
+    let mut sc = load("iso3888_1_60kmh.toml");
+    sc.plant.steer_lag = 0.7 * sc.vehicle.steer_lag;
+    let m = run(&sc).metrics;
+    assert_eq!(m.qp.failures, 0);
+    assert_eq!(m.resets, 0);
+    assert!(m.rms.lat <= ISO_LAT_RMS_TARGET, "lateral RMS {}", m.rms.lat);
+    let mut paper = sc.clone();
+    paper.feedback.design_lag_factor = [1.0, 1.0];
+    let p = run(&paper).metrics;
+    assert!(p.rms.lat > 10.0 * ISO_LAT_RMS_TARGET, "paper design {}", p.rms.lat);
+}
