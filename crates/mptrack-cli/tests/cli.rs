@@ -136,6 +136,30 @@ fn model_check_writes_51_rows_of_three_trajectories() {
 }
 
 #[test]
+fn model_check_writes_the_curve_case() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = mptrack(&["model-check", "--out", "m"], dir.path());
+    assert!(o.status.success(), "{}", stderr(&o));
+    // 10 s at dt = 0.1 s; t, delta_in, kappa, then six trajectories of six states.
+    let (h, n) = csv_header_and_rows(&dir.path().join("m/model_check_curve.csv"));
+    assert_eq!(n, 101);
+    assert_eq!(h.len(), 3 + 6 * 6);
+    assert_eq!(h[1], "delta_in");
+    assert_eq!(h[3], "baseline_s");
+    assert!(h.contains(&"ltv_world_y".to_string()), "{h:?}");
+    assert!(h.contains(&"ltv_path_y".to_string()), "{h:?}");
+    assert_eq!(h[38], "jacobian_path_alpha");
+    for ext in ["svg", "png"] {
+        assert!(
+            dir.path()
+                .join(format!("m/model_check_curve.{ext}"))
+                .exists()
+        );
+    }
+    assert!(String::from_utf8_lossy(&o.stdout).contains("path frame"));
+}
+
+#[test]
 fn bad_inputs_name_file_and_field() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
