@@ -197,9 +197,116 @@ impl ControllerSettings {
     }
 }
 
+/// What a control step did, with its cause. The underlying [`Error`] of an optimizer that
+/// returned one stays available from [`FeedbackFeedforward::last_error`].
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub enum StepStatus {
+    /// No optimizer instant fell in this step: the current nominal is tracked.
+    #[default]
+    Tracking,
+    /// The trajectory optimization ran and solved; a new nominal is in force.
+    Solved,
+    /// The QP did not solve (`solve` says how); the previous nominal stays in force.
+    KeptNominal {
+        /// The solver's status.
+        solve: SolveStatus,
+    },
+    /// The QP did not solve and the previous nominal had run out (or there was none): the
+    /// TVLQR tracks the raw reference.
+    ReferenceFallback {
+        /// The solver's status.
+        solve: SolveStatus,
+    },
+    /// The reference ends `short_by` seconds before the horizon does: no QP was built.
+    /// `fallback` tells whether the raw reference replaced the nominal.
+    ReferenceTooShort {
+        /// Missing coverage \[s\].
+        short_by: f64,
+        /// Whether the raw reference is now tracked.
+        fallback: bool,
+    },
+    /// The optimizer rejected its input for another reason ([`FeedbackFeedforward::last_error`]).
+    OptimizerError {
+        /// Whether the raw reference is now tracked.
+        fallback: bool,
+    },
+    /// The feedback-only scheme loaded the raw reference as its nominal.
+    ReferenceLoaded,
+    /// The measurement (or the given estimate) was not finite: it was ignored and the
+    /// previous command is held.
+    MeasurementRejected,
+    /// `t` was earlier than the previous step's `previous` \[s\] (or not finite): nothing was
+    /// computed and the previous command is held.
+    TimeWentBackwards {
+        /// Time of the previous step \[s\].
+        previous: f64,
+    },
+}
+
+impl StepStatus {
+    /// Snake-case name (`"solved"`, `"kept_nominal"`, `"reference_fallback"`,
+    /// `"reference_too_short"`, ...).
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            StepStatus::Tracking => "tracking",
+            StepStatus::Solved => "solved",
+            StepStatus::KeptNominal { .. } => "kept_nominal",
+            StepStatus::ReferenceFallback { .. } => "reference_fallback",
+            StepStatus::ReferenceTooShort { .. } => "reference_too_short",
+            StepStatus::OptimizerError { .. } => "optimizer_error",
+            StepStatus::ReferenceLoaded => "reference_loaded",
+            StepStatus::MeasurementRejected => "measurement_rejected",
+            StepStatus::TimeWentBackwards { .. } => "time_went_backwards",
+        }
+    }
+
+    /// Whether a trajectory optimization was attempted and failed in this step.
+    pub fn is_optimizer_failure(&self) -> bool {
+        matches!(
+            self,
+            StepStatus::KeptNominal { .. }
+                | StepStatus::ReferenceFallback { .. }
+                | StepStatus::ReferenceTooShort { .. }
+                | StepStatus::OptimizerError { .. }
+        )
+    }
+}
+
+/// The settings of the controller alone: the `[vehicle]`, `[optimizer]`, `[feedback]`,
+/// `[controller]` and `[filter]` sections of a scenario file (other sections are ignored, so
+/// a scenario file is also a controller configuration). Defaults are the paper's except
+/// where docs/scenario.md says a measurement chose otherwise.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(default)]
+pub struct ControllerConfig {
+    /// `[vehicle]`: the prediction model.
+    pub vehicle: crate::model::KinematicParams,
+    /// `[optimizer]`: the trajectory optimization.
+    pub optimizer: OptimizerSettings,
+    /// `[feedback]`: the TVLQR.
+    pub feedback: LqrSettings,
+    /// `[controller]`: how the two layers combine.
+    pub controller: ControllerSettings,
+    /// `[filter]`: the filtering block.
+    pub filter: FilterParams,
+}
+
+impl ControllerConfig {
+    /// Checks every section; errors name the field (`section.field`).
+    pub fn validate(&self) -> Result<(), SettingsError> {
+        self.vehicle.validate()?;
+        self.optimizer.validate()?;
+        self.feedback.validate()?;
+        self.controller.validate()?;
+        self.filter.validate()
+    }
+}
+
 /// What the controller did in one feedback step.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct ControlOutput {
+    /// What happened in this step, with its cause.
+    pub status: StepStatus,
     /// Command sent to the vehicle (saturated) `[delta_in, alpha_in]`.
     pub u_cmd: Input,
     /// Feedforward part.
@@ -359,6 +466,31 @@ pub struct FeedbackFeedforward {
     has_nominal: bool,
     failures: usize,
     lqr_failures: usize,
+    /// A reference given by `set_reference`, installed at the next optimizer instant:
+    /// `(world, working frame, path)`.
+    pending: Option<(Reference, Reference, Option<Path>)>,
+    /// Set after a new path is installed: the next projection searches the whole path.
+    rehint: bool,
+    /// The error of the last optimizer call that returned one.
+    last_error: Option<Error>,
+    /// Time of the last computed step \[s\].
+    last_t: Option<f64>,
+    /// The last computed output (held by rejected steps).
+    last_output: ControlOutput,
+}
+
+/// The reference in the working frame of `frame`, and its path in the path frame.
+fn working_reference(
+    frame: Frame,
+    reference: &Reference,
+) -> Result<(Reference, Option<Path>), Error> {
+    match frame {
+        Frame::World => Ok((reference.clone(), None)),
+        Frame::Path => {
+            let path = Path::from_reference(reference)?;
+            Ok((path.frenet_reference(reference)?, Some(path)))
+        }
+    }
 }
 
 impl std::fmt::Debug for FeedbackFeedforward {
@@ -375,18 +507,16 @@ impl FeedbackFeedforward {
     /// one horizon (see [`Reference::extended_to`]); the feedback dt must divide the
     /// optimizer dt; the headroom must leave a box that contains 0.
     pub fn new(
-        settings: ControllerSettings,
-        optimizer_settings: OptimizerSettings,
-        params: crate::model::KinematicParams,
-        lqr_settings: &LqrSettings,
-        filter_params: FilterParams,
+        config: &ControllerConfig,
         reference: Reference,
         previous_inputs: &[Input],
     ) -> Result<Self, Error> {
-        settings.validate()?;
-        lqr_settings.validate()?;
-        optimizer_settings.validate()?;
-        params.validate()?;
+        config.validate()?;
+        let settings = config.controller;
+        let optimizer_settings = config.optimizer.clone();
+        let params = config.vehicle;
+        let lqr_settings = &config.feedback;
+        let filter_params = config.filter;
         let dt_opt = optimizer_settings.dt;
         let dt_fb = lqr_settings.dt;
         let ratio_f = dt_opt / dt_fb;
@@ -443,14 +573,7 @@ impl FeedbackFeedforward {
             opt_settings.steer_input_limits[1],
             opt_settings.accel_input_limits[1],
         );
-        let (path, local) = match opt_settings.frame {
-            Frame::World => (None, reference.clone()),
-            Frame::Path => {
-                let path = Path::from_reference(&reference)?;
-                let local = path.frenet_reference(&reference)?;
-                (Some(path), local)
-            }
-        };
+        let (local, path) = working_reference(opt_settings.frame, &reference)?;
         let horizon = lqr_settings.horizon_steps(opt_settings.horizon_time());
         let n_opt = opt_settings.horizon;
         let optimizer = TrajectoryOptimizer::new(opt_settings, params)?;
@@ -497,7 +620,95 @@ impl FeedbackFeedforward {
             has_nominal: false,
             failures: 0,
             lqr_failures: 0,
+            pending: None,
+            rehint: false,
+            last_error: None,
+            last_t: None,
+            last_output: ControlOutput {
+                u_cmd: initial,
+                ..Default::default()
+            },
         })
+    }
+
+    /// Replaces the reference (world coordinates), e.g. when the motion planner publishes
+    /// a new trajectory. It takes effect at the next optimizer instant: until then the
+    /// current nominal is tracked; then the nominal in force is carried over into the new
+    /// reference's frame (so that `initial_state = "nominal"` starts from it) and the
+    /// optimizer's warm start is kept. Errors (and changes nothing) if the reference defines
+    /// no path in the path frame.
+    ///
+    /// # Memory
+    /// Allocates (the new path); the control steps do not.
+    pub fn set_reference(&mut self, reference: Reference) -> Result<(), Error> {
+        let (local, path) = working_reference(self.optimizer.settings().frame, &reference)?;
+        self.pending = Some((reference, local, path));
+        Ok(())
+    }
+
+    /// Installs a pending reference: the nominal in force moves into its frame.
+    fn apply_pending_reference(&mut self) {
+        let Some((world, local, path)) = self.pending.take() else {
+            return;
+        };
+        let old_path = std::mem::replace(&mut self.path, path);
+        let mut hint = 0;
+        let mut first = true;
+        for x in self.x_nom.iter_mut() {
+            let w = match &old_path {
+                Some(p) => p.to_world(x),
+                None => *x,
+            };
+            *x = match &self.path {
+                Some(p) => {
+                    if first {
+                        hint = p.project_nearest([w[idx::S], w[idx::Y]]).segment;
+                        first = false;
+                    }
+                    p.to_frenet(&w, &mut hint)
+                }
+                None => w,
+            };
+        }
+        self.hint = 0;
+        self.world = world;
+        self.local = local;
+        self.rehint = true;
+        self.update_nominal_curvature();
+    }
+
+    /// The error of the last optimizer call that returned one (bad input, reference too
+    /// short), as a value; `None` after a call that built its QP.
+    pub fn last_error(&self) -> Option<&Error> {
+        self.last_error.as_ref()
+    }
+
+    /// One step with the caller's own state estimate (world coordinates) instead of the
+    /// built-in filter: the estimator seam. Same contract as [`Controller::step`].
+    pub fn step_with_estimate(&mut self, t: f64, x_est: &State) -> ControlOutput {
+        if let Some(out) = self.reject(t, x_est) {
+            return out;
+        }
+        self.control(t, *x_est)
+    }
+
+    /// The held output for a step that cannot be computed (time going backwards, a
+    /// non-finite input), or `None`.
+    fn reject(&mut self, t: f64, y: &State) -> Option<ControlOutput> {
+        let status = match self.last_t {
+            _ if !t.is_finite() => StepStatus::TimeWentBackwards {
+                previous: self.last_t.unwrap_or(f64::NAN),
+            },
+            Some(prev) if t < prev => StepStatus::TimeWentBackwards { previous: prev },
+            _ if !y.iter().all(|v| v.is_finite()) => StepStatus::MeasurementRejected,
+            _ => return None,
+        };
+        let mut out = self.last_output;
+        out.status = status;
+        out.solve = None;
+        out.lqr_time = None;
+        out.reset = false;
+        Some(out)
     }
 
     /// The trajectory optimizer (its last solution, settings, QP; in the working frame).
@@ -630,14 +841,16 @@ impl FeedbackFeedforward {
         t: f64,
         x_est: &State,
         x_loc: &State,
-    ) -> (Option<SolveInfo>, Option<Duration>, bool) {
+    ) -> (Option<SolveInfo>, Option<Duration>, bool, StepStatus) {
         let mut reset = false;
         let mut new_nominal = false;
+        let mut status = StepStatus::Solved;
         let solve = match self.settings.scheme {
             // The baselines are built by `crate::baseline`, never with this scheme.
             Scheme::Feedback | Scheme::PurePursuit | Scheme::Stanley | Scheme::LateralMpc => {
                 self.load_reference_nominal(t);
                 new_nominal = true;
+                status = StepStatus::ReferenceLoaded;
                 None
             }
             Scheme::Full | Scheme::Feedforward => {
@@ -675,16 +888,21 @@ impl FeedbackFeedforward {
                     self.u_prev[0] = applied;
                 }
                 let started = Instant::now();
-                let mut info = match self.optimizer.solve(&self.local, t, &x0, &self.u_prev) {
-                    Ok(info) => info,
-                    Err(_) => SolveInfo {
-                        status: SolveStatus::NumericalError,
-                        ..Default::default()
-                    },
+                let result = self.optimizer.solve(&self.local, t, &x0, &self.u_prev);
+                let elapsed = started.elapsed();
+                let info = match result {
+                    Ok(mut info) => {
+                        // The whole trajectory optimization: build (eq. 3, condensing) + solve.
+                        info.solve_time = elapsed;
+                        self.last_error = None;
+                        Some(info)
+                    }
+                    Err(e) => {
+                        self.last_error = Some(e);
+                        None
+                    }
                 };
-                // Report the whole trajectory optimization: build (eq. 3, condensing) + solve.
-                info.solve_time = started.elapsed();
-                if info.status == SolveStatus::Solved {
+                if info.is_some_and(|i| i.status == SolveStatus::Solved) {
                     self.u_ff_opt.copy_from_slice(self.optimizer.feedforward());
                     let nominal = self.optimizer.nominal();
                     let h = self.u_ff.len();
@@ -710,16 +928,33 @@ impl FeedbackFeedforward {
                     // Keep the previous nominal while it still covers half its horizon;
                     // without one (or past that), track the raw reference instead.
                     let horizon = self.u_ff.len() as f64 * self.dt_fb;
-                    if !self.has_nominal || t - self.t_nom > 0.5 * horizon {
+                    let fallback = !self.has_nominal || t - self.t_nom > 0.5 * horizon;
+                    if fallback {
                         self.load_reference_nominal(t);
                         new_nominal = true;
                     }
+                    status = match (&info, &self.last_error) {
+                        (Some(i), _) if fallback => {
+                            StepStatus::ReferenceFallback { solve: i.status }
+                        }
+                        (Some(i), _) => StepStatus::KeptNominal { solve: i.status },
+                        (
+                            None,
+                            Some(Error::ReferenceTooShort {
+                                end, needed_end, ..
+                            }),
+                        ) => StepStatus::ReferenceTooShort {
+                            short_by: needed_end - end,
+                            fallback,
+                        },
+                        (None, _) => StepStatus::OptimizerError { fallback },
+                    };
                 }
-                Some(info)
+                info
             }
         };
         if self.settings.scheme == Scheme::Feedforward {
-            return (solve, None, reset);
+            return (solve, None, reset, status);
         }
         let lqr_time = if new_nominal {
             self.update_nominal_curvature();
@@ -734,7 +969,7 @@ impl FeedbackFeedforward {
         } else {
             None
         };
-        (solve, lqr_time, reset)
+        (solve, lqr_time, reset, status)
     }
 }
 
@@ -743,26 +978,44 @@ impl Controller for FeedbackFeedforward {
         self.dt_fb
     }
 
+    /// Never panics and never returns a non-finite command: a step it cannot compute
+    /// (time going backwards, a non-finite measurement) holds the previous command and says
+    /// so in [`ControlOutput::status`].
     fn step(&mut self, t: f64, y: &State) -> ControlOutput {
+        if let Some(out) = self.reject(t, y) {
+            return out;
+        }
         // The filter is driven by what acted on the plant over the step that just ended.
         let acting = self.history.acting(t - self.dt_fb, &self.delay);
         let x_est = self.filter.update(y, &acting);
+        self.control(t, x_est)
+    }
+}
+
+impl FeedbackFeedforward {
+    /// The step after the filter: replanning on schedule, feedback, saturation.
+    fn control(&mut self, t: f64, x_est: State) -> ControlOutput {
+        let t_first = *self.t_first.get_or_insert(t);
+        let next_plan = t_first + self.plans as f64 * self.dt_opt;
+        let replan_now = t >= next_plan - SCHEDULE_SLACK * self.dt_fb;
+        if replan_now {
+            self.apply_pending_reference();
+        }
         let mut hint = self.hint;
-        if self.t_first.is_none()
+        if (self.last_t.is_none() || self.rehint)
             && let Some(p) = &self.path
         {
             hint = p.project_nearest([x_est[idx::S], x_est[idx::Y]]).segment;
+            self.rehint = false;
         }
         let x_loc = self.to_local(&x_est, &mut hint);
         self.hint = hint;
-        let t_first = *self.t_first.get_or_insert(t);
-        let next_plan = t_first + self.plans as f64 * self.dt_opt;
-        let (solve, lqr_time, reset) = if t >= next_plan - SCHEDULE_SLACK * self.dt_fb {
+        let (solve, lqr_time, reset, status) = if replan_now {
             // Every instant passed is consumed, so dropped ticks do not queue replans.
             self.plans = ((t - t_first) / self.dt_opt + SCHEDULE_SLACK).floor() as u64 + 1;
             self.replan(t, &x_est, &x_loc)
         } else {
-            (None, None, false)
+            (None, None, false, StepStatus::Tracking)
         };
         let delayed = self.delay[0] > 0.0 || self.delay[1] > 0.0;
         // Each channel acts at t + d_i: its error and feedforward are taken there.
@@ -824,7 +1077,8 @@ impl Controller for FeedbackFeedforward {
         self.history.push(t, u_cmd);
         self.u_last = u_cmd;
         let x_nom = self.to_world(&self.nominal_at(t));
-        ControlOutput {
+        let out = ControlOutput {
+            status,
             u_cmd,
             u_ff,
             u_fb,
@@ -834,6 +1088,9 @@ impl Controller for FeedbackFeedforward {
             solve,
             lqr_time,
             reset,
-        }
+        };
+        self.last_t = Some(t);
+        self.last_output = out;
+        out
     }
 }

@@ -30,9 +30,24 @@ pub enum Error {
     /// A setting is out of its domain.
     #[error("invalid setting {0}")]
     Settings(#[from] SettingsError),
-    /// A reference trajectory is malformed or does not cover the requested window.
+    /// A reference trajectory is malformed.
     #[error("reference: {0}")]
     Reference(String),
+    /// The reference does not cover the window `[needed_start, needed_end]` \[s\] of a
+    /// horizon: it covers `[start, end]`.
+    #[error(
+        "reference: covers [{start:.3}, {end:.3}] s but the horizon needs [{needed_start:.3}, {needed_end:.3}] s"
+    )]
+    ReferenceTooShort {
+        /// First time of the reference \[s\].
+        start: f64,
+        /// Last time of the reference \[s\].
+        end: f64,
+        /// First time the horizon needs \[s\].
+        needed_start: f64,
+        /// Last time the horizon needs \[s\].
+        needed_end: f64,
+    },
     /// The QP Hessian is not positive definite: the weights do not make the problem strictly
     /// convex (Proposition 1 needs `H = R0 + sum E^i' R_i E^i + B' Q B` positive definite).
     #[error("the QP is not strictly convex: {0}")]

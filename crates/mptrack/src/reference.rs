@@ -15,6 +15,9 @@ use crate::model::{NX, State, idx};
 /// within a nanosecond of the last row is treated as covered (grid times are sums of dt).
 pub const TIME_SLACK: f64 = 1e-9;
 
+/// Most rows [`Reference::extended_to`] adds (a day at 0.1 s is 864 000).
+pub const MAX_EXTENSION_ROWS: usize = 1_000_000;
+
 /// A reference trajectory.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Reference {
@@ -321,13 +324,12 @@ impl Reference {
     pub fn window_into(&self, t0: f64, dt: f64, out: &mut [State]) -> Result<(), Error> {
         let t1 = t0 + dt * (out.len().saturating_sub(1)) as f64;
         if !self.covers(t0, t1) {
-            return Err(Error::Reference(format!(
-                "covers [{:.3}, {:.3}] s but the horizon needs [{:.3}, {:.3}] s",
-                self.t_start(),
-                self.t_end(),
-                t0,
-                t1
-            )));
+            return Err(Error::ReferenceTooShort {
+                start: self.t_start(),
+                end: self.t_end(),
+                needed_start: t0,
+                needed_end: t1,
+            });
         }
         for (k, o) in out.iter_mut().enumerate() {
             *o = self.sample(t0 + dt * k as f64);
@@ -337,9 +339,22 @@ impl Reference {
 
     /// A copy extended at constant speed and heading (delta = alpha = 0) to `t_end`, in
     /// steps of `dt`. Returns the reference unchanged when it already covers `t_end`.
-    pub fn extended_to(&self, t_end: f64, dt: f64) -> Reference {
+    /// Errors if `dt` or `t_end` is not finite and positive, or if the extension would
+    /// need more than [`MAX_EXTENSION_ROWS`] rows.
+    pub fn extended_to(&self, t_end: f64, dt: f64) -> Result<Reference, Error> {
+        if !(dt.is_finite() && dt > 0.0 && t_end.is_finite()) {
+            return Err(Error::Reference(format!(
+                "cannot extend to t = {t_end} s in steps of {dt} s (both must be finite, the step positive)"
+            )));
+        }
         if t_end <= self.t_end() + TIME_SLACK {
-            return self.clone();
+            return Ok(self.clone());
+        }
+        let rows = (t_end - self.t_end()) / dt;
+        if rows > MAX_EXTENSION_ROWS as f64 {
+            return Err(Error::Reference(format!(
+                "extending to t = {t_end} s in steps of {dt} s needs {rows:.0} rows, more than {MAX_EXTENSION_ROWS}"
+            )));
         }
         let mut r = self.clone();
         let last = *r.x.last().expect("non-empty");
@@ -365,7 +380,7 @@ impl Reference {
             }
             k += 1;
         }
-        r
+        Ok(r)
     }
 
     /// Errors of `x` against the reference at time `t`, in the reference's path frame.
@@ -503,7 +518,12 @@ mod tests {
         let mut out = vec![State::zeros(); 51];
         assert!(r.window_into(0.0, 0.1, &mut out).is_ok());
         assert!(r.window_into(0.1, 0.1, &mut out).is_err());
-        let ext = r.extended_to(6.0, 0.1);
+        let ext = r.extended_to(6.0, 0.1).unwrap();
+        assert!(
+            r.extended_to(6.0, 0.0).is_err(),
+            "a zero step must not loop"
+        );
+        assert!(r.extended_to(1e9, 1e-3).is_err(), "the row cap must bite");
         assert!(ext.window_into(1.0, 0.1, &mut out).is_ok());
     }
 }

@@ -12,7 +12,9 @@ use std::time::{Duration, Instant};
 use serde::{Deserialize, Serialize};
 
 use crate::baseline::{Baseline, BaselineSettings, Setup};
-use crate::control::{ControlOutput, Controller, ControllerSettings, FeedbackFeedforward, Scheme};
+use crate::control::{
+    ControlOutput, Controller, ControllerConfig, ControllerSettings, FeedbackFeedforward, Scheme,
+};
 use crate::error::{Error, SettingsError};
 use crate::estimate::FilterParams;
 use crate::lqr::LqrSettings;
@@ -233,6 +235,11 @@ pub fn run(
             }
             m.qp.iterations_max = m.qp.iterations_max.max(info.iterations);
             solve_us.push(info.solve_time.as_secs_f64() * 1e6);
+        } else if out.status.is_optimizer_failure() {
+            // The optimizer rejected its input before building a QP (reference too short):
+            // an attempted trajectory optimization that failed.
+            m.qp.solves += 1;
+            m.qp.failures += 1;
         }
         if let Some(d) = out.lqr_time {
             lqr_us.push(d.as_secs_f64() * 1e6);
@@ -395,12 +402,29 @@ pub struct ClosedLoopSettings {
     pub previous_inputs: Vec<Input>,
 }
 
+impl ClosedLoopSettings {
+    /// The controller's own settings bundle.
+    pub fn controller_config(&self) -> ControllerConfig {
+        ControllerConfig {
+            vehicle: self.vehicle,
+            optimizer: self.optimizer.clone(),
+            feedback: self.feedback.clone(),
+            controller: self.controller,
+            filter: self.filter,
+        }
+    }
+}
+
 impl ClosedLoop {
     /// Assembles the loop. A reference shorter than the run plus one optimizer horizon is
     /// extended at constant speed and heading (`extended` tells).
     pub fn new(s: &ClosedLoopSettings, reference: &Reference) -> Result<Self, Error> {
         s.simulation.validate()?;
         s.plant.validate()?;
+        // Validate before the reference is extended on the optimizer's grid (a zero or
+        // absurd `optimizer.dt` must be a named error, not an endless extension).
+        let config = s.controller_config();
+        config.validate()?;
         let t0 = reference.t_start();
         let horizon = s
             .optimizer
@@ -409,7 +433,7 @@ impl ClosedLoop {
             .max(s.baseline.lateral_mpc.dt * s.baseline.lateral_mpc.horizon as f64);
         let t_need = t0 + s.simulation.duration + horizon + s.optimizer.dt;
         let extended = t_need > reference.t_end();
-        let reference = reference.extended_to(t_need, s.optimizer.dt);
+        let reference = reference.extended_to(t_need, s.optimizer.dt)?;
         let x0 = match s.simulation.initial_state {
             Some(x) => State::from(x),
             None => reference.rest_state(t0),
@@ -419,11 +443,7 @@ impl ClosedLoop {
         let controller = match s.controller.scheme {
             Scheme::Full | Scheme::Feedforward | Scheme::Feedback => {
                 LoopController::Tracking(Box::new(FeedbackFeedforward::new(
-                    s.controller,
-                    s.optimizer.clone(),
-                    s.vehicle,
-                    &s.feedback,
-                    s.filter,
+                    &config,
                     reference.clone(),
                     &s.previous_inputs,
                 )?))

@@ -221,7 +221,7 @@ fn optimizer_build_and_steady_state_solves_allocate_nothing() {
 
         // One stage later: the shifted active set. The paper reference covers [0, 5] s and
         // N dt = 5 s, so extend it first (setup).
-        let longer = reference.extended_to(6.0, 0.1);
+        let longer = reference.extended_to(6.0, 0.1).unwrap();
         opt.solve(&longer, 0.0, &x0, &u_prev).unwrap();
         let x1 = opt.nominal()[1];
         let u1 = [opt.feedforward()[0], u_prev[0], u_prev[0], u_prev[0]];

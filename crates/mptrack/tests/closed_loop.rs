@@ -349,5 +349,9 @@ fn slower_steering_than_the_model_stays_stable_on_the_single_track_plant() {
     let mut paper = sc.clone();
     paper.feedback.design_lag_factor = [1.0, 1.0];
     let p = run(&paper).metrics;
-    assert!(p.rms.lat > 10.0 * ISO_LAT_RMS_TARGET, "paper design {}", p.rms.lat);
+    assert!(
+        p.rms.lat > 10.0 * ISO_LAT_RMS_TARGET,
+        "paper design {}",
+        p.rms.lat
+    );
 }

@@ -36,11 +36,11 @@ pub mod stanley;
 
 use serde::{Deserialize, Serialize};
 
-use crate::control::{ControlOutput, Controller, Scheme};
+use crate::control::{ControlOutput, Controller, Scheme, StepStatus};
 use crate::error::{Error, SettingsError};
 use crate::estimate::{Filter, FilterParams};
 use crate::model::{Input, KinematicParams, NU, State, idx};
-use crate::qp::SolveInfo;
+use crate::qp::{SolveInfo, SolveStatus};
 use crate::reference::Reference;
 
 pub use lateral_mpc::{LateralMpc, LateralMpcSettings};
@@ -193,7 +193,13 @@ impl Common {
         }
         self.u_last = u_cmd;
         let u_ff = u_ff.map(|v| if v.is_finite() { v } else { 0.0 });
+        let status = match &solve {
+            None => StepStatus::Tracking,
+            Some(info) if info.status == SolveStatus::Solved => StepStatus::Solved,
+            Some(info) => StepStatus::KeptNominal { solve: info.status },
+        };
         ControlOutput {
+            status,
             u_cmd,
             u_ff,
             u_fb: raw - u_ff,
