@@ -11,8 +11,8 @@ use mptrack::lqr::Tvlqr;
 use mptrack::model::Input;
 use mptrack::optimizer::TrajectoryOptimizer;
 use mptrack::qp::{SolveStatus, SolverKind};
-use mptrack::scenario::Scenario;
-use mptrack::sim::{ClosedLoop, TimeStats, percentile};
+use mptrack_sim::scenario::Scenario;
+use mptrack_sim::sim::{ClosedLoop, TimeStats, percentile};
 use serde_json::json;
 
 /// One measured case.

@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result};
 use mptrack::control::Scheme;
 use mptrack::qp::SolverKind;
-use mptrack::sim::Metrics;
+use mptrack_sim::sim::Metrics;
 use rayon::prelude::*;
 use serde_json::{Value, json};
 

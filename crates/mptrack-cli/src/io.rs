@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use mptrack::model::State;
 use mptrack::reference::Reference;
-use mptrack::scenario::{ReferenceSource, Scenario};
+use mptrack_sim::scenario::{ReferenceSource, Scenario};
 
 /// A scenario and the folder its relative paths are resolved against.
 pub struct LoadedScenario {
@@ -53,7 +53,8 @@ pub fn builtin(scenario: Scenario) -> LoadedScenario {
 pub fn read_reference_csv(path: &Path) -> Result<Reference> {
     let text = fs::read_to_string(path)
         .with_context(|| format!("cannot read reference file {}", path.display()))?;
-    Reference::from_csv_str(&text).with_context(|| format!("in reference file {}", path.display()))
+    mptrack_sim::reference_csv::from_csv_str(&text)
+        .with_context(|| format!("in reference file {}", path.display()))
 }
 
 /// The scenario's reference: `override_csv` if given, else the scenario's `[reference]`,

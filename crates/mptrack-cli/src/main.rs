@@ -17,7 +17,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand, ValueEnum};
 use mptrack::qp::SolverKind;
-use mptrack::scenario::Scenario;
+use mptrack_sim::scenario::Scenario;
 
 #[derive(Parser)]
 #[command(

@@ -5,7 +5,7 @@ use std::path::Path;
 
 use anyhow::Result;
 use mptrack::model::{KinematicParams, State, idx};
-use mptrack::model_check::{CurveCheck, CurveCheckSettings, ModelCheck, ModelCheckSettings};
+use mptrack_sim::model_check::{CurveCheck, CurveCheckSettings, ModelCheck, ModelCheckSettings};
 
 use crate::io;
 use crate::plot::{Figure, LegendPosition, LineStyle, Panel, Series};

@@ -14,7 +14,7 @@
 //! 6. the scenario's TOML text.
 //!
 //! # Coordinates
-//! The road frame of `mptrack::road`: `s` along the road, `y` to the left, right road edge at
+//! The road frame of `mptrack_sim::road`: `s` along the road, `y` to the left, right road edge at
 //! `y = 0`, metres and radians. SVG `y` points down, so the static view maps `(s, y)` to
 //! pixels with [`StripMap`] and the animation draws in metres with `y` negated.
 //!
@@ -31,7 +31,9 @@ use std::path::Path;
 
 use anyhow::{Context, bail};
 use mptrack::model::{State, idx};
-use mptrack::road::{Actor, Footprint, HostParams, RoadParams, actor_footprint, host_footprint};
+use mptrack_sim::road::{
+    Actor, Footprint, HostParams, RoadParams, actor_footprint, host_footprint,
+};
 use serde_json::{Value, json};
 
 /// What the report shows.
@@ -56,7 +58,7 @@ pub struct ReportInput {
 pub struct TopView {
     /// Road.
     pub road: RoadParams,
-    /// Actors (their footprints at time t come from `mptrack::road::actor_footprint`).
+    /// Actors (their footprints at time t come from `mptrack_sim::road::actor_footprint`).
     pub actors: Vec<Actor>,
     /// Host size and initial pose.
     pub host: HostParams,

@@ -6,11 +6,11 @@ use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use mptrack::control::reference_inputs;
 use mptrack::model::idx;
-use mptrack::planner::Plan;
 use mptrack::qp::SolverKind;
 use mptrack::reference::Reference;
-use mptrack::safety::SafetyMetrics;
-use mptrack::sim::{ClosedLoop, ClosedLoopSettings, Metrics, SimResult};
+use mptrack_sim::planner::Plan;
+use mptrack_sim::safety::SafetyMetrics;
+use mptrack_sim::sim::{ClosedLoop, ClosedLoopSettings, Metrics, SimResult};
 
 use crate::io::{self, LoadedScenario};
 use crate::plot::{Figure, LegendPosition, LineStyle, Panel, Series};
@@ -84,7 +84,7 @@ pub fn write_plan(path: &Path, plan: &Plan) -> Result<()> {
 pub fn safety(ls: &LoadedScenario, res: &SimResult) -> Option<SafetyMetrics> {
     let sc = &ls.scenario;
     let (road, host) = (sc.road.as_ref()?, sc.host.as_ref()?);
-    Some(mptrack::safety::evaluate(
+    Some(mptrack_sim::safety::evaluate(
         res.log.iter().map(|r| (r.t, &r.plant)),
         road,
         host,
@@ -259,7 +259,10 @@ pub fn write_log(path: &Path, res: &SimResult) -> Result<()> {
     )
 }
 
-fn col(rows: &[mptrack::sim::LogRow], f: impl Fn(&mptrack::sim::LogRow) -> f64) -> Vec<f64> {
+fn col(
+    rows: &[mptrack_sim::sim::LogRow],
+    f: impl Fn(&mptrack_sim::sim::LogRow) -> f64,
+) -> Vec<f64> {
     rows.iter().map(f).collect()
 }
 
@@ -366,7 +369,7 @@ pub fn run_figures(
             .with_style(LineStyle::DashDot)
             .with_color(2),
     );
-    let err_panel = |title: &str, unit: &str, f: fn(&mptrack::sim::LogRow) -> f64| {
+    let err_panel = |title: &str, unit: &str, f: fn(&mptrack_sim::sim::LogRow) -> f64| {
         let mut p = Panel::new(title, "t [s]", unit);
         p.series
             .push(Series::new("plant - reference", t.clone(), col(log, f)).with_color(3));

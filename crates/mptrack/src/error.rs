@@ -58,7 +58,7 @@ pub enum Error {
 }
 
 /// `Ok` if `value` is finite and `> 0`, else an error naming `field`.
-pub(crate) fn positive(field: impl Into<String>, value: f64) -> Result<(), SettingsError> {
+pub fn positive(field: impl Into<String>, value: f64) -> Result<(), SettingsError> {
     if value.is_finite() && value > 0.0 {
         Ok(())
     } else {
@@ -70,7 +70,7 @@ pub(crate) fn positive(field: impl Into<String>, value: f64) -> Result<(), Setti
 }
 
 /// `Ok` if `value` is finite and `>= 0`, else an error naming `field`.
-pub(crate) fn non_negative(field: impl Into<String>, value: f64) -> Result<(), SettingsError> {
+pub fn non_negative(field: impl Into<String>, value: f64) -> Result<(), SettingsError> {
     if value.is_finite() && value >= 0.0 {
         Ok(())
     } else {
@@ -82,7 +82,7 @@ pub(crate) fn non_negative(field: impl Into<String>, value: f64) -> Result<(), S
 }
 
 /// `Ok` if `value` is finite, else an error naming `field`.
-pub(crate) fn finite(field: impl Into<String>, value: f64) -> Result<(), SettingsError> {
+pub fn finite(field: impl Into<String>, value: f64) -> Result<(), SettingsError> {
     if value.is_finite() {
         Ok(())
     } else {

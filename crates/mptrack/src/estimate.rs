@@ -81,10 +81,10 @@ pub struct FilterParams {
     /// by only ~0.02 m/s^2.
     pub alpha_process_std: f64,
     /// Measurement noise `sigma_v` on `delta` \[rad\]. Default 0.002, the default
-    /// [`crate::plant::NoiseParams::delta_std`].
+    /// `mptrack_sim::plant::NoiseParams::delta_std`.
     pub delta_measurement_std: f64,
     /// Measurement noise `sigma_v` on `alpha` [m/s^2]. Default 0.1, the default
-    /// [`crate::plant::NoiseParams::alpha_std`].
+    /// `mptrack_sim::plant::NoiseParams::alpha_std`.
     pub alpha_measurement_std: f64,
 }
 
@@ -309,7 +309,6 @@ impl Filter {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::plant::{NoiseParams, Plant, PlantParams, Sensor};
     use rand::SeedableRng;
     use rand_chacha::ChaCha8Rng;
     use rand_distr::{Distribution, StandardNormal};
@@ -412,34 +411,6 @@ mod tests {
                 (filt_var / expected - 1.0).abs() < SAMPLE_VAR_REL_TOL,
                 "channel {j}: {filt_var} vs {expected}"
             );
-        }
-    }
-
-    #[test]
-    fn kalman_beats_raw_measurement_on_the_test_vehicle() {
-        let x0 = State::new(0.0, 0.0, 0.0, 0.0, 20.0, 0.0);
-        let mut plant = Plant::new(PlantParams::default(), &x0).unwrap();
-        let mut sensor = Sensor::new(NoiseParams::default(), 11).unwrap();
-        let mut f = filter(FilterKind::Kalman);
-        let (mut raw, mut filt) = ([0.0; 2], [0.0; 2]);
-        let mut u = Input::zeros();
-        let n = 1500;
-        for k in 0..n {
-            let truth = plant.state();
-            let z = sensor.measure(&truth);
-            let xh = f.update(&z, &u);
-            if k >= 50 {
-                for (j, i) in [idx::DELTA, idx::ALPHA].into_iter().enumerate() {
-                    raw[j] += (z[i] - truth[i]).powi(2);
-                    filt[j] += (xh[i] - truth[i]).powi(2);
-                }
-            }
-            let t = k as f64 * DT;
-            u = Input::new(0.04 * (0.8 * t).sin(), 0.8 * (0.4 * t).sin());
-            plant.advance(&u, DT);
-        }
-        for j in 0..2 {
-            assert!(filt[j] < raw[j], "channel {j}: {} >= {}", filt[j], raw[j]);
         }
     }
 

@@ -8,7 +8,14 @@
 //! `reference → linearize (eq. 3) → qp::condense (eqs. 5-7) → QpSolver → nominal +
 //! feedforward`, then the TVLQR feedback around the nominal at a higher rate.
 //!
-//! The library does no I/O and never prints; parsing functions take text.
+//! This is the controller alone: it does no I/O, never prints, and pulls in no file
+//! formats, plotting, planner, plant or simulator (those are in `mptrack-sim` and the
+//! `mptrack` binary). The Clarabel QP backend is the optional feature `clarabel`.
+//!
+//! A controller in your own loop: [`control::FeedbackFeedforward::new`] from one
+//! [`control::ControllerConfig`], then [`control::FeedbackFeedforward::set_reference`]
+//! whenever the planner publishes and [`control::Controller::step`] every tick (see
+//! `examples/own_loop.rs`).
 #![warn(missing_docs)]
 // Numeric kernels index several arrays in lockstep with the paper's indices (k, i, j);
 // iterator chains would hide the notation the module docs state.
@@ -21,21 +28,9 @@ pub mod estimate;
 pub mod linearize;
 pub mod lqr;
 pub mod model;
-pub mod model_check;
 pub mod optimizer;
 pub mod path;
-pub mod planner;
-pub mod plant;
 pub mod qp;
 pub mod reference;
-pub mod road;
-pub mod safety;
-pub mod scenario;
-pub mod sim;
 
 pub use error::{Error, SettingsError};
-
-/// The README's Rust example, compiled and run as a doctest.
-#[cfg(doctest)]
-#[doc = include_str!("../../../README.md")]
-pub struct ReadmeDoctests;

@@ -123,6 +123,15 @@ impl OptimizerSettings {
     /// Checks every field; the error names it as `optimizer.<field>`.
     pub fn validate(&self) -> Result<(), SettingsError> {
         crate::error::positive("optimizer.dt", self.dt)?;
+        if !self.solver.available() {
+            return Err(SettingsError::new(
+                "optimizer.solver",
+                format!(
+                    "\"{}\" is not in this build (enable the cargo feature `clarabel` of mptrack)",
+                    self.solver.as_str()
+                ),
+            ));
+        }
         if self.horizon == 0 || self.horizon > 2000 {
             return Err(SettingsError::new(
                 "optimizer.horizon",

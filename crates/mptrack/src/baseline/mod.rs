@@ -12,7 +12,7 @@
 //! ([`path::Path::project`]; pure pursuit and the MPC project the rear axle onto the
 //! rear-axle path, Stanley the front axle onto the front-axle path). The speed loop works on
 //! the reference as a trajectory: its target is `v_ref(t)` at the current time `t`, with
-//! `a_ref(t)` as feedforward. The metrics of [`crate::sim`] are, as for every scheme, the
+//! `a_ref(t)` as feedforward. The metrics of the simulator (`mptrack_sim::sim`) are, as for every scheme, the
 //! errors against the time-indexed reference.
 //!
 //! **Common to all three.** The measurement passes through the same filtering block as in

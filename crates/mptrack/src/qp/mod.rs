@@ -11,8 +11,10 @@
 //! optimization of eqs. 5-7 has `P = 2H`, `q = 2F`. Nothing here knows about vehicles.
 //!
 //! Backends implement [`QpSolver`]: [`gi::GoldfarbIdnani`] (ours, allocation-free after
-//! setup) and [`clarabel::ClarabelSolver`] (the independent reference backend).
+//! setup) and, with the cargo feature `clarabel`, `clarabel::ClarabelSolver` (the
+//! independent reference backend).
 
+#[cfg(feature = "clarabel")]
 pub mod clarabel;
 pub mod condense;
 pub mod gi;
@@ -295,16 +297,30 @@ pub enum SolverKind {
     /// Our dual active-set solver ([`gi::GoldfarbIdnani`]).
     #[default]
     Own,
-    /// Clarabel's interior-point method ([`clarabel::ClarabelSolver`]).
+    /// Clarabel's interior-point method (`clarabel::ClarabelSolver`; needs the cargo
+    /// feature `clarabel`, see [`SolverKind::available`]).
     Clarabel,
 }
 
 impl SolverKind {
-    /// A solver of this kind for problems with `n` variables and `m` rows.
+    /// Whether this build has the backend (Clarabel needs the feature `clarabel`).
+    pub fn available(self) -> bool {
+        match self {
+            SolverKind::Own => true,
+            SolverKind::Clarabel => cfg!(feature = "clarabel"),
+        }
+    }
+
+    /// A solver of this kind for problems with `n` variables and `m` rows. A backend this
+    /// build lacks ([`SolverKind::available`], checked by `OptimizerSettings::validate`)
+    /// gives our solver.
     pub fn build(self, n: usize, m: usize) -> Box<dyn QpSolver> {
         match self {
             SolverKind::Own => Box::new(gi::GoldfarbIdnani::new(n, m)),
+            #[cfg(feature = "clarabel")]
             SolverKind::Clarabel => Box::new(clarabel::ClarabelSolver::new(n, m)),
+            #[cfg(not(feature = "clarabel"))]
+            SolverKind::Clarabel => Box::new(gi::GoldfarbIdnani::new(n, m)),
         }
     }
 

@@ -2,8 +2,8 @@
 
 use mptrack::model::{State, idx};
 use mptrack::reference::Reference;
-use mptrack::scenario::Scenario;
-use mptrack::sim::{ClosedLoop, SimResult};
+use mptrack_sim::scenario::Scenario;
+use mptrack_sim::sim::{ClosedLoop, SimResult};
 
 fn scenario_dir() -> std::path::PathBuf {
     std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenarios")
@@ -21,7 +21,7 @@ fn reference_of(sc: &Scenario) -> Reference {
     match sc.reference.as_ref().and_then(|r| r.csv.as_ref()) {
         Some(csv) => {
             let text = std::fs::read_to_string(scenario_dir().join(csv)).unwrap();
-            Reference::from_csv_str(&text).unwrap()
+            mptrack_sim::reference_csv::from_csv_str(&text).unwrap()
         }
         None => sc.segment_reference().unwrap().unwrap(),
     }
@@ -148,7 +148,7 @@ fn shipped_planned_scenarios_are_safe_and_tracked() {
             m.rms.lat
         );
         let (road, host) = (sc.road.as_ref().unwrap(), sc.host.as_ref().unwrap());
-        let safety = mptrack::safety::evaluate(
+        let safety = mptrack_sim::safety::evaluate(
             res.log.iter().map(|r| (r.t, &r.plant)),
             road,
             host,

@@ -24,7 +24,7 @@ use mptrack::optimizer::TrajectoryOptimizer;
 use mptrack::qp::SolverKind;
 use mptrack::qp::gi::cholesky_in_place;
 use mptrack::reference::Reference;
-use mptrack::scenario::Scenario;
+use mptrack_sim::scenario::Scenario;
 
 /// Relative pivot tolerance of the factorisation (the solver's own value, `1e-13`).
 const CHOL_REL_TOL: f64 = 1e-13;

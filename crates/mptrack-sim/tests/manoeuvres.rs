@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 
 use mptrack::model::{State, idx};
 use mptrack::reference::Reference;
-use mptrack::scenario::Scenario;
+use mptrack_sim::scenario::Scenario;
 
 fn repo_root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
@@ -20,7 +20,7 @@ fn read(rel: &str) -> String {
 }
 
 fn reference(csv: &str) -> Reference {
-    Reference::from_csv_str(&read(&format!("scenarios/{csv}")))
+    mptrack_sim::reference_csv::from_csv_str(&read(&format!("scenarios/{csv}")))
         .unwrap_or_else(|e| panic!("{csv}: {e}"))
 }
 

@@ -2,7 +2,7 @@
 //! account acceleration saturation of the powertrain, aero dynamics, and noises on steering
 //! and acceleration measurements".
 //!
-//! It is deliberately *not* the prediction model of eq. 2 ([`crate::model::KinematicModel`]):
+//! It is deliberately *not* the prediction model of eq. 2 ([`mptrack::model::KinematicModel`]):
 //! the kinematics are the same, but the actuators saturate and the longitudinal motion is a
 //! force balance. Internal state and input (SI units, radians):
 //!
@@ -73,9 +73,9 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
 
-use crate::error::SettingsError;
-use crate::error::{non_negative, positive};
-use crate::model::{Input, State, idx};
+use mptrack::error::SettingsError;
+use mptrack::error::{non_negative, positive};
+use mptrack::model::{Input, State, idx};
 
 use delay::DelayLine;
 pub use single_track::{AxleForces, SingleTrackParams, SingleTrackState};
@@ -110,7 +110,7 @@ const SUBSTEP_SLACK: f64 = 1e-9;
 pub type PlantState = SVector<f64, 6>;
 
 /// Index of the actuator state `a_r` in [`PlantState`] (the other indices are those of
-/// [`crate::model::idx`]).
+/// [`mptrack::model::idx`]).
 pub const A_R: usize = 5;
 
 /// Parameters of the test vehicle: a mid-size front-engine sedan.

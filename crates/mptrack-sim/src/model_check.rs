@@ -35,12 +35,12 @@
 //! - `jacobian_world`, `jacobian_path`: the Euler-Taylor stages ([`jacobian_stage`]) of
 //!   eq. 2 and of the [`FrenetModel`] at the same points.
 
-use crate::error::{Error, SettingsError, finite, non_negative, positive};
-use crate::linearize::{FrenetModel, jacobian_stage, paper_stage, path_paper_stage};
-use crate::model::integrate::{AdaptiveSettings, AdaptiveStats, dopri5, euler_step};
-use crate::model::{Input, KinematicModel, KinematicParams, State, idx};
-use crate::path::Path;
-use crate::reference::Reference;
+use mptrack::error::{Error, SettingsError, finite, non_negative, positive};
+use mptrack::linearize::{FrenetModel, jacobian_stage, paper_stage, path_paper_stage};
+use mptrack::model::integrate::{AdaptiveSettings, AdaptiveStats, dopri5, euler_step};
+use mptrack::model::{Input, KinematicModel, KinematicParams, State, idx};
+use mptrack::path::Path;
+use mptrack::reference::Reference;
 
 /// Settings of the experiment; defaults are the paper's.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -21,7 +21,7 @@ use mptrack::optimizer::{OptimizerSettings, StateConstraint, TrajectoryOptimizer
 use mptrack::qp::gi::GoldfarbIdnani;
 use mptrack::qp::{ActiveSet, QpSolver, SolveStatus, SolverKind};
 use mptrack::reference::Reference;
-use mptrack::scenario::Scenario;
+use mptrack_sim::scenario::Scenario;
 
 /// The counting allocator.
 struct Counting;
@@ -279,7 +279,7 @@ fn control_step_allocates_nothing() {
     let sc = Scenario::evasive_lane_change();
     let plan = sc.plan().unwrap().unwrap();
     let mut cl =
-        mptrack::sim::ClosedLoop::new(&sc.closed_loop_settings(), &plan.reference).unwrap();
+        mptrack_sim::sim::ClosedLoop::new(&sc.closed_loop_settings(), &plan.reference).unwrap();
     let dt = cl.controller.dt();
     let steps = (cl.duration / dt).round() as usize;
     let mut replans = 0;
@@ -308,7 +308,7 @@ fn baseline_steps_allocate_nothing() {
     for scheme in [Scheme::PurePursuit, Scheme::Stanley, Scheme::LateralMpc] {
         let mut s = sc.closed_loop_settings();
         s.controller.scheme = scheme;
-        let mut cl = mptrack::sim::ClosedLoop::new(&s, &plan.reference).unwrap();
+        let mut cl = mptrack_sim::sim::ClosedLoop::new(&s, &plan.reference).unwrap();
         let dt = cl.controller.dt();
         let steps = (cl.duration / dt).round() as usize;
         for k in 0..steps {
@@ -333,7 +333,7 @@ fn baseline_steps_allocate_nothing() {
 /// `Plant::new` (the delay lines' buffers are allocated there).
 #[test]
 fn single_track_plant_with_dead_time_allocates_nothing() {
-    use mptrack::plant::{Plant, PlantModel, PlantParams};
+    use mptrack_sim::plant::{Plant, PlantModel, PlantParams};
     let params = PlantParams {
         model: PlantModel::SingleTrack,
         steer_delay: 0.1,

@@ -5,7 +5,7 @@
 use mptrack::optimizer::TrajectoryOptimizer;
 use mptrack::qp::QpSolver;
 use mptrack::qp::gi::{GoldfarbIdnani, cholesky_in_place};
-use mptrack::scenario::Scenario;
+use mptrack_sim::scenario::Scenario;
 use std::time::Instant;
 
 fn best_us(mut f: impl FnMut()) -> f64 {

@@ -60,8 +60,8 @@ use serde::{Deserialize, Serialize};
 
 use super::tyre::MagicFormula;
 use super::{A_R, GRAVITY, PlantParams};
-use crate::error::{SettingsError, non_negative, positive};
-use crate::model::{Input, idx};
+use mptrack::error::{SettingsError, non_negative, positive};
+use mptrack::model::{Input, idx};
 
 /// The single-track state `[s, y, theta, delta, v, a_r, v_y, r]`
 /// (m, m, rad, rad, m/s, m/s^2, m/s, rad/s).
@@ -320,8 +320,8 @@ pub(crate) fn derivative(p: &PlantParams, z: &SingleTrackState, u: &Input) -> Si
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::model::State;
     use crate::plant::{Plant, PlantModel};
+    use mptrack::model::State;
 
     /// Control interval of the tests \[s\] (the simulator's TVLQR rate).
     const DT: f64 = 0.02;

@@ -6,8 +6,8 @@ use mptrack::control::{Controller, Scheme};
 use mptrack::qp::clarabel::ClarabelSolver;
 use mptrack::qp::{QpSolver, SolveStatus};
 use mptrack::reference::Reference;
-use mptrack::scenario::Scenario;
-use mptrack::sim::{ClosedLoop, LoopController, SimResult};
+use mptrack_sim::scenario::Scenario;
+use mptrack_sim::sim::{ClosedLoop, LoopController, SimResult};
 
 const BASELINES: [Scheme; 3] = [Scheme::PurePursuit, Scheme::Stanley, Scheme::LateralMpc];
 
@@ -19,7 +19,7 @@ fn lane_change() -> (Scenario, Reference) {
     let text = std::fs::read_to_string(scenario_dir().join("lane_change.toml")).unwrap();
     let sc = Scenario::from_toml_str(&text).unwrap();
     let csv = std::fs::read_to_string(scenario_dir().join("lane_change_25mps.csv")).unwrap();
-    (sc, Reference::from_csv_str(&csv).unwrap())
+    (sc, mptrack_sim::reference_csv::from_csv_str(&csv).unwrap())
 }
 
 fn evasive() -> (Scenario, Reference) {
@@ -105,7 +105,7 @@ fn baselines_track_the_evasive_lane_change_without_collision() {
     for scheme in BASELINES {
         let res = run(&sc, &reference, scheme);
         check_physical(&res, scheme, &sc, "evasive");
-        let safety = mptrack::safety::evaluate(
+        let safety = mptrack_sim::safety::evaluate(
             res.log.iter().map(|r| (r.t, &r.plant)),
             sc.road.as_ref().unwrap(),
             sc.host.as_ref().unwrap(),

@@ -6,19 +6,19 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::baseline::BaselineSettings;
-use crate::control::ControllerSettings;
-use crate::error::{Error, SettingsError};
-use crate::estimate::FilterParams;
-use crate::linearize::Frame;
-use crate::lqr::LqrSettings;
-use crate::model::{Input, KinematicParams, NU, NX, State, idx};
-use crate::optimizer::OptimizerSettings;
 use crate::planner::{Plan, PlanError, PlannerParams};
 use crate::plant::PlantParams;
-use crate::reference::{Reference, Segment};
 use crate::road::{Actor, HostParams, RoadParams};
 use crate::sim::{ClosedLoopSettings, SimulationSettings};
+use mptrack::baseline::BaselineSettings;
+use mptrack::control::ControllerSettings;
+use mptrack::error::{Error, SettingsError};
+use mptrack::estimate::FilterParams;
+use mptrack::linearize::Frame;
+use mptrack::lqr::LqrSettings;
+use mptrack::model::{Input, KinematicParams, NU, NX, State, idx};
+use mptrack::optimizer::OptimizerSettings;
+use mptrack::reference::{Reference, Segment};
 
 /// `[initial]`: the optimizer's initial condition.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]

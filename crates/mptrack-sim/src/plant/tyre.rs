@@ -16,7 +16,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::error::{SettingsError, positive};
+use mptrack::error::{SettingsError, positive};
 
 /// Cornering stiffness per unit load `K_y / F_z` [1/rad] of the BMW 320i tyre of the
 /// CommonRoad vehicle models (vehicle ID 2; its PAC2002 coefficient `p_ky1 = -21.92`, from

@@ -112,14 +112,14 @@ use std::fmt;
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-use crate::error::{Error, SettingsError, finite, non_negative, positive};
-use crate::model::State;
-use crate::reference::Reference;
 use crate::road::{
     Actor, Extent, Footprint, HostParams, LaneSpan, Relative, RoadParams, SPEED_EPS, distance,
     relative_extents, validate_actors,
 };
 pub use crate::road::{actor_footprint, host_footprint, time_headway};
+use mptrack::error::{Error, SettingsError, finite, non_negative, positive};
+use mptrack::model::State;
+use mptrack::reference::Reference;
 
 /// Slack when counting grid samples and horizon steps: `(max - min) / step` and
 /// `horizon / dt` are ratios of decimal literals whose rounding (~1e-16 relative) must not
@@ -1152,8 +1152,8 @@ pub fn plan(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::model::idx;
     use crate::road::LaneSpan;
+    use mptrack::model::idx;
 
     /// Rounding of sums of O(100) m positions: far below any physical length.
     const FP_TOL: f64 = 1e-9;

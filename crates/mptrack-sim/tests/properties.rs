@@ -27,7 +27,7 @@ use mptrack::qp::condense::{CondenseSpec, Condenser, StateRow};
 use mptrack::qp::gi::GoldfarbIdnani;
 use mptrack::qp::{ActiveSet, DenseQp, QpSolver, SolveStatus, SolverKind};
 use mptrack::reference::Reference;
-use mptrack::scenario::Scenario;
+use mptrack_sim::scenario::Scenario;
 use nalgebra::{DMatrix, SVector};
 use proptest::collection::vec;
 use proptest::prelude::*;

@@ -4,8 +4,8 @@
 use mptrack::control::{Controller, ControllerConfig, FeedbackFeedforward, StepStatus};
 use mptrack::model::{Input, KinematicModel, State, idx, integrate::rk4_step};
 use mptrack::reference::{Reference, Segment};
-use mptrack::scenario::Scenario;
-use mptrack::sim::ClosedLoop;
+use mptrack_sim::scenario::Scenario;
+use mptrack_sim::sim::ClosedLoop;
 
 const V: f64 = 20.0;
 

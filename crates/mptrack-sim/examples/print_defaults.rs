@@ -2,6 +2,6 @@
 //!
 //! `cargo run -p mptrack --example print_defaults`
 fn main() {
-    let sc = mptrack::scenario::Scenario::evasive_lane_change();
+    let sc = mptrack_sim::scenario::Scenario::evasive_lane_change();
     print!("{}", toml::to_string(&sc).expect("scenario serializes"));
 }

@@ -64,8 +64,8 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::error::{SettingsError, finite, positive};
-use crate::model::{State, idx};
+use mptrack::error::{SettingsError, finite, positive};
+use mptrack::model::{State, idx};
 
 /// Speeds below this are treated as standstill when dividing by a speed (m/s): a host
 /// creeping at a millimetre per second has no meaningful time headway.

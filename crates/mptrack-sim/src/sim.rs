@@ -11,17 +11,17 @@ use std::time::{Duration, Instant};
 
 use serde::{Deserialize, Serialize};
 
-use crate::baseline::{Baseline, BaselineSettings, Setup};
-use crate::control::{
+use crate::plant::{Plant, PlantParams, Sensor};
+use mptrack::baseline::{Baseline, BaselineSettings, Setup};
+use mptrack::control::{
     ControlOutput, Controller, ControllerConfig, ControllerSettings, FeedbackFeedforward, Scheme,
 };
-use crate::error::{Error, SettingsError};
-use crate::estimate::FilterParams;
-use crate::lqr::LqrSettings;
-use crate::model::{Input, KinematicParams, NX, State, idx};
-use crate::optimizer::OptimizerSettings;
-use crate::plant::{Plant, PlantParams, Sensor};
-use crate::reference::{PathErrors, Reference};
+use mptrack::error::{Error, SettingsError};
+use mptrack::estimate::FilterParams;
+use mptrack::lqr::LqrSettings;
+use mptrack::model::{Input, KinematicParams, NX, State, idx};
+use mptrack::optimizer::OptimizerSettings;
+use mptrack::reference::{PathErrors, Reference};
 
 /// `[simulation]`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -49,7 +49,7 @@ impl Default for SimulationSettings {
 impl SimulationSettings {
     /// Checks the fields; errors name `simulation.<field>`.
     pub fn validate(&self) -> Result<(), SettingsError> {
-        crate::error::positive("simulation.duration", self.duration)?;
+        mptrack::error::positive("simulation.duration", self.duration)?;
         if let Some(x) = self.initial_state
             && let Some(i) = (0..NX).find(|&i| !x[i].is_finite())
         {
@@ -230,7 +230,7 @@ pub fn run(
         let out = controller.step(t, &y);
         if let Some(info) = out.solve {
             m.qp.solves += 1;
-            if info.status != crate::qp::SolveStatus::Solved {
+            if info.status != mptrack::qp::SolveStatus::Solved {
                 m.qp.failures += 1;
             }
             m.qp.iterations_max = m.qp.iterations_max.max(info.iterations);
@@ -256,7 +256,7 @@ pub fn run(
             u_ff: out.u_ff,
             u_fb: out.u_fb,
             u_cmd: out.u_cmd,
-            err: crate::reference::path_errors(&r, &x),
+            err: mptrack::reference::path_errors(&r, &x),
             saturated: out.saturated,
         });
         plant.advance(&out.u_cmd, dt);
@@ -282,7 +282,7 @@ pub fn run(
     };
     for row in &log {
         acc(&mut sq, &mut m.max, &row.err);
-        let e_nom = crate::reference::path_errors(&row.nom, &row.plant);
+        let e_nom = mptrack::reference::path_errors(&row.nom, &row.plant);
         acc(&mut sq_nom, &mut m.max_to_nominal, &e_nom);
         let x = row.plant;
         let lat_acc = x[idx::V] * x[idx::V] * x[idx::DELTA].tan() / wheelbase;

@@ -9,8 +9,8 @@
 
 use serde::Serialize;
 
-use crate::model::State;
 use crate::road::{Actor, HostParams, RoadParams, actor_footprint, distance, time_headway};
+use mptrack::model::State;
 
 /// Safety metrics (`"safety"` in `metrics.json`).
 #[derive(Debug, Clone, PartialEq, Serialize)]

@@ -1,0 +1,23 @@
+//! # mptrack-sim
+//!
+//! The world around the controller of [`mptrack`]: the nonlinear test vehicles (`plant`),
+//! roads and actors (`road`), the sampling motion planner (`planner`), the closed loop with
+//! its log and metrics (`sim`), clearances and headway (`safety`), scenario files
+//! (`scenario`), the model verification experiment (`model_check`) and reference CSVs
+//! (`reference_csv`). No I/O: parsers take text.
+#![warn(missing_docs)]
+#![allow(clippy::needless_range_loop)]
+
+pub mod model_check;
+pub mod planner;
+pub mod plant;
+pub mod reference_csv;
+pub mod road;
+pub mod safety;
+pub mod scenario;
+pub mod sim;
+
+/// The README's Rust example, compiled and run as a doctest.
+#[cfg(doctest)]
+#[doc = include_str!("../../../README.md")]
+pub struct ReadmeDoctests;
