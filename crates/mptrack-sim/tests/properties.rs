@@ -4,7 +4,7 @@
 //!   [`KKT_TOL`] and agrees with the independent Clarabel backend to [`AGREE_TOL`].
 //! - Infeasible problems are reported `Infeasible` by both backends.
 //! - A warm start from any active-set guess reaches the cold optimum.
-//! - The condensed cost and state rows (eqs. 4-7) equal step-by-step simulation of eq. 3.
+//! - The condensed cost and state rows (eqs. 5-8) equal step-by-step simulation of eq. 3.
 //! - The analytic Jacobians of eq. 2 equal central finite differences.
 //! - At `theta = delta = 0` the paper's stage (eq. 3) equals the Euler-Taylor stage except
 //!   for the `beta` blend of the y-row.
@@ -531,7 +531,7 @@ fn stages_of(
     (a, b, c)
 }
 
-/// J of eq. 7 computed directly: tracking cost along `traj`, `||U||_R0^2`, and the
+/// J of eq. 8 computed directly: tracking cost along `traj`, `||U||_R0^2`, and the
 /// difference costs from explicit repeated differencing of `u(t-M), ..., u(t-1), U`
 /// (`u_prev = [u(t-1), u(t-2), ...]`, missing entries zero).
 fn direct_cost(
@@ -680,7 +680,7 @@ fn check_paper_variant(v: Variant) -> PaperReport {
     assert!(dx <= AGREE_TOL, "{v:?}: U* disagreement {dx:e}");
     assert!(dj <= AGREE_TOL, "{v:?}: J disagreement {dj:e}");
 
-    // J reported by the optimizer equals eq. 7 evaluated on its own nominal.
+    // J reported by the optimizer equals eq. 8 evaluated on its own nominal.
     let s = own.settings().clone();
     let q = SVector::from(s.state_weight);
     let r0 = SVector::from(s.input_weight);

@@ -5,7 +5,7 @@
 //! Tracking for On-Road Autonomous Vehicles".
 //!
 //! The data flow of one control step is
-//! `reference → linearize (eq. 3) → qp::condense (eqs. 5-7) → QpSolver → nominal +
+//! `reference → linearize (eq. 3) → qp::condense (eqs. 5-8) → QpSolver → nominal +
 //! feedforward`, then the TVLQR feedback around the nominal at a higher rate.
 //!
 //! This is the controller alone: it does no I/O, never prints, and pulls in no file

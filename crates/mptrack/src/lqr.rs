@@ -3,7 +3,7 @@
 //!
 //! The nominal trajectory `x_hat(k)` and the feedforward `u_ff(k)` of the trajectory
 //! optimization are given on the feedback grid `t_0 + k dt`, `k = 0..N`. With the tracking
-//! error `x~ = x - x_hat` and the integrator state `v~`, the error model is (eqs. 8-9)
+//! error `x~ = x - x_hat` and the integrator state `v~`, the error model is (eqs. 9-10)
 //!
 //! ```text
 //! z(k+1) = Az(k) z(k) + Bz u_fb(k),          z = [x~; v~]   (12 states)
@@ -18,7 +18,7 @@
 //! ```
 //!
 //! so the integrator is `v~(k+1) = v~(k) + C x~(k)`: a sum over feedback steps, in units of
-//! the state (not of state × seconds). The TVLQR problem (eq. 10) is
+//! the state (not of state × seconds). The TVLQR problem (eq. 11) is
 //!
 //! ```text
 //! min_{U_fb} sum_{k=0}^{N-1} ( ||z(k)||^2_Qbar + ||u_fb(k)||^2_Rbar ) + ||z(N)||^2_Pbar
@@ -245,7 +245,7 @@ impl LqrSettings {
     }
 }
 
-/// The augmented pair `(Az, Bz)` of eq. 9 for one stage: `Az = [a_fb 0; C I]`,
+/// The augmented pair `(Az, Bz)` of eq. 10 for one stage: `Az = [a_fb 0; C I]`,
 /// `Bz = [b; 0]`, `C = diag(c_mask)`.
 pub fn augmented(
     a_fb: &StateMatrix,

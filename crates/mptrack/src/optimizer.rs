@@ -1,6 +1,11 @@
 //! The trajectory optimization of Sec. III.A: reference in, nominal trajectory and
 //! feedforward out.
 //!
+//! Equation numbers follow the paper's: eq. 1 the problem, eq. 2 the model, eq. 3 its LTV
+//! form, eq. 4 the QP (Definition 2), eq. 5 the stacked prediction `tau = A_bar x + B_bar U`,
+//! eq. 6 the input differences, eq. 7 their costs, eq. 8 the cost `J`, eqs. 9-11 the
+//! feedback-feedforward scheme and the TVLQR.
+//!
 //! At instant `t` the reference window `tau_hat = [x_hat(t)', ..., x_hat(t+N)']'` is read from
 //! the planner's trajectory on the optimizer grid, the LTV stages `A(t+k), B` of eq. 3 (or
 //! the Jacobian stages) are evaluated at `x_hat(t+k)`, and the strictly convex QP
@@ -501,7 +506,7 @@ impl TrajectoryOptimizer {
         self.solver.x()
     }
 
-    /// The cost `J` of eq. 7 at the last solution (`U'HU + 2F'U + Y`).
+    /// The cost `J` of eq. 8 at the last solution (`U'HU + 2F'U + Y`).
     pub fn objective(&self) -> f64 {
         self.qp.objective(self.solver.x()) + self.condenser.constant()
     }

@@ -1,19 +1,19 @@
-//! Condensing of the LTV trajectory optimization into a dense QP (eqs. 4-7, Proposition 1).
+//! Condensing of the LTV trajectory optimization into a dense QP (eqs. 5-8, Proposition 1).
 //!
 //! Prediction over `N` stages of `x(k+1) = A_k x(k) + B_k u(k) + c_k` (eq. 3 has `c_k = 0`):
 //!
 //! ```text
-//! tau = A_bar x(t) + B_bar U + c_bar,    U = [u(t)', ..., u(t+N-1)']'            (eq. 4)
-//! J   = ||tau - tau_hat||^2_Q + ||U||^2_R0 + sum_{i=1..M} ||Delta^i U||^2_Ri      (eq. 7)
+//! tau = A_bar x(t) + B_bar U + c_bar,    U = [u(t)', ..., u(t+N-1)']'            (eq. 5)
+//! J   = ||tau - tau_hat||^2_Q + ||U||^2_R0 + sum_{i=1..M} ||Delta^i U||^2_Ri      (eq. 8)
 //!     = U' H U + 2 F' U + Y
 //! H   = R0 + sum_i E^i' R_i E^i + B_bar' Q B_bar
 //! F'  = sum_i (sum_{j<i} E^j V_{i-j-1})' R_i E^i + (A_bar x(t) + c_bar - tau_hat)' Q B_bar
 //! ```
 //!
-//! `Delta^{i+1} U = E Delta^i U + V_i` with `V_i = [-Delta^i u(t-1)', 0, ..., 0]'` (eq. 5) is
+//! `Delta^{i+1} U = E Delta^i U + V_i` with `V_i = [-Delta^i u(t-1)', 0, ..., 0]'` (eq. 6) is
 //! the i-th backward difference of the extended sequence `u(t-M), ..., u(t-1), U`:
 //! `Delta^i u(t+k) = sum_{l=0..i} (-1)^l C(i, l) u(t+k-l)`. We assemble `E^i' R_i E^i` and the
-//! carry-over terms from that binomial form, which equals eq. 6 term by term (a test builds
+//! carry-over terms from that binomial form, which equals eq. 7 term by term (a test builds
 //! `E` and `V_i` literally and compares).
 //!
 //! `B_bar' Q B_bar` is never formed from the stacked matrices. With the cost-to-go
@@ -461,7 +461,7 @@ mod tests {
                 h[(NU * k + cc, NU * k + cc)] += spec.r0[cc];
             }
         }
-        // E and V_i of eq. 5: Delta^{i+1} U = E Delta^i U + V_i, V_i = [-Delta^i u(t-1); 0].
+        // E and V_i of eq. 6: Delta^{i+1} U = E Delta^i U + V_i, V_i = [-Delta^i u(t-1); 0].
         let mut e = DMatrix::<f64>::identity(n, n);
         for k in 1..nn {
             for cc in 0..NU {

@@ -8,7 +8,7 @@
 //!
 //! `P` is symmetric positive definite (strict convexity, Proposition 1 of the paper); a
 //! missing side is `±INFINITY` (written `±1e30` in files). The condensed trajectory
-//! optimization of eqs. 5-7 has `P = 2H`, `q = 2F`. Nothing here knows about vehicles.
+//! optimization of eqs. 5-8 has `P = 2H`, `q = 2F`. Nothing here knows about vehicles.
 //!
 //! Backends implement [`QpSolver`]: [`gi::GoldfarbIdnani`] (ours, allocation-free after
 //! setup) and, with the cargo feature `clarabel`, `clarabel::ClarabelSolver` (the
