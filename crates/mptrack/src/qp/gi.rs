@@ -95,50 +95,12 @@ pub fn cholesky_in_place(m: &mut DMatrix<f64>, rel_tol: f64) -> Result<(), NotPo
         max_diag = max_diag.max(m[(i, i)].abs());
     }
     let tol = rel_tol * max_diag.max(f64::MIN_POSITIVE);
-    let data = m.as_mut_slice();
-    for j in 0..n {
-        // Left-looking: col_j[j..] -= sum_{k<j} L[j,k] col_k[j..], four columns at a time
-        // so that col_j is loaded and stored once per four updates.
-        let (left, right) = data.split_at_mut(j * n);
-        let cj = &mut right[j..n];
-        let len = n - j;
-        let mut k = 0;
-        while k + 4 <= j {
-            let (l0, l1, l2, l3) = (
-                left[k * n + j],
-                left[(k + 1) * n + j],
-                left[(k + 2) * n + j],
-                left[(k + 3) * n + j],
-            );
-            let c0 = &left[k * n + j..k * n + j + len];
-            let c1 = &left[(k + 1) * n + j..(k + 1) * n + j + len];
-            let c2 = &left[(k + 2) * n + j..(k + 2) * n + j + len];
-            let c3 = &left[(k + 3) * n + j..(k + 3) * n + j + len];
-            for i in 0..len {
-                cj[i] -= l0 * c0[i] + l1 * c1[i] + l2 * c2[i] + l3 * c3[i];
-            }
-            k += 4;
-        }
-        while k < j {
-            let ljk = left[k * n + j];
-            let ck = &left[k * n + j..k * n + j + len];
-            for (x, y) in cj.iter_mut().zip(ck) {
-                *x -= ljk * y;
-            }
-            k += 1;
-        }
-        let d = data[j * n + j];
-        if d.is_nan() || d <= tol || d.is_infinite() {
-            return Err(NotPositiveDefinite { pivot: j, value: d });
-        }
-        let s = d.sqrt();
-        let inv = 1.0 / s;
-        data[j * n + j] = s;
-        for x in &mut data[j * n + j + 1..j * n + n] {
-            *x *= inv;
-        }
-    }
-    Ok(())
+    // Left-looking, blocked by four columns, vectorised where the CPU allows; bitwise
+    // equal to the plain column-by-column form (`super::kernels`).
+    super::kernels::cholesky_lower(m.as_mut_slice(), n, tol).map_err(|p| NotPositiveDefinite {
+        pivot: p.index,
+        value: p.value,
+    })
 }
 
 /// Checks that `p` is positive definite (allocates a copy). The relative pivot tolerance

@@ -16,6 +16,7 @@
 pub mod clarabel;
 pub mod condense;
 pub mod gi;
+mod kernels;
 
 use std::time::Duration;
 

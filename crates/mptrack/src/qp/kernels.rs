@@ -1,0 +1,348 @@
+//! Dense column-major kernels of the QP solver, with a vectorised path chosen at run time.
+//!
+//! The factorisation `P = L L'` is the largest single cost of a solve (`n^3 / 3` flops,
+//! 0.33 Mflop at `n = 100`). [`cholesky_lower`] is a left-looking Cholesky blocked by
+//! panels of four columns: the update of a panel by all finished columns to its left,
+//!
+//! ```text
+//! L[i, j] -= sum_{k < j0} L[j, k] L[i, k]     j = j0..j0+3, i >= j
+//! ```
+//!
+//! loads each `L[i, k]` once for the four columns (the unblocked form loads it once per
+//! column), and on x86-64 with AVX2 it runs four rows per instruction. Every entry sees
+//! the same floating-point operations in the same order as the plain column-by-column
+//! form ([`cholesky_lower_reference`]): the sum over `k` goes in groups of four,
+//! `c -= ((l0 c0 + l1 c1) + l2 c2) + l3 c3`, then one at a time; no fused multiply-add.
+//! The two are therefore bitwise identical (a test checks it), and so is the solver's
+//! output on machines with and without AVX2.
+//!
+//! # Memory
+//! Nothing here allocates.
+
+/// Factorisation failure at the given pivot.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Pivot {
+    /// Index of the failing pivot.
+    pub index: usize,
+    /// Its value.
+    pub value: f64,
+}
+
+/// `true` when the AVX2 path may run (detected once, then cached by `std`).
+#[inline]
+fn has_avx2() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx2")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// Finishes column `j` of the factor (`d = L[j, j]` after all updates): fails on a pivot
+/// that is NaN, infinite or `<= tol`, else `L[j, j] = sqrt(d)` and the entries below are
+/// multiplied by `1 / sqrt(d)`.
+#[inline(always)]
+fn finish_column(data: &mut [f64], n: usize, j: usize, tol: f64) -> Result<(), Pivot> {
+    let d = data[j * n + j];
+    if d.is_nan() || d <= tol || d.is_infinite() {
+        return Err(Pivot { index: j, value: d });
+    }
+    let s = d.sqrt();
+    let inv = 1.0 / s;
+    data[j * n + j] = s;
+    for x in &mut data[j * n + j + 1..j * n + n] {
+        *x *= inv;
+    }
+    Ok(())
+}
+
+/// The plain left-looking factorisation, column by column (the order of operations that
+/// [`cholesky_lower`] reproduces). `data` is an n×n column-major matrix; its lower
+/// triangle is read and overwritten with `L`, the strict upper triangle is untouched.
+pub(crate) fn cholesky_lower_reference(data: &mut [f64], n: usize, tol: f64) -> Result<(), Pivot> {
+    for j in 0..n {
+        let (left, right) = data.split_at_mut(j * n);
+        let cj = &mut right[j..n];
+        let len = n - j;
+        let mut k = 0;
+        while k + 4 <= j {
+            let (l0, l1, l2, l3) = (
+                left[k * n + j],
+                left[(k + 1) * n + j],
+                left[(k + 2) * n + j],
+                left[(k + 3) * n + j],
+            );
+            let c0 = &left[k * n + j..k * n + j + len];
+            let c1 = &left[(k + 1) * n + j..(k + 1) * n + j + len];
+            let c2 = &left[(k + 2) * n + j..(k + 2) * n + j + len];
+            let c3 = &left[(k + 3) * n + j..(k + 3) * n + j + len];
+            for i in 0..len {
+                cj[i] -= l0 * c0[i] + l1 * c1[i] + l2 * c2[i] + l3 * c3[i];
+            }
+            k += 4;
+        }
+        while k < j {
+            let ljk = left[k * n + j];
+            let ck = &left[k * n + j..k * n + j + len];
+            for (x, y) in cj.iter_mut().zip(ck) {
+                *x -= ljk * y;
+            }
+            k += 1;
+        }
+        finish_column(data, n, j, tol)?;
+    }
+    Ok(())
+}
+
+/// Group update of one entry: `c - (((l0 c0 + l1 c1) + l2 c2) + l3 c3)`.
+#[inline(always)]
+fn group(c: f64, l: &[f64; 4], x: [f64; 4]) -> f64 {
+    c - (l[0] * x[0] + l[1] * x[1] + l[2] * x[2] + l[3] * x[3])
+}
+
+/// The panel update of columns `j0..j0+4` (all four exist) by the groups `k < j0`, rows
+/// `i0..n` (`i0 >= j0 + 4`: strictly below the panel's diagonal block), scalar.
+#[inline(always)]
+fn panel_rows_scalar(data: &mut [f64], n: usize, j0: usize, i0: usize) {
+    for i in i0..n {
+        for c in 0..4 {
+            let mut acc = data[(j0 + c) * n + i];
+            let mut k = 0;
+            while k + 4 <= j0 {
+                let l = [
+                    data[k * n + j0 + c],
+                    data[(k + 1) * n + j0 + c],
+                    data[(k + 2) * n + j0 + c],
+                    data[(k + 3) * n + j0 + c],
+                ];
+                let x = [
+                    data[k * n + i],
+                    data[(k + 1) * n + i],
+                    data[(k + 2) * n + i],
+                    data[(k + 3) * n + i],
+                ];
+                acc = group(acc, &l, x);
+                k += 4;
+            }
+            data[(j0 + c) * n + i] = acc;
+        }
+    }
+}
+
+/// [`panel_rows_scalar`] for the rows `i0..i0 + 4 m` with AVX2, four rows per vector; the
+/// four accumulators (one per panel column) stay in registers over the whole sum.
+///
+/// # Safety
+/// The caller must have checked that the CPU supports AVX2, and `i0 + 4 m <= n`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn panel_rows_avx2(data: &mut [f64], n: usize, j0: usize, i0: usize, m: usize) {
+    use std::arch::x86_64::*;
+    assert!(i0 + 4 * m <= n && (j0 + 4) * n <= data.len());
+    let p = data.as_mut_ptr();
+    for blk in 0..m {
+        let i = i0 + 4 * blk;
+        // SAFETY: every index below is < (j0 + 4) n <= data.len(): rows i..i+4 <= n of
+        // columns k < j0 and j0..j0+4 (asserted above).
+        unsafe {
+            let mut acc = [
+                _mm256_loadu_pd(p.add(j0 * n + i)),
+                _mm256_loadu_pd(p.add((j0 + 1) * n + i)),
+                _mm256_loadu_pd(p.add((j0 + 2) * n + i)),
+                _mm256_loadu_pd(p.add((j0 + 3) * n + i)),
+            ];
+            let mut k = 0;
+            while k + 4 <= j0 {
+                let x0 = _mm256_loadu_pd(p.add(k * n + i));
+                let x1 = _mm256_loadu_pd(p.add((k + 1) * n + i));
+                let x2 = _mm256_loadu_pd(p.add((k + 2) * n + i));
+                let x3 = _mm256_loadu_pd(p.add((k + 3) * n + i));
+                for (c, a) in acc.iter_mut().enumerate() {
+                    let j = j0 + c;
+                    let l0 = _mm256_set1_pd(*p.add(k * n + j));
+                    let l1 = _mm256_set1_pd(*p.add((k + 1) * n + j));
+                    let l2 = _mm256_set1_pd(*p.add((k + 2) * n + j));
+                    let l3 = _mm256_set1_pd(*p.add((k + 3) * n + j));
+                    let s01 = _mm256_add_pd(_mm256_mul_pd(l0, x0), _mm256_mul_pd(l1, x1));
+                    let s012 = _mm256_add_pd(s01, _mm256_mul_pd(l2, x2));
+                    let s = _mm256_add_pd(s012, _mm256_mul_pd(l3, x3));
+                    *a = _mm256_sub_pd(*a, s);
+                }
+                k += 4;
+            }
+            for (c, a) in acc.iter().enumerate() {
+                _mm256_storeu_pd(p.add((j0 + c) * n + i), *a);
+            }
+        }
+    }
+}
+
+/// The blocked factorisation (module doc), generic over the panel-row kernel.
+#[inline(always)]
+fn cholesky_blocked(
+    data: &mut [f64],
+    n: usize,
+    tol: f64,
+    rows: impl Fn(&mut [f64], usize, usize, usize),
+) -> Result<(), Pivot> {
+    let mut j0 = 0;
+    while j0 < n {
+        let jb = (n - j0).min(4);
+        if jb == 4 {
+            // Rows of the diagonal block, entries on or below the diagonal only.
+            for c in 0..4 {
+                let j = j0 + c;
+                for i in j..j0 + 4 {
+                    let mut acc = data[j * n + i];
+                    let mut k = 0;
+                    while k + 4 <= j0 {
+                        let l = [
+                            data[k * n + j],
+                            data[(k + 1) * n + j],
+                            data[(k + 2) * n + j],
+                            data[(k + 3) * n + j],
+                        ];
+                        let x = [
+                            data[k * n + i],
+                            data[(k + 1) * n + i],
+                            data[(k + 2) * n + i],
+                            data[(k + 3) * n + i],
+                        ];
+                        acc = group(acc, &l, x);
+                        k += 4;
+                    }
+                    data[j * n + i] = acc;
+                }
+            }
+            rows(data, n, j0, j0 + 4);
+            // Inside the panel: the single updates k = j0..j-1, then the pivot.
+            for c in 0..4 {
+                let j = j0 + c;
+                for k in j0..j {
+                    let ljk = data[k * n + j];
+                    let (left, right) = data.split_at_mut(j * n);
+                    let ck = &left[k * n + j..k * n + n];
+                    for (x, y) in right[j..n].iter_mut().zip(ck) {
+                        *x -= ljk * y;
+                    }
+                }
+                finish_column(data, n, j, tol)?;
+            }
+        } else {
+            // The last one to three columns: the plain form.
+            for j in j0..n {
+                let (left, right) = data.split_at_mut(j * n);
+                let cj = &mut right[j..n];
+                let len = n - j;
+                let mut k = 0;
+                while k + 4 <= j {
+                    let l = [
+                        left[k * n + j],
+                        left[(k + 1) * n + j],
+                        left[(k + 2) * n + j],
+                        left[(k + 3) * n + j],
+                    ];
+                    for i in 0..len {
+                        let x = [
+                            left[k * n + j + i],
+                            left[(k + 1) * n + j + i],
+                            left[(k + 2) * n + j + i],
+                            left[(k + 3) * n + j + i],
+                        ];
+                        cj[i] = group(cj[i], &l, x);
+                    }
+                    k += 4;
+                }
+                while k < j {
+                    let ljk = left[k * n + j];
+                    for (x, y) in cj.iter_mut().zip(&left[k * n + j..k * n + n]) {
+                        *x -= ljk * y;
+                    }
+                    k += 1;
+                }
+                finish_column(data, n, j, tol)?;
+            }
+        }
+        j0 += jb;
+    }
+    Ok(())
+}
+
+/// In-place lower Cholesky factor of the n×n column-major `data` (lower triangle read and
+/// overwritten, strict upper triangle untouched), failing on a pivot `<= tol`. Bitwise
+/// equal to [`cholesky_lower_reference`] (module doc).
+pub(crate) fn cholesky_lower(data: &mut [f64], n: usize, tol: f64) -> Result<(), Pivot> {
+    assert_eq!(data.len(), n * n);
+    #[cfg(target_arch = "x86_64")]
+    if has_avx2() {
+        return cholesky_blocked(data, n, tol, |d, n, j0, i0| {
+            let m = (n - i0) / 4;
+            // SAFETY: AVX2 was detected and i0 + 4 m <= n.
+            unsafe { panel_rows_avx2(d, n, j0, i0, m) };
+            panel_rows_scalar(d, n, j0, i0 + 4 * m);
+        });
+    }
+    cholesky_blocked(data, n, tol, panel_rows_scalar)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn lcg(seed: &mut u64) -> f64 {
+        *seed = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        ((*seed >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+    }
+
+    /// A random SPD matrix `G G' + n I` with a marker in the strict upper triangle.
+    fn spd(n: usize, seed: &mut u64) -> Vec<f64> {
+        let g: Vec<f64> = (0..n * n).map(|_| lcg(seed)).collect();
+        let mut m = vec![0.0; n * n];
+        for j in 0..n {
+            for i in 0..n {
+                let mut s = 0.0;
+                for k in 0..n {
+                    s += g[k * n + i] * g[k * n + j];
+                }
+                m[j * n + i] = if i >= j { s + if i == j { n as f64 } else { 0.0 } } else { -7.0 };
+            }
+        }
+        m
+    }
+
+    #[test]
+    fn blocked_factor_is_bitwise_the_reference_factor_and_keeps_the_upper_triangle() {
+        let mut seed = 3;
+        for n in [1, 2, 3, 4, 5, 7, 8, 9, 12, 13, 31, 50, 100, 101] {
+            let m = spd(n, &mut seed);
+            let (mut a, mut b, mut c) = (m.clone(), m.clone(), m.clone());
+            cholesky_lower_reference(&mut a, n, 1e-13).expect("SPD");
+            cholesky_lower(&mut b, n, 1e-13).expect("SPD");
+            cholesky_blocked(&mut c, n, 1e-13, panel_rows_scalar).expect("SPD");
+            assert!(a.iter().zip(&b).all(|(x, y)| x.to_bits() == y.to_bits()), "n = {n}");
+            assert!(a.iter().zip(&c).all(|(x, y)| x.to_bits() == y.to_bits()), "n = {n}");
+            for j in 0..n {
+                for i in 0..j {
+                    assert_eq!(b[j * n + i], -7.0, "upper ({i}, {j}) of n = {n} changed");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn blocked_factor_reports_the_failing_pivot() {
+        let n = 9;
+        let mut m = vec![0.0; n * n];
+        for i in 0..n {
+            m[i * n + i] = if i == 6 { -1.0 } else { 1.0 };
+        }
+        let e = cholesky_lower(&mut m, n, 1e-13).unwrap_err();
+        assert_eq!(e.index, 6);
+        assert_eq!(e.value, -1.0);
+    }
+}
