@@ -45,8 +45,18 @@ fn main() -> Result<(), mptrack::Error> {
     let warm = best_us(|| {
         opt.solve(&reference, 0.0, &x0, &up).unwrap();
     });
+    // The TVLQR pass of `mptrack bench`: 250 steps about the evasive plan.
+    let ev = Scenario::evasive_lane_change();
+    let plan = ev.plan().expect("built-in has a road").expect("plans");
+    let h = ev.feedback.horizon_steps(ev.optimizer.horizon_time());
+    let mut lqr = mptrack::lqr::Tvlqr::new(&ev.feedback, ev.vehicle, h)?;
+    let xs: Vec<_> = (0..=h)
+        .map(|k| plan.reference.sample(2.0 + k as f64 * ev.feedback.dt))
+        .collect();
+    let us = vec![mptrack::model::Input::zeros(); h];
+    let tvlqr = best_us(|| assert!(lqr.update(&xs, &us).is_updated()));
     println!(
-        "fastest per call [us]: build {build:.1}, cholesky {chol:.1}, GI solve {solve:.1}, build+solve cold {cold:.1}, warm {warm:.1}"
+        "fastest per call [us]: build {build:.1}, cholesky {chol:.1}, GI solve {solve:.1}, build+solve cold {cold:.1}, warm {warm:.1}, TVLQR pass {tvlqr:.1}"
     );
     Ok(())
 }

@@ -82,9 +82,9 @@ use nalgebra::{SMatrix, SVector};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{SettingsError, non_negative, positive};
-use crate::linearize::{FrenetModel, jacobian_stage, paper_b};
+use crate::linearize::{FrenetModel, paper_b};
 use crate::model::{
-    Input, InputMatrix, KinematicModel, KinematicParams, NU, NX, State, StateMatrix,
+    Input, InputMatrix, KinematicModel, KinematicParams, NU, NX, State, StateMatrix, VehicleModel,
 };
 
 /// Number of augmented states, `dim(z) = 2 dim(x)`.
@@ -268,11 +268,14 @@ impl LqrStatus {
     }
 }
 
-/// The nonzeros of a 6×6 stage matrix in column-major order.
+/// The nonzeros of a 6×C stage matrix in column-major order, with the start of each
+/// column: the entries of column `c` are `start[c]..start[c + 1]`.
 #[derive(Debug, Clone, Copy)]
 struct Nonzeros {
     /// Number of entries in use.
     len: usize,
+    /// First entry of each column, and `len` at `start[C]`.
+    start: [u8; NX + 1],
     /// Row indices.
     row: [usize; NX * NX],
     /// Column indices.
@@ -285,6 +288,7 @@ impl Nonzeros {
     fn empty() -> Self {
         Self {
             len: 0,
+            start: [0; NX + 1],
             row: [0; NX * NX],
             col: [0; NX * NX],
             val: [0.0; NX * NX],
@@ -292,9 +296,11 @@ impl Nonzeros {
     }
 
     /// Overwrites the list with the nonzeros of `m` (6×C, C <= 6; exact zeros skipped).
+    #[inline(always)]
     fn set_from<const C: usize>(&mut self, m: &SMatrix<f64, NX, C>) {
         self.len = 0;
         for c in 0..C {
+            self.start[c] = self.len as u8;
             for r in 0..NX {
                 let v = m[(r, c)];
                 if v != 0.0 {
@@ -304,6 +310,9 @@ impl Nonzeros {
                     self.len += 1;
                 }
             }
+        }
+        for c in C..=NX {
+            self.start[c] = self.len as u8;
         }
     }
 }
@@ -318,22 +327,29 @@ fn cols_mut(m: &mut StateMatrix) -> &mut [[f64; NX]; NX] {
 }
 
 /// `y += alpha x` on a column.
+#[inline(always)]
 fn axpy(y: &mut [f64; NX], alpha: f64, x: &[f64; NX]) {
     for (yi, xi) in y.iter_mut().zip(x) {
         *yi += alpha * xi;
     }
 }
 
-/// `out = m A` over the nonzeros of `A`: column `c` of `out` gets `a_rc m[:, r]`.
+/// `out = m A` over the nonzeros of `A`: column `c` of `out` is `sum_r a_rc m[:, r]`,
+/// summed from zero in increasing `r`, in registers.
+#[inline(always)]
 fn mul_sparse_into(out: &mut StateMatrix, m: &StateMatrix, a: &Nonzeros) {
-    out.fill(0.0);
     let (out, m) = (cols_mut(out), cols(m));
-    for l in 0..a.len {
-        axpy(&mut out[a.col[l]], a.val[l], &m[a.row[l]]);
+    for (c, oc) in out.iter_mut().enumerate() {
+        let mut acc = [0.0; NX];
+        for l in a.start[c] as usize..a.start[c + 1] as usize {
+            axpy(&mut acc, a.val[l], &m[a.row[l]]);
+        }
+        *oc = acc;
     }
 }
 
 /// `out = B' m` (2×6, by rows) over the nonzeros of `B`: row `u` gets `b_ru m[r, :]`.
+#[inline(always)]
 fn bt_mul_into(out: &mut Rows, b: &Nonzeros, m: &StateMatrix) {
     *out = [[0.0; NX]; NU];
     let m = cols(m);
@@ -346,6 +362,7 @@ fn bt_mul_into(out: &mut Rows, b: &Nonzeros, m: &StateMatrix) {
 }
 
 /// `m <- (m + m') / 2`.
+#[inline(always)]
 fn symmetrize(m: &mut StateMatrix) {
     for j in 0..NX {
         for i in 0..j {
@@ -555,28 +572,8 @@ impl Tvlqr {
                 return LqrStatus::NonFinite { stage: k };
             }
         }
-        let ws = &mut self.ws;
-        ws.p11 = StateMatrix::from_diagonal(&self.p_bar.fixed_rows::<NX>(0));
-        ws.p12.fill(0.0);
-        ws.p22 = StateMatrix::from_diagonal(&self.p_bar.fixed_rows::<NX>(NX));
-        for k in (0..n).rev() {
-            let stage = match curvature {
-                None => jacobian_stage(&self.model, self.settings.dt, &x_nom[k], &u_ff[k]),
-                Some(c) => {
-                    let m = FrenetModel {
-                        params: self.model.params,
-                        kappa: c[k].0,
-                        dkappa: c[k].1,
-                        sigma_0: x_nom[k][crate::model::idx::S],
-                    };
-                    jacobian_stage(&m, self.settings.dt, &x_nom[k], &u_ff[k])
-                }
-            };
-            ws.a_nz.set_from(&stage.a);
-            let gain = &mut self.gains_work[k];
-            if !riccati_step(ws, &self.b_nz, &self.c, &self.q_x, &self.q_v, &self.r, gain) {
-                return LqrStatus::NonFinite { stage: k };
-            }
+        if let Err(stage) = self.backward_pass(x_nom, u_ff, curvature) {
+            return LqrStatus::NonFinite { stage };
         }
         let ws = &self.ws;
         let mut p_entries = ws.p11.iter().chain(ws.p12.iter()).chain(ws.p22.iter());
@@ -592,6 +589,77 @@ impl Tvlqr {
         std::mem::swap(&mut self.gains, &mut self.gains_work);
         self.has_gains = true;
         LqrStatus::Updated
+    }
+
+    /// The backward recursion `P_N = Pbar`, then `K_k`, `P_k` for `k = N-1..0` into
+    /// `gains_work` and the workspace; `Err(k)` if stage `k` fails. Runs the AVX2 build of
+    /// the same code where the CPU has it (the operations and their order are the same, no
+    /// fused multiply-add: bitwise equal results).
+    fn backward_pass(
+        &mut self,
+        x_nom: &[State],
+        u_ff: &[Input],
+        curvature: Option<&[(f64, f64)]>,
+    ) -> Result<(), usize> {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: AVX2 was detected just above.
+            return unsafe { self.backward_pass_avx2(x_nom, u_ff, curvature) };
+        }
+        self.backward_pass_body(x_nom, u_ff, curvature)
+    }
+
+    /// [`Tvlqr::backward_pass`] compiled for AVX2.
+    ///
+    /// # Safety
+    /// The CPU must support AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn backward_pass_avx2(
+        &mut self,
+        x_nom: &[State],
+        u_ff: &[Input],
+        curvature: Option<&[(f64, f64)]>,
+    ) -> Result<(), usize> {
+        self.backward_pass_body(x_nom, u_ff, curvature)
+    }
+
+    #[inline(always)]
+    fn backward_pass_body(
+        &mut self,
+        x_nom: &[State],
+        u_ff: &[Input],
+        curvature: Option<&[(f64, f64)]>,
+    ) -> Result<(), usize> {
+        let n = self.gains.len();
+        let dt = self.settings.dt;
+        let ws = &mut self.ws;
+        ws.p11 = StateMatrix::from_diagonal(&self.p_bar.fixed_rows::<NX>(0));
+        ws.p12.fill(0.0);
+        ws.p22 = StateMatrix::from_diagonal(&self.p_bar.fixed_rows::<NX>(NX));
+        for k in (0..n).rev() {
+            // A_fb(k) = I + dt df/dx, as `jacobian_stage` forms it (its B and affine term
+            // are not needed here).
+            let jx = match curvature {
+                None => self.model.jacobian_x(&x_nom[k], &u_ff[k]),
+                Some(c) => {
+                    let m = FrenetModel {
+                        params: self.model.params,
+                        kappa: c[k].0,
+                        dkappa: c[k].1,
+                        sigma_0: x_nom[k][crate::model::idx::S],
+                    };
+                    m.jacobian_x(&x_nom[k], &u_ff[k])
+                }
+            };
+            let a = StateMatrix::identity() + jx * dt;
+            ws.a_nz.set_from(&a);
+            let gain = &mut self.gains_work[k];
+            if !riccati_step(ws, &self.b_nz, &self.c, &self.q_x, &self.q_v, &self.r, gain) {
+                return Err(k);
+            }
+        }
+        Ok(())
     }
 
     /// `K_k`, 2×12; `k` is clamped to the last gain `N - 1`.
@@ -630,6 +698,7 @@ impl Tvlqr {
 ///
 /// With `X12 = V' + C P22`, the top-left block `A'T + V'C + C V + C P22 C` of `Az' P Az`
 /// is `A'T + C V + X12 C`; `C` is a 0/1 diagonal, so every `C` product is a masked copy.
+#[inline(always)]
 fn riccati_step(
     ws: &mut Workspace,
     b_nz: &Nonzeros,

@@ -120,6 +120,12 @@ pub struct Condenser<const NX: usize, const NU: usize> {
     /// Nonzeros `(row, col, value)` of `A_k` and `B_k`, capacity NX² and NX NU per stage.
     a_nz: Vec<Vec<(usize, usize, f64)>>,
     b_nz: Vec<Vec<(usize, usize, f64)>>,
+    /// `T_i`, `i = 0..N-1`, stacked by columns: NX columns of length `n = NU N`
+    /// (`t_cols[r n + NU i + u] = T_i[u, r]`), and the next `T A`, same shape.
+    t_cols: Vec<f64>,
+    t_next: Vec<f64>,
+    /// One column of `H_ij` over all `i`, n.
+    h_col: Vec<f64>,
 }
 
 impl<const NX: usize, const NU: usize> Condenser<NX, NU> {
@@ -160,6 +166,9 @@ impl<const NX: usize, const NU: usize> Condenser<NX, NU> {
             coefs,
             a_nz: (0..nn).map(|_| Vec::with_capacity(NX * NX)).collect(),
             b_nz: (0..nn).map(|_| Vec::with_capacity(NX * NU)).collect(),
+            t_cols: vec![0.0; NX * n],
+            t_next: vec![0.0; NX * n],
+            h_col: vec![0.0; n],
             constant: 0.0,
             spec,
         }
@@ -262,31 +271,7 @@ impl<const NX: usize, const NU: usize> Condenser<NX, NU> {
         }
         // Hessian P = 2H = 2 h_const + 2 B_bar' Q B_bar (h_const is stored doubled).
         qp.p.copy_from(&self.h_const);
-        let n = NU * nn;
-        let pd = qp.p.as_mut_slice();
-        for i in 0..nn {
-            let mut t: SMatrix<f64, NU, NX> = (b[i].transpose() * self.p[i + 1]) * 2.0;
-            let hii = t * b[i];
-            add_block(pd, n, i, i, &hii);
-            for j in (0..i).rev() {
-                // t <- t A_{j+1}, then H_ij = t B_j, both over the nonzeros only.
-                let mut tn = SMatrix::<f64, NU, NX>::zeros();
-                for &(r, cc, v) in &self.a_nz[j + 1] {
-                    for u in 0..NU {
-                        tn[(u, cc)] += t[(u, r)] * v;
-                    }
-                }
-                t = tn;
-                let mut hij = SMatrix::<f64, NU, NU>::zeros();
-                for &(r, cc, v) in &self.b_nz[j] {
-                    for u in 0..NU {
-                        hij[(u, cc)] += t[(u, r)] * v;
-                    }
-                }
-                add_block(pd, n, i, j, &hij);
-                add_block(pd, n, j, i, &hij.transpose());
-            }
-        }
+        self.hessian_tracking_part(b, qp.p.as_mut_slice());
         // Gradient of the tracking part: g_k = Q e_k + A_k' g_{k+1}, F_j = B_j' g_{j+1}.
         let mut g = self.spec.q.component_mul(&(self.x_free[nn] - tau_hat[nn]));
         for j in (0..nn).rev() {
@@ -353,6 +338,64 @@ impl<const NX: usize, const NU: usize> Condenser<NX, NU> {
                 qp.l[row] = f64::NEG_INFINITY;
                 qp.u[row] = sr.h - sr.g.dot(&self.x_free[k]);
                 row += 1;
+            }
+        }
+    }
+
+    /// Adds `2 B_bar' Q B_bar` to the column-major n×n `pd`, block column by block column
+    /// (module doc): the rows `T_i = 2 B_i' P_{i+1} Phi(i+1, j+1)`, `i > j`, are stacked by
+    /// columns (`t_cols`, NX columns of length n), so that `T <- T A_{j+1}` and
+    /// `H_ij = T_i B_j` are axpys over all `i > j` at once. Every entry gets the same
+    /// operations in the same order as the row-by-row form (a test compares bitwise).
+    fn hessian_tracking_part(&mut self, b: &[SMatrix<f64, NX, NU>], pd: &mut [f64]) {
+        let nn = self.spec.horizon;
+        let n = NU * nn;
+        let tc = &mut self.t_cols;
+        for i in 0..nn {
+            let t: SMatrix<f64, NU, NX> = (b[i].transpose() * self.p[i + 1]) * 2.0;
+            let hii = t * b[i];
+            add_block(pd, n, i, i, &hii);
+            for r in 0..NX {
+                for u in 0..NU {
+                    tc[r * n + NU * i + u] = t[(u, r)];
+                }
+            }
+        }
+        for j in (0..nn.saturating_sub(1)).rev() {
+            let lo = NU * (j + 1);
+            // T <- T A_{j+1} on the rows i > j, column by column of A over its nonzeros.
+            let tn = &mut self.t_next;
+            for cc in 0..NX {
+                tn[cc * n + lo..cc * n + n].fill(0.0);
+            }
+            for &(r, cc, v) in &self.a_nz[j + 1] {
+                let (src, dst) = (r * n, cc * n);
+                for e in lo..n {
+                    tn[dst + e] += tc[src + e] * v;
+                }
+            }
+            for cc in 0..NX {
+                tc[cc * n + lo..cc * n + n].copy_from_slice(&tn[cc * n + lo..cc * n + n]);
+            }
+            // H_ij = T_i B_j for all i > j: column NU j + c of P below the block diagonal,
+            // and its mirror in row NU j + c.
+            for c in 0..NU {
+                let h = &mut self.h_col;
+                h[lo..n].fill(0.0);
+                for &(r, cc, v) in &self.b_nz[j] {
+                    if cc == c {
+                        for e in lo..n {
+                            h[e] += tc[r * n + e] * v;
+                        }
+                    }
+                }
+                let col = NU * j + c;
+                for (pe, he) in pd[col * n + lo..col * n + n].iter_mut().zip(&h[lo..n]) {
+                    *pe += he;
+                }
+                for e in lo..n {
+                    pd[e * n + col] += h[e];
+                }
             }
         }
     }
@@ -578,6 +621,73 @@ mod tests {
                 (cd.constant() - y).abs() / (1.0 + y.abs()) < REL_TOL,
                 "Y order {order}"
             );
+        }
+    }
+
+    /// The Hessian of the earlier row-by-row loop (`t <- t A_{j+1}`, `H_ij = t B_j` for one
+    /// `i` at a time), from the condenser's `P_k` and `h_const`.
+    fn rowwise_hessian(
+        cd: &Condenser<NX, NU>,
+        a: &[SMatrix<f64, NX, NX>],
+        b: &[SMatrix<f64, NX, NU>],
+    ) -> DMatrix<f64> {
+        let nn = cd.spec.horizon;
+        let n = NU * nn;
+        let mut p = cd.h_const.clone();
+        let pd = p.as_mut_slice();
+        for i in 0..nn {
+            let mut t: SMatrix<f64, NU, NX> = (b[i].transpose() * cd.p[i + 1]) * 2.0;
+            add_block(pd, n, i, i, &(t * b[i]));
+            for j in (0..i).rev() {
+                let mut tn = SMatrix::<f64, NU, NX>::zeros();
+                for cc in 0..NX {
+                    for r in 0..NX {
+                        let v = a[j + 1][(r, cc)];
+                        if v != 0.0 {
+                            for u in 0..NU {
+                                tn[(u, cc)] += t[(u, r)] * v;
+                            }
+                        }
+                    }
+                }
+                t = tn;
+                let mut hij = SMatrix::<f64, NU, NU>::zeros();
+                for r in 0..NX {
+                    for cc in 0..NU {
+                        let v = b[j][(r, cc)];
+                        if v != 0.0 {
+                            for u in 0..NU {
+                                hij[(u, cc)] += t[(u, r)] * v;
+                            }
+                        }
+                    }
+                }
+                add_block(pd, n, i, j, &hij);
+                add_block(pd, n, j, i, &hij.transpose());
+            }
+        }
+        p
+    }
+
+    #[test]
+    fn column_blocked_hessian_is_bitwise_the_rowwise_hessian() {
+        let mut seed = 17;
+        for (nn, order) in [(1, 0), (2, 1), (9, 2), (30, 3)] {
+            let (spec, mut a, b, c, x0, tau, up) = random_case(&mut seed, nn, order);
+            // Exact zeros as in the vehicle models, so that the nonzero lists matter.
+            for ak in a.iter_mut() {
+                ak[(1, 0)] = 0.0;
+                ak[(2, 1)] = 0.0;
+            }
+            let mut cd = Condenser::new(spec);
+            let mut qp = cd.new_qp();
+            cd.condense(&a, &b, &c, &x0, &tau, &up, &mut qp);
+            let reference = rowwise_hessian(&cd, &a, &b);
+            let same =
+                qp.p.iter()
+                    .zip(reference.iter())
+                    .all(|(x, y)| x.to_bits() == y.to_bits());
+            assert!(same, "N = {nn}");
         }
     }
 

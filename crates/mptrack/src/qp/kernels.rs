@@ -62,6 +62,7 @@ fn finish_column(data: &mut [f64], n: usize, j: usize, tol: f64) -> Result<(), P
 /// The plain left-looking factorisation, column by column (the order of operations that
 /// [`cholesky_lower`] reproduces). `data` is an n×n column-major matrix; its lower
 /// triangle is read and overwritten with `L`, the strict upper triangle is untouched.
+#[cfg(test)]
 pub(crate) fn cholesky_lower_reference(data: &mut [f64], n: usize, tol: f64) -> Result<(), Pivot> {
     for j in 0..n {
         let (left, right) = data.split_at_mut(j * n);
@@ -133,7 +134,9 @@ fn panel_rows_scalar(data: &mut [f64], n: usize, j0: usize, i0: usize) {
 }
 
 /// [`panel_rows_scalar`] for the rows `i0..i0 + 4 m` with AVX2, four rows per vector; the
-/// four accumulators (one per panel column) stay in registers over the whole sum.
+/// four accumulators (one per panel column) stay in registers over the whole sum. With
+/// `i0 = j0` the first block is the panel's diagonal block, of which only the entries on
+/// and below the diagonal are stored.
 ///
 /// # Safety
 /// The caller must have checked that the CPU supports AVX2, and `i0 + 4 m <= n`.
@@ -173,11 +176,40 @@ unsafe fn panel_rows_avx2(data: &mut [f64], n: usize, j0: usize, i0: usize, m: u
                 }
                 k += 4;
             }
-            for (c, a) in acc.iter().enumerate() {
-                _mm256_storeu_pd(p.add((j0 + c) * n + i), *a);
+            if i == j0 {
+                for (c, a) in acc.iter().enumerate() {
+                    let mut v = [0.0; 4];
+                    _mm256_storeu_pd(v.as_mut_ptr(), *a);
+                    for (r, vr) in v.iter().enumerate().skip(c) {
+                        *p.add((j0 + c) * n + i + r) = *vr;
+                    }
+                }
+            } else {
+                for (c, a) in acc.iter().enumerate() {
+                    _mm256_storeu_pd(p.add((j0 + c) * n + i), *a);
+                }
             }
         }
     }
+}
+
+/// Inside the panel `j0..j0+4`: the single updates `k = j0..j-1` of column `j`, then its
+/// pivot.
+#[inline(always)]
+fn finish_panel(data: &mut [f64], n: usize, j0: usize, tol: f64) -> Result<(), Pivot> {
+    for c in 0..4 {
+        let j = j0 + c;
+        for k in j0..j {
+            let ljk = data[k * n + j];
+            let (left, right) = data.split_at_mut(j * n);
+            let ck = &left[k * n + j..k * n + n];
+            for (x, y) in right[j..n].iter_mut().zip(ck) {
+                *x -= ljk * y;
+            }
+        }
+        finish_column(data, n, j, tol)?;
+    }
+    Ok(())
 }
 
 /// The blocked factorisation (module doc), generic over the panel-row kernel.
@@ -187,11 +219,17 @@ fn cholesky_blocked(
     n: usize,
     tol: f64,
     rows: impl Fn(&mut [f64], usize, usize, usize),
+    rows_from_diagonal: bool,
 ) -> Result<(), Pivot> {
     let mut j0 = 0;
     while j0 < n {
         let jb = (n - j0).min(4);
-        if jb == 4 {
+        // `rows(data, n, j0, i0)` updates the panel's rows from i0 on; with
+        // `rows_from_diagonal` it also does the diagonal block (i0 = j0).
+        if jb == 4 && rows_from_diagonal {
+            rows(data, n, j0, j0);
+            finish_panel(data, n, j0, tol)?;
+        } else if jb == 4 {
             // Rows of the diagonal block, entries on or below the diagonal only.
             for c in 0..4 {
                 let j = j0 + c;
@@ -218,19 +256,7 @@ fn cholesky_blocked(
                 }
             }
             rows(data, n, j0, j0 + 4);
-            // Inside the panel: the single updates k = j0..j-1, then the pivot.
-            for c in 0..4 {
-                let j = j0 + c;
-                for k in j0..j {
-                    let ljk = data[k * n + j];
-                    let (left, right) = data.split_at_mut(j * n);
-                    let ck = &left[k * n + j..k * n + n];
-                    for (x, y) in right[j..n].iter_mut().zip(ck) {
-                        *x -= ljk * y;
-                    }
-                }
-                finish_column(data, n, j, tol)?;
-            }
+            finish_panel(data, n, j0, tol)?;
         } else {
             // The last one to three columns: the plain form.
             for j in j0..n {
@@ -278,14 +304,33 @@ pub(crate) fn cholesky_lower(data: &mut [f64], n: usize, tol: f64) -> Result<(),
     assert_eq!(data.len(), n * n);
     #[cfg(target_arch = "x86_64")]
     if has_avx2() {
-        return cholesky_blocked(data, n, tol, |d, n, j0, i0| {
+        // SAFETY: AVX2 was detected.
+        return unsafe { cholesky_avx2(data, n, tol) };
+    }
+    cholesky_blocked(data, n, tol, panel_rows_scalar, false)
+}
+
+/// [`cholesky_blocked`] with the AVX2 panel kernel, compiled for AVX2 throughout.
+///
+/// # Safety
+/// The CPU must support AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn cholesky_avx2(data: &mut [f64], n: usize, tol: f64) -> Result<(), Pivot> {
+    cholesky_blocked(
+        data,
+        n,
+        tol,
+        |d, n, j0, i0| {
+            // From the diagonal block on (i0 = j0): its rows are below n since the panel has
+            // four columns.
             let m = (n - i0) / 4;
-            // SAFETY: AVX2 was detected and i0 + 4 m <= n.
+            // SAFETY: AVX2 was detected by the caller and i0 + 4 m <= n.
             unsafe { panel_rows_avx2(d, n, j0, i0, m) };
             panel_rows_scalar(d, n, j0, i0 + 4 * m);
-        });
-    }
-    cholesky_blocked(data, n, tol, panel_rows_scalar)
+        },
+        true,
+    )
 }
 
 #[cfg(test)]
@@ -309,7 +354,11 @@ mod tests {
                 for k in 0..n {
                     s += g[k * n + i] * g[k * n + j];
                 }
-                m[j * n + i] = if i >= j { s + if i == j { n as f64 } else { 0.0 } } else { -7.0 };
+                m[j * n + i] = if i >= j {
+                    s + if i == j { n as f64 } else { 0.0 }
+                } else {
+                    -7.0
+                };
             }
         }
         m
@@ -323,9 +372,15 @@ mod tests {
             let (mut a, mut b, mut c) = (m.clone(), m.clone(), m.clone());
             cholesky_lower_reference(&mut a, n, 1e-13).expect("SPD");
             cholesky_lower(&mut b, n, 1e-13).expect("SPD");
-            cholesky_blocked(&mut c, n, 1e-13, panel_rows_scalar).expect("SPD");
-            assert!(a.iter().zip(&b).all(|(x, y)| x.to_bits() == y.to_bits()), "n = {n}");
-            assert!(a.iter().zip(&c).all(|(x, y)| x.to_bits() == y.to_bits()), "n = {n}");
+            cholesky_blocked(&mut c, n, 1e-13, panel_rows_scalar, false).expect("SPD");
+            assert!(
+                a.iter().zip(&b).all(|(x, y)| x.to_bits() == y.to_bits()),
+                "n = {n}"
+            );
+            assert!(
+                a.iter().zip(&c).all(|(x, y)| x.to_bits() == y.to_bits()),
+                "n = {n}"
+            );
             for j in 0..n {
                 for i in 0..j {
                     assert_eq!(b[j * n + i], -7.0, "upper ({i}, {j}) of n = {n} changed");
