@@ -724,15 +724,18 @@ fn riccati_step(
         );
         let (v, vt, p12, p22) = (cols(&ws.v), cols(&ws.vt), cols(&ws.p12), cols(&ws.p22));
         for j in 0..NX {
+            let (mut c11, mut c12) = (x11[j], [0.0; NX]);
             for i in 0..NX {
-                x12[j][i] = vt[j][i] + c[i] * p22[j][i];
-                x11[j][i] += c[i] * v[j][i];
+                c12[i] = vt[j][i] + c[i] * p22[j][i];
+                c11[i] += c[i] * v[j][i];
             }
             if c[j] != 0.0 {
-                axpy(&mut x11[j], 1.0, &x12[j]);
+                axpy(&mut c11, 1.0, &c12);
                 // W1 = T + P12 C, in place of T.
                 axpy(&mut t[j], 1.0, &p12[j]);
             }
+            x11[j] = c11;
+            x12[j] = c12;
         }
     }
     bt_mul_into(&mut ws.g1, b_nz, &ws.t);
@@ -780,16 +783,20 @@ fn riccati_step(
         );
         let (x11, x12) = (cols(&ws.x11), cols(&ws.x12));
         let (g1, g2, k1, k2) = (&ws.g1, &ws.g2, &ws.k1, &ws.k2);
+        // Each column is built in registers and stored once (storing it and reading it
+        // back at once would stall on store forwarding).
         for j in 0..NX {
-            p11[j] = x11[j];
-            p12[j] = x12[j];
+            let (mut c11, mut c12, mut c22) = (x11[j], x12[j], p22[j]);
             for u in 0..NU {
-                axpy(&mut p11[j], -k1[u][j], &g1[u]);
-                axpy(&mut p12[j], -k2[u][j], &g1[u]);
-                axpy(&mut p22[j], -k2[u][j], &g2[u]);
+                axpy(&mut c11, -k1[u][j], &g1[u]);
+                axpy(&mut c12, -k2[u][j], &g1[u]);
+                axpy(&mut c22, -k2[u][j], &g2[u]);
             }
-            p11[j][j] += q_x[j];
-            p22[j][j] += q_v[j];
+            c11[j] += q_x[j];
+            c22[j] += q_v[j];
+            p11[j] = c11;
+            p12[j] = c12;
+            p22[j] = c22;
         }
     }
     symmetrize(&mut ws.p11);

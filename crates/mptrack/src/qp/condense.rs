@@ -109,6 +109,8 @@ pub struct Condenser<const NX: usize, const NU: usize> {
     spec: CondenseSpec<NX, NU>,
     /// `2 (R0 + sum_i E^i' R_i E^i)`, n×n: the reference-independent part of `P = 2H`.
     h_const: DMatrix<f64>,
+    /// Its nonzeros (a band): column-major index and value.
+    h_const_nz: Vec<(usize, f64)>,
     /// Coefficients `(-1)^l C(i, l)` per order `i = 1..M`.
     coefs: Vec<Vec<f64>>,
     /// `P_k`, cost-to-go Hessians, NX×NX, `k = 0..N`.
@@ -159,7 +161,12 @@ impl<const NX: usize, const NU: usize> Condenser<NX, NU> {
             }
         }
         h_const.scale_mut(2.0);
+        let h_const_nz = (0..n * n)
+            .filter(|&at| h_const.as_slice()[at] != 0.0)
+            .map(|at| (at, h_const.as_slice()[at]))
+            .collect();
         Self {
+            h_const_nz,
             p: vec![SMatrix::zeros(); nn + 1],
             x_free: vec![SVector::zeros(); nn + 1],
             h_const,
@@ -269,9 +276,14 @@ impl<const NX: usize, const NU: usize> Condenser<NX, NU> {
                 }
             }
         }
-        // Hessian P = 2H = 2 h_const + 2 B_bar' Q B_bar (h_const is stored doubled).
-        qp.p.copy_from(&self.h_const);
+        // Hessian P = 2H = 2 B_bar' Q B_bar + 2 h_const (h_const is stored doubled): the
+        // tracking part is written into every entry, then the band of h_const is added
+        // (`x + h = h + x` in floating point, so this equals `h_const + tracking`).
         self.hessian_tracking_part(b, qp.p.as_mut_slice());
+        let pd = qp.p.as_mut_slice();
+        for &(at, v) in &self.h_const_nz {
+            pd[at] += v;
+        }
         // Gradient of the tracking part: g_k = Q e_k + A_k' g_{k+1}, F_j = B_j' g_{j+1}.
         let mut g = self.spec.q.component_mul(&(self.x_free[nn] - tau_hat[nn]));
         for j in (0..nn).rev() {
@@ -342,19 +354,41 @@ impl<const NX: usize, const NU: usize> Condenser<NX, NU> {
         }
     }
 
-    /// Adds `2 B_bar' Q B_bar` to the column-major n×n `pd`, block column by block column
+    /// Writes `2 B_bar' Q B_bar` into every entry of the column-major n×n `pd`, block
+    /// column by block column
     /// (module doc): the rows `T_i = 2 B_i' P_{i+1} Phi(i+1, j+1)`, `i > j`, are stacked by
     /// columns (`t_cols`, NX columns of length n), so that `T <- T A_{j+1}` and
     /// `H_ij = T_i B_j` are axpys over all `i > j` at once. Every entry gets the same
     /// operations in the same order as the row-by-row form (a test compares bitwise).
     fn hessian_tracking_part(&mut self, b: &[SMatrix<f64, NX, NU>], pd: &mut [f64]) {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: AVX2 was detected just above.
+            return unsafe { self.hessian_tracking_part_avx2(b, pd) };
+        }
+        self.hessian_tracking_part_body(b, pd)
+    }
+
+    /// [`Condenser::hessian_tracking_part`] compiled for AVX2 (same operations, no fused
+    /// multiply-add).
+    ///
+    /// # Safety
+    /// The CPU must support AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn hessian_tracking_part_avx2(&mut self, b: &[SMatrix<f64, NX, NU>], pd: &mut [f64]) {
+        self.hessian_tracking_part_body(b, pd)
+    }
+
+    #[inline(always)]
+    fn hessian_tracking_part_body(&mut self, b: &[SMatrix<f64, NX, NU>], pd: &mut [f64]) {
         let nn = self.spec.horizon;
         let n = NU * nn;
         let tc = &mut self.t_cols;
         for i in 0..nn {
             let t: SMatrix<f64, NU, NX> = (b[i].transpose() * self.p[i + 1]) * 2.0;
             let hii = t * b[i];
-            add_block(pd, n, i, i, &hii);
+            set_block(pd, n, i, i, &hii);
             for r in 0..NX {
                 for u in 0..NU {
                     tc[r * n + NU * i + u] = t[(u, r)];
@@ -390,11 +424,9 @@ impl<const NX: usize, const NU: usize> Condenser<NX, NU> {
                     }
                 }
                 let col = NU * j + c;
-                for (pe, he) in pd[col * n + lo..col * n + n].iter_mut().zip(&h[lo..n]) {
-                    *pe += he;
-                }
+                pd[col * n + lo..col * n + n].copy_from_slice(&h[lo..n]);
                 for e in lo..n {
-                    pd[e * n + col] += h[e];
+                    pd[e * n + col] = h[e];
                 }
             }
         }
@@ -414,6 +446,22 @@ impl<const NX: usize, const NU: usize> Condenser<NX, NU> {
         for k in 0..out.len() - 1 {
             let uk = SVector::<f64, NU>::from_fn(|i, _| u[NU * k + i]);
             out[k + 1] = a[k] * out[k] + b[k] * uk + c[k];
+        }
+    }
+}
+
+/// Writes the R×C block `blk` at block position `(bi, bj)` of the column-major n×n `m`.
+fn set_block<const R: usize, const C: usize>(
+    m: &mut [f64],
+    n: usize,
+    bi: usize,
+    bj: usize,
+    blk: &SMatrix<f64, R, C>,
+) {
+    for jj in 0..C {
+        let col = &mut m[(C * bj + jj) * n + R * bi..(C * bj + jj) * n + R * bi + R];
+        for (ii, v) in col.iter_mut().enumerate() {
+            *v = blk[(ii, jj)];
         }
     }
 }
