@@ -1,5 +1,6 @@
 //! `mptrack bench`: build+solve times of the paper test for each backend, cold and warm;
-//! the TVLQR pass, the control step and the closed loop's realtime factor.
+//! the TVLQR pass, the control step, the closed loop's trajectory optimizations and its
+//! realtime factor; the scaling of the cold solve in the horizon `N` and the order `M`.
 //!
 //! Speed is measured here (and in `cargo bench`), never asserted in tests.
 
@@ -110,6 +111,8 @@ fn measure_closed_loop(
     let settings = sc.closed_loop_settings();
     let mut plain = Vec::new();
     let mut replan = Vec::new();
+    let mut qp = Vec::new();
+    let mut lqr = Vec::new();
     let mut factors = Vec::new();
     for _ in 0..runs {
         let mut cl = ClosedLoop::new(&settings, &plan.reference)?;
@@ -122,8 +125,12 @@ fn measure_closed_loop(
             let t_step = Instant::now();
             let out = cl.controller.step(t, &y);
             let us = t_step.elapsed().as_secs_f64() * 1e6;
-            if out.solve.is_some() {
+            if let Some(info) = out.solve {
                 replan.push(us);
+                qp.push(info.solve_time.as_secs_f64() * 1e6);
+                if let Some(l) = out.lqr_time {
+                    lqr.push(l.as_secs_f64() * 1e6);
+                }
             } else {
                 plain.push(us);
             }
@@ -132,9 +139,57 @@ fn measure_closed_loop(
         factors.push(cl.duration / start.elapsed().as_secs_f64());
     }
     factors.sort_by(f64::total_cmp);
+    let (q, l, st) = (
+        TimeStats::of(&qp),
+        TimeStats::of(&lqr),
+        TimeStats::of(&replan),
+    );
     let rf = json!({"runs": runs, "duration_s": settings.simulation.duration,
-        "realtime_factor_median": percentile(&factors, 0.5), "realtime_factor_min": factors[0]});
+        "realtime_factor_median": percentile(&factors, 0.5), "realtime_factor_min": factors[0],
+        "realtime_factor": percentile(&factors, 0.5),
+        "qp_p50_us": q.p50, "qp_p99_us": q.p99, "lqr_median_us": l.p50,
+        "step_median_us": st.p50, "replans": qp.len()});
     Ok((stats(plain), stats(replan), rf))
+}
+
+/// Horizons `N` of the scaling table.
+pub const SCALING_HORIZONS: [usize; 4] = [25, 50, 100, 200];
+/// Difference orders `M` of the scaling table.
+pub const SCALING_ORDERS: [usize; 4] = [0, 1, 2, 3];
+
+/// Cold build+solve of the paper test with horizon `N` and `M` difference weights
+/// `[1, 1]` (the paper's `R_1`), our solver: median over `solves` calls \[us\]. The
+/// reference is held at its end speed and heading past its last sample.
+fn measure_scaling(horizon: usize, order: usize, solves: usize) -> Result<f64> {
+    let sc = Scenario::paper_trajectory_optimization();
+    let mut settings = sc.optimizer.clone();
+    settings.horizon = horizon;
+    settings.difference_weights = vec![[1.0, 1.0]; order];
+    let reference = sc.segment_reference().expect("paper test has segments")?;
+    let reference = reference.extended_to(
+        reference.t_start() + settings.horizon_time() + settings.dt,
+        settings.dt,
+    );
+    let x0 = sc.initial_state(&reference, 0.0);
+    let up = vec![Input::zeros(); order.max(1)];
+    let mut opt = TrajectoryOptimizer::new(settings, sc.vehicle)?;
+    let t = reference.t_start();
+    let info = opt.solve(&reference, t, &x0, &up)?;
+    anyhow::ensure!(
+        info.status == SolveStatus::Solved,
+        "scaling case N = {horizon}, M = {order} did not solve: {:?}",
+        info.status
+    );
+    let mut samples = Vec::with_capacity(solves);
+    for _ in 0..solves {
+        opt.reset_warm_start();
+        let t0 = Instant::now();
+        let info = opt.solve(&reference, t, &x0, &up)?;
+        samples.push(t0.elapsed().as_secs_f64() * 1e6);
+        anyhow::ensure!(info.status == SolveStatus::Solved, "solve failed");
+    }
+    samples.sort_by(f64::total_cmp);
+    Ok(percentile(&samples, 0.5))
 }
 
 /// Runs the benchmark and prints a table or JSON.
@@ -155,6 +210,17 @@ pub fn run(solves: usize, as_json: bool) -> Result<()> {
     }
     let tvlqr = measure_tvlqr(solves)?;
     let (step_plain, step_replan, closed_loop) = measure_closed_loop(20)?;
+    if !as_json {
+        eprintln!("measuring the scaling in N and M...");
+    }
+    let mut scaling = Vec::new();
+    for &horizon in &SCALING_HORIZONS {
+        for &order in &SCALING_ORDERS {
+            // Fewer calls for the long horizons: the factorisation grows as N^3.
+            let calls = (solves * 2500 / (horizon * horizon)).clamp(5, solves);
+            scaling.push((horizon, order, measure_scaling(horizon, order, calls)?));
+        }
+    }
     let other = |c: &Case| {
         cases
             .iter()
@@ -176,6 +242,8 @@ pub fn run(solves: usize, as_json: bool) -> Result<()> {
             "tvlqr_pass": tvlqr,
             "control_step": {"feedback_only": step_plain, "with_optimization": step_replan},
             "closed_loop": closed_loop,
+            "scaling": scaling.iter().map(|&(h, o, t)| json!({"horizon": h, "order": o,
+                "median_us": t})).collect::<Vec<_>>(),
         });
         println!("{}", serde_json::to_string_pretty(&doc)?);
         return Ok(());
@@ -234,5 +302,26 @@ pub fn run(solves: usize, as_json: bool) -> Result<()> {
         f(&closed_loop, "realtime_factor_min"),
         closed_loop["runs"]
     );
+    println!(
+        "closed-loop trajectory optimizations (build + warm-started solve): p50 {:.1} us, \
+         p99 {:.1} us; TVLQR in the loop: median {:.1} us",
+        f(&closed_loop, "qp_p50_us"),
+        f(&closed_loop, "qp_p99_us"),
+        f(&closed_loop, "lqr_median_us")
+    );
+    println!();
+    println!("scaling: cold build+solve median [us] of the paper test, our solver");
+    print!("{:<8}", "N \\ M");
+    for o in SCALING_ORDERS {
+        print!(" {o:>10}");
+    }
+    println!();
+    for h in SCALING_HORIZONS {
+        print!("{h:<8}");
+        for &(_, _, t) in scaling.iter().filter(|c| c.0 == h) {
+            print!(" {t:>10.1}");
+        }
+        println!();
+    }
     Ok(())
 }

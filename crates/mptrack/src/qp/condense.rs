@@ -107,9 +107,8 @@ fn diff_coefs(i: usize) -> Vec<f64> {
 #[derive(Debug, Clone)]
 pub struct Condenser<const NX: usize, const NU: usize> {
     spec: CondenseSpec<NX, NU>,
-    /// `2 (R0 + sum_i E^i' R_i E^i)`, n×n: the reference-independent part of `P = 2H`.
-    h_const: DMatrix<f64>,
-    /// Its nonzeros (a band): column-major index and value.
+    /// The nonzeros (a band) of `2 (R0 + sum_i E^i' R_i E^i)`, n×n, the
+    /// reference-independent part of `P = 2H`: column-major index and value.
     h_const_nz: Vec<(usize, f64)>,
     /// Coefficients `(-1)^l C(i, l)` per order `i = 1..M`.
     coefs: Vec<Vec<f64>>,
@@ -169,7 +168,6 @@ impl<const NX: usize, const NU: usize> Condenser<NX, NU> {
             h_const_nz,
             p: vec![SMatrix::zeros(); nn + 1],
             x_free: vec![SVector::zeros(); nn + 1],
-            h_const,
             coefs,
             a_nz: (0..nn).map(|_| Vec::with_capacity(NX * NX)).collect(),
             b_nz: (0..nn).map(|_| Vec::with_capacity(NX * NU)).collect(),
@@ -467,6 +465,7 @@ fn set_block<const R: usize, const C: usize>(
 }
 
 /// Adds the R×C block `blk` at block position `(bi, bj)` of the column-major n×n `m`.
+#[cfg(test)]
 fn add_block<const R: usize, const C: usize>(
     m: &mut [f64],
     n: usize,
@@ -681,7 +680,10 @@ mod tests {
     ) -> DMatrix<f64> {
         let nn = cd.spec.horizon;
         let n = NU * nn;
-        let mut p = cd.h_const.clone();
+        let mut p = DMatrix::zeros(n, n);
+        for &(at, v) in &cd.h_const_nz {
+            p.as_mut_slice()[at] = v;
+        }
         let pd = p.as_mut_slice();
         for i in 0..nn {
             let mut t: SMatrix<f64, NU, NX> = (b[i].transpose() * cd.p[i + 1]) * 2.0;
