@@ -169,7 +169,7 @@ fn measure_scaling(horizon: usize, order: usize, solves: usize) -> Result<f64> {
     let reference = reference.extended_to(
         reference.t_start() + settings.horizon_time() + settings.dt,
         settings.dt,
-    );
+    )?;
     let x0 = sc.initial_state(&reference, 0.0);
     let up = vec![Input::zeros(); order.max(1)];
     let mut opt = TrajectoryOptimizer::new(settings, sc.vehicle)?;

@@ -3,8 +3,8 @@
 //!
 //! `cargo run --release -p mptrack --example profile_loop [runs]`
 use mptrack::control::Controller;
-use mptrack::scenario::Scenario;
-use mptrack::sim::ClosedLoop;
+use mptrack_sim::scenario::Scenario;
+use mptrack_sim::sim::ClosedLoop;
 use std::time::Instant;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
@@ -31,7 +31,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             let out = cl.controller.step(t, &y);
             if let Some(s) = out.solve {
                 qp_us.push(s.solve_time.as_secs_f64() * 1e6);
-                if stats && let mptrack::sim::LoopController::Tracking(c) = &cl.controller {
+                if stats && let mptrack_sim::sim::LoopController::Tracking(c) = &cl.controller {
                     let opt = c.optimizer();
                     let (yb, yr) = opt.multipliers();
                     let active = yb.iter().chain(yr).filter(|v| **v != 0.0).count();
