@@ -71,6 +71,21 @@ use mptrack::model::{State, idx};
 /// creeping at a millimetre per second has no meaningful time headway.
 pub const SPEED_EPS: f64 = 1e-3;
 
+/// Most lanes of a road.
+pub const MAX_LANES: usize = 16;
+
+/// Most actors of a scene (the planner checks every candidate against each).
+pub const MAX_ACTORS: usize = 256;
+
+/// Largest `|s|`, `|y|` of a host or actor position \[m\] (1000 km).
+pub const MAX_POSITION: f64 = 1e6;
+
+/// Largest speed of a road, host or actor [m/s] (540 km/h).
+pub const MAX_SPEED: f64 = 150.0;
+
+/// Largest length or width of a host or actor \[m\].
+pub const MAX_SIZE: f64 = 100.0;
+
 // ---------------------------------------------------------------------------------------
 // Road
 // ---------------------------------------------------------------------------------------
@@ -121,11 +136,16 @@ impl LaneSpan {
 impl RoadParams {
     /// Checks the lane count and that the widths and the limit are finite and positive.
     pub fn validate(&self) -> Result<(), SettingsError> {
-        if self.lanes == 0 {
-            return Err(SettingsError::new("road.lanes", "must be at least 1"));
+        if self.lanes == 0 || self.lanes > MAX_LANES {
+            return Err(SettingsError::new(
+                "road.lanes",
+                format!("must be in 1..={MAX_LANES}, got {}", self.lanes),
+            ));
         }
         positive("road.lane_width", self.lane_width)?;
-        positive("road.speed_limit", self.speed_limit)
+        mptrack::error::in_range("road.lane_width", self.lane_width, 0.0, 10.0)?;
+        positive("road.speed_limit", self.speed_limit)?;
+        mptrack::error::in_range("road.speed_limit", self.speed_limit, 0.0, MAX_SPEED)
     }
 
     /// Total road width `n w` (m): the left edge is at `y = n w`.
@@ -244,9 +264,14 @@ impl Actor {
         }
         positive(f("length"), self.length)?;
         positive(f("width"), self.width)?;
+        mptrack::error::in_range(f("length"), self.length, 0.0, MAX_SIZE)?;
+        mptrack::error::in_range(f("width"), self.width, 0.0, MAX_SIZE)?;
         finite(f("s"), self.s)?;
         finite(f("y"), self.y)?;
+        mptrack::error::in_range(f("s"), self.s, -MAX_POSITION, MAX_POSITION)?;
+        mptrack::error::in_range(f("y"), self.y, -MAX_POSITION, MAX_POSITION)?;
         finite(f("heading"), self.heading)?;
+        mptrack::error::in_range(f("speed"), self.speed, f64::NEG_INFINITY, MAX_SPEED)?;
         if !(self.speed.is_finite() && self.speed >= 0.0) {
             return Err(SettingsError::new(
                 f("speed"),
@@ -275,6 +300,12 @@ impl Actor {
 
 /// Checks every actor and that the names are unique.
 pub fn validate_actors(actors: &[Actor]) -> Result<(), SettingsError> {
+    if actors.len() > MAX_ACTORS {
+        return Err(SettingsError::new(
+            "actors",
+            format!("at most {MAX_ACTORS} actors, got {}", actors.len()),
+        ));
+    }
     for (i, a) in actors.iter().enumerate() {
         a.validate(i)?;
         if let Some(j) = actors[..i].iter().position(|b| b.name == a.name) {
@@ -331,8 +362,16 @@ impl HostParams {
                 format!("the speed v = state[3] must be >= 0, got {}", self.state[3]),
             ));
         }
+        for (i, lim) in [MAX_POSITION, MAX_POSITION, 100.0, MAX_SPEED]
+            .iter()
+            .enumerate()
+        {
+            mptrack::error::in_range(format!("host.state[{i}]"), self.state[i], -lim, *lim)?;
+        }
         positive("host.length", self.length)?;
         positive("host.width", self.width)?;
+        mptrack::error::in_range("host.length", self.length, 0.0, MAX_SIZE)?;
+        mptrack::error::in_range("host.width", self.width, 0.0, MAX_SIZE)?;
         if !(self.rear_overhang.is_finite()
             && self.rear_overhang >= 0.0
             && self.rear_overhang < self.length)

@@ -50,17 +50,32 @@ impl SimulationSettings {
     /// Checks the fields; errors name `simulation.<field>`.
     pub fn validate(&self) -> Result<(), SettingsError> {
         mptrack::error::positive("simulation.duration", self.duration)?;
-        if let Some(x) = self.initial_state
-            && let Some(i) = (0..NX).find(|&i| !x[i].is_finite())
-        {
-            return Err(SettingsError::new(
-                format!("simulation.initial_state[{i}]"),
-                "must be finite",
-            ));
+        mptrack::error::in_range("simulation.duration", self.duration, 0.0, MAX_DURATION)?;
+        if let Some(x) = self.initial_state {
+            for (i, lim) in INITIAL_STATE_LIMITS.iter().enumerate() {
+                mptrack::error::in_range(
+                    format!("simulation.initial_state[{i}]"),
+                    x[i],
+                    -lim,
+                    *lim,
+                )?;
+            }
         }
         Ok(())
     }
 }
+
+/// Longest simulated run \[s\] (an hour).
+pub const MAX_DURATION: f64 = 3600.0;
+
+/// Most feedback steps of one run: the log holds one row of ~0.5 kB per step (250 MB at
+/// the cap).
+pub const MAX_STEPS: usize = 500_000;
+
+/// `|x_i|` bounds of a given initial state `[s, y, theta, delta, v, alpha]`: 1000 km,
+/// 1000 km, 100 rad, pi/2 rad, 150 m/s, 100 m/s^2.
+pub const INITIAL_STATE_LIMITS: [f64; NX] =
+    [1e6, 1e6, 100.0, std::f64::consts::FRAC_PI_2, 150.0, 100.0];
 
 /// One feedback step of the log.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -425,6 +440,17 @@ impl ClosedLoop {
         // absurd `optimizer.dt` must be a named error, not an endless extension).
         let config = s.controller_config();
         config.validate()?;
+        let steps = s.simulation.duration / s.feedback.dt;
+        if steps > MAX_STEPS as f64 {
+            return Err(SettingsError::new(
+                "simulation.duration",
+                format!(
+                    "{} s at feedback.dt = {} s is {steps:.0} steps, more than {MAX_STEPS}",
+                    s.simulation.duration, s.feedback.dt
+                ),
+            )
+            .into());
+        }
         let t0 = reference.t_start();
         let horizon = s
             .optimizer

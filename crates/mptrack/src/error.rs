@@ -69,6 +69,24 @@ pub fn positive(field: impl Into<String>, value: f64) -> Result<(), SettingsErro
     }
 }
 
+/// `Ok` if `lo <= value <= hi` (and finite), else an error naming `field` and the range.
+/// The caps of bounded work (see docs/reliability.md) are checked with it.
+pub fn in_range(
+    field: impl Into<String>,
+    value: f64,
+    lo: f64,
+    hi: f64,
+) -> Result<(), SettingsError> {
+    if value.is_finite() && value >= lo && value <= hi {
+        Ok(())
+    } else {
+        Err(SettingsError::new(
+            field,
+            format!("must be in [{lo}, {hi}], got {value}"),
+        ))
+    }
+}
+
 /// `Ok` if `value` is finite and `>= 0`, else an error naming `field`.
 pub fn non_negative(field: impl Into<String>, value: f64) -> Result<(), SettingsError> {
     if value.is_finite() && value >= 0.0 {

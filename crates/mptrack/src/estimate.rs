@@ -109,7 +109,17 @@ impl FilterParams {
         non_negative("filter.delta_process_std", self.delta_process_std)?;
         non_negative("filter.alpha_process_std", self.alpha_process_std)?;
         positive("filter.delta_measurement_std", self.delta_measurement_std)?;
-        positive("filter.alpha_measurement_std", self.alpha_measurement_std)
+        positive("filter.alpha_measurement_std", self.alpha_measurement_std)?;
+        // Standard deviations beyond this make the filter's variances overflow to inf.
+        for (field, v) in [
+            ("filter.delta_process_std", self.delta_process_std),
+            ("filter.alpha_process_std", self.alpha_process_std),
+            ("filter.delta_measurement_std", self.delta_measurement_std),
+            ("filter.alpha_measurement_std", self.alpha_measurement_std),
+        ] {
+            crate::error::in_range(field, v, 0.0, MAX_STD)?;
+        }
+        Ok(())
     }
 }
 
@@ -305,6 +315,10 @@ impl Filter {
         x
     }
 }
+
+/// Largest standard deviation of the filter's noise models (rad or m/s^2): far above any
+/// actuator's range, and small enough that the variances stay finite.
+pub const MAX_STD: f64 = 100.0;
 
 #[cfg(test)]
 mod tests {

@@ -90,9 +90,12 @@ use crate::model::{
 /// Number of augmented states, `dim(z) = 2 dim(x)`.
 pub const NZ: usize = 2 * NX;
 
-/// Largest accepted horizon \[steps\] (2000 s at the paper's 0.02 s); bounds the memory of
-/// [`Tvlqr::new`].
-pub const MAX_HORIZON: usize = 100_000;
+/// Largest accepted horizon \[steps\] (400 s at the paper's 0.02 s); bounds the memory of
+/// [`Tvlqr::new`] (two buffers of 2×12 gains per step: 7.7 MB) and the work of one pass.
+pub const MAX_HORIZON: usize = 20_000;
+
+/// Shortest feedback step `dt` \[s\].
+pub const MIN_DT: f64 = 1e-4;
 
 /// Augmented error state `z = [x~; v~]`, 12.
 pub type AugState = SVector<f64, NZ>;
@@ -176,6 +179,7 @@ impl LqrSettings {
     /// Checks every field; the error names it as `feedback.<field>`.
     pub fn validate(&self) -> Result<(), SettingsError> {
         positive("feedback.dt", self.dt)?;
+        crate::error::in_range("feedback.dt", self.dt, MIN_DT, 10.0)?;
         if let Some(n) = self.horizon {
             horizon_in_range(n)?;
         }

@@ -38,6 +38,16 @@ use crate::qp::gi::check_positive_definite;
 use crate::qp::{ActiveSet, DenseQp, QpSolver, SolveInfo, SolveStatus, SolverKind};
 use crate::reference::Reference;
 
+/// Largest optimizer horizon `N` \[steps\]: the condensed QP has `2N` variables and its
+/// factorisation costs `O(N^3)`; at 400 steps a solve takes tens of milliseconds (the paper's
+/// 50 take 70 us), far beyond a 0.1 s control step, and `--dump-qp` writes ~40 MB.
+pub const MAX_HORIZON: usize = 400;
+
+/// Shortest and longest optimizer step `dt` \[s\].
+pub const MIN_DT: f64 = 1e-3;
+/// See [`MIN_DT`].
+pub const MAX_DT: f64 = 10.0;
+
 /// A polyhedral state constraint `g . x(t+k) <= h` for `k = 1..N`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -137,10 +147,11 @@ impl OptimizerSettings {
                 ),
             ));
         }
-        if self.horizon == 0 || self.horizon > 2000 {
+        crate::error::in_range("optimizer.dt", self.dt, MIN_DT, MAX_DT)?;
+        if self.horizon == 0 || self.horizon > MAX_HORIZON {
             return Err(SettingsError::new(
                 "optimizer.horizon",
-                format!("must be in 1..=2000, got {}", self.horizon),
+                format!("must be in 1..={MAX_HORIZON}, got {}", self.horizon),
             ));
         }
         if !(0.0..=1.0).contains(&self.beta) {

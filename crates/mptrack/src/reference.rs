@@ -18,6 +18,9 @@ pub const TIME_SLACK: f64 = 1e-9;
 /// Most rows [`Reference::extended_to`] adds (a day at 0.1 s is 864 000).
 pub const MAX_EXTENSION_ROWS: usize = 1_000_000;
 
+/// Most rows of a reference (100 MB of states).
+pub const MAX_ROWS: usize = 2_000_000;
+
 /// A reference trajectory.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Reference {
@@ -77,6 +80,12 @@ impl Reference {
         if t.len() < 2 {
             return Err(Error::Reference(format!(
                 "needs at least 2 rows, got {}",
+                t.len()
+            )));
+        }
+        if t.len() > MAX_ROWS {
+            return Err(Error::Reference(format!(
+                "at most {MAX_ROWS} rows, got {}",
                 t.len()
             )));
         }

@@ -83,6 +83,14 @@ pub use single_track::{AxleForces, SingleTrackParams, SingleTrackState};
 /// Standard gravity `g` [m/s^2] (ISO 80000-3).
 pub const GRAVITY: f64 = 9.80665;
 
+/// Largest measurement-noise standard deviation (m, rad, m/s, m/s^2): beyond any sensor,
+/// and small enough that the noisy measurements stay finite.
+pub const MAX_NOISE_STD: f64 = 100.0;
+
+/// Smallest allowed internal integration step \[s\]: one second of simulation then takes
+/// 100 000 RK4 steps.
+pub const MIN_INTEGRATION_DT: f64 = 1e-5;
+
 /// Largest allowed internal integration step \[s\].
 pub const MAX_INTEGRATION_DT: f64 = 1e-3;
 
@@ -227,6 +235,12 @@ impl PlantParams {
         positive("plant.max_brake_decel", self.max_brake_decel)?;
         positive("plant.power_min_speed", self.power_min_speed)?;
         positive("plant.integration_dt", self.integration_dt)?;
+        mptrack::error::in_range(
+            "plant.integration_dt",
+            self.integration_dt,
+            MIN_INTEGRATION_DT,
+            MAX_INTEGRATION_DT,
+        )?;
         if self.integration_dt > MAX_INTEGRATION_DT {
             return Err(SettingsError::new(
                 "plant.integration_dt",
@@ -628,7 +642,18 @@ impl NoiseParams {
         non_negative("plant.noise.theta_std", self.theta_std)?;
         non_negative("plant.noise.delta_std", self.delta_std)?;
         non_negative("plant.noise.v_std", self.v_std)?;
-        non_negative("plant.noise.alpha_std", self.alpha_std)
+        non_negative("plant.noise.alpha_std", self.alpha_std)?;
+        for (field, v) in [
+            ("plant.noise.s_std", self.s_std),
+            ("plant.noise.y_std", self.y_std),
+            ("plant.noise.theta_std", self.theta_std),
+            ("plant.noise.delta_std", self.delta_std),
+            ("plant.noise.v_std", self.v_std),
+            ("plant.noise.alpha_std", self.alpha_std),
+        ] {
+            mptrack::error::in_range(field, v, 0.0, MAX_NOISE_STD)?;
+        }
+        Ok(())
     }
 }
 

@@ -1,0 +1,221 @@
+//! Bounded work: every size cap accepts its edge and names the field just beyond it.
+
+use mptrack::control::ControllerConfig;
+use mptrack::estimate::{self, FilterParams};
+use mptrack::lqr::{self, LqrSettings, Tvlqr};
+use mptrack::model::{KinematicParams, State};
+use mptrack::optimizer::{self, OptimizerSettings};
+use mptrack::reference::{self, Reference, Segment};
+use mptrack_sim::plant::{self, NoiseParams, PlantParams};
+use mptrack_sim::road::{self, Actor, HostParams, RoadParams};
+use mptrack_sim::scenario::Scenario;
+use mptrack_sim::sim::{self, ClosedLoop, SimulationSettings};
+
+/// `f(edge)` is accepted and `f(beyond)` is rejected naming `field`.
+fn edge<E: std::fmt::Display>(field: &str, ok: Result<(), E>, bad: Result<(), E>) {
+    if let Err(e) = ok {
+        panic!("{field}: the edge was rejected: {e}");
+    }
+    match bad {
+        Ok(()) => panic!("{field}: beyond the edge was accepted"),
+        Err(e) => assert!(e.to_string().contains(field), "{field}: {e}"),
+    }
+}
+
+/// Just beyond a cap: one part in a thousand.
+const BEYOND: f64 = 1.001;
+
+#[test]
+fn optimizer_caps() {
+    let with = |f: &dyn Fn(&mut OptimizerSettings)| {
+        let mut s = OptimizerSettings::default();
+        f(&mut s);
+        s.validate()
+    };
+    edge(
+        "optimizer.horizon",
+        with(&|s| s.horizon = optimizer::MAX_HORIZON),
+        with(&|s| s.horizon = optimizer::MAX_HORIZON + 1),
+    );
+    edge(
+        "optimizer.dt",
+        with(&|s| s.dt = optimizer::MIN_DT),
+        with(&|s| s.dt = optimizer::MIN_DT / BEYOND),
+    );
+    edge(
+        "optimizer.dt",
+        with(&|s| s.dt = optimizer::MAX_DT),
+        with(&|s| s.dt = optimizer::MAX_DT * BEYOND),
+    );
+}
+
+#[test]
+fn feedback_and_filter_caps() {
+    let fb = |dt: f64| {
+        LqrSettings {
+            dt,
+            ..Default::default()
+        }
+        .validate()
+    };
+    edge("feedback.dt", fb(lqr::MIN_DT), fb(lqr::MIN_DT / BEYOND));
+    let tv =
+        |n: usize| Tvlqr::new(&LqrSettings::default(), KinematicParams::default(), n).map(|_| ());
+    edge(
+        "feedback.horizon",
+        tv(lqr::MAX_HORIZON),
+        tv(lqr::MAX_HORIZON + 1),
+    );
+    let filt = |v: f64| {
+        FilterParams {
+            delta_measurement_std: v,
+            ..Default::default()
+        }
+        .validate()
+    };
+    edge(
+        "filter.delta_measurement_std",
+        filt(estimate::MAX_STD),
+        filt(estimate::MAX_STD * BEYOND),
+    );
+}
+
+#[test]
+fn plant_and_simulation_caps() {
+    let noise = |v: f64| {
+        NoiseParams {
+            alpha_std: v,
+            ..Default::default()
+        }
+        .validate()
+    };
+    edge(
+        "plant.noise.alpha_std",
+        noise(plant::MAX_NOISE_STD),
+        noise(plant::MAX_NOISE_STD * BEYOND),
+    );
+    let idt = |v: f64| {
+        PlantParams {
+            integration_dt: v,
+            ..Default::default()
+        }
+        .validate()
+    };
+    edge(
+        "plant.integration_dt",
+        idt(plant::MIN_INTEGRATION_DT),
+        idt(plant::MIN_INTEGRATION_DT / BEYOND),
+    );
+    let dur = |d: f64| {
+        SimulationSettings {
+            duration: d,
+            ..Default::default()
+        }
+        .validate()
+    };
+    edge(
+        "simulation.duration",
+        dur(sim::MAX_DURATION),
+        dur(sim::MAX_DURATION * BEYOND),
+    );
+    let v0 = |v: f64| {
+        SimulationSettings {
+            initial_state: Some([0.0, 0.0, 0.0, 0.0, v, 0.0]),
+            ..Default::default()
+        }
+        .validate()
+    };
+    let vmax = sim::INITIAL_STATE_LIMITS[4];
+    edge("simulation.initial_state[4]", v0(vmax), v0(vmax * BEYOND));
+}
+
+#[test]
+fn run_steps_are_capped_before_anything_is_allocated() {
+    // MAX_DURATION at a feedback step that gives more than MAX_STEPS steps.
+    let mut sc = Scenario::closed_loop_defaults();
+    sc.simulation.duration = sim::MAX_DURATION;
+    sc.feedback.dt = 0.005;
+    assert!(sim::MAX_DURATION / 0.005 > sim::MAX_STEPS as f64);
+    let seg = Segment {
+        duration: 10.0,
+        speed: 20.0,
+        steer: 0.0,
+    };
+    let r = Reference::from_segments([0.0; 3], &[seg], 0.1, 2.8).unwrap();
+    match ClosedLoop::new(&sc.closed_loop_settings(), &r) {
+        Ok(_) => panic!("{} steps accepted", sim::MAX_DURATION / 0.005),
+        Err(e) => assert!(e.to_string().contains("simulation.duration"), "{e}"),
+    }
+    // The controller's own bundle rejects what the loop would.
+    let config = ControllerConfig {
+        optimizer: OptimizerSettings {
+            horizon: optimizer::MAX_HORIZON + 1,
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    assert_eq!(config.validate().unwrap_err().field, "optimizer.horizon");
+}
+
+#[test]
+fn scene_caps() {
+    let lanes = |n: usize| {
+        RoadParams {
+            lanes: n,
+            ..Default::default()
+        }
+        .validate()
+    };
+    edge(
+        "road.lanes",
+        lanes(road::MAX_LANES),
+        lanes(road::MAX_LANES + 1),
+    );
+    let actors = |n: usize| {
+        let list: Vec<Actor> = (0..n)
+            .map(|i| Actor::new(format!("a{i}"), 10.0 * i as f64, 1.75, 20.0))
+            .collect();
+        road::validate_actors(&list)
+    };
+    edge(
+        "actors",
+        actors(road::MAX_ACTORS),
+        actors(road::MAX_ACTORS + 1),
+    );
+    let at = |s: f64| Actor::new("a", s, 1.75, 20.0).validate(0);
+    edge(
+        "actors[0].s",
+        at(road::MAX_POSITION),
+        at(road::MAX_POSITION * BEYOND),
+    );
+    let sized = |l: f64| {
+        Actor::new("a", 0.0, 1.75, 20.0)
+            .with_size(l, 2.0)
+            .validate(0)
+    };
+    edge(
+        "actors[0].length",
+        sized(road::MAX_SIZE),
+        sized(road::MAX_SIZE * BEYOND),
+    );
+    let fast = |v: f64| Actor::new("a", 0.0, 1.75, v).validate(0);
+    edge(
+        "actors[0].speed",
+        fast(road::MAX_SPEED),
+        fast(road::MAX_SPEED * BEYOND),
+    );
+    let host = |v: f64| HostParams::new([0.0, 1.75, 0.0, v]).validate();
+    edge(
+        "host.state[3]",
+        host(road::MAX_SPEED),
+        host(road::MAX_SPEED * BEYOND),
+    );
+}
+
+#[test]
+fn reference_rows_are_capped() {
+    let n = reference::MAX_ROWS + 1;
+    let t: Vec<f64> = (0..n).map(|k| k as f64).collect();
+    let e = Reference::new(t, vec![State::zeros(); n]).unwrap_err();
+    assert!(e.to_string().contains("at most"), "{e}");
+}
