@@ -127,14 +127,45 @@ enum Command {
     Sweep(sweep::SweepArgs),
 }
 
+/// The message of a panic raised by `print!`/`println!` when stdout cannot be written
+/// (a closed pipe, a full disk), if that is what the payload is.
+fn stdout_failure(payload: &(dyn std::any::Any + Send)) -> Option<String> {
+    let msg = payload
+        .downcast_ref::<String>()
+        .map(String::as_str)
+        .or_else(|| payload.downcast_ref::<&str>().copied())?;
+    msg.strip_prefix("failed printing to stdout: ")
+        .map(str::to_owned)
+}
+
+/// Exit status of a program whose reader went away (128 + SIGPIPE), as the shell's tools
+/// report it.
+const BROKEN_PIPE_STATUS: u8 = 141;
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    match run(cli) {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
+    // A stdout that cannot be written is an error of the run, not a crash: silence the
+    // panic message of print!/println! and report it below.
+    let default_hook = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        if stdout_failure(info.payload()).is_none() {
+            default_hook(info);
+        }
+    }));
+    match std::panic::catch_unwind(move || run(cli)) {
+        Ok(Ok(())) => ExitCode::SUCCESS,
+        Ok(Err(e)) => {
             eprintln!("error: {e:#}");
             ExitCode::FAILURE
         }
+        Err(payload) => match stdout_failure(payload.as_ref()) {
+            Some(m) if m.contains("Broken pipe") => ExitCode::from(BROKEN_PIPE_STATUS),
+            Some(m) => {
+                eprintln!("error: cannot write to standard output: {m}");
+                ExitCode::FAILURE
+            }
+            None => std::panic::resume_unwind(payload),
+        },
     }
 }
 

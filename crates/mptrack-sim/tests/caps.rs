@@ -47,6 +47,18 @@ fn optimizer_caps() {
         with(&|s| s.dt = optimizer::MAX_DT),
         with(&|s| s.dt = optimizer::MAX_DT * BEYOND),
     );
+    let lim = optimizer::MAX_ACCEL_LIMIT;
+    edge(
+        "optimizer.accel_input_limits[0]",
+        with(&|s| s.accel_input_limits = [-lim, 2.5]),
+        with(&|s| s.accel_input_limits = [-lim * BEYOND, 2.5]),
+    );
+    let lim = optimizer::MAX_STEER_LIMIT;
+    edge(
+        "optimizer.steer_input_limits[1]",
+        with(&|s| s.steer_input_limits = [-0.1, lim]),
+        with(&|s| s.steer_input_limits = [-0.1, lim * BEYOND]),
+    );
 }
 
 #[test]

@@ -43,6 +43,13 @@ use crate::reference::Reference;
 /// 50 take 70 us), far beyond a 0.1 s control step, and `--dump-qp` writes ~40 MB.
 pub const MAX_HORIZON: usize = 400;
 
+/// Largest `|delta_in|` bound \[rad\] (a road wheel turns less than 90 degrees).
+pub const MAX_STEER_LIMIT: f64 = std::f64::consts::FRAC_PI_2;
+/// Largest `|alpha_in|` bound [m/s^2] (10 g).
+pub const MAX_ACCEL_LIMIT: f64 = 100.0;
+/// Largest input-rate bound (rad/s or m/s^3).
+pub const MAX_RATE_LIMIT: f64 = 1000.0;
+
 /// Shortest and longest optimizer step `dt` \[s\].
 pub const MIN_DT: f64 = 1e-3;
 /// See [`MIN_DT`].
@@ -186,6 +193,34 @@ impl OptimizerSettings {
         }
         if let Some(r) = self.accel_rate_limits {
             interval("optimizer.accel_rate_limits", r, true)?;
+        }
+        // Physical magnitudes: beyond these the limits are not limits, and their spans
+        // overflow the plots' axes.
+        for (field, v, cap) in [
+            (
+                "optimizer.steer_input_limits",
+                self.steer_input_limits,
+                MAX_STEER_LIMIT,
+            ),
+            (
+                "optimizer.accel_input_limits",
+                self.accel_input_limits,
+                MAX_ACCEL_LIMIT,
+            ),
+            (
+                "optimizer.steer_rate_limits",
+                self.steer_rate_limits.unwrap_or([0.0; 2]),
+                MAX_RATE_LIMIT,
+            ),
+            (
+                "optimizer.accel_rate_limits",
+                self.accel_rate_limits.unwrap_or([0.0; 2]),
+                MAX_RATE_LIMIT,
+            ),
+        ] {
+            for (j, x) in v.iter().enumerate() {
+                crate::error::in_range(format!("{field}[{j}]"), *x, -cap, cap)?;
+            }
         }
         for (i, c) in self.state_constraints.iter().enumerate() {
             if !c.g.iter().all(|v| v.is_finite()) || !c.h.is_finite() {
