@@ -170,6 +170,10 @@ pub struct ControllerSettings {
     pub headroom: [f64; NU],
     /// `"conditional"` or `"none"` (the paper). Default `"conditional"`.
     pub anti_windup: AntiWindup,
+    /// Deadline of one trajectory optimization (build + solve) \[us\]: a solve that takes
+    /// longer counts as failed and the previous nominal stays in force
+    /// ([`StepStatus::DeadlineMissed`]). Default none.
+    pub solve_deadline_us: Option<f64>,
 }
 
 impl Default for ControllerSettings {
@@ -182,6 +186,7 @@ impl Default for ControllerSettings {
             reset_speed: 1.0,
             headroom: [0.01, 0.25],
             anti_windup: AntiWindup::Conditional,
+            solve_deadline_us: None,
         }
     }
 }
@@ -193,7 +198,11 @@ impl ControllerSettings {
         crate::error::positive("controller.reset_heading", self.reset_heading)?;
         crate::error::positive("controller.reset_speed", self.reset_speed)?;
         crate::error::non_negative("controller.headroom[0]", self.headroom[0])?;
-        crate::error::non_negative("controller.headroom[1]", self.headroom[1])
+        crate::error::non_negative("controller.headroom[1]", self.headroom[1])?;
+        if let Some(d) = self.solve_deadline_us {
+            crate::error::positive("controller.solve_deadline_us", d)?;
+        }
+        Ok(())
     }
 }
 
@@ -230,6 +239,19 @@ pub enum StepStatus {
         /// Whether the raw reference is now tracked.
         fallback: bool,
     },
+    /// The QP solved but later than `controller.solve_deadline_us`: the solution is not
+    /// used and the previous nominal (or, past half its horizon, the reference) is tracked.
+    DeadlineMissed {
+        /// Build + solve time \[us\].
+        solve_us: f64,
+        /// Whether the raw reference is now tracked.
+        fallback: bool,
+    },
+    /// A solver failure injected for testing ([`FeedbackFeedforward::with_solve_faults`]).
+    InjectedFailure {
+        /// Whether the raw reference is now tracked.
+        fallback: bool,
+    },
     /// The feedback-only scheme loaded the raw reference as its nominal.
     ReferenceLoaded,
     /// The measurement (or the given estimate) was not finite: it was ignored and the
@@ -254,6 +276,8 @@ impl StepStatus {
             StepStatus::ReferenceFallback { .. } => "reference_fallback",
             StepStatus::ReferenceTooShort { .. } => "reference_too_short",
             StepStatus::OptimizerError { .. } => "optimizer_error",
+            StepStatus::DeadlineMissed { .. } => "deadline_missed",
+            StepStatus::InjectedFailure { .. } => "injected_failure",
             StepStatus::ReferenceLoaded => "reference_loaded",
             StepStatus::MeasurementRejected => "measurement_rejected",
             StepStatus::TimeWentBackwards { .. } => "time_went_backwards",
@@ -268,6 +292,8 @@ impl StepStatus {
                 | StepStatus::ReferenceFallback { .. }
                 | StepStatus::ReferenceTooShort { .. }
                 | StepStatus::OptimizerError { .. }
+                | StepStatus::DeadlineMissed { .. }
+                | StepStatus::InjectedFailure { .. }
         )
     }
 }
@@ -477,6 +503,24 @@ pub struct FeedbackFeedforward {
     last_t: Option<f64>,
     /// The last computed output (held by rejected steps).
     last_output: ControlOutput,
+    /// Clock of the solve deadline: seconds since an arbitrary origin.
+    clock: Clock,
+    /// Injected solver failures: `fail(k)` for the `k`-th trajectory optimization.
+    solve_faults: Option<SolveFaults>,
+    /// Trajectory optimizations attempted.
+    solves: u64,
+}
+
+/// A clock for the solve deadline \[s since an arbitrary origin\].
+pub type Clock = Box<dyn FnMut() -> f64 + Send>;
+
+/// A predicate that makes the `k`-th trajectory optimization (from 0) fail.
+pub type SolveFaults = Box<dyn FnMut(u64) -> bool + Send>;
+
+/// The monotonic wall clock.
+fn wall_clock() -> Clock {
+    let origin = Instant::now();
+    Box::new(move || origin.elapsed().as_secs_f64())
 }
 
 /// The reference in the working frame of `frame`, and its path in the path frame.
@@ -628,7 +672,25 @@ impl FeedbackFeedforward {
                 u_cmd: initial,
                 ..Default::default()
             },
+            clock: wall_clock(),
+            solve_faults: None,
+            solves: 0,
         })
+    }
+
+    /// The same controller timing its solves against `controller.solve_deadline_us` with
+    /// `clock` instead of the wall clock (deterministic deadline tests).
+    pub fn with_clock(mut self, clock: Clock) -> Self {
+        self.clock = clock;
+        self
+    }
+
+    /// The same controller with injected solver failures: the `k`-th trajectory
+    /// optimization (from 0) is treated as failed when `fail(k)`
+    /// ([`StepStatus::InjectedFailure`]).
+    pub fn with_solve_faults(mut self, fail: SolveFaults) -> Self {
+        self.solve_faults = Some(fail);
+        self
     }
 
     /// Replaces the reference (world coordinates), e.g. when the motion planner publishes
@@ -888,8 +950,17 @@ impl FeedbackFeedforward {
                     self.u_prev[0] = applied;
                 }
                 let started = Instant::now();
+                let clock_start = (self.clock)();
                 let result = self.optimizer.solve(&self.local, t, &x0, &self.u_prev);
                 let elapsed = started.elapsed();
+                let solve_us = ((self.clock)() - clock_start) * 1e6;
+                let k = self.solves;
+                self.solves += 1;
+                let injected = self.solve_faults.as_mut().is_some_and(|f| f(k));
+                let late = self
+                    .settings
+                    .solve_deadline_us
+                    .is_some_and(|d| solve_us > d);
                 let info = match result {
                     Ok(mut info) => {
                         // The whole trajectory optimization: build (eq. 3, condensing) + solve.
@@ -902,7 +973,8 @@ impl FeedbackFeedforward {
                         None
                     }
                 };
-                if info.is_some_and(|i| i.status == SolveStatus::Solved) {
+                let solved = info.is_some_and(|i| i.status == SolveStatus::Solved);
+                if solved && !injected && !late {
                     self.u_ff_opt.copy_from_slice(self.optimizer.feedforward());
                     let nominal = self.optimizer.nominal();
                     let h = self.u_ff.len();
@@ -934,6 +1006,8 @@ impl FeedbackFeedforward {
                         new_nominal = true;
                     }
                     status = match (&info, &self.last_error) {
+                        _ if solved && injected => StepStatus::InjectedFailure { fallback },
+                        _ if solved && late => StepStatus::DeadlineMissed { solve_us, fallback },
                         (Some(i), _) if fallback => {
                             StepStatus::ReferenceFallback { solve: i.status }
                         }
