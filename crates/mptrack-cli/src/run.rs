@@ -11,6 +11,7 @@ use mptrack::reference::Reference;
 use mptrack_sim::planner::Plan;
 use mptrack_sim::safety::SafetyMetrics;
 use mptrack_sim::sim::{ClosedLoop, ClosedLoopSettings, Metrics, SimResult};
+use mptrack_sim::summary::RunSummary;
 
 use crate::io::{self, LoadedScenario};
 use crate::plot::{Figure, LegendPosition, LineStyle, Panel, Series};
@@ -82,14 +83,7 @@ pub fn write_plan(path: &Path, plan: &Plan) -> Result<()> {
 
 /// Safety metrics of the actual trajectory, when the scenario has a road.
 pub fn safety(ls: &LoadedScenario, res: &SimResult) -> Option<SafetyMetrics> {
-    let sc = &ls.scenario;
-    let (road, host) = (sc.road.as_ref()?, sc.host.as_ref()?);
-    Some(mptrack_sim::safety::evaluate(
-        res.log.iter().map(|r| (r.t, &r.plant)),
-        road,
-        host,
-        &sc.actors,
-    ))
+    mptrack_sim::summary::safety_of(&ls.scenario, res)
 }
 
 /// Runs one closed loop with a progress bar (if `show`), returning the loop and result.
@@ -134,22 +128,21 @@ pub fn run(ls: &LoadedScenario, o: &RunOptions) -> Result<()> {
     }
     let (cl, res) = simulate(&p, &ls.origin, true)?;
     write_log(&o.out.join("log.csv"), &res)?;
-    let safety = safety(ls, &res);
-    let mut metrics = metrics_json(&res.metrics);
-    if let Some(sm) = &safety {
-        metrics["safety"] = serde_json::to_value(sm)?;
-    }
-    io::write_json(&o.out.join("metrics.json"), &metrics)?;
+    let summary = RunSummary::new(&ls.scenario, &res);
+    io::write_json(
+        &o.out.join("metrics.json"),
+        &serde_json::to_value(&summary).context("metrics.json")?,
+    )?;
     let figures = plot_run(&o.out, &cl, &res, &p.settings)?;
     print_summary(&ls.origin, &p, &res.metrics);
-    if let Some(sm) = &safety {
+    if let Some(sm) = &summary.safety {
         print_safety(sm);
     }
     if o.compare {
         compare(ls, &p, &o.out)?;
     }
     let report = o.out.join("report.html");
-    crate::report::write_report(&report, &report_input(ls, o, &p, &res, &metrics, figures)?)?;
+    crate::report::write_report(&report, &report_input(ls, o, &p, &res, summary, figures)?)?;
     println!("wrote {}; report: {}", o.out.display(), report.display());
     Ok(())
 }
@@ -214,7 +207,7 @@ fn print_safety(sm: &SafetyMetrics) {
     );
 }
 
-/// `metrics.json`.
+/// The metrics of one scheme as JSON (the `metrics` of `compare.json`).
 pub fn metrics_json(m: &Metrics) -> serde_json::Value {
     serde_json::to_value(m).expect("metrics serialize")
 }
@@ -421,7 +414,7 @@ fn report_input(
     o: &RunOptions,
     p: &Prepared,
     res: &SimResult,
-    metrics: &serde_json::Value,
+    summary: RunSummary,
     figures: Vec<(String, String)>,
 ) -> Result<ReportInput> {
     let mut scenario = ls.scenario.clone();
@@ -475,7 +468,7 @@ fn report_input(
         title: scenario.name.clone().unwrap_or_else(|| ls.origin.clone()),
         origin: ls.origin.clone(),
         scenario_toml,
-        metrics: metrics.clone(),
+        summary,
         plan_summary,
         figures,
         top_view,
@@ -485,4 +478,72 @@ fn report_input(
 /// Every scheme on the same plant and seed: see [`crate::compare::table`].
 pub fn compare(ls: &LoadedScenario, p: &Prepared, out: &Path) -> Result<()> {
     crate::compare::table(ls, p, out).map(|_| ())
+}
+
+#[cfg(test)]
+mod tests {
+    use mptrack_sim::safety::SafetyMetrics;
+    use mptrack_sim::sim::Metrics;
+    use mptrack_sim::summary::RunSummary;
+
+    /// The top-level keys of `metrics.json`, a public interface (README, output files):
+    /// what [`RunSummary`] serialises to.
+    const KEYS: [&str; 12] = [
+        "input_limit_violations",
+        "lqr",
+        "max",
+        "max_abs_jerk",
+        "max_abs_lateral_accel",
+        "max_abs_steer_rate",
+        "max_to_nominal",
+        "qp",
+        "realtime_factor",
+        "resets",
+        "rms",
+        "rms_to_nominal",
+    ];
+
+    fn keys(v: &serde_json::Value) -> Vec<String> {
+        v.as_object().expect("an object").keys().cloned().collect()
+    }
+
+    #[test]
+    fn summary_serialises_to_the_metrics_json_keys() {
+        let mut s = RunSummary {
+            metrics: Metrics::default(),
+            safety: None,
+        };
+        let v = serde_json::to_value(&s).expect("serialise");
+        assert_eq!(keys(&v), KEYS);
+        assert_eq!(
+            keys(&v["qp"]),
+            ["failures", "iterations_max", "solve_time_us", "solves"]
+        );
+        assert_eq!(
+            keys(&v["qp"]["solve_time_us"]),
+            ["max", "mean", "p50", "p99"]
+        );
+        assert_eq!(keys(&v["lqr"]), ["time_us", "updates"]);
+        assert_eq!(keys(&v["rms"]), ["heading", "lat", "lon", "speed"]);
+        s.safety = Some(SafetyMetrics {
+            min_distance: [("van".to_owned(), 1.5)].into(),
+            min_time_headway: None,
+            min_time_headway_settled: Some(2.0),
+            overlap: false,
+        });
+        let v = serde_json::to_value(&s).expect("serialise");
+        let mut with_safety = KEYS.to_vec();
+        with_safety.push("safety");
+        with_safety.sort_unstable();
+        assert_eq!(keys(&v), with_safety);
+        assert_eq!(
+            v["safety"],
+            serde_json::json!({
+                "min_distance": {"van": 1.5},
+                "min_time_headway": null,
+                "min_time_headway_settled": 2.0,
+                "overlap": false
+            })
+        );
+    }
 }

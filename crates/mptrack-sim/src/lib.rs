@@ -2,9 +2,10 @@
 //!
 //! The world around the controller of [`mptrack`]: the nonlinear test vehicles (`plant`),
 //! roads and actors (`road`), the sampling motion planner (`planner`), the closed loop with
-//! its log and metrics (`sim`), clearances and headway (`safety`), scenario files
-//! (`scenario`), the model verification experiment (`model_check`) and reference CSVs
-//! (`reference_csv`). No I/O: parsers take text.
+//! its log and metrics (`sim`), clearances and headway (`safety`), the run summary of
+//! `metrics.json` (`summary`), scenario files (`scenario`), the model verification
+//! experiment (`model_check`) and reference CSVs (`reference_csv`). No I/O: parsers take
+//! text.
 #![warn(missing_docs)]
 #![allow(clippy::needless_range_loop)]
 
@@ -16,6 +17,7 @@ pub mod road;
 pub mod safety;
 pub mod scenario;
 pub mod sim;
+pub mod summary;
 
 /// The README's Rust example, compiled and run as a doctest.
 #[cfg(doctest)]
