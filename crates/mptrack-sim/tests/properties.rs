@@ -10,11 +10,16 @@
 //!   for the `beta` blend of the y-row.
 //! - The paper test (Sec. IV.A) and variants: both backends agree, the optimum does not
 //!   depend on the warm start (Proposition 1: the optimum is unique).
+//! - Regression QPs (`tests/data/qp_regressions.toml`): each backend meets the exact
+//!   outcome computed in rational arithmetic by `tests/data/qp_exact_optima.py`.
 //!
 //! Reference values never come from the code under test: the QP optimum is checked against
 //! Clarabel (an interior-point method, nothing shared with the active-set solver), the
 //! condensed cost against a direct simulation and explicit differencing, the Jacobians
-//! against finite differences of the model's derivative.
+//! against finite differences of the model's derivative, the regression QPs against their
+//! exact optima.
+
+use std::collections::BTreeMap;
 
 use mptrack::linearize::{Linearization, jacobian_stage, paper_stage};
 use mptrack::model::{
@@ -33,6 +38,7 @@ use proptest::collection::vec;
 use proptest::prelude::*;
 use proptest::strategy::ValueTree;
 use proptest::test_runner::{RngSeed, TestRunner};
+use serde::Deserialize;
 
 // ---------------------------------------------------------------------------------------
 // Tolerances
@@ -1086,32 +1092,153 @@ fn backend_disagreement_report() {
 
 // ---------------------------------------------------------------------------------------
 // Minimal reproducers of failures found by the properties above, or by searches with
-// their generators (smallest failing case kept). Each states what is expected and what
-// happens instead; they fail until the solver in question is fixed.
+// their generators (smallest failing case kept). Each states what was expected and what
+// happened; all pass since the fixes (our solver's vertex rule and dual cap, the Clarabel
+// backend's polish and its retry without equilibration) and are kept as regression tests.
+// The problems are data, `tests/data/qp_regressions.toml`; their exact outcomes come from
+// an independent computation in exact rational arithmetic, `tests/data/qp_exact_optima.py`
+// (Python standard library), written to `tests/data/qp_regression_optima.toml`.
 // ---------------------------------------------------------------------------------------
 
-fn qp_from(
-    p: &[&[f64]],
-    q: &[f64],
-    lb: &[f64],
-    ub: &[f64],
-    a: &[&[f64]],
-    l: &[f64],
-    u: &[f64],
-) -> DenseQp {
-    let (n, m) = (q.len(), l.len());
-    let mut qp = DenseQp::zeros(n, m);
-    qp.p = DMatrix::from_fn(n, n, |i, j| p[i][j]);
-    qp.q.copy_from_slice(q);
-    qp.lb.copy_from_slice(lb);
-    qp.ub.copy_from_slice(ub);
-    qp.a = DMatrix::from_fn(m, n, |r, j| a[r][j]);
-    qp.l.copy_from_slice(l);
-    qp.u.copy_from_slice(u);
-    qp
+/// The regression problems, by name (see the file's header).
+const QP_REGRESSIONS: &str = include_str!("data/qp_regressions.toml");
+/// Their exact outcomes, written by `tests/data/qp_exact_optima.py`.
+const QP_REGRESSION_OPTIMA: &str = include_str!("data/qp_regression_optima.toml");
+
+/// Growth factor of the forward-error bound [`exact_tol`]: the final point of our solver
+/// is the closed-form solve on its final active set by Cholesky and Schur-complement
+/// updates, backward stable with a backward error of a few `n eps` (Higham, *Accuracy and
+/// Stability of Numerical Algorithms*, Thm. 10.4: `3 n eps` for Cholesky); 10 covers the
+/// updates on top.
+const EXACT_GROWTH: f64 = 10.0;
+
+/// Bound on `|x - x*|_inf / (1 + |x*|_inf)` of our `Solved` point against the exact
+/// optimum `x*`: backward error times the condition number of the reduced Hessian, which is
+/// at most `cond(P)` (Cauchy interlacing).
+fn exact_tol(qp: &DenseQp) -> f64 {
+    let ev = qp.p.clone().symmetric_eigenvalues();
+    let cond = ev.max() / ev.min();
+    EXACT_GROWTH * qp.n() as f64 * cond * f64::EPSILON
 }
 
-const INF: f64 = f64::INFINITY;
+/// One problem of `qp_regressions.toml`.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct QpData {
+    /// How it was found.
+    found_by: String,
+    /// Hessian, `n` rows of `n`.
+    p: Vec<Vec<f64>>,
+    q: Vec<f64>,
+    lb: Vec<f64>,
+    ub: Vec<f64>,
+    /// Rows, `m` rows of `n`.
+    a: Vec<Vec<f64>>,
+    l: Vec<f64>,
+    u: Vec<f64>,
+}
+
+/// The exact outcome of one problem (`qp_regression_optima.toml`).
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ExactOutcome {
+    /// `"solved"` or `"infeasible"`.
+    status: String,
+    /// The optimum (nearest f64 of each exact entry); empty when infeasible.
+    #[serde(default)]
+    x: Vec<f64>,
+    /// `1/2 x'Px + q'x` at the optimum.
+    objective: Option<f64>,
+    /// The certifying active set (for failure messages).
+    #[serde(default)]
+    active: Vec<String>,
+}
+
+/// The regression problem `name` as a `DenseQp`, with how it was found and its exact
+/// outcome.
+fn regression_case(name: &str) -> (DenseQp, String, ExactOutcome) {
+    let mut problems: BTreeMap<String, QpData> =
+        toml::from_str(QP_REGRESSIONS).expect("tests/data/qp_regressions.toml");
+    let mut optima: BTreeMap<String, ExactOutcome> =
+        toml::from_str(QP_REGRESSION_OPTIMA).expect("tests/data/qp_regression_optima.toml");
+    let d = problems
+        .remove(name)
+        .unwrap_or_else(|| panic!("no [{name}] in qp_regressions.toml"));
+    let exact = optima
+        .remove(name)
+        .unwrap_or_else(|| panic!("no [{name}] in qp_regression_optima.toml: rerun the script"));
+    let (n, m) = (d.q.len(), d.l.len());
+    assert!(
+        d.p.len() == n && d.p.iter().all(|r| r.len() == n),
+        "{name}: p is not {n}x{n}"
+    );
+    assert!(
+        d.a.len() == m && d.a.iter().all(|r| r.len() == n),
+        "{name}: a is not {m}x{n}"
+    );
+    assert!(
+        d.lb.len() == n && d.ub.len() == n && d.u.len() == m,
+        "{name}: side lengths"
+    );
+    let mut qp = DenseQp::zeros(n, m);
+    qp.p = DMatrix::from_fn(n, n, |i, j| d.p[i][j]);
+    qp.q.copy_from_slice(&d.q);
+    qp.lb.copy_from_slice(&d.lb);
+    qp.ub.copy_from_slice(&d.ub);
+    qp.a = DMatrix::from_fn(m, n, |r, j| d.a[r][j]);
+    qp.l.copy_from_slice(&d.l);
+    qp.u.copy_from_slice(&d.u);
+    (qp, d.found_by, exact)
+}
+
+/// An infeasible regression problem: the exact computation finds no feasible point,
+/// Clarabel says `Infeasible`, and so must our solver.
+fn check_infeasible(name: &str) {
+    let (qp, found_by, exact) = regression_case(name);
+    assert_eq!(exact.status, "infeasible", "{name}: exact reference");
+    let cl = ClarabelSolver::new(qp.n(), qp.m()).solve(&qp, None);
+    assert_eq!(cl.status, SolveStatus::Infeasible, "{name}: Clarabel");
+    let own = GoldfarbIdnani::new(qp.n(), qp.m()).solve(&qp, None);
+    assert_eq!(
+        own.status,
+        SolveStatus::Infeasible,
+        "{name} (found by {found_by}): {own:?}"
+    );
+}
+
+/// A solvable regression problem: both backends `Solved`; ours meets the KKT tolerance and
+/// the exact optimum to [`exact_tol`], Clarabel the exact optimum to [`AGREE_TOL`].
+fn check_solved(name: &str) {
+    let (qp, found_by, exact) = regression_case(name);
+    assert_eq!(exact.status, "solved", "{name}: exact reference");
+    let tol = exact_tol(&qp);
+    let pair = solve_both(&qp);
+    assert_eq!(pair.own_status, SolveStatus::Solved, "{name} ({found_by})");
+    assert!(pair.own_kkt <= KKT_TOL && pair.own_kkt_independent <= KKT_TOL);
+    let own_err = rel_diff(&pair.own, &exact.x);
+    assert!(
+        own_err <= tol,
+        "{name}: ours {own_err:e} from the exact optimum (active {:?}), bound {tol:e}",
+        exact.active
+    );
+    let obj = exact.objective.expect("a solved case has an objective");
+    let obj_err = (pair.own_obj - obj).abs() / (1.0 + obj.abs());
+    assert!(
+        obj_err <= tol,
+        "{name}: objective {obj_err:e} off, bound {tol:e}"
+    );
+    assert_eq!(
+        pair.cl_status,
+        SolveStatus::Solved,
+        "{name}: Clarabel: {:?}",
+        pair.cl_status
+    );
+    let cl_err = rel_diff(&pair.cl, &exact.x);
+    assert!(
+        cl_err <= AGREE_TOL,
+        "{name}: Clarabel {cl_err:e} from the exact optimum"
+    );
+}
 
 /// Our solver must report `Infeasible`, not `NumericalError`, when the impossible side
 /// arrives at a vertex (found by `infeasible_qps_are_reported_by_both`). Fixed by the
@@ -1127,34 +1254,7 @@ const INF: f64 = f64::INFINITY;
 /// side because `q >= n`: `NumericalError` after 4 iterations.
 #[test]
 fn regression_own_solver_infeasible_at_a_vertex() {
-    let qp = qp_from(
-        &[
-            &[
-                0.6910655703106331,
-                -0.16996447382881724,
-                -0.4839517408191417,
-            ],
-            &[-0.16996447382881724, 3.7746606285229243, 1.737962202175369],
-            &[-0.4839517408191417, 1.737962202175369, 3.154004194451529],
-        ],
-        &[0.026609973995592673, 9.151787787687798, 1.9605393202679164],
-        &[-1.0, -INF, -INF],
-        &[INF, INF, 1.0],
-        &[
-            &[
-                -0.18962000645758273,
-                -0.941871208011213,
-                -0.45750885619342374,
-            ],
-            &[-0.2991869447070093, 0.8117745040231165, 0.4059159242937851],
-        ],
-        &[-0.6095056091367451, 2.516877373023911],
-        &[INF, INF],
-    );
-    let cl = ClarabelSolver::new(3, 2).solve(&qp, None);
-    assert_eq!(cl.status, SolveStatus::Infeasible, "independent reference");
-    let own = GoldfarbIdnani::new(3, 2).solve(&qp, None);
-    assert_eq!(own.status, SolveStatus::Infeasible, "{own:?}");
+    check_infeasible("own_solver_infeasible_at_a_vertex");
 }
 
 /// The same mechanism as `regression_own_solver_infeasible_at_a_vertex`, still failing
@@ -1172,110 +1272,7 @@ fn regression_own_solver_infeasible_at_a_vertex() {
 /// dependent (`t2 = inf`), or capping every multiplier, would give `Infeasible`.
 #[test]
 fn regression_own_solver_infeasible_at_a_vertex_below_the_dual_cap() {
-    let qp = qp_from(
-        &[
-            &[
-                109.58986570484102,
-                25.374532398469107,
-                -19.62864709285605,
-                44.130171530467365,
-                56.36026384198825,
-                -13.252633367609585,
-                -70.2746795884342,
-            ],
-            &[
-                25.374532398469107,
-                106.22859327011902,
-                -46.8584082826562,
-                -32.93550156066155,
-                46.79680134110889,
-                49.45863283564985,
-                -121.08760118976194,
-            ],
-            &[
-                -19.62864709285605,
-                -46.8584082826562,
-                79.36732758974618,
-                45.197160612985385,
-                5.381043859688478,
-                -12.893057781584075,
-                67.55191241189262,
-            ],
-            &[
-                44.130171530467365,
-                -32.93550156066155,
-                45.197160612985385,
-                89.39440202138307,
-                29.831061793501597,
-                -23.92256110530461,
-                16.135623680424338,
-            ],
-            &[
-                56.36026384198825,
-                46.79680134110889,
-                5.381043859688478,
-                29.831061793501597,
-                68.65285028217077,
-                21.804126314901666,
-                -60.75908864569973,
-            ],
-            &[
-                -13.252633367609585,
-                49.45863283564985,
-                -12.893057781584075,
-                -23.92256110530461,
-                21.804126314901666,
-                76.17222086808664,
-                -26.591226863030844,
-            ],
-            &[
-                -70.2746795884342,
-                -121.08760118976194,
-                67.55191241189262,
-                16.135623680424338,
-                -60.75908864569973,
-                -26.591226863030844,
-                200.44767048782333,
-            ],
-        ],
-        &[
-            -125.93280412642002,
-            -125.17071279796625,
-            54.625971723839044,
-            49.91003020602686,
-            -65.21819606519,
-            64.59117933424103,
-            299.7504481651315,
-        ],
-        &[-1.0, -1.0, -INF, -INF, -INF, -1.0, -1.0],
-        &[INF, INF, INF, 1.0, 1.0, INF, INF],
-        &[
-            &[
-                -0.21659829766483357,
-                0.020949038571222933,
-                0.888301792414445,
-                -0.15455469860351237,
-                0.35656292771813625,
-                0.8995121724032176,
-                -0.0029207822139301386,
-            ],
-            &[
-                -0.8172836655552442,
-                -0.9775715190749945,
-                -0.3186869530199513,
-                0.15582936540885908,
-                0.8881174373100515,
-                -0.3230360754877684,
-                -0.7491074724467431,
-            ],
-        ],
-        &[-1.29050395487288, 5.229632488303612],
-        &[INF, INF],
-    );
-    let cl = ClarabelSolver::new(7, 2).solve(&qp, None);
-    assert_eq!(cl.status, SolveStatus::Infeasible, "independent reference");
-    let own = GoldfarbIdnani::new(7, 2).solve(&qp, None);
-    assert_eq!(own.status, SolveStatus::Infeasible, "{own:?}");
+    check_infeasible("own_solver_infeasible_at_a_vertex_below_the_dual_cap");
 }
 
 /// Clarabel 0.11.1 cycles and ends at `MaxIterations` on a 4-variable problem with
@@ -1286,69 +1283,7 @@ fn regression_own_solver_infeasible_at_a_vertex_below_the_dual_cap() {
 /// equilibration on). Our solver returns `x = -P^{-1} q` after 0 iterations.
 #[test]
 fn regression_clarabel_stalls_on_a_small_qp() {
-    let qp = qp_from(
-        &[
-            &[
-                2.6848446637863193,
-                0.1508082978676979,
-                -2.164349786431057,
-                -0.08769414391696093,
-            ],
-            &[
-                0.1508082978676979,
-                2.6613079700540174,
-                -1.2714284719566549,
-                -1.1342353193638721,
-            ],
-            &[
-                -2.164349786431057,
-                -1.2714284719566549,
-                5.05296232683832,
-                0.04874982214262061,
-            ],
-            &[
-                -0.08769414391696093,
-                -1.1342353193638721,
-                0.04874982214262061,
-                1.7577666806294372,
-            ],
-        ],
-        &[
-            1.3478682831510078,
-            4.538759107578237,
-            1.3000147890346259,
-            -2.3760994585750614,
-        ],
-        &[-INF, -INF, -INF, -1.0045665962127863],
-        &[
-            -0.7658781867717729,
-            1.8367834693678478,
-            0.7891992107364911,
-            0.34433283161844536,
-        ],
-        &[&[
-            -0.2753379908954148,
-            0.05323462330261699,
-            -0.09718410849031693,
-            -0.2986524583552425,
-        ]],
-        &[-0.4803786343582021],
-        &[INF],
-    );
-    let pair = solve_both(&qp);
-    assert_eq!(pair.own_status, SolveStatus::Solved);
-    assert!(pair.own_kkt <= KKT_TOL);
-    assert_eq!(
-        pair.cl_status,
-        SolveStatus::Solved,
-        "Clarabel: {:?}",
-        pair.cl_status
-    );
-    assert!(
-        pair.x_disagreement() <= AGREE_TOL,
-        "{:e}",
-        pair.x_disagreement()
-    );
+    check_solved("clarabel_stalls_on_a_small_qp");
 }
 
 /// Clarabel reports `Solved` (its KKT residual ~1e-11) but its `x1` is 4.3e-6 away from
@@ -1361,94 +1296,7 @@ fn regression_clarabel_stalls_on_a_small_qp() {
 /// the optimum); the problem is well-posed (cond(P) = 4.5, no rows).
 #[test]
 fn regression_clarabel_inaccurate_with_weakly_active_bound() {
-    let qp = qp_from(
-        &[
-            &[
-                13.593591052067401,
-                2.4200698769006985,
-                -1.3505730545644223,
-                -0.18828852843550642,
-                -3.2726551226379543,
-                2.436275374275387,
-            ],
-            &[
-                2.4200698769006985,
-                6.8031991110683485,
-                -1.5773518882676787,
-                -1.8053460095915002,
-                2.083591132730687,
-                1.4926076492875158,
-            ],
-            &[
-                -1.3505730545644223,
-                -1.5773518882676787,
-                9.327005383414164,
-                0.24459539508622496,
-                -0.18808989146913316,
-                0.3588354824048411,
-            ],
-            &[
-                -0.18828852843550642,
-                -1.8053460095915002,
-                0.24459539508622496,
-                5.526832959936853,
-                -1.4197813772881909,
-                -0.7177368053199547,
-            ],
-            &[
-                -3.2726551226379543,
-                2.083591132730687,
-                -0.18808989146913316,
-                -1.4197813772881909,
-                10.856506512743426,
-                -0.6875321030755386,
-            ],
-            &[
-                2.436275374275387,
-                1.4926076492875158,
-                0.3588354824048411,
-                -0.7177368053199547,
-                -0.6875321030755386,
-                8.459964639301198,
-            ],
-        ],
-        &[
-            4.056835569256459,
-            6.56657686657962,
-            17.869633381834294,
-            6.093924097953711,
-            -22.458850319103234,
-            0.1309788965580374,
-        ],
-        &[
-            -INF,
-            -0.9147173065734091,
-            -0.9568589973173283,
-            0.15810670689287049,
-            -1.3228275459750338,
-            -INF,
-        ],
-        &[
-            1.0956973478252454,
-            0.2548335472552037,
-            INF,
-            INF,
-            -0.22681175433232204,
-            -0.38693275295236185,
-        ],
-        &[],
-        &[],
-        &[],
-    );
-    let pair = solve_both(&qp);
-    assert_eq!(pair.own_status, SolveStatus::Solved);
-    assert!(pair.own_kkt <= KKT_TOL && pair.own_kkt_independent <= KKT_TOL);
-    assert_eq!(pair.cl_status, SolveStatus::Solved);
-    assert!(
-        pair.x_disagreement() <= AGREE_TOL,
-        "{:e}",
-        pair.x_disagreement()
-    );
+    check_solved("clarabel_inaccurate_with_weakly_active_bound");
 }
 
 /// Clarabel reports `Solved` but its x is 4.1e-6 (relative) away from the optimum of a
@@ -1456,30 +1304,10 @@ fn regression_clarabel_inaccurate_with_weakly_active_bound() {
 /// with `PROPTEST_CASES=3000 PROPTEST_RNG_SEED=11`, shrunk by proptest). Its residual
 /// tolerance (1e-10, in the equilibrated space) times `cond(P)` is ~1e-4, so 1e-6 in x is
 /// not implied. The bound is inactive: the optimum is `-P^{-1} q`, which exact rational
-/// arithmetic (Python `fractions`, outside this code) puts at
-/// `(-0.5797731925351687, 1.31e-11)`; ours is `(-0.5797731925311, 2.7e-11)` (error 4e-12,
-/// i.e. `cond * eps`), Clarabel's `(-0.5797712854, 6.46e-6)`.
+/// arithmetic (`tests/data/qp_exact_optima.py`) puts at `(-0.5797731925351687, 1.31e-11)`;
+/// ours is within 9e-12 of it in the relative measure (below `cond * eps ~ 2e-10`);
+/// Clarabel's point was `(-0.5797712854, 6.46e-6)` before its polish.
 #[test]
 fn regression_clarabel_inaccurate_when_ill_conditioned() {
-    let qp = qp_from(
-        &[
-            &[897226.7068497527, -264949.9488402702],
-            &[-264949.9488402702, 78240.48294675541],
-        ],
-        &[520187.99226157356, -153610.8777021797],
-        &[-INF, -0.9875414696821329],
-        &[INF, INF],
-        &[],
-        &[],
-        &[],
-    );
-    let pair = solve_both(&qp);
-    assert_eq!(pair.own_status, SolveStatus::Solved);
-    assert!(pair.own_kkt <= KKT_TOL && pair.own_kkt_independent <= KKT_TOL);
-    assert_eq!(pair.cl_status, SolveStatus::Solved);
-    assert!(
-        pair.x_disagreement() <= AGREE_TOL,
-        "{:e}",
-        pair.x_disagreement()
-    );
+    check_solved("clarabel_inaccurate_when_ill_conditioned");
 }
