@@ -488,7 +488,8 @@ mod tests {
 
     /// The top-level keys of `metrics.json`, a public interface (README, output files):
     /// what [`RunSummary`] serialises to.
-    const KEYS: [&str; 12] = [
+    const KEYS: [&str; 13] = [
+        "faults",
         "input_limit_violations",
         "lqr",
         "max",

@@ -6,6 +6,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::faults::FaultSettings;
 use crate::planner::{Plan, PlanError, PlannerParams};
 use crate::plant::PlantParams;
 use crate::road::{Actor, HostParams, RoadParams};
@@ -96,6 +97,13 @@ pub struct Scenario {
     /// `[planner]`: the motion planner.
     #[serde(default)]
     pub planner: PlannerParams,
+    /// `[faults]`: fault injection (all off by default).
+    #[serde(default, skip_serializing_if = "is_default_faults")]
+    pub faults: FaultSettings,
+}
+
+fn is_default_faults(f: &FaultSettings) -> bool {
+    !f.any()
 }
 
 /// Where the reference comes from, once the scenario is parsed.
@@ -125,6 +133,7 @@ impl Scenario {
         self.plant.validate()?;
         self.filter.validate()?;
         self.simulation.validate()?;
+        self.faults.validate()?;
         if let Some(x) = self.initial.state
             && let Some(i) = (0..NX).find(|&i| !x[i].is_finite())
         {
@@ -275,6 +284,7 @@ impl Scenario {
             filter: self.filter,
             simulation,
             previous_inputs: self.previous_inputs(),
+            faults: self.faults,
         }
     }
 
@@ -364,6 +374,7 @@ impl Scenario {
             host: None,
             actors: Vec::new(),
             planner: PlannerParams::default(),
+            faults: FaultSettings::default(),
         }
     }
 }

@@ -11,10 +11,12 @@ use std::time::{Duration, Instant};
 
 use serde::{Deserialize, Serialize};
 
+use crate::faults::{FaultCounts, FaultSettings, FaultState};
 use crate::plant::{Plant, PlantParams, Sensor};
 use mptrack::baseline::{Baseline, BaselineSettings, Setup};
 use mptrack::control::{
     ControlOutput, Controller, ControllerConfig, ControllerSettings, FeedbackFeedforward, Scheme,
+    StepStatus,
 };
 use mptrack::error::{Error, SettingsError};
 use mptrack::estimate::FilterParams;
@@ -204,6 +206,8 @@ pub struct Metrics {
     pub resets: usize,
     /// Simulated time over wall-clock time.
     pub realtime_factor: f64,
+    /// What the fault injection did (`[faults]`; all zero without it).
+    pub faults: FaultCounts,
 }
 
 /// A finished run.
@@ -225,6 +229,7 @@ pub fn run(
     controller: &mut dyn Controller,
     plant: &mut Plant,
     sensor: &mut Sensor,
+    faults: &mut FaultState,
     reference: &Reference,
     t0: f64,
     duration: f64,
@@ -241,7 +246,7 @@ pub fn run(
     for k in 0..steps {
         let t = t0 + k as f64 * dt;
         let x = plant.state();
-        let y = sensor.measure(&x);
+        let y = faults.measurement(t, sensor.measure(&x));
         let out = controller.step(t, &y);
         if let Some(info) = out.solve {
             m.qp.solves += 1;
@@ -260,6 +265,11 @@ pub fn run(
             lqr_us.push(d.as_secs_f64() * 1e6);
         }
         m.resets += usize::from(out.reset);
+        match out.status {
+            StepStatus::InjectedFailure { .. } => faults.counts.solver_failures += 1,
+            StepStatus::DeadlineMissed { .. } => faults.counts.deadline_misses += 1,
+            _ => {}
+        }
         m.input_limit_violations += usize::from(out.saturated);
         let r = reference.sample(t);
         log.push(LogRow {
@@ -274,7 +284,7 @@ pub fn run(
             err: mptrack::reference::path_errors(&r, &x),
             saturated: out.saturated,
         });
-        plant.advance(&out.u_cmd, dt);
+        plant.advance(&faults.actuation(t, out.u_cmd), dt);
         if k % 50 == 0 {
             progress(k as f64 / steps as f64);
         }
@@ -324,6 +334,7 @@ pub fn run(
     m.lqr.updates = lqr_us.len();
     m.lqr.time_us = TimeStats::of(&lqr_us);
     m.realtime_factor = duration / wall.as_secs_f64().max(1e-12);
+    m.faults = faults.counts;
     SimResult {
         log,
         metrics: m,
@@ -392,6 +403,8 @@ pub struct ClosedLoop {
     pub duration: f64,
     /// Wheelbase of the prediction model \[m\] (for lateral acceleration).
     pub wheelbase: f64,
+    /// The sensor and actuator faults of `[faults]`.
+    pub faults: FaultState,
 }
 
 /// The settings of a closed-loop run.
@@ -415,6 +428,8 @@ pub struct ClosedLoopSettings {
     pub simulation: SimulationSettings,
     /// `u(t-1), ...` at the start.
     pub previous_inputs: Vec<Input>,
+    /// Fault injection.
+    pub faults: FaultSettings,
 }
 
 impl ClosedLoopSettings {
@@ -440,6 +455,7 @@ impl ClosedLoop {
         // absurd `optimizer.dt` must be a named error, not an endless extension).
         let config = s.controller_config();
         config.validate()?;
+        s.faults.validate()?;
         let steps = s.simulation.duration / s.feedback.dt;
         if steps > MAX_STEPS as f64 {
             return Err(SettingsError::new(
@@ -468,11 +484,15 @@ impl ClosedLoop {
         let sensor = Sensor::new(s.plant.noise, s.simulation.seed)?;
         let controller = match s.controller.scheme {
             Scheme::Full | Scheme::Feedforward | Scheme::Feedback => {
-                LoopController::Tracking(Box::new(FeedbackFeedforward::new(
-                    &config,
-                    reference.clone(),
-                    &s.previous_inputs,
-                )?))
+                let mut c =
+                    FeedbackFeedforward::new(&config, reference.clone(), &s.previous_inputs)?;
+                if let Some(f) = s.faults.solve_faults(s.simulation.seed) {
+                    c = c.with_solve_faults(f);
+                }
+                if let Some(clock) = s.faults.clock() {
+                    c = c.with_clock(clock);
+                }
+                LoopController::Tracking(Box::new(c))
             }
             scheme @ (Scheme::PurePursuit | Scheme::Stanley | Scheme::LateralMpc) => {
                 s.feedback.validate()?;
@@ -506,6 +526,7 @@ impl ClosedLoop {
             t0,
             duration: s.simulation.duration,
             wheelbase: s.vehicle.wheelbase,
+            faults: FaultState::new(s.faults),
         })
     }
 
@@ -515,6 +536,7 @@ impl ClosedLoop {
             &mut self.controller,
             &mut self.plant,
             &mut self.sensor,
+            &mut self.faults,
             &self.reference,
             self.t0,
             self.duration,

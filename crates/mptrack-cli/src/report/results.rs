@@ -7,6 +7,7 @@
 
 use std::fmt::Write as _;
 
+use mptrack_sim::faults::FaultCounts;
 use mptrack_sim::safety::SafetyMetrics;
 use mptrack_sim::sim::{ErrorStats, LqrStats, Metrics, QpStats, TimeStats};
 use mptrack_sim::summary::RunSummary;
@@ -122,6 +123,7 @@ pub(super) fn results(
 ) -> anyhow::Result<()> {
     let RunSummary { metrics, safety } = summary;
     let Metrics {
+        faults,
         rms,
         max,
         rms_to_nominal,
@@ -162,6 +164,31 @@ pub(super) fn results(
         )?;
     }
     h.push_str("</table>\n");
+
+    // Injected faults, when there were any.
+    if faults != FaultCounts::default() {
+        let FaultCounts {
+            solver_failures,
+            deadline_misses,
+            dropout_steps,
+            stuck_steps,
+            spikes,
+        } = faults;
+        h.push_str(
+            "<table><caption>Injected faults ([faults])</caption>\n\
+             <tr><th>fault</th><th class=\"num\">count</th></tr>\n",
+        );
+        for (name, n) in [
+            ("failed trajectory optimizations", solver_failures),
+            ("solves past the deadline", deadline_misses),
+            ("steps with a dropped-out sensor", dropout_steps),
+            ("steps with the actuator stuck", stuck_steps),
+            ("spiked measurements", spikes),
+        ] {
+            writeln!(h, "<tr><td>{name}</td><td class=\"num\">{n}</td></tr>")?;
+        }
+        h.push_str("</table>\n");
+    }
 
     // Vehicle and inputs.
     h.push_str(

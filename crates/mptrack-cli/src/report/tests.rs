@@ -120,6 +120,7 @@ fn full_summary() -> RunSummary {
     };
     RunSummary {
         metrics: Metrics {
+            faults: Default::default(),
             rms: errors(0.0123, 0.0456, 0.00321, 0.0789),
             max: errors(0.0612, 0.1234, 0.0111, 0.2468),
             rms_to_nominal: errors(0.0042, 0.0171, 0.00123, 0.0333),

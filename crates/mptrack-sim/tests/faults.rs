@@ -1,0 +1,143 @@
+//! Fault injection: every fault ends in its documented fallback with finite commands, and
+//! is counted.
+
+use mptrack_sim::faults::{Dropout, DropoutMode, FaultSettings, Spike, Window};
+use mptrack_sim::scenario::Scenario;
+use mptrack_sim::sim::{ClosedLoop, SimResult};
+
+fn scenario() -> Scenario {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenarios");
+    let text = std::fs::read_to_string(dir.join("lane_change.toml")).unwrap();
+    let mut sc = Scenario::from_toml_str(&text).unwrap();
+    sc.reference.as_mut().unwrap().csv = Some(
+        dir.join("lane_change_25mps.csv")
+            .to_string_lossy()
+            .into_owned(),
+    );
+    sc
+}
+
+fn run(faults: FaultSettings, deadline_us: Option<f64>) -> SimResult {
+    let mut sc = scenario();
+    sc.faults = faults;
+    sc.controller.solve_deadline_us = deadline_us;
+    let csv = sc.reference.as_ref().unwrap().csv.clone().unwrap();
+    let text = std::fs::read_to_string(csv).unwrap();
+    let reference = mptrack_sim::reference_csv::from_csv_str(&text).unwrap();
+    let mut cl = ClosedLoop::new(&sc.closed_loop_settings(), &reference).unwrap();
+    cl.run(&mut |_| {})
+}
+
+fn all_finite(r: &SimResult) -> bool {
+    r.log
+        .iter()
+        .all(|row| row.u_cmd.iter().all(|v| v.is_finite()))
+}
+
+/// Feedback steps in `duration` seconds at the paper's 0.02 s.
+fn steps(duration: f64) -> usize {
+    (duration / 0.02).round() as usize
+}
+
+/// A fault may cost tracking, but the loop must stay on the road: the lane change's
+/// lateral RMS stays below a lane's half width.
+const HALF_LANE: f64 = 1.75;
+
+#[test]
+fn every_third_solve_failing_keeps_the_nominal() {
+    let r = run(
+        FaultSettings {
+            solver_failure_every: 3,
+            ..Default::default()
+        },
+        None,
+    );
+    let m = &r.metrics;
+    assert_eq!(m.faults.solver_failures, m.qp.solves / 3);
+    assert!(all_finite(&r));
+    assert!(m.rms.lat < 0.1, "lateral RMS {}", m.rms.lat);
+}
+
+#[test]
+fn late_solves_fall_back_to_the_reference() {
+    // Every solve takes 100 us on the injected clock against a 50 us deadline.
+    let r = run(
+        FaultSettings {
+            solve_time_us: Some(100.0),
+            ..Default::default()
+        },
+        Some(50.0),
+    );
+    let m = &r.metrics;
+    assert_eq!(m.faults.deadline_misses, m.qp.solves);
+    assert!(all_finite(&r));
+    assert!(m.rms.lat < HALF_LANE, "lateral RMS {}", m.rms.lat);
+    // Within the deadline nothing is missed.
+    let ok = run(
+        FaultSettings {
+            solve_time_us: Some(40.0),
+            ..Default::default()
+        },
+        Some(50.0),
+    );
+    assert_eq!(ok.metrics.faults.deadline_misses, 0);
+}
+
+#[test]
+fn sensor_dropouts_hold_or_track_on() {
+    for mode in [DropoutMode::Nan, DropoutMode::Stale] {
+        let r = run(
+            FaultSettings {
+                dropout: Some(Dropout {
+                    start: 4.0,
+                    duration: 0.5,
+                    mode,
+                }),
+                ..Default::default()
+            },
+            None,
+        );
+        assert_eq!(r.metrics.faults.dropout_steps, steps(0.5), "{mode:?}");
+        assert!(all_finite(&r), "{mode:?}");
+        assert!(
+            r.metrics.rms.lat < HALF_LANE,
+            "{mode:?}: {}",
+            r.metrics.rms.lat
+        );
+    }
+}
+
+#[test]
+fn a_stuck_actuator_and_a_spike_are_survived() {
+    let r = run(
+        FaultSettings {
+            stuck: Some(Window {
+                start: 4.0,
+                duration: 0.5,
+            }),
+            spike: Some(Spike {
+                time: 6.0,
+                offset: [0.0, 1.0, 0.0, 0.05, 0.0, 2.0],
+            }),
+            ..Default::default()
+        },
+        None,
+    );
+    assert_eq!(r.metrics.faults.stuck_steps, steps(0.5));
+    assert_eq!(r.metrics.faults.spikes, 1);
+    assert!(all_finite(&r));
+    assert!(r.metrics.rms.lat < HALF_LANE, "{}", r.metrics.rms.lat);
+}
+
+#[test]
+fn fault_keys_are_validated() {
+    let text = "[faults]\nsolver_failure_probability = 1.5\n";
+    let e = Scenario::from_toml_str(text).unwrap_err();
+    assert!(
+        e.to_string().contains("faults.solver_failure_probability"),
+        "{e}"
+    );
+    let e =
+        Scenario::from_toml_str("[faults.dropout]\nstart = 1.0\nduration = -1.0\n").unwrap_err();
+    assert!(e.to_string().contains("faults.dropout.duration"), "{e}");
+}
