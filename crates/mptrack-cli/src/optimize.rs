@@ -4,10 +4,9 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Result, bail};
-use mptrack::linearize::Frame;
 use mptrack::model::{State, idx};
 use mptrack::optimizer::TrajectoryOptimizer;
-use mptrack::path::Path as RefPath;
+use mptrack::optimizer::WorkingFrame;
 use mptrack::qp::{DenseQp, INF_BOUND, SolveStatus, SolverKind};
 use serde_json::json;
 
@@ -39,30 +38,12 @@ pub fn run(ls: &LoadedScenario, o: &OptimizeOptions) -> Result<()> {
     let u_prev = sc.previous_inputs();
     // In the path frame the optimizer works on the reference in path coordinates; what is
     // written out is converted back to world coordinates.
-    let path = match settings.frame {
-        Frame::World => None,
-        Frame::Path => Some(RefPath::from_reference(&reference)?),
-    };
-    let (reference, x0) = match &path {
-        None => (reference, x0_world),
-        Some(p) => {
-            let hint = &mut p
-                .project_nearest([x0_world[idx::S], x0_world[idx::Y]])
-                .segment;
-            (
-                p.frenet_reference(&reference)?,
-                p.to_frenet(&x0_world, hint),
-            )
-        }
-    };
-    let to_world = |xs: &[State]| -> Vec<State> {
-        match &path {
-            None => xs.to_vec(),
-            Some(p) => xs.iter().map(|x| p.to_world(x)).collect(),
-        }
-    };
+    let frame = WorkingFrame::new(settings.frame, &reference)?;
+    let x0 = frame.to_local(&x0_world);
+    let reference = frame.reference();
+    let to_world = |xs: &[State]| -> Vec<State> { xs.iter().map(|x| frame.to_world(x)).collect() };
     let mut opt = TrajectoryOptimizer::new(settings.clone(), sc.vehicle)?;
-    opt.build(&reference, t0, &x0, &u_prev).map_err(|e| {
+    opt.build(reference, t0, &x0, &u_prev).map_err(|e| {
         anyhow::anyhow!(
             "{e} (reference of {}; optimizer.horizon = {}, optimizer.dt = {})",
             ls.origin,
@@ -72,7 +53,7 @@ pub fn run(ls: &LoadedScenario, o: &OptimizeOptions) -> Result<()> {
     })?;
     opt.check_strict_convexity()?;
     let start = Instant::now();
-    let info = opt.solve(&reference, t0, &x0, &u_prev)?;
+    let info = opt.solve(reference, t0, &x0, &u_prev)?;
     let build_solve = start.elapsed();
     io::ensure_dir(&o.out)?;
     let qp = opt.qp();

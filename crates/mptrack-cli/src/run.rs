@@ -82,14 +82,7 @@ pub fn write_plan(path: &Path, plan: &Plan) -> Result<()> {
 
 /// Safety metrics of the actual trajectory, when the scenario has a road.
 pub fn safety(ls: &LoadedScenario, res: &SimResult) -> Option<SafetyMetrics> {
-    let sc = &ls.scenario;
-    let (road, host) = (sc.road.as_ref()?, sc.host.as_ref()?);
-    Some(mptrack::safety::evaluate(
-        res.log.iter().map(|r| (r.t, &r.plant)),
-        road,
-        host,
-        &sc.actors,
-    ))
+    ls.scenario.safety(&res.log)
 }
 
 /// Runs one closed loop with a progress bar (if `show`), returning the loop and result.
@@ -219,43 +212,12 @@ pub fn metrics_json(m: &Metrics) -> serde_json::Value {
     serde_json::to_value(m).expect("metrics serialize")
 }
 
-/// `log.csv`: one row per feedback step.
+/// `log.csv`: one row per feedback step ([`mptrack::sim::LOG_COLUMNS`]).
 pub fn write_log(path: &Path, res: &SimResult) -> Result<()> {
-    let mut header: Vec<String> = vec!["t".into()];
-    for pre in ["", "est_", "nom_", "ref_"] {
-        for n in idx::NAMES {
-            header.push(format!("{pre}{n}"));
-        }
-    }
-    for n in [
-        "delta_ff",
-        "alpha_ff",
-        "delta_fb",
-        "alpha_fb",
-        "delta_cmd",
-        "alpha_cmd",
-        "e_lon",
-        "e_lat",
-        "e_heading",
-        "e_speed",
-    ] {
-        header.push(n.into());
-    }
-    let h: Vec<&str> = header.iter().map(String::as_str).collect();
     io::write_csv(
         path,
-        &h,
-        res.log.iter().map(|r| {
-            let mut v = vec![r.t];
-            for x in [&r.plant, &r.est, &r.nom, &r.reference] {
-                v.extend(x.iter());
-            }
-            v.extend([
-                r.u_ff[0], r.u_ff[1], r.u_fb[0], r.u_fb[1], r.u_cmd[0], r.u_cmd[1],
-            ]);
-            v.extend([r.err.lon, r.err.lat, r.err.heading, r.err.speed]);
-            v
-        }),
+        &mptrack::sim::LOG_COLUMNS,
+        res.log.iter().map(|r| r.values().to_vec()),
     )
 }
 

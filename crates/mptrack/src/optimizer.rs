@@ -28,6 +28,7 @@ use crate::linearize::{
 use crate::model::{
     Input, InputMatrix, KinematicModel, KinematicParams, NU, NX, State, StateMatrix, idx,
 };
+use crate::path::Path;
 use crate::qp::condense::{CondenseSpec, Condenser, StateRow};
 use crate::qp::gi::check_positive_definite;
 use crate::qp::{ActiveSet, DenseQp, QpSolver, SolveInfo, SolveStatus, SolverKind};
@@ -187,6 +188,64 @@ impl OptimizerSettings {
     /// The difference order `M`.
     pub fn order(&self) -> usize {
         self.difference_weights.len()
+    }
+}
+
+/// One reference seen in the optimizer's working frame (`optimizer.frame`), for callers that
+/// pose an optimization in world coordinates: the reference converted into the frame, and
+/// states converted both ways. In the world frame every conversion is the identity; in the
+/// path frame it is the Frenet map of the reference's own path ([`crate::path`]).
+///
+/// # Memory
+/// [`WorkingFrame::new`] allocates (the path and the converted reference); the state
+/// conversions do not.
+#[derive(Debug, Clone)]
+pub struct WorkingFrame {
+    path: Option<Path>,
+    reference: Reference,
+}
+
+impl WorkingFrame {
+    /// The world reference `world` in `frame`. Errors if it defines no path (path frame).
+    pub fn new(frame: Frame, world: &Reference) -> Result<Self, Error> {
+        match frame {
+            Frame::World => Ok(Self {
+                path: None,
+                reference: world.clone(),
+            }),
+            Frame::Path => {
+                let path = Path::from_reference(world)?;
+                let reference = path.frenet_reference(world)?;
+                Ok(Self {
+                    path: Some(path),
+                    reference,
+                })
+            }
+        }
+    }
+
+    /// The reference in the working frame (what [`TrajectoryOptimizer::solve`] takes).
+    pub fn reference(&self) -> &Reference {
+        &self.reference
+    }
+
+    /// A world state in the working frame, projected onto the nearest point of the path.
+    pub fn to_local(&self, x: &State) -> State {
+        match &self.path {
+            None => *x,
+            Some(p) => {
+                let mut hint = p.project_nearest([x[idx::S], x[idx::Y]]).segment;
+                p.to_frenet(x, &mut hint)
+            }
+        }
+    }
+
+    /// A working-frame state in world coordinates.
+    pub fn to_world(&self, x: &State) -> State {
+        match &self.path {
+            None => *x,
+            Some(p) => p.to_world(x),
+        }
     }
 }
 

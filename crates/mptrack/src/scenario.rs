@@ -18,7 +18,8 @@ use crate::planner::{Plan, PlanError, PlannerParams};
 use crate::plant::PlantParams;
 use crate::reference::{Reference, Segment};
 use crate::road::{Actor, HostParams, RoadParams};
-use crate::sim::{ClosedLoopSettings, SimulationSettings};
+use crate::safety::SafetyMetrics;
+use crate::sim::{ClosedLoopSettings, LogRow, SimulationSettings};
 
 /// `[initial]`: the optimizer's initial condition.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
@@ -254,6 +255,18 @@ impl Scenario {
             host,
             &self.actors,
             &self.planner,
+        ))
+    }
+
+    /// Safety metrics of a run's actual trajectory (the `safety` object of
+    /// `metrics.json`), when the scenario has a road and a host.
+    pub fn safety(&self, log: &[LogRow]) -> Option<SafetyMetrics> {
+        let (road, host) = (self.road.as_ref()?, self.host.as_ref()?);
+        Some(crate::safety::evaluate(
+            log.iter().map(|r| (r.t, &r.plant)),
+            road,
+            host,
+            &self.actors,
         ))
     }
 

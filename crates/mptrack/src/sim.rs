@@ -87,6 +87,77 @@ pub struct LogRow {
     pub saturated: bool,
 }
 
+/// Number of columns of a log row ([`LOG_COLUMNS`]).
+pub const LOG_WIDTH: usize = 35;
+
+/// The columns of `log.csv`, in the order of [`LogRow::values`]: time \[s\]; the plant,
+/// filtered, nominal and reference states (`s, y, theta, delta, v, alpha`, no prefix and
+/// prefixes `est_`, `nom_`, `ref_`); the feedforward, feedback and applied inputs
+/// (`delta_*` \[rad\], `alpha_*` [m/s^2]); the plant's path-frame errors against the
+/// reference (`e_lon`, `e_lat` \[m\], `e_heading` \[rad\], `e_speed` [m/s]).
+pub const LOG_COLUMNS: [&str; LOG_WIDTH] = [
+    "t",
+    "s",
+    "y",
+    "theta",
+    "delta",
+    "v",
+    "alpha",
+    "est_s",
+    "est_y",
+    "est_theta",
+    "est_delta",
+    "est_v",
+    "est_alpha",
+    "nom_s",
+    "nom_y",
+    "nom_theta",
+    "nom_delta",
+    "nom_v",
+    "nom_alpha",
+    "ref_s",
+    "ref_y",
+    "ref_theta",
+    "ref_delta",
+    "ref_v",
+    "ref_alpha",
+    "delta_ff",
+    "alpha_ff",
+    "delta_fb",
+    "alpha_fb",
+    "delta_cmd",
+    "alpha_cmd",
+    "e_lon",
+    "e_lat",
+    "e_heading",
+    "e_speed",
+];
+
+impl LogRow {
+    /// The row's values in the order of [`LOG_COLUMNS`].
+    pub fn values(&self) -> [f64; LOG_WIDTH] {
+        let mut v = [0.0; LOG_WIDTH];
+        v[0] = self.t;
+        for (j, x) in [&self.plant, &self.est, &self.nom, &self.reference]
+            .iter()
+            .enumerate()
+        {
+            v[1 + NX * j..1 + NX * (j + 1)].copy_from_slice(x.as_slice());
+        }
+        let u = 1 + 4 * NX;
+        v[u..u + 6].copy_from_slice(&[
+            self.u_ff[0],
+            self.u_ff[1],
+            self.u_fb[0],
+            self.u_fb[1],
+            self.u_cmd[0],
+            self.u_cmd[1],
+        ]);
+        v[u + 6..].copy_from_slice(&[self.err.lon, self.err.lat, self.err.heading, self.err.speed]);
+        v
+    }
+}
+
 /// Summary statistics of a sample of durations \[us\].
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
 pub struct TimeStats {
@@ -495,5 +566,55 @@ impl ClosedLoop {
             self.wheelbase,
             progress,
         )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The state columns are the state names with their prefixes, in state order.
+    #[test]
+    fn log_columns_follow_the_state_layout() {
+        for (j, pre) in ["", "est_", "nom_", "ref_"].iter().enumerate() {
+            for (i, n) in idx::NAMES.iter().enumerate() {
+                assert_eq!(LOG_COLUMNS[1 + NX * j + i], format!("{pre}{n}"));
+            }
+        }
+    }
+
+    /// Every field lands in its named column.
+    #[test]
+    fn log_values_follow_the_columns() {
+        let st = |o: f64| State::from_fn(|i, _| o + i as f64);
+        let row = LogRow {
+            t: 0.5,
+            plant: st(10.0),
+            est: st(20.0),
+            nom: st(30.0),
+            reference: st(40.0),
+            u_ff: Input::new(1.0, 2.0),
+            u_fb: Input::new(3.0, 4.0),
+            u_cmd: Input::new(5.0, 6.0),
+            err: PathErrors {
+                lon: 7.0,
+                lat: 8.0,
+                heading: 9.0,
+                speed: 10.0,
+            },
+            saturated: false,
+        };
+        let v = row.values();
+        let at = |name: &str| v[LOG_COLUMNS.iter().position(|c| *c == name).unwrap()];
+        assert_eq!(at("t"), 0.5);
+        assert_eq!(at("alpha"), 15.0);
+        assert_eq!(at("est_s"), 20.0);
+        assert_eq!(at("nom_theta"), 32.0);
+        assert_eq!(at("ref_v"), 44.0);
+        assert_eq!(at("alpha_ff"), 2.0);
+        assert_eq!(at("delta_fb"), 3.0);
+        assert_eq!(at("alpha_cmd"), 6.0);
+        assert_eq!(at("e_lon"), 7.0);
+        assert_eq!(at("e_speed"), 10.0);
     }
 }
