@@ -95,6 +95,13 @@ pub fn state_any(obj: &Bound<'_, PyAny>, arg: &str) -> PyResult<State> {
             return Ok(State::from_iterator(v.iter().copied()));
         }
     }
+    // ... and a list or tuple of 6 numbers (anything else goes through numpy, which names
+    // what is wrong).
+    if (obj.is_instance_of::<PyList>() || obj.is_instance_of::<PyTuple>())
+        && let Ok(v) = obj.extract::<[f64; NX]>()
+    {
+        return Ok(State::from(v));
+    }
     let (v, shape) = real_array(obj, arg)?;
     if shape.len() != 1 || v.len() != NX {
         return Err(value_error(format!(
@@ -224,7 +231,7 @@ pub fn config_source(obj: Option<&Bound<'_, PyAny>>, arg: &str) -> PyResult<Conf
                 let key: String = k.extract().map_err(|_| {
                     value_error(format!("{arg}: section names must be strings, got {k}"))
                 })?;
-                if let Some(value) = to_toml(&v, &format!("{key}"))? {
+                if let Some(value) = to_toml(&v, &key)? {
                     table.insert(key, value);
                 }
             }

@@ -1,0 +1,53 @@
+#!/usr/bin/env bash
+# Every test of the project, Rust and Python: the README's test command.
+#
+#   1. cargo test --workspace
+#   2. a venv in target/pyenv (python3.11 if present, else python3) with the tools pinned in
+#      scripts/python-requirements.txt
+#   3. the wheel, built by maturin and installed into the venv
+#   4. pytest on crates/mptrack-py/tests, and examples/python/closed_loop.py (headless)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+ROOT=$PWD
+TARGET=${CARGO_TARGET_DIR:-$ROOT/target}
+VENV=$TARGET/pyenv
+
+echo "== cargo test --workspace"
+cargo test --workspace
+
+echo "== Python venv ($VENV)"
+PY=$(command -v python3.11 || command -v python3)
+REQ=scripts/python-requirements.txt
+STAMP=$VENV/.requirements
+if [ ! -x "$VENV/bin/python" ] || ! cmp -s "$REQ" "$STAMP"; then
+    rm -rf "$VENV"
+    "$PY" -m venv "$VENV"
+    "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check -r "$REQ"
+    cp "$REQ" "$STAMP"
+fi
+
+echo "== wheel (maturin build --release)"
+WHEELS=$TARGET/wheels
+rm -rf "$WHEELS"
+"$VENV/bin/maturin" build --release -m crates/mptrack-py/Cargo.toml -o "$WHEELS" \
+    --interpreter "$VENV/bin/python"
+"$VENV/bin/python" -m pip install --quiet --disable-pip-version-check --force-reinstall \
+    --no-deps "$WHEELS"/mptrack-*.whl
+
+echo "== pytest"
+# The tests compare against the binary: build it (a no-op after cargo test).
+cargo build --quiet -p mptrack-cli
+export MPTRACK_BIN=$TARGET/debug/mptrack
+set +e
+(cd crates/mptrack-py && "$VENV/bin/python" -m pytest -q -p no:cacheprovider tests)
+rc=$?
+set -e
+case $rc in
+    0) ;;
+    5) echo "pytest collected no tests" >&2; exit 1 ;;
+    *) echo "pytest failed (exit $rc)" >&2; exit "$rc" ;;
+esac
+
+echo "== examples/python/closed_loop.py"
+mkdir -p out
+MPLBACKEND=Agg "$VENV/bin/python" examples/python/closed_loop.py --out out/closed_loop.png
