@@ -6,7 +6,7 @@
 
 use serde::Serialize;
 
-use crate::safety::{self, SafetyMetrics};
+use crate::safety::SafetyMetrics;
 use crate::scenario::Scenario;
 use crate::sim::{Metrics, SimResult};
 
@@ -38,11 +38,5 @@ impl RunSummary {
 /// Safety metrics of the actual trajectory of `result`, when `scenario` has a road and a
 /// host.
 pub fn safety_of(scenario: &Scenario, result: &SimResult) -> Option<SafetyMetrics> {
-    let (road, host) = (scenario.road.as_ref()?, scenario.host.as_ref()?);
-    Some(safety::evaluate(
-        result.log.iter().map(|r| (r.t, &r.plant)),
-        road,
-        host,
-        &scenario.actors,
-    ))
+    scenario.safety(&result.log)
 }

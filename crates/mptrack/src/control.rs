@@ -528,13 +528,7 @@ fn working_reference(
     frame: Frame,
     reference: &Reference,
 ) -> Result<(Reference, Option<Path>), Error> {
-    match frame {
-        Frame::World => Ok((reference.clone(), None)),
-        Frame::Path => {
-            let path = Path::from_reference(reference)?;
-            Ok((path.frenet_reference(reference)?, Some(path)))
-        }
-    }
+    Ok(crate::optimizer::WorkingFrame::new(frame, reference)?.into_parts())
 }
 
 impl std::fmt::Debug for FeedbackFeedforward {
