@@ -355,3 +355,26 @@ fn slower_steering_than_the_model_stays_stable_on_the_single_track_plant() {
         p.rms.lat
     );
 }
+
+/// The two QP backends solve the same strictly convex QPs (Proposition 1: a unique
+/// optimum) to a relative KKT residual of 1e-9; through 150 replans and the loop's
+/// gains the logs they produce agree to better than this.
+const BACKEND_LOG_TOL: f64 = 1e-6;
+
+#[test]
+fn own_and_clarabel_backends_give_the_same_log() {
+    use mptrack::qp::SolverKind;
+    let sc = load("lane_change.toml");
+    let own = run(&sc);
+    let mut cl = sc.clone();
+    cl.optimizer.solver = SolverKind::Clarabel;
+    let clarabel = run(&cl);
+    assert_eq!(own.log.len(), clarabel.log.len());
+    let mut worst = 0.0f64;
+    for (a, b) in own.log.iter().zip(&clarabel.log) {
+        worst = worst
+            .max((a.plant - b.plant).amax())
+            .max((a.u_cmd - b.u_cmd).amax());
+    }
+    assert!(worst < BACKEND_LOG_TOL, "logs differ by {worst}");
+}
