@@ -55,7 +55,7 @@ use serde::{Deserialize, Serialize};
 use super::{BaselineSettings, Common, Path, Setup};
 use crate::control::{ControlOutput, Controller};
 use crate::error::{Error, SettingsError, non_negative, positive};
-use crate::model::{Input, State, idx};
+use crate::model::{State, idx};
 use crate::qp::gi::GoldfarbIdnani;
 use crate::qp::{ActiveSet, DenseQp, QpSolver, SolveStatus};
 use crate::reference::{Reference, wrap_angle};
@@ -344,15 +344,8 @@ impl Controller for LateralMpc {
             self.has_warm = false;
             u_prev
         };
-        let (accel, a_ref) = self.common.accel(t, x[idx::V]);
-        let x_nom = self.common.nominal(t, proj.t, proj.kappa);
-        self.common.finish(
-            Input::new(delta, accel),
-            Input::new(0.0, a_ref),
-            x,
-            x_nom,
-            Some(info),
-        )
+        self.common
+            .steer(t, x, delta, proj.t, proj.kappa, Some(info))
     }
 }
 

@@ -173,6 +173,28 @@ impl Common {
         x
     }
 
+    /// The output of a step that steers `delta`: the speed loop gives the acceleration and
+    /// the reference at the projection time `t_p` (curvature `kappa`) is the nominal.
+    fn steer(
+        &mut self,
+        t: f64,
+        x: State,
+        delta: f64,
+        t_p: f64,
+        kappa: f64,
+        solve: Option<SolveInfo>,
+    ) -> ControlOutput {
+        let (accel, a_ref) = self.accel(t, x[idx::V]);
+        let x_nom = self.nominal(t, t_p, kappa);
+        self.finish(
+            Input::new(delta, accel),
+            Input::new(0.0, a_ref),
+            x,
+            x_nom,
+            solve,
+        )
+    }
+
     /// Saturates `raw` into the input box (non-finite parts fall back to `u_ff`, then 0)
     /// and assembles the output.
     fn finish(

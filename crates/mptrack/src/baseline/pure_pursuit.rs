@@ -28,7 +28,7 @@ use serde::{Deserialize, Serialize};
 use super::{BaselineSettings, Common, Path, Setup};
 use crate::control::{ControlOutput, Controller};
 use crate::error::{Error, SettingsError, non_negative, positive};
-use crate::model::{Input, State, idx};
+use crate::model::{State, idx};
 use crate::reference::Reference;
 
 /// `[baseline.pure_pursuit]`: the look-ahead schedule.
@@ -147,15 +147,7 @@ impl Controller for PurePursuit {
         let l_d = self.s.lookahead(x[idx::V]);
         let g = self.path.lookahead(&proj, q, l_d);
         let (_, delta) = steering(q, x[idx::THETA], g, self.common.wheelbase);
-        let (accel, a_ref) = self.common.accel(t, x[idx::V]);
-        let x_nom = self.common.nominal(t, proj.t, proj.kappa);
-        self.common.finish(
-            Input::new(delta, accel),
-            Input::new(0.0, a_ref),
-            x,
-            x_nom,
-            None,
-        )
+        self.common.steer(t, x, delta, proj.t, proj.kappa, None)
     }
 }
 

@@ -29,7 +29,7 @@ use serde::{Deserialize, Serialize};
 use super::{BaselineSettings, Common, Path, Setup};
 use crate::control::{ControlOutput, Controller};
 use crate::error::{Error, SettingsError, positive};
-use crate::model::{Input, State, idx};
+use crate::model::{State, idx};
 use crate::reference::{Reference, wrap_angle};
 
 /// `[baseline.stanley]`: the gains of the steering law.
@@ -110,15 +110,7 @@ impl Controller for Stanley {
         let psi = wrap_angle(proj.theta - x[idx::THETA]);
         // `proj.lat` is positive to the left; the law's `e` is positive to the right.
         let delta = self.s.steering(psi, -proj.lat, x[idx::V]);
-        let (accel, a_ref) = self.common.accel(t, x[idx::V]);
-        let x_nom = self.common.nominal(t, proj.t, proj.kappa);
-        self.common.finish(
-            Input::new(delta, accel),
-            Input::new(0.0, a_ref),
-            x,
-            x_nom,
-            None,
-        )
+        self.common.steer(t, x, delta, proj.t, proj.kappa, None)
     }
 }
 
