@@ -23,6 +23,13 @@ pub struct LoadedScenario {
 pub fn load_scenario(path: &Path) -> Result<LoadedScenario> {
     let text = fs::read_to_string(path)
         .with_context(|| format!("cannot read scenario file {}", path.display()))?;
+    if text.trim_start().starts_with('<') {
+        anyhow::bail!(
+            "scenario file {} is XML (a CommonRoad scenario?), but scenario files are TOML \
+             (docs/scenario.md); CommonRoad scenarios are not read yet",
+            path.display()
+        );
+    }
     let scenario = Scenario::from_toml_str(&text)
         .with_context(|| format!("in scenario file {}", path.display()))?;
     let base = path

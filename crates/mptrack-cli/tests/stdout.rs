@@ -1,4 +1,4 @@
-//! A standard output that cannot be written is an error of the run, never a panic.
+//! What the binary says when its input or output fails: never a panic, always the file.
 
 use std::process::{Command, Stdio};
 
@@ -48,4 +48,20 @@ fn a_closed_pipe_ends_the_run_quietly() {
         "{:?}: {err}",
         out.status
     );
+}
+
+#[test]
+fn an_xml_scenario_is_named_as_such() {
+    let dir = std::env::temp_dir().join("mptrack_xml_scenario");
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("scenario.xml");
+    std::fs::write(
+        &file,
+        "<?xml version=\"1.0\"?>\n<commonRoad></commonRoad>\n",
+    )
+    .unwrap();
+    let out = mptrack().arg("run").arg(&file).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(err.contains("scenario.xml") && err.contains("XML"), "{err}");
 }
