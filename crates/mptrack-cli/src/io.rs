@@ -30,8 +30,7 @@ pub fn load_scenario(path: &Path) -> Result<LoadedScenario> {
             path.display()
         );
     }
-    let scenario = Scenario::from_toml_str(&text)
-        .with_context(|| format!("in scenario file {}", path.display()))?;
+    let scenario = Scenario::from_toml_str(&text).context(InFile::new("scenario", path))?;
     let base = path
         .parent()
         .map(Path::to_path_buf)
@@ -41,6 +40,31 @@ pub fn load_scenario(path: &Path) -> Result<LoadedScenario> {
         base,
         origin: path.display().to_string(),
     })
+}
+
+/// The file an error is about: an error context that `--error-format json` can find in the
+/// chain (its `Display` is what the text format prints).
+#[derive(Debug, Clone)]
+pub struct InFile {
+    /// `"scenario"` or `"reference"`.
+    pub kind: &'static str,
+    /// The file.
+    pub path: PathBuf,
+}
+
+impl InFile {
+    fn new(kind: &'static str, path: &Path) -> Self {
+        Self {
+            kind,
+            path: path.to_path_buf(),
+        }
+    }
+}
+
+impl std::fmt::Display for InFile {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "in {} file {}", self.kind, self.path.display())
+    }
 }
 
 /// A built-in scenario.
@@ -60,8 +84,7 @@ pub fn builtin(scenario: Scenario) -> LoadedScenario {
 pub fn read_reference_csv(path: &Path) -> Result<Reference> {
     let text = fs::read_to_string(path)
         .with_context(|| format!("cannot read reference file {}", path.display()))?;
-    mptrack_sim::reference_csv::from_csv_str(&text)
-        .with_context(|| format!("in reference file {}", path.display()))
+    mptrack_sim::reference_csv::from_csv_str(&text).context(InFile::new("reference", path))
 }
 
 /// The scenario's reference: `override_csv` if given, else the scenario's `[reference]`,

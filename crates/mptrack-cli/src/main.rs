@@ -29,8 +29,70 @@ use mptrack_sim::scenario::Scenario;
                   default: `run` on the evasive lane change of Sec. IV.B, into ./out/run."
 )]
 struct Cli {
+    /// How errors are printed on stderr: `text`, or `json` (one object with `error`,
+    /// `kind`, `file`, `field`, `line` and `causes`, for programs that act on them).
+    #[arg(long, global = true, value_enum, default_value = "text")]
+    error_format: ErrorFormat,
     #[command(subcommand)]
     command: Option<Command>,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum ErrorFormat {
+    /// `error: <message>: <cause>: ...`.
+    Text,
+    /// One JSON object on one line.
+    Json,
+}
+
+/// The error of a failed command as one JSON object: the message, what kind of error it
+/// is, and the file, field and line it concerns where the chain knows them.
+fn error_json(e: &anyhow::Error) -> serde_json::Value {
+    let mut kind = "other";
+    let mut field = None;
+    // anyhow finds a context type anywhere in the chain.
+    let file = e
+        .downcast_ref::<io::InFile>()
+        .map(|f| f.path.display().to_string());
+    for cause in e.chain() {
+        if let Some(s) = cause.downcast_ref::<mptrack::SettingsError>() {
+            kind = "settings";
+            field.get_or_insert_with(|| s.field.clone());
+        }
+        if let Some(m) = cause.downcast_ref::<mptrack::Error>() {
+            kind = match m {
+                mptrack::Error::Settings(s) => {
+                    field.get_or_insert_with(|| s.field.clone());
+                    "settings"
+                }
+                mptrack::Error::Reference(_) => "reference",
+                mptrack::Error::ReferenceTooShort { .. } => "reference_too_short",
+                mptrack::Error::NotStrictlyConvex(_) => "not_strictly_convex",
+                mptrack::Error::Parse(_) => "parse",
+            };
+        }
+        if cause.downcast_ref::<std::io::Error>().is_some() && kind == "other" {
+            kind = "io";
+        }
+    }
+    let message = format!("{e:#}");
+    // TOML and CSV messages say "line N" (CSV rows: "row N").
+    let line = ["line ", "row "].iter().find_map(|key| {
+        let at = message.find(key)? + key.len();
+        let digits: String = message[at..]
+            .chars()
+            .take_while(char::is_ascii_digit)
+            .collect();
+        digits.parse::<u64>().ok()
+    });
+    serde_json::json!({
+        "error": message,
+        "kind": kind,
+        "file": file,
+        "field": field,
+        "line": line,
+        "causes": e.chain().map(|c| c.to_string()).collect::<Vec<_>>(),
+    })
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -144,6 +206,7 @@ const BROKEN_PIPE_STATUS: u8 = 141;
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    let error_format = cli.error_format;
     // A stdout that cannot be written is an error of the run, not a crash: silence the
     // panic message of print!/println! and report it below.
     let default_hook = std::panic::take_hook();
@@ -155,7 +218,10 @@ fn main() -> ExitCode {
     match std::panic::catch_unwind(move || run(cli)) {
         Ok(Ok(())) => ExitCode::SUCCESS,
         Ok(Err(e)) => {
-            eprintln!("error: {e:#}");
+            match error_format {
+                ErrorFormat::Text => eprintln!("error: {e:#}"),
+                ErrorFormat::Json => eprintln!("{}", error_json(&e)),
+            }
             ExitCode::FAILURE
         }
         Err(payload) => match stdout_failure(payload.as_ref()) {

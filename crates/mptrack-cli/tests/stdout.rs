@@ -65,3 +65,34 @@ fn an_xml_scenario_is_named_as_such() {
     assert_eq!(out.status.code(), Some(1), "{err}");
     assert!(err.contains("scenario.xml") && err.contains("XML"), "{err}");
 }
+
+/// `--error-format json`: one object on stderr that a program can act on.
+fn json_error(toml: &str, name: &str) -> serde_json::Value {
+    let dir = std::env::temp_dir().join("mptrack_json_errors");
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join(name);
+    std::fs::write(&file, toml).unwrap();
+    let out = mptrack()
+        .args(["run", "--error-format", "json"])
+        .arg(&file)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    let v: serde_json::Value = serde_json::from_str(err.trim()).expect("one JSON object");
+    assert_eq!(v["file"], file.display().to_string());
+    v
+}
+
+#[test]
+fn errors_as_json_name_the_file_the_field_and_the_line() {
+    let v = json_error("[optimizer]\nbeta = 2.0\n", "beta.toml");
+    assert_eq!(v["kind"], "settings");
+    assert_eq!(v["field"], "optimizer.beta");
+    // The message says it once.
+    let msg = v["error"].as_str().unwrap();
+    assert_eq!(msg.matches("must be in [0, 1]").count(), 1, "{msg}");
+    let v = json_error("[optimizer]\nbeta = \n", "syntax.toml");
+    assert_eq!(v["kind"], "parse");
+    assert_eq!(v["line"], 2);
+}

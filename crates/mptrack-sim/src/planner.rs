@@ -482,7 +482,7 @@ pub struct Plan {
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum PlanError {
     /// A setting or input is out of its domain.
-    #[error("invalid setting {0}")]
+    #[error(transparent)]
     Settings(#[from] SettingsError),
     /// Every candidate violated a feasibility rule; `closest` describes the one that held
     /// out longest.

@@ -27,8 +27,8 @@ impl SettingsError {
 /// Errors of the library.
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum Error {
-    /// A setting is out of its domain.
-    #[error("invalid setting {0}")]
+    /// A setting is out of its domain (shown as the setting's own message, once).
+    #[error(transparent)]
     Settings(#[from] SettingsError),
     /// A reference trajectory is malformed.
     #[error("reference: {0}")]
