@@ -1,9 +1,9 @@
 //! The Python package `mptrack`: a thin layer over the Rust crates.
 //!
-//! It converts and validates Python values ([`convert`]) and calls the library; all logic
+//! It converts and validates Python values (`convert`) and calls the library; all logic
 //! stays in Rust. Bad input raises `ValueError` naming the argument or the TOML field; a
 //! solver that fails is a status, never an exception. `optimize` and `run` release the GIL.
-//! Everything taken from the simulation world goes through [`world`].
+//! Everything taken from the simulation world goes through `world`.
 
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;

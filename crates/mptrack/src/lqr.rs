@@ -58,7 +58,7 @@
 //! recursion.
 //!
 //! The paper writes `A_fb(t) = df/dx` of the continuous model; the discrete error model
-//! needs the Euler step `I + dt df/dx`, which is what [`jacobian_stage`] returns.
+//! needs the Euler step `I + dt df/dx`, which is what [`crate::linearize::jacobian_stage`] returns.
 //!
 //! # Signs and grid
 //!
