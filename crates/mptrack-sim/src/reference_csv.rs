@@ -5,7 +5,9 @@ use mptrack::model::State;
 use mptrack::reference::Reference;
 
 /// Parses a CSV text with a header row. Columns are found by name: `t, s, y, theta, v`
-/// are required, `delta, alpha` optional (default 0); other columns are ignored.
+/// are required, `delta, alpha` optional (default 0); other columns are ignored; lines
+/// starting with `#` are comments. Errors name the line of the file (1-based, counting the
+/// header and the comments), as an editor shows it.
 pub fn from_csv_str(text: &str) -> Result<Reference, Error> {
     let mut rdr = csv::ReaderBuilder::new()
         .trim(csv::Trim::All)
@@ -30,11 +32,22 @@ pub fn from_csv_str(text: &str) -> Result<Reference, Error> {
             )));
         }
     }
+    // The file line of each record: the lines that are neither comments nor blank, after
+    // the header (numeric references have no quoted line breaks).
+    let mut lines = text
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| {
+            let l = l.trim();
+            !l.is_empty() && !l.starts_with('#')
+        })
+        .map(|(i, _)| i + 1)
+        .skip(1);
     let mut t = Vec::new();
     let mut x = Vec::new();
-    for (r, rec) in rdr.records().enumerate() {
-        let row = r + 2; // 1-based, after the header
-        let rec = rec.map_err(|e| Error::Parse(format!("row {row}: {e}")))?;
+    for rec in rdr.records() {
+        let row = lines.next().unwrap_or(0);
+        let rec = rec.map_err(|e| Error::Parse(format!("line {row}: {e}")))?;
         let mut vals = [0.0; 7];
         for (j, c) in cols.iter().enumerate() {
             if let Some(c) = c {
@@ -42,24 +55,33 @@ pub fn from_csv_str(text: &str) -> Result<Reference, Error> {
                 let field = rec.get(*c).unwrap_or("");
                 let v: f64 = field.parse().map_err(|_| {
                     Error::Parse(format!(
-                        "row {row}, column `{name}`: `{field}` is not a number"
+                        "line {row}, column `{name}`: `{field}` is not a number"
                     ))
                 })?;
                 if !v.is_finite() {
                     return Err(Error::Parse(format!(
-                        "row {row}, column `{name}`: value `{field}` is not finite"
+                        "line {row}, column `{name}`: value `{field}` is not finite"
                     )));
                 }
                 vals[j] = v;
             }
+        }
+        if let Some(&prev) = t.last()
+            && vals[0] <= prev
+        {
+            return Err(Error::Parse(format!(
+                "line {row}: t = {} does not increase (previous t = {prev})",
+                vals[0]
+            )));
         }
         t.push(vals[0]);
         x.push(State::new(
             vals[1], vals[2], vals[3], vals[4], vals[5], vals[6],
         ));
     }
+    // Rows are finite and increasing by now: what is left is the row count.
     Reference::new(t, x).map_err(|e| match e {
-        Error::Reference(m) => Error::Parse(m.replace("row ", "data row ")),
+        Error::Reference(m) => Error::Parse(m),
         e => e,
     })
 }
@@ -76,5 +98,16 @@ mod tests {
         assert!(e.to_string().contains("column `s`"), "{e}");
         let e = from_csv_str("t,s,y,v\n0,0,0,1\n").unwrap_err();
         assert!(e.to_string().contains("missing column `theta`"), "{e}");
+    }
+
+    #[test]
+    fn errors_name_the_file_line_counting_comments() {
+        // Line 1 a comment, line 2 the header, lines 3-4 data, line 5 a comment, line 6 bad.
+        let text = "# made by hand\nt,s,y,theta,v\n0,0,0,0,1\n0.1,1,0,0,1\n# gap\n0.2,x,0,0,1\n";
+        let e = from_csv_str(text).unwrap_err().to_string();
+        assert!(e.contains("line 6, column `s`"), "{e}");
+        let text = "t,s,y,theta,v\n0,0,0,0,1\n# note\n0,1,0,0,1\n";
+        let e = from_csv_str(text).unwrap_err().to_string();
+        assert!(e.contains("line 4: t = 0 does not increase"), "{e}");
     }
 }
