@@ -124,7 +124,12 @@ fn variants() -> Vec<Variant> {
             Box::new(|s: &mut OptimizerSettings| {
                 let mut g = [0.0; NX];
                 g[idx::Y] = 1.0;
-                s.state_constraints = vec![StateConstraint { g, h: 3.0 }];
+                s.state_constraints = vec![StateConstraint {
+                    g,
+                    h: 3.0,
+                    soft: false,
+                    weight: None,
+                }];
             }),
         ),
         (

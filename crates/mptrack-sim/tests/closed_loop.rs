@@ -199,6 +199,8 @@ fn failing_solves_are_counted_and_the_loop_carries_on() {
     sc.optimizer.state_constraints = vec![mptrack::optimizer::StateConstraint {
         g: [0.0, 1.0, 0.0, 0.0, 0.0, 0.0],
         h: -10.0,
+        soft: false,
+        weight: None,
     }];
     let res = run(&sc);
     let m = &res.metrics;

@@ -615,7 +615,12 @@ fn settings_of(v: Variant) -> OptimizerSettings {
         Variant::LateralLimit => {
             let mut g = [0.0; NX];
             g[idx::Y] = 1.0;
-            s.state_constraints = vec![StateConstraint { g, h: Y_MAX }];
+            s.state_constraints = vec![StateConstraint {
+                g,
+                h: Y_MAX,
+                soft: false,
+                weight: None,
+            }];
         }
     }
     s

@@ -64,6 +64,17 @@ pub struct StateConstraint {
     pub g: [f64; NX],
     /// `h` (units of `g . x`).
     pub h: f64,
+    /// Soft: `g . x(t+k) <= h + s_k` with slacks `s_k >= 0` costing `weight s_k +
+    /// soft_quadratic s_k^2` (an exact L1 penalty: the soft solution is the hard one whenever
+    /// the hard problem is feasible and `weight` exceeds the row's largest multiplier), so the
+    /// optimization is never infeasible through this row. Default false (or
+    /// `optimizer.soft_constraints`).
+    #[serde(default)]
+    pub soft: bool,
+    /// The L1 weight of this row's slacks (units of J per unit of `g . x`). Default
+    /// `optimizer.soft_weight`.
+    #[serde(default)]
+    pub weight: Option<f64>,
 }
 
 /// Settings of the trajectory optimization (`[optimizer]` in a scenario file). Defaults
@@ -101,6 +112,13 @@ pub struct OptimizerSettings {
     pub accel_rate_limits: Option<[f64; 2]>,
     /// Polyhedral state constraints. Default none.
     pub state_constraints: Vec<StateConstraint>,
+    /// Make every state constraint soft (see [`StateConstraint::soft`]). Default false.
+    pub soft_constraints: bool,
+    /// Default L1 weight of a soft row's slacks. Default 1e4 (far above the multipliers of
+    /// the paper's weights, which are of order 10-100).
+    pub soft_weight: f64,
+    /// Quadratic weight of the slacks, keeping the QP strictly convex. Default 1.0.
+    pub soft_quadratic: f64,
     /// QP backend, `"own"` or `"clarabel"`. Default `"own"`.
     pub solver: SolverKind,
 }
@@ -121,6 +139,9 @@ impl Default for OptimizerSettings {
             steer_rate_limits: None,
             accel_rate_limits: None,
             state_constraints: Vec::new(),
+            soft_constraints: false,
+            soft_weight: 1e4,
+            soft_quadratic: 1.0,
             solver: SolverKind::Own,
         }
     }
@@ -236,8 +257,23 @@ impl OptimizerSettings {
                     "must not be all zeros",
                 ));
             }
+            if let Some(w) = c.weight {
+                crate::error::positive(format!("optimizer.state_constraints[{i}].weight"), w)?;
+            }
         }
+        crate::error::positive("optimizer.soft_weight", self.soft_weight)?;
+        crate::error::positive("optimizer.soft_quadratic", self.soft_quadratic)?;
         Ok(())
+    }
+
+    /// The soft rows: `(index into state_constraints, L1 weight)`.
+    pub fn soft_rows(&self) -> Vec<(usize, f64)> {
+        self.state_constraints
+            .iter()
+            .enumerate()
+            .filter(|(_, c)| c.soft || self.soft_constraints)
+            .map(|(i, c)| (i, c.weight.unwrap_or(self.soft_weight)))
+            .collect()
     }
 
     /// Horizon length in time, `N dt` \[s\].
@@ -314,6 +350,17 @@ impl WorkingFrame {
     }
 }
 
+/// The QP with slacks on the soft state rows (see [`StateConstraint::soft`]):
+/// `[U; S]`, `S = [s_r(1..N)]` per soft row `r`, `min 1/2 [U;S]' diag(P, 2 rho I) [U;S] +
+/// q'U + w'S` subject to the hard QP's rows with `- s` added to the soft ones, `S >= 0`.
+struct SoftLayer {
+    /// The augmented problem, `n + S` variables.
+    qp: DenseQp,
+    solver: Box<dyn QpSolver>,
+    /// `(row of the hard QP, its slack's index in [U; S])`.
+    rows: Vec<(usize, usize)>,
+}
+
 /// The trajectory optimizer and its workspace.
 pub struct TrajectoryOptimizer {
     settings: OptimizerSettings,
@@ -321,6 +368,8 @@ pub struct TrajectoryOptimizer {
     condenser: Condenser<NX, NU>,
     qp: DenseQp,
     solver: Box<dyn QpSolver>,
+    /// The slack layer when some state rows are soft.
+    soft: Option<SoftLayer>,
     /// Stage matrices `A(t+k)`, `B(t+k)`, affine terms `c(t+k)`, `k = 0..N-1`.
     a: Vec<StateMatrix>,
     b: Vec<InputMatrix>,
@@ -395,6 +444,39 @@ impl TrajectoryOptimizer {
         let condenser = Condenser::new(spec);
         let qp = condenser.new_qp();
         let solver = settings.solver.build(qp.n(), qp.m());
+        let soft = {
+            let soft_rows = settings.soft_rows();
+            if soft_rows.is_empty() {
+                None
+            } else {
+                // State rows come after the rate rows (one per variable, when present),
+                // `nn` per constraint.
+                let rate = if condenser.spec().du.is_some() {
+                    qp.n()
+                } else {
+                    0
+                };
+                let n = qp.n();
+                let total = n + soft_rows.len() * nn;
+                let mut aug = DenseQp::zeros(total, qp.m());
+                let mut rows = Vec::with_capacity(soft_rows.len() * nn);
+                for (j, (ci, w)) in soft_rows.iter().enumerate() {
+                    for k in 0..nn {
+                        let slack = n + j * nn + k;
+                        rows.push((rate + ci * nn + k, slack));
+                        aug.p[(slack, slack)] = 2.0 * settings.soft_quadratic;
+                        aug.q[slack] = *w;
+                        aug.lb[slack] = 0.0;
+                    }
+                }
+                let solver = settings.solver.build(total, qp.m());
+                Some(SoftLayer {
+                    qp: aug,
+                    solver,
+                    rows,
+                })
+            }
+        };
         Ok(Self {
             model: KinematicModel::new(params),
             a: vec![StateMatrix::zeros(); nn],
@@ -418,6 +500,7 @@ impl TrajectoryOptimizer {
             condenser,
             qp,
             solver,
+            soft,
         })
     }
 
@@ -536,6 +619,32 @@ impl TrajectoryOptimizer {
             }
             _ => None,
         };
+        if let Some(soft) = self.soft.as_mut() {
+            // The hard QP, plus the slacks (cold: the slack layer has no warm start).
+            let n = self.qp.n();
+            soft.qp.p.view_mut((0, 0), (n, n)).copy_from(&self.qp.p);
+            soft.qp.q.rows_mut(0, n).copy_from(&self.qp.q);
+            soft.qp.lb.rows_mut(0, n).copy_from(&self.qp.lb);
+            soft.qp.ub.rows_mut(0, n).copy_from(&self.qp.ub);
+            soft.qp
+                .a
+                .view_mut((0, 0), (self.qp.m(), n))
+                .copy_from(&self.qp.a);
+            soft.qp.l.copy_from(&self.qp.l);
+            soft.qp.u.copy_from(&self.qp.u);
+            for &(row, slack) in &soft.rows {
+                soft.qp.a[(row, slack)] = -1.0;
+            }
+            let info = soft.solver.solve(&soft.qp, None);
+            self.last_info = info;
+            let x = &soft.solver.x()[..n];
+            for k in 0..self.settings.horizon {
+                self.feedforward[k] = Input::new(x[NU * k], x[NU * k + 1]);
+            }
+            Condenser::<NX, NU>::simulate(&self.a, &self.b, &self.c, x0, x, &mut self.nominal);
+            self.last_t = None;
+            return Ok(info);
+        }
         let info = self.solver.solve(&self.qp, warm);
         self.last_info = info;
         let x = self.solver.x();
@@ -550,6 +659,18 @@ impl TrajectoryOptimizer {
             self.last_t = None;
         }
         Ok(info)
+    }
+
+    /// The largest slack of the last solve, i.e. the largest violation of a soft state
+    /// row (units of `g . x`); 0 without soft rows.
+    pub fn soft_violation(&self) -> f64 {
+        match &self.soft {
+            None => 0.0,
+            Some(s) => {
+                let x = s.solver.x();
+                s.rows.iter().map(|&(_, j)| x[j]).fold(0.0, f64::max)
+            }
+        }
     }
 
     fn shift_warm(&mut self, stages: usize) {
@@ -613,12 +734,15 @@ impl TrajectoryOptimizer {
 
     /// The primal solution `U` of the last solve, stage-major.
     pub fn solution(&self) -> &[f64] {
-        self.solver.x()
+        match &self.soft {
+            Some(s) => &s.solver.x()[..self.qp.n()],
+            None => self.solver.x(),
+        }
     }
 
     /// The cost `J` of eq. 8 at the last solution (`U'HU + 2F'U + Y`).
     pub fn objective(&self) -> f64 {
-        self.qp.objective(self.solver.x()) + self.condenser.constant()
+        self.qp.objective(self.solution()) + self.condenser.constant()
     }
 
     /// The reference window `tau_hat` of the last build, N+1 states.
@@ -643,7 +767,11 @@ impl TrajectoryOptimizer {
 
     /// Multipliers of the last solve (bounds, rows).
     pub fn multipliers(&self) -> (&[f64], &[f64]) {
-        (self.solver.y_bounds(), self.solver.y_rows())
+        match &self.soft {
+            // The bounds of `[U; S]` (slack bounds last) and the rows.
+            Some(s) => (s.solver.y_bounds(), s.solver.y_rows()),
+            None => (self.solver.y_bounds(), self.solver.y_rows()),
+        }
     }
 
     /// LTV stages of the last build.
