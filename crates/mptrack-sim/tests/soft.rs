@@ -81,3 +81,26 @@ fn an_infeasible_hard_problem_has_a_finite_soft_solution() {
     // The first stage cannot move 10 m sideways: the violation is at least ~10 m.
     assert!(soft.soft_violation() > 9.0, "{}", soft.soft_violation());
 }
+
+#[test]
+fn inconsistent_hard_rows_are_labelled_infeasible() {
+    // y <= h on every stage from y = 0: out of reach at the first stage for h < 0 (the
+    // first input acts through the steering lag), for rows that are nearly dependent from
+    // stage to stage. Issue 9: these must say `infeasible`, not `numerical_error`.
+    use mptrack::linearize::Frame;
+    for frame in [Frame::World, Frame::Path] {
+        for h in [-10.0, -1.0, -0.1, -0.01] {
+            let mut s = y_below(h, false, None);
+            s.frame = frame;
+            let sc = Scenario::paper_trajectory_optimization();
+            let reference = sc.segment_reference().unwrap().unwrap();
+            let frame_ref = mptrack::optimizer::WorkingFrame::new(frame, &reference).unwrap();
+            let x0 = frame_ref.to_local(&sc.initial_state(&reference, 0.0));
+            let mut opt = TrajectoryOptimizer::new(s, sc.vehicle).unwrap();
+            let info = opt
+                .solve(frame_ref.reference(), 0.0, &x0, &sc.previous_inputs())
+                .unwrap();
+            assert_eq!(info.status, SolveStatus::Infeasible, "{frame:?}, y <= {h}");
+        }
+    }
+}

@@ -51,6 +51,10 @@ pub const MAX_ACCEL_LIMIT: f64 = 100.0;
 /// Largest input-rate bound (rad/s or m/s^3).
 pub const MAX_RATE_LIMIT: f64 = 1000.0;
 
+/// Coefficients of a state row below this fraction of the rows' largest one count as zero:
+/// a few ulps of the condensing's sums.
+const ZERO_ROW_TOL: f64 = 1e-14;
+
 /// Shortest and longest optimizer step `dt` \[s\].
 pub const MIN_DT: f64 = 1e-3;
 /// See [`MIN_DT`].
@@ -645,6 +649,18 @@ impl TrajectoryOptimizer {
             self.last_t = None;
             return Ok(info);
         }
+        // A state row on which no input acts (the stage right after x(t), before the lags
+        // let any input reach the pose) is a constant: if that constant breaks the row, the
+        // QP is infeasible whatever the solver's tolerances make of a zero row.
+        if self.inconsistent_constant_row().is_some() {
+            let info = SolveInfo {
+                status: SolveStatus::Infeasible,
+                ..Default::default()
+            };
+            self.last_info = info;
+            self.last_t = None;
+            return Ok(info);
+        }
         let info = self.solver.solve(&self.qp, warm);
         self.last_info = info;
         let x = self.solver.x();
@@ -659,6 +675,28 @@ impl TrajectoryOptimizer {
             self.last_t = None;
         }
         Ok(info)
+    }
+
+    /// The first state row of the built QP whose coefficients all vanish (relative to the
+    /// largest coefficient of the state rows) and whose sides exclude 0: a constant
+    /// constraint that no input can satisfy. Allocates nothing.
+    fn inconsistent_constant_row(&self) -> Option<usize> {
+        let rows = self.condenser.spec().state_rows.len() * self.settings.horizon;
+        if rows == 0 {
+            return None;
+        }
+        let (m, n) = (self.qp.m(), self.qp.n());
+        let first = m - rows;
+        let scale = (first..m)
+            .flat_map(|r| (0..n).map(move |j| (r, j)))
+            .map(|(r, j)| self.qp.a[(r, j)].abs())
+            .fold(0.0f64, f64::max)
+            .max(1.0);
+        (first..m).find(|&r| {
+            let zero = (0..n).all(|j| self.qp.a[(r, j)].abs() <= ZERO_ROW_TOL * scale);
+            let tol = ZERO_ROW_TOL * scale;
+            zero && (self.qp.l[r] > tol || self.qp.u[r] < -tol)
+        })
     }
 
     /// The largest slack of the last solve, i.e. the largest violation of a soft state
