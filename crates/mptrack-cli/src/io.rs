@@ -67,6 +67,14 @@ impl std::fmt::Display for InFile {
     }
 }
 
+/// The scenario file at `path`, or the built-in scenario `default` without one.
+pub fn scenario_or(path: Option<&Path>, default: fn() -> Scenario) -> Result<LoadedScenario> {
+    match path {
+        Some(p) => load_scenario(p),
+        None => Ok(builtin(default())),
+    }
+}
+
 /// A built-in scenario.
 pub fn builtin(scenario: Scenario) -> LoadedScenario {
     let origin = format!(

@@ -252,10 +252,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             solver,
             dump_qp,
         } => {
-            let ls = match scenario {
-                Some(p) => io::load_scenario(&p)?,
-                None => io::builtin(Scenario::paper_trajectory_optimization()),
-            };
+            let ls = io::scenario_or(scenario.as_deref(), Scenario::paper_trajectory_optimization)?;
             optimize::run(
                 &ls,
                 &optimize::OptimizeOptions {
@@ -278,10 +275,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             solver,
             reference,
         } => {
-            let ls = match scenario {
-                Some(p) => io::load_scenario(&p)?,
-                None => io::builtin(Scenario::evasive_lane_change()),
-            };
+            let ls = io::scenario_or(scenario.as_deref(), Scenario::evasive_lane_change)?;
             compare::run(
                 &ls,
                 &compare::CompareOptions {
@@ -300,10 +294,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             reference,
             compare,
         } => {
-            let ls = match scenario {
-                Some(p) => io::load_scenario(&p)?,
-                None => io::builtin(Scenario::evasive_lane_change()),
-            };
+            let ls = io::scenario_or(scenario.as_deref(), Scenario::evasive_lane_change)?;
             run::run(
                 &ls,
                 &run::RunOptions {
