@@ -487,8 +487,6 @@ pub struct FeedbackFeedforward {
     /// Input limits of the optimizer (narrowed by the headroom).
     u_min_opt: Input,
     u_max_opt: Input,
-    /// Last command sent.
-    u_last: Input,
     has_nominal: bool,
     failures: usize,
     lqr_failures: usize,
@@ -654,7 +652,6 @@ impl FeedbackFeedforward {
             u_max,
             u_min_opt,
             u_max_opt,
-            u_last: initial,
             has_nominal: false,
             failures: 0,
             lqr_failures: 0,
@@ -1143,7 +1140,6 @@ impl FeedbackFeedforward {
             }
         }
         self.history.push(t, u_cmd);
-        self.u_last = u_cmd;
         let x_nom = self.to_world(&self.nominal_at(t));
         let out = ControlOutput {
             status,

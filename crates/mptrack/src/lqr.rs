@@ -275,7 +275,7 @@ pub fn augmented(
 pub enum LqrStatus {
     /// All `N` gains were recomputed.
     Updated,
-    /// `x_nom` or `u_ff` holds fewer than `needed = N` samples.
+    /// `x_nom`, `u_ff` or the curvature holds fewer than `needed = N` samples.
     ShortInput {
         /// The horizon `N`.
         needed: usize,
@@ -283,6 +283,8 @@ pub enum LqrStatus {
         x_nom: usize,
         /// `u_ff.len()`.
         u_ff: usize,
+        /// The curvature slice's length, in the path frame.
+        curvature: Option<usize>,
     },
     /// A non-finite number appeared at stage `stage`: in `x_nom[stage]` or `u_ff[stage]`,
     /// or in the recursion (overflow; `stage = 0` also flags a non-finite `P_0`).
@@ -568,8 +570,8 @@ impl Tvlqr {
     /// [`Tvlqr::update`] in the path frame ([`crate::path`]): `x_nom` and `u_ff` are in path
     /// coordinates and `curvature[k] = (kappa, d kappa / d sigma)` of the path at
     /// `x_nom[k]`; `A_fb(k)` is then the Jacobian of [`FrenetModel`]. `None` is the world
-    /// frame ([`Tvlqr::update`]). A curvature slice shorter than `N` is reported as
-    /// [`LqrStatus::ShortInput`] with its length in the `u_ff` field.
+    /// frame ([`Tvlqr::update`]). A curvature slice shorter than `N` is
+    /// [`LqrStatus::ShortInput`].
     ///
     /// # Memory
     /// Allocates nothing.
@@ -580,20 +582,13 @@ impl Tvlqr {
         curvature: Option<&[(f64, f64)]>,
     ) -> LqrStatus {
         let n = self.gains.len();
-        if let Some(c) = curvature
-            && c.len() < n
-        {
-            return LqrStatus::ShortInput {
-                needed: n,
-                x_nom: x_nom.len(),
-                u_ff: c.len(),
-            };
-        }
-        if x_nom.len() < n || u_ff.len() < n {
+        let curvature_len = curvature.map(<[_]>::len);
+        if x_nom.len() < n || u_ff.len() < n || curvature_len.is_some_and(|c| c < n) {
             return LqrStatus::ShortInput {
                 needed: n,
                 x_nom: x_nom.len(),
                 u_ff: u_ff.len(),
+                curvature: curvature_len,
             };
         }
         for k in 0..n {
@@ -1331,7 +1326,8 @@ mod tests {
             LqrStatus::ShortInput {
                 needed: 40,
                 x_nom: 39,
-                u_ff: 40
+                u_ff: 40,
+                curvature: None,
             }
         );
         x_nom[7][idx::Y] = f64::NAN;
