@@ -30,7 +30,8 @@ use mptrack_sim::scenario::Scenario;
 )]
 struct Cli {
     /// How errors are printed on stderr: `text`, or `json` (one object with `error`,
-    /// `kind`, `file`, `field`, `line` and `causes`, for programs that act on them).
+    /// `kind`, `file`, `field`, `line`, `column`, `row` (of a reference), `value` and
+    /// `causes`, for programs that act on them).
     #[arg(long, global = true, value_enum, default_value = "text")]
     error_format: ErrorFormat,
     #[command(subcommand)]
@@ -46,51 +47,89 @@ enum ErrorFormat {
 }
 
 /// The error of a failed command as one JSON object: the message, what kind of error it
-/// is, and the file, field and line it concerns where the chain knows them.
+/// is, and the file, field, line, column and value it concerns where the chain knows them
+/// (from the library's structured errors, never by reading the message).
 fn error_json(e: &anyhow::Error) -> serde_json::Value {
-    let mut kind = "other";
-    let mut field = None;
+    #[derive(Default)]
+    struct Found {
+        kind: Option<&'static str>,
+        field: Option<String>,
+        line: Option<usize>,
+        column: Option<usize>,
+        row: Option<usize>,
+        value: Option<serde_json::Value>,
+    }
+    fn number(v: f64) -> serde_json::Value {
+        // JSON has no NaN or infinity: those are given as text.
+        serde_json::Number::from_f64(v)
+            .map(serde_json::Value::Number)
+            .unwrap_or_else(|| serde_json::Value::String(v.to_string()))
+    }
+    let mut f = Found::default();
+    let settings = |f: &mut Found, s: &mptrack::SettingsError| {
+        f.kind.get_or_insert("settings");
+        f.field.get_or_insert_with(|| s.field.clone());
+        f.line = f.line.or(s.line);
+        if f.value.is_none() {
+            f.value = s.value.map(number);
+        }
+    };
+    for cause in e.chain() {
+        if let Some(s) = cause.downcast_ref::<mptrack::SettingsError>() {
+            settings(&mut f, s);
+        }
+        if let Some(p) = cause.downcast_ref::<mptrack::ParseError>() {
+            f.kind.get_or_insert("parse");
+            f.field = f.field.take().or_else(|| p.field.clone());
+            f.line = f.line.or(p.line);
+            f.column = f.column.or(p.column);
+            if f.value.is_none() {
+                f.value = p.value.clone().map(serde_json::Value::String);
+            }
+        }
+        if let Some(m) = cause.downcast_ref::<mptrack::Error>() {
+            match m {
+                mptrack::Error::Settings(s) => settings(&mut f, s),
+                mptrack::Error::Reference(r) => {
+                    f.kind.get_or_insert("reference");
+                    f.field = f.field.take().or_else(|| r.field.clone());
+                    f.row = f.row.or(r.row);
+                }
+                mptrack::Error::ReferenceTooShort { .. } => {
+                    f.kind.get_or_insert("reference_too_short");
+                }
+                mptrack::Error::NotStrictlyConvex(c) => {
+                    f.kind.get_or_insert("not_strictly_convex");
+                    f.field.get_or_insert_with(|| c.field.clone());
+                }
+                mptrack::Error::Parse(p) => {
+                    f.kind.get_or_insert("parse");
+                    f.field = f.field.take().or_else(|| p.field.clone());
+                    f.line = f.line.or(p.line);
+                    f.column = f.column.or(p.column);
+                    if f.value.is_none() {
+                        f.value = p.value.clone().map(serde_json::Value::String);
+                    }
+                }
+            }
+        }
+        if cause.downcast_ref::<std::io::Error>().is_some() {
+            f.kind.get_or_insert("io");
+        }
+    }
     // anyhow finds a context type anywhere in the chain.
     let file = e
         .downcast_ref::<io::InFile>()
         .map(|f| f.path.display().to_string());
-    for cause in e.chain() {
-        if let Some(s) = cause.downcast_ref::<mptrack::SettingsError>() {
-            kind = "settings";
-            field.get_or_insert_with(|| s.field.clone());
-        }
-        if let Some(m) = cause.downcast_ref::<mptrack::Error>() {
-            kind = match m {
-                mptrack::Error::Settings(s) => {
-                    field.get_or_insert_with(|| s.field.clone());
-                    "settings"
-                }
-                mptrack::Error::Reference(_) => "reference",
-                mptrack::Error::ReferenceTooShort { .. } => "reference_too_short",
-                mptrack::Error::NotStrictlyConvex(_) => "not_strictly_convex",
-                mptrack::Error::Parse(_) => "parse",
-            };
-        }
-        if cause.downcast_ref::<std::io::Error>().is_some() && kind == "other" {
-            kind = "io";
-        }
-    }
-    let message = format!("{e:#}");
-    // TOML and CSV messages say "line N" (CSV rows: "row N").
-    let line = ["line ", "row "].iter().find_map(|key| {
-        let at = message.find(key)? + key.len();
-        let digits: String = message[at..]
-            .chars()
-            .take_while(char::is_ascii_digit)
-            .collect();
-        digits.parse::<u64>().ok()
-    });
     serde_json::json!({
-        "error": message,
-        "kind": kind,
+        "error": format!("{e:#}"),
+        "kind": f.kind.unwrap_or("other"),
         "file": file,
-        "field": field,
-        "line": line,
+        "field": f.field,
+        "line": f.line,
+        "column": f.column,
+        "row": f.row,
+        "value": f.value,
         "causes": e.chain().map(|c| c.to_string()).collect::<Vec<_>>(),
     })
 }

@@ -92,7 +92,53 @@ fn errors_as_json_name_the_file_the_field_and_the_line() {
     // The message says it once.
     let msg = v["error"].as_str().unwrap();
     assert_eq!(msg.matches("must be in [0, 1]").count(), 1, "{msg}");
+    // The line is the one that sets the field, the value the one it holds.
+    assert_eq!(v["line"], 2);
+    assert_eq!(v["value"], 2.0);
     let v = json_error("[optimizer]\nbeta = \n", "syntax.toml");
     assert_eq!(v["kind"], "parse");
     assert_eq!(v["line"], 2);
+    assert_eq!(v["field"], "optimizer.beta");
+    // A misspelt key: the parser's position becomes the field it is in.
+    let v = json_error(
+        "name = \"x\"\n[simulation]\nseed = 1\n\n[feedback]\ndtt = 0.02\n",
+        "typo.toml",
+    );
+    assert_eq!(v["kind"], "parse");
+    assert_eq!(
+        (v["line"].as_u64(), v["column"].as_u64()),
+        (Some(6), Some(1))
+    );
+    assert_eq!(v["field"], "feedback.dtt");
+    assert_eq!(v["value"], "dtt");
+    // NaN has no JSON number: the value is given as text.
+    let v = json_error("[plant.noise]\ndelta_std = nan\n", "nan.toml");
+    assert_eq!(v["field"], "plant.noise.delta_std");
+    assert_eq!(v["value"], "NaN");
+    assert_eq!(v["line"], 2);
+}
+
+#[test]
+fn errors_as_json_name_the_reference_file_line_column_and_value() {
+    let dir = std::env::temp_dir().join("mptrack_json_errors_csv");
+    std::fs::create_dir_all(&dir).unwrap();
+    let csv = dir.join("ref.csv");
+    std::fs::write(&csv, "# by hand\nt,s,y,theta,v\n0,0,0,0,10\n0.1,x,0,0,10\n").unwrap();
+    let scenario = dir.join("s.toml");
+    std::fs::write(&scenario, "[reference]\ncsv = \"ref.csv\"\n").unwrap();
+    let out = mptrack()
+        .args(["run", "--error-format", "json"])
+        .arg(&scenario)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    let v: serde_json::Value = serde_json::from_str(err.trim()).expect("one JSON object");
+    assert_eq!(v["kind"], "parse");
+    assert_eq!(v["file"], csv.display().to_string());
+    assert_eq!(
+        (v["line"].as_u64(), v["field"].as_str()),
+        (Some(4), Some("s"))
+    );
+    assert_eq!(v["value"], "x");
 }

@@ -3,7 +3,7 @@
 //! The world around the controller of [`mptrack`]: the nonlinear test vehicles (`plant`),
 //! roads and actors (`road`), the sampling motion planner (`planner`), the closed loop with
 //! its log and metrics (`sim`), clearances and headway (`safety`), the run summary of
-//! `metrics.json` (`summary`), scenario files (`scenario`), the model verification
+//! `metrics.json` (`summary`), scenario files (`scenario`, with `toml_pos` locating keys), the model verification
 //! experiment (`model_check`) and reference CSVs (`reference_csv`). No I/O: parsers take
 //! text.
 #![warn(missing_docs)]
@@ -19,6 +19,7 @@ pub mod safety;
 pub mod scenario;
 pub mod sim;
 pub mod summary;
+pub mod toml_pos;
 
 /// The README's Rust example, compiled and run as a doctest.
 #[cfg(doctest)]

@@ -307,7 +307,7 @@ impl CurveCheck {
         baseline.push(x0);
         for k in 0..steps {
             let next = dopri5(&model, &baseline[k], &u[k], s.dt, &settings, &mut stats)
-                .map_err(|e| Error::Reference(format!("the curve's baseline failed: {e:?}")))?;
+                .map_err(|e| Error::reference(format!("the curve's baseline failed: {e:?}")))?;
             baseline.push(next);
         }
         // The path of the baseline, and the baseline in its path frame.

@@ -1,8 +1,8 @@
 //! Reference trajectories from CSV text (the controller crate takes no file formats).
 
-use mptrack::Error;
 use mptrack::model::State;
 use mptrack::reference::Reference;
+use mptrack::{Error, ParseError};
 
 /// Parses a CSV text with a header row. Columns are found by name: `t, s, y, theta, v`
 /// are required, `delta, alpha` optional (default 0); other columns are ignored; lines
@@ -15,7 +15,7 @@ pub fn from_csv_str(text: &str) -> Result<Reference, Error> {
         .from_reader(text.as_bytes());
     let headers = rdr
         .headers()
-        .map_err(|e| Error::Parse(format!("header row: {e}")))?
+        .map_err(|e| ParseError::new("csv", format!("header row: {e}")).at_line(1))?
         .clone();
     let col = |name: &str| headers.iter().position(|h| h == name);
     let required = ["t", "s", "y", "theta", "v"];
@@ -26,10 +26,15 @@ pub fn from_csv_str(text: &str) -> Result<Reference, Error> {
     {
         cols[j] = col(name);
         if cols[j].is_none() && required.contains(name) {
-            return Err(Error::Parse(format!(
-                "missing column `{name}` (found: {})",
-                headers.iter().collect::<Vec<_>>().join(", ")
-            )));
+            return Err(ParseError::new(
+                "csv",
+                format!(
+                    "missing column `{name}` (found: {})",
+                    headers.iter().collect::<Vec<_>>().join(", ")
+                ),
+            )
+            .in_field(*name, None)
+            .into());
         }
     }
     // The file line of each record: the lines that are neither comments nor blank, after
@@ -47,21 +52,23 @@ pub fn from_csv_str(text: &str) -> Result<Reference, Error> {
     let mut x = Vec::new();
     for rec in rdr.records() {
         let row = lines.next().unwrap_or(0);
-        let rec = rec.map_err(|e| Error::Parse(format!("line {row}: {e}")))?;
+        let rec =
+            rec.map_err(|e| ParseError::new("csv", format!("line {row}: {e}")).at_line(row))?;
         let mut vals = [0.0; 7];
         for (j, c) in cols.iter().enumerate() {
             if let Some(c) = c {
                 let name = ["t", "s", "y", "theta", "delta", "v", "alpha"][j];
                 let field = rec.get(*c).unwrap_or("");
-                let v: f64 = field.parse().map_err(|_| {
-                    Error::Parse(format!(
-                        "line {row}, column `{name}`: `{field}` is not a number"
-                    ))
-                })?;
+                let at = |what: String| {
+                    ParseError::new("csv", format!("line {row}, column `{name}`: {what}"))
+                        .at_line(row)
+                        .in_field(name, Some(field.to_string()))
+                };
+                let v: f64 = field
+                    .parse()
+                    .map_err(|_| at(format!("`{field}` is not a number")))?;
                 if !v.is_finite() {
-                    return Err(Error::Parse(format!(
-                        "line {row}, column `{name}`: value `{field}` is not finite"
-                    )));
+                    return Err(at(format!("value `{field}` is not finite")).into());
                 }
                 vals[j] = v;
             }
@@ -69,10 +76,19 @@ pub fn from_csv_str(text: &str) -> Result<Reference, Error> {
         if let Some(&prev) = t.last()
             && vals[0] <= prev
         {
-            return Err(Error::Parse(format!(
-                "line {row}: t = {} does not increase (previous t = {prev})",
-                vals[0]
-            )));
+            return Err(ParseError::new(
+                "csv",
+                format!(
+                    "line {row}: t = {} does not increase (previous t = {prev})",
+                    vals[0]
+                ),
+            )
+            .at_line(row)
+            .in_field(
+                "t",
+                Some(rec.get(cols[0].unwrap_or(0)).unwrap_or("").to_string()),
+            )
+            .into());
         }
         t.push(vals[0]);
         x.push(State::new(
@@ -81,7 +97,7 @@ pub fn from_csv_str(text: &str) -> Result<Reference, Error> {
     }
     // Rows are finite and increasing by now: what is left is the row count.
     Reference::new(t, x).map_err(|e| match e {
-        Error::Reference(m) => Error::Parse(m),
+        Error::Reference(r) => ParseError::new("csv", r.to_string()).into(),
         e => e,
     })
 }
@@ -109,5 +125,21 @@ mod tests {
         let text = "t,s,y,theta,v\n0,0,0,0,1\n# note\n0,1,0,0,1\n";
         let e = from_csv_str(text).unwrap_err().to_string();
         assert!(e.contains("line 4: t = 0 does not increase"), "{e}");
+    }
+
+    #[test]
+    fn errors_carry_the_line_the_column_and_the_value() {
+        let text = "# made by hand\nt,s,y,theta,v\n0,0,0,0,1\n0.1,1,0,0,1\n# gap\n0.2,x,0,0,1\n";
+        let Err(Error::Parse(p)) = from_csv_str(text) else {
+            panic!("expected a parse error");
+        };
+        assert_eq!(
+            (p.format, p.line, p.field.as_deref(), p.value.as_deref()),
+            ("csv", Some(6), Some("s"), Some("x"))
+        );
+        let Err(Error::Parse(p)) = from_csv_str("t,s,y,v\n0,0,0,1\n") else {
+            panic!("expected a parse error");
+        };
+        assert_eq!(p.field.as_deref(), Some("theta"));
     }
 }

@@ -12,9 +12,10 @@ use crate::plant::PlantParams;
 use crate::road::{Actor, HostParams, RoadParams};
 use crate::safety::SafetyMetrics;
 use crate::sim::{ClosedLoopSettings, LogRow, SimulationSettings};
+use crate::toml_pos;
 use mptrack::baseline::BaselineSettings;
 use mptrack::control::ControllerSettings;
-use mptrack::error::{Error, SettingsError};
+use mptrack::error::{Error, ParseError, SettingsError};
 use mptrack::estimate::FilterParams;
 use mptrack::linearize::Frame;
 use mptrack::lqr::LqrSettings;
@@ -119,8 +120,21 @@ pub enum ReferenceSource<'a> {
 impl Scenario {
     /// Parses and validates a scenario from TOML text.
     pub fn from_toml_str(text: &str) -> Result<Self, Error> {
-        let s: Scenario = toml::from_str(text).map_err(|e| Error::Parse(e.to_string()))?;
-        s.validate()?;
+        let s: Scenario = toml::from_str(text).map_err(|e| {
+            let mut p = ParseError::new("toml", e.to_string());
+            if let Some(span) = e.span() {
+                let (line, column) = toml_pos::line_col(text, span.start);
+                p.line = Some(line);
+                p.column = Some(column);
+                p.field = toml_pos::key_at_line(text, line);
+                p.value = text.get(span).map(str::to_string);
+            }
+            Error::Parse(p)
+        })?;
+        s.validate().map_err(|mut e| {
+            e.line = toml_pos::line_of_field(text, &e.field);
+            e
+        })?;
         Ok(s)
     }
 

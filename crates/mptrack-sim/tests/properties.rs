@@ -381,6 +381,45 @@ fn infeasible_case_dims(n: usize, boxed: bool) -> impl Strategy<Value = DenseQp>
         })
 }
 
+/// Two near-parallel rows that no point of the box `|x_i| <= 1` satisfies together:
+/// `a'x >= 1` and `(a + eps d)'x <= 1 - gap` with `gap = 1 + 2 eps |d|_1`. On the box
+/// `(a + eps d)'x >= a'x - eps |d|_1`, so the second row needs `a'x <= 1 - 1 - eps |d|_1`:
+/// inconsistent with the first by at least 1, however small `eps` (1e-12 to 1e-3) makes the
+/// rows' angle (the near-dependence the issue asks to be labelled `infeasible`).
+fn near_dependent_infeasible_case() -> impl Strategy<Value = DenseQp> {
+    (2usize..=20, 0usize..=6)
+        .prop_flat_map(|(n, extra)| {
+            (
+                qp_case_with_dims(n, extra),
+                vec((0.1..1.0f64, any::<bool>()), n),
+                vec(-1.0..1.0f64, n),
+                -12.0..-3.0f64,
+            )
+        })
+        .prop_map(|(case, a, d, log_eps)| {
+            let qp = case.qp;
+            let (n, m0) = (qp.n(), qp.m());
+            let eps = 10f64.powf(log_eps);
+            let a: Vec<f64> = a.iter().map(|&(v, s)| if s { v } else { -v }).collect();
+            let mut out = DenseQp::zeros(n, m0 + 2);
+            out.p.copy_from(&qp.p);
+            out.q.copy_from(&qp.q);
+            out.a.view_mut((0, 0), (m0, n)).copy_from(&qp.a);
+            out.l.rows_mut(0, m0).copy_from(&qp.l);
+            out.u.rows_mut(0, m0).copy_from(&qp.u);
+            for i in 0..n {
+                out.lb[i] = -1.0;
+                out.ub[i] = 1.0;
+                out.a[(m0, i)] = a[i];
+                out.a[(m0 + 1, i)] = a[i] + eps * d[i];
+            }
+            let d1: f64 = d.iter().map(|v| v.abs()).sum();
+            out.l[m0] = 1.0;
+            out.u[m0 + 1] = 1.0 - (1.0 + 2.0 * eps * d1);
+            out
+        })
+}
+
 fn qp_case_with_dims(n: usize, m: usize) -> impl Strategy<Value = QpCase> {
     (
         vec(-1.0..1.0f64, n * n),
@@ -836,6 +875,16 @@ proptest! {
         let so = own.solve(&qp, None);
         let sc = cl.solve(&qp, None);
         prop_assert_eq!(so.status, SolveStatus::Infeasible, "own {:?}\n{}", so, dump(&qp));
+        prop_assert_eq!(sc.status, SolveStatus::Infeasible, "clarabel {:?}\n{}", sc, dump(&qp));
+    }
+
+    /// Inconsistent near-parallel rows are `Infeasible` for our solver, never
+    /// `NumericalError` (issue 9); Clarabel agrees.
+    #[test]
+    fn near_dependent_inconsistent_rows_are_infeasible(qp in near_dependent_infeasible_case()) {
+        let so = GoldfarbIdnani::new(qp.n(), qp.m()).solve(&qp, None);
+        prop_assert_eq!(so.status, SolveStatus::Infeasible, "own {:?}\n{}", so, dump(&qp));
+        let sc = ClarabelSolver::new(qp.n(), qp.m()).solve(&qp, None);
         prop_assert_eq!(sc.status, SolveStatus::Infeasible, "clarabel {:?}\n{}", sc, dump(&qp));
     }
 

@@ -33,4 +33,4 @@ pub mod path;
 pub mod qp;
 pub mod reference;
 
-pub use error::{Error, SettingsError};
+pub use error::{ConvexityError, Error, ParseError, ReferenceError, SettingsError};

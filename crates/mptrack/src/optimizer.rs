@@ -26,7 +26,7 @@
 use nalgebra::SVector;
 use serde::{Deserialize, Serialize};
 
-use crate::error::{Error, SettingsError};
+use crate::error::{ConvexityError, Error, SettingsError};
 use crate::linearize::{
     Frame, FrenetModel, Linearization, jacobian_stage, paper_stage, path_paper_stage,
 };
@@ -539,14 +539,14 @@ impl TrajectoryOptimizer {
         u_prev: &[Input],
     ) -> Result<(), Error> {
         if !x0.iter().all(|v| v.is_finite()) {
-            return Err(Error::Reference(format!(
+            return Err(Error::reference(format!(
                 "initial state is not finite: {x0:?}"
             )));
         }
         let dt = self.settings.dt;
         let frame = self.settings.frame;
         if reference.is_path_frame() != (frame == Frame::Path) {
-            return Err(Error::Reference(format!(
+            return Err(Error::reference(format!(
                 "optimizer.frame = \"{}\" but the reference is in {} coordinates \
                  (path::Path::frenet_reference converts a world reference)",
                 frame.as_str(),
@@ -748,7 +748,7 @@ impl TrajectoryOptimizer {
         check_positive_definite(&self.qp.p).map_err(|e| {
             let nu = e.pivot % NU;
             let k = e.pivot / NU;
-            Error::NotStrictlyConvex(format!(
+            let message = format!(
                 "the Hessian H = R0 + sum E^i'R_iE^i + B'QB is not positive definite: pivot of \
                  {} at stage {} is {:.3e}. The weights optimizer.input_weight = {:?}, \
                  optimizer.difference_weights = {:?} and optimizer.state_weight = {:?} leave \
@@ -761,7 +761,14 @@ impl TrajectoryOptimizer {
                 self.settings.difference_weights,
                 self.settings.state_weight,
                 nu
-            ))
+            );
+            Error::NotStrictlyConvex(ConvexityError {
+                field: format!("optimizer.input_weight[{nu}]"),
+                input: crate::model::idx::INPUT_NAMES[nu],
+                stage: k,
+                pivot: e.value,
+                message,
+            })
         })
     }
 

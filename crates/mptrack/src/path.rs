@@ -131,21 +131,22 @@ impl Path {
                     }
                     let th = rows[j][idx::THETA];
                     if dx * th.cos() + dy * th.sin() <= 0.0 {
-                        return Err(Error::Reference(format!(
-                            "row {}: the reference moves against its heading (reverse driving); \
+                        return Err(crate::error::ReferenceError::at(
+                            k + 1,
+                            "theta",
+                            "the reference moves against its heading (reverse driving); \
                              the path frame needs forward motion (set optimizer.frame = \"world\")",
-                            k + 1
-                        )));
+                        )
+                        .into());
                     }
                     keep.push(k);
                 }
             }
         }
         if keep.len() < 2 {
-            return Err(Error::Reference(
+            return Err(Error::reference(
                 "the reference does not move, so it defines no path; \
-                 set optimizer.frame = \"world\""
-                    .into(),
+                 set optimizer.frame = \"world\"",
             ));
         }
         let cap = (keep.len() - 1) * MAX_SUBDIVISIONS + 1;
@@ -189,8 +190,8 @@ impl Path {
             }
         }
         if !path.kappa.iter().all(|k| k.is_finite()) {
-            return Err(Error::Reference(
-                "the reference's path has a cusp (non-finite curvature); set optimizer.frame = \"world\"".into(),
+            return Err(Error::reference(
+                "the reference's path has a cusp (non-finite curvature); set optimizer.frame = \"world\"",
             ));
         }
         Ok(path)

@@ -8,7 +8,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::error::Error;
+use crate::error::{Error, ReferenceError};
 use crate::model::{NX, State, idx};
 
 /// Slack on the end times of a reference when checking coverage \[s\]: a window that ends
@@ -71,44 +71,45 @@ impl Reference {
     /// lengths, finite values, strictly increasing times. Headings are unwrapped.
     pub fn new(t: Vec<f64>, mut x: Vec<State>) -> Result<Self, Error> {
         if t.len() != x.len() {
-            return Err(Error::Reference(format!(
+            return Err(Error::reference(format!(
                 "{} times but {} states",
                 t.len(),
                 x.len()
             )));
         }
         if t.len() < 2 {
-            return Err(Error::Reference(format!(
+            return Err(Error::reference(format!(
                 "needs at least 2 rows, got {}",
                 t.len()
             )));
         }
         if t.len() > MAX_ROWS {
-            return Err(Error::Reference(format!(
+            return Err(Error::reference(format!(
                 "at most {MAX_ROWS} rows, got {}",
                 t.len()
             )));
         }
         for (k, tk) in t.iter().enumerate() {
             if !tk.is_finite() {
-                return Err(Error::Reference(format!("row {}: t is not finite", k + 1)));
+                return Err(ReferenceError::at(k + 1, "t", "t is not finite").into());
             }
             if k > 0 && *tk <= t[k - 1] {
-                return Err(Error::Reference(format!(
-                    "row {}: t = {} does not increase (previous t = {})",
+                return Err(ReferenceError::at(
                     k + 1,
-                    tk,
-                    t[k - 1]
-                )));
+                    "t",
+                    format!("t = {} does not increase (previous t = {})", tk, t[k - 1]),
+                )
+                .into());
             }
         }
         for (k, xk) in x.iter().enumerate() {
             if let Some(i) = (0..NX).find(|&i| !xk[i].is_finite()) {
-                return Err(Error::Reference(format!(
-                    "row {}: {} is not finite",
+                return Err(ReferenceError::at(
                     k + 1,
-                    idx::NAMES[i]
-                )));
+                    idx::NAMES[i],
+                    format!("{} is not finite", idx::NAMES[i]),
+                )
+                .into());
             }
         }
         for k in 1..x.len() {
@@ -122,17 +123,14 @@ impl Reference {
     /// `kappa_k` \[1/m\] at each row. Errors on a length mismatch or a non-finite value.
     pub fn with_curvature(mut self, kappa: Vec<f64>) -> Result<Self, Error> {
         if kappa.len() != self.t.len() {
-            return Err(Error::Reference(format!(
+            return Err(Error::reference(format!(
                 "{} curvatures for {} rows",
                 kappa.len(),
                 self.t.len()
             )));
         }
         if let Some(k) = kappa.iter().position(|v| !v.is_finite()) {
-            return Err(Error::Reference(format!(
-                "row {}: curvature is not finite",
-                k + 1
-            )));
+            return Err(ReferenceError::at(k + 1, "curvature", "curvature is not finite").into());
         }
         self.kappa = Some(kappa);
         Ok(self)
@@ -173,10 +171,10 @@ impl Reference {
         wheelbase: f64,
     ) -> Result<Self, Error> {
         if segments.is_empty() {
-            return Err(Error::Reference("reference.segments is empty".into()));
+            return Err(Error::reference("reference.segments is empty"));
         }
         if !(dt.is_finite() && dt > 0.0) {
-            return Err(Error::Reference(format!("dt must be positive, got {dt}")));
+            return Err(Error::reference(format!("dt must be positive, got {dt}")));
         }
         for (i, sg) in segments.iter().enumerate() {
             let ok = sg.duration.is_finite()
@@ -185,7 +183,7 @@ impl Reference {
                 && sg.steer.is_finite()
                 && sg.steer.abs() < std::f64::consts::FRAC_PI_2;
             if !ok {
-                return Err(Error::Reference(format!(
+                return Err(Error::reference(format!(
                     "reference.segments[{i}]: duration must be > 0, speed finite, |steer| < pi/2 (got {sg:?})"
                 )));
             }
@@ -292,7 +290,7 @@ impl Reference {
     /// need more than [`MAX_EXTENSION_ROWS`] rows.
     pub fn extended_to(&self, t_end: f64, dt: f64) -> Result<Reference, Error> {
         if !(dt.is_finite() && dt > 0.0 && t_end.is_finite()) {
-            return Err(Error::Reference(format!(
+            return Err(Error::reference(format!(
                 "cannot extend to t = {t_end} s in steps of {dt} s (both must be finite, the step positive)"
             )));
         }
@@ -301,7 +299,7 @@ impl Reference {
         }
         let rows = (t_end - self.t_end()) / dt;
         if rows > MAX_EXTENSION_ROWS as f64 {
-            return Err(Error::Reference(format!(
+            return Err(Error::reference(format!(
                 "extending to t = {t_end} s in steps of {dt} s needs {rows:.0} rows, more than {MAX_EXTENSION_ROWS}"
             )));
         }
