@@ -265,7 +265,8 @@ pub struct Metrics {
     pub qp: QpStats,
     /// TVLQR statistics.
     pub lqr: LqrStats,
-    /// Largest `|v^2 tan(delta) / L|` of the plant [m/s^2].
+    /// Largest `|a_y|` of the plant [m/s^2] ([`Plant::lateral_acceleration`]: `v^2 tan(delta)
+    /// / L` on the kinematic plant, the tyre forces over the mass on the single-track one).
     pub max_abs_lateral_accel: f64,
     /// Largest `|d alpha / dt|` of the plant [m/s^3].
     pub max_abs_jerk: f64,
@@ -304,7 +305,6 @@ pub fn run(
     reference: &Reference,
     t0: f64,
     duration: f64,
-    wheelbase: f64,
     progress: &mut dyn FnMut(f64),
 ) -> SimResult {
     let dt = controller.dt();
@@ -342,6 +342,9 @@ pub fn run(
             _ => {}
         }
         m.input_limit_violations += usize::from(out.saturated);
+        m.max_abs_lateral_accel = m
+            .max_abs_lateral_accel
+            .max(plant.lateral_acceleration().abs());
         let r = reference.sample(t);
         log.push(LogRow {
             t,
@@ -380,9 +383,6 @@ pub fn run(
         acc(&mut sq, &mut m.max, &row.err);
         let e_nom = mptrack::reference::path_errors(&row.nom, &row.plant);
         acc(&mut sq_nom, &mut m.max_to_nominal, &e_nom);
-        let x = row.plant;
-        let lat_acc = x[idx::V] * x[idx::V] * x[idx::DELTA].tan() / wheelbase;
-        m.max_abs_lateral_accel = m.max_abs_lateral_accel.max(lat_acc.abs());
     }
     let rms = |sq: &ErrorStats| ErrorStats {
         lon: (sq.lon / n).sqrt(),
@@ -472,8 +472,6 @@ pub struct ClosedLoop {
     pub t0: f64,
     /// Run duration \[s\].
     pub duration: f64,
-    /// Wheelbase of the prediction model \[m\] (for lateral acceleration).
-    pub wheelbase: f64,
     /// The sensor and actuator faults of `[faults]`.
     pub faults: FaultState,
 }
@@ -596,7 +594,6 @@ impl ClosedLoop {
             extended,
             t0,
             duration: s.simulation.duration,
-            wheelbase: s.vehicle.wheelbase,
             faults: FaultState::new(s.faults),
         })
     }
@@ -611,7 +608,6 @@ impl ClosedLoop {
             &self.reference,
             self.t0,
             self.duration,
-            self.wheelbase,
             progress,
         )
     }

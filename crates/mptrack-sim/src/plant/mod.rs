@@ -495,6 +495,20 @@ impl Plant {
             .then(|| single_track::axle_forces(&self.params, &self.single_track_state()))
     }
 
+    /// Lateral acceleration `a_y` of the vehicle \[m/s^2\], left positive, in the body frame
+    /// (what an accelerometer at the centre of gravity reads). Kinematic model: the path
+    /// curvature times the speed squared, `v^2 tan(delta) / L`. Single-track model: the
+    /// lateral tyre forces over the mass, `(F_xf sin(delta) + F_yf cos(delta) + F_yr) / m`
+    /// (`= v_y' + r v`, `v` the body-frame longitudinal speed), which departs from
+    /// `v^2 tan(delta) / L` as the tyres slip.
+    pub fn lateral_acceleration(&self) -> f64 {
+        let (v, delta) = (self.z[idx::V], self.z[idx::DELTA]);
+        match self.axle_forces() {
+            Some(f) => (f.fx_f * delta.sin() + f.fy_f * delta.cos() + f.fy_r) / self.params.mass,
+            None => v * v * delta.tan() / self.params.wheelbase,
+        }
+    }
+
     /// The input acting on the actuators now, after the dead times.
     pub fn applied(&self) -> Input {
         Input::new(self.steer_line.current(), self.accel_line.current())

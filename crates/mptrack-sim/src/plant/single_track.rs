@@ -404,6 +404,37 @@ mod tests {
         assert!(st.validate(l).is_ok());
     }
 
+    /// In a steady turn `v_y' = 0`, so the body-frame lateral acceleration
+    /// `(F_xf sin(delta) + F_yf cos(delta) + F_yr) / m = v_y' + r v` equals `r v` (`v` is the
+    /// body-frame longitudinal speed); the turn settles within a few lateral time constants
+    /// (~0.05 s) of the 15 s run, leaving the integration's rounding (~1e-12).
+    const STEADY_LAT_ACCEL_TOL: f64 = 1e-9;
+
+    #[test]
+    fn lateral_acceleration_is_r_v_in_a_steady_turn_and_not_the_kinematic_value() {
+        // Aimed at 4 m/s^2 at 20 m/s: the tyres slip, so v^2 tan(delta) / L overstates it.
+        let (v, a_aim) = (20.0, 4.0);
+        let l = PlantParams::default().wheelbase;
+        let delta_in = (l * a_aim / (v * v)).atan();
+        let p = steady_turn(single_track(understeering(0.7)), v, delta_in, 15.0);
+        let x = p.state();
+        let a_y = p.lateral_acceleration();
+        let v_r = x[idx::V] * p.yaw_rate();
+        assert!(
+            (a_y - v_r).abs() <= STEADY_LAT_ACCEL_TOL,
+            "a_y {a_y} vs v r {v_r}"
+        );
+        let kinematic = x[idx::V] * x[idx::V] * x[idx::DELTA].tan() / l;
+        assert!(
+            kinematic - a_y > 0.05 * a_y,
+            "understeer: a_y {a_y} should be well below the kinematic {kinematic}"
+        );
+        let kin = steady_turn(PlantParams::default(), v, delta_in, 15.0);
+        let xk = kin.state();
+        let expected = xk[idx::V] * xk[idx::V] * xk[idx::DELTA].tan() / l;
+        assert_eq!(kin.lateral_acceleration(), expected);
+    }
+
     #[test]
     fn small_lateral_acceleration_steady_turn_agrees_with_kinematic_plant() {
         // a_y = 0.5 m/s^2 at 10 m/s: R = 200 m.
