@@ -141,3 +141,52 @@ fn fault_keys_are_validated() {
         Scenario::from_toml_str("[faults.dropout]\nstart = 1.0\nduration = -1.0\n").unwrap_err();
     assert!(e.to_string().contains("faults.dropout.duration"), "{e}");
 }
+
+/// Anti-windup, tested where it matters: steering stuck at the start of the lane change
+/// (1.5 s from t = 2 s) with an integrator on the lateral error (`integral_weight[1] =
+/// 1e-2`). The feedback asks for more steering than the limit all that time; integrating
+/// regardless winds up the lateral integral, which then overshoots the target lane when the
+/// steering frees. Measured (seed 1): lateral RMS 0.165 m without anti-windup, 0.057 m with
+/// the conditional integration, and 0.058 m without any lateral integrator. The test asks for
+/// at least a factor `WINDUP_FACTOR` between the first two, and for the conditional case to
+/// stay within `WINDUP_SLACK` of the loop without a lateral integrator (what it should
+/// approach when the integral is frozen while saturated).
+const WINDUP_FACTOR: f64 = 2.0;
+/// See [`WINDUP_FACTOR`]: 5 mm, a tenth of the stuck loop's lateral RMS.
+const WINDUP_SLACK: f64 = 0.005;
+
+#[test]
+fn conditional_anti_windup_prevents_the_overshoot_of_a_wound_up_integrator() {
+    use mptrack::control::AntiWindup;
+    let lateral_rms = |anti_windup: AntiWindup, w_y: f64| {
+        let mut sc = scenario();
+        sc.controller.anti_windup = anti_windup;
+        sc.feedback.integral_weight[1] = w_y;
+        sc.faults.stuck = Some(Window {
+            start: 2.0,
+            duration: 1.5,
+        });
+        let csv = sc.reference.as_ref().unwrap().csv.clone().unwrap();
+        let text = std::fs::read_to_string(csv).unwrap();
+        let reference = mptrack_sim::reference_csv::from_csv_str(&text).unwrap();
+        let mut cl = ClosedLoop::new(&sc.closed_loop_settings(), &reference).unwrap();
+        let r = cl.run(&mut |_| {});
+        assert!(all_finite(&r));
+        assert!(
+            r.metrics.input_limit_violations > 0,
+            "the steering saturates"
+        );
+        r.metrics.rms.lat
+    };
+    let none = lateral_rms(AntiWindup::None, 1e-2);
+    let conditional = lateral_rms(AntiWindup::Conditional, 1e-2);
+    let no_integral = lateral_rms(AntiWindup::Conditional, 0.0);
+    assert!(
+        none >= WINDUP_FACTOR * conditional,
+        "without anti-windup {none} m, conditional {conditional} m"
+    );
+    assert!(
+        conditional <= no_integral + WINDUP_SLACK,
+        "conditional {conditional} m, no lateral integrator {no_integral} m"
+    );
+}
