@@ -34,6 +34,7 @@
     place(host, hostLabel, cx, cy, at(D.th, t));
     actors.forEach(function (o) {
       var a = o.a, d = a.v * t;
+      if (a.cx) { place(o.r, o.l, at(a.cx, t), at(a.cy, t), at(a.th, t)); return; }
       place(o.r, o.l, a.s + d * Math.cos(a.psi), a.y + d * Math.sin(a.psi), a.psi);
     });
     vb[0] = cx - D.at * D.win;

@@ -422,7 +422,7 @@ fn report_input(
     }
     let top_view = match (&scenario.road, &scenario.host) {
         (Some(road), Some(host)) => Some(TopView {
-            road: *road,
+            road: road.clone(),
             actors: scenario.actors.clone(),
             host: *host,
             t: res.log.iter().map(|r| r.t).collect(),

@@ -1,7 +1,7 @@
 //! # mptrack-sim
 //!
 //! The world around the controller of [`mptrack`]: the nonlinear test vehicles (`plant`),
-//! roads and actors (`road`), the sampling motion planner (`planner`), the closed loop with
+//! roads and actors (`road`) on reference lines (`reference_line`), the sampling motion planner (`planner`), the closed loop with
 //! its log and metrics (`sim`), clearances and headway (`safety`), the run summary of
 //! `metrics.json` (`summary`), scenario files (`scenario`), the model verification
 //! experiment (`model_check`) and reference CSVs (`reference_csv`). No I/O: parsers take
@@ -14,6 +14,7 @@ pub mod model_check;
 pub mod planner;
 pub mod plant;
 pub mod reference_csv;
+pub mod reference_line;
 pub mod road;
 pub mod safety;
 pub mod scenario;

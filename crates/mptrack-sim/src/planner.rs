@@ -99,12 +99,14 @@
 //! keeping a centred lane). The deviation from the desired velocity profile is measured from
 //! the free-road desired speed `v_lim`; the headway part of the profile enters through the
 //! simulation. The plan is the feasible candidate of least `J`; ties go to the earlier
-//! candidate, so the result is deterministic.
+//! candidate, so the result is deterministic. The reference it returns is the world rows
+//! `[x, y_w, psi, 0, v, 0]`, what the controller tracks.
 //!
 //! # Memory
 //!
-//! [`plan`] allocates once: the actors' predicted footprints (`(N + 1) × n_actors`), two
-//! row buffers of `N + 1` poses and the candidate list. Simulating a candidate allocates
+//! [`plan`] allocates once: the actors' predicted footprints (`(N + 1) × n_actors`), the
+//! curve speed grid, four row buffers of `N + 1` poses (road frame and world, current and
+//! best) and the candidate list. Simulating a candidate allocates
 //! nothing; the best rows are kept by swapping buffers.
 
 use std::fmt;
@@ -113,8 +115,8 @@ use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 use crate::road::{
-    Actor, Extent, Footprint, HostParams, LaneSpan, Relative, RoadParams, SPEED_EPS, distance,
-    relative_extents, validate_actors,
+    Actor, Extent, Footprint, HostParams, LaneSpan, Relative, Road, RoadParams, SPEED_EPS,
+    distance, relative_extents, validate_actors,
 };
 pub use crate::road::{actor_footprint, host_footprint, time_headway};
 use mptrack::error::{Error, SettingsError, finite, non_negative, positive};
@@ -150,6 +152,14 @@ pub const MAX_ROWS: usize = 1_000_000;
 
 /// Largest number of samples per grid.
 pub const MAX_GRID_SAMPLES: usize = 10_000;
+
+/// Station step of the curve speed profile (m): the curvature is sampled at this spacing
+/// (and each sample takes the larger of its two ends), so a piece shorter than it may be
+/// missed; road pieces are tens of metres long.
+pub const CURVE_GRID_STEP: f64 = 1.0;
+
+/// Most points of the curve speed profile (the step grows when needed).
+const MAX_CURVE_GRID: usize = 1_000_000;
 
 /// A uniform grid `min, min + step, ..., <= max` of times (s).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -258,6 +268,11 @@ pub struct PlannerParams {
     pub max_steer: f64,
     /// Wheelbase `L` (m) for the implied steering. Default 2.8.
     pub wheelbase: f64,
+    /// Largest lateral acceleration `a_lat` of the speed profile in curves (m/s^2):
+    /// `v <= sqrt(a_lat / |kappa|)`, braked for in advance at `comfort_decel`. Default 3.0
+    /// (about 0.3 g, comfortable; R = 300 m allows 30 m/s, R = 100 m 17.3 m/s). No effect
+    /// on a straight road.
+    pub max_lateral_accel: f64,
     /// Weight `w_lat` of the lateral acceleration `y''^2` (s^2). Default 1.0.
     pub w_lat_accel: f64,
     /// Weight `w_acc` of the longitudinal acceleration `a^2` (s^2). Default 0.1.
@@ -289,6 +304,7 @@ impl Default for PlannerParams {
             headway_grace: 1.0,
             max_steer: 0.1,
             wheelbase: 2.8,
+            max_lateral_accel: 3.0,
             w_lat_accel: 1.0,
             w_accel: 0.1,
             w_jerk: 0.01,
@@ -362,6 +378,7 @@ impl PlannerParams {
             ));
         }
         positive("planner.wheelbase", self.wheelbase)?;
+        positive("planner.max_lateral_accel", self.max_lateral_accel)?;
         non_negative("planner.w_lat_accel", self.w_lat_accel)?;
         non_negative("planner.w_accel", self.w_accel)?;
         non_negative("planner.w_jerk", self.w_jerk)?;
@@ -457,8 +474,9 @@ impl fmt::Display for Maneuver {
 /// The planner's result.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Plan {
-    /// The reference: rows at `t_k = k dt`, `k = 0..N`, with `[s, y, theta, v]` from the
-    /// forward simulation and `delta = alpha = 0`.
+    /// The reference: rows at `t_k = k dt`, `k = 0..N`, with the world `[x, y, psi, v]` of
+    /// the forward simulation and `delta = alpha = 0` (on the default straight road the
+    /// road-frame `[s, y, theta, v]`).
     pub reference: Reference,
     /// The chosen manoeuvre.
     pub maneuver: Maneuver,
@@ -626,9 +644,15 @@ struct Rejection {
 /// An actor's predicted footprint at one step, with what the checks need.
 #[derive(Debug, Clone, Copy)]
 struct ActorSample {
+    /// World footprint.
     fp: Footprint,
+    /// Station of its centre (m).
+    cs: f64,
+    /// Road-frame extent.
     ext: Extent,
     lanes: Option<LaneSpan>,
+    /// Speed along the road (m/s).
+    v_along: f64,
 }
 
 /// Per-actor state of the clearance sweep between steps.
@@ -646,9 +670,86 @@ struct Outcome {
     min_headway_after: f64,
 }
 
+/// The curve speed profile `v_curve` on a uniform station grid (see the module doc).
+#[derive(Debug, Clone, PartialEq)]
+struct CurveSpeed {
+    /// Station of the first grid point (m).
+    s0: f64,
+    /// Grid step (m).
+    ds: f64,
+    /// `v_curve` at the grid points (m/s); empty on a straight road (no limit).
+    v: Vec<f64>,
+}
+
+impl CurveSpeed {
+    fn new(road: &Road, host: &HostParams, p: &PlannerParams) -> Self {
+        let none = Self {
+            s0: 0.0,
+            ds: CURVE_GRID_STEP,
+            v: Vec::new(),
+        };
+        let line = &road.line;
+        if line.is_straight() {
+            return none;
+        }
+        let w = road.width();
+        let squeeze = 1.0 - line.max_left_curvature() * w;
+        let v_max = host.state[3].max(road.speed_limit);
+        let b = -p.comfort_decel;
+        let reach = v_max * (p.horizon + p.speed_tau) / squeeze
+            + v_max * v_max / (2.0 * b)
+            + 2.0 * CURVE_GRID_STEP;
+        let m = ((reach / CURVE_GRID_STEP).ceil() as usize).clamp(2, MAX_CURVE_GRID);
+        let ds = reach / (m - 1) as f64;
+        let s0 = host.state[0];
+        let k_eff = |s: f64| {
+            let k = line.curvature_at(s);
+            k.abs() / (1.0 - k.max(0.0) * w)
+        };
+        let mut v: Vec<f64> = (0..m)
+            .map(|i| {
+                let s = s0 + i as f64 * ds;
+                let k = k_eff(s).max(k_eff(s + ds));
+                if k > 0.0 {
+                    (p.max_lateral_accel / k).sqrt()
+                } else {
+                    f64::INFINITY
+                }
+            })
+            .collect();
+        for i in (0..m - 1).rev() {
+            v[i] = v[i].min((v[i + 1] * v[i + 1] + 2.0 * b * ds).sqrt());
+        }
+        Self { s0, ds, v }
+    }
+
+    /// `v_curve(s)` (m/s), linearly interpolated, the end values held outside the grid;
+    /// `+inf` on a straight road.
+    fn at(&self, s: f64) -> f64 {
+        let m = self.v.len();
+        if m == 0 {
+            return f64::INFINITY;
+        }
+        let u = (s - self.s0) / self.ds;
+        if !(u > 0.0) {
+            return self.v[0];
+        }
+        let i = u.floor() as usize;
+        if i + 1 >= m {
+            return self.v[m - 1];
+        }
+        let f = u - i as f64;
+        let (a, b) = (self.v[i], self.v[i + 1]);
+        if a.is_infinite() || b.is_infinite() {
+            return if f < 0.5 { a.min(b) } else { b.min(a) };
+        }
+        a + f * (b - a)
+    }
+}
+
 /// Everything shared by the candidates, and the reusable buffers.
 struct Planner<'a> {
-    road: &'a RoadParams,
+    road: &'a Road,
     host: &'a HostParams,
     actors: &'a [Actor],
     p: &'a PlannerParams,
@@ -656,10 +757,12 @@ struct Planner<'a> {
     n: usize,
     /// Actor samples, stage-major: `samples[k * n_actors + j]`, `(N + 1) × n_actors`.
     samples: Vec<ActorSample>,
-    /// `v_j` along the road (m/s), per actor.
-    v_along: Vec<f64>,
-    /// Rows `[s, y, theta, v]` of the candidate being simulated, `N + 1`.
+    /// Road-frame rows `[s, y, theta, v]` of the candidate being simulated, `N + 1`.
     rows: Vec<[f64; 4]>,
+    /// The same rows in the world, `[x, y, psi, v]`, `N + 1`.
+    world: Vec<[f64; 4]>,
+    /// The curve speed profile (see the module doc); empty on a straight road.
+    curve: CurveSpeed,
     /// Smallest clearance per actor of the candidate being simulated (m).
     clearance: Vec<f64>,
     /// Sweep state per actor.
@@ -668,7 +771,7 @@ struct Planner<'a> {
 
 impl<'a> Planner<'a> {
     fn new(
-        road: &'a RoadParams,
+        road: &'a Road,
         host: &'a HostParams,
         actors: &'a [Actor],
         p: &'a PlannerParams,
@@ -678,11 +781,14 @@ impl<'a> Planner<'a> {
         for k in 0..=n {
             let t = k as f64 * p.dt;
             for a in actors {
-                let fp = a.footprint_at(t);
+                let fp = a.footprint_at(&road.line, t);
+                let (cs, ext) = road.frenet_extent(&fp);
                 samples.push(ActorSample {
                     fp,
-                    ext: fp.extent(),
-                    lanes: road.lanes_of(&fp),
+                    cs,
+                    ext,
+                    lanes: road.lanes_overlapped(ext.y_lo, ext.y_hi),
+                    v_along: a.speed_along_road_at(&road.line, t),
                 });
             }
         }
@@ -693,8 +799,9 @@ impl<'a> Planner<'a> {
             p,
             n,
             samples,
-            v_along: actors.iter().map(Actor::speed_along_road).collect(),
+            curve: CurveSpeed::new(road, host, p),
             rows: Vec::with_capacity(n + 1),
+            world: Vec::with_capacity(n + 1),
             clearance: vec![f64::INFINITY; actors.len()],
             sweep: vec![
                 Sweep {
@@ -714,10 +821,15 @@ impl<'a> Planner<'a> {
         let b = -p.comfort_decel;
         let road_w = self.road.width();
         let merge_end = c.maneuver.merge_end().unwrap_or(0.0);
+        let line = &self.road.line;
+        let a_lat = p.max_lateral_accel;
 
         self.rows.clear();
+        self.world.clear();
         let [s0, y0, th0, v0] = self.host.state;
         self.rows.push([s0, y0, th0, v0]);
+        let (x0w, y0w, psi0) = line.pose_to_world(s0, y0, th0);
+        self.world.push([x0w, y0w, psi0, v0]);
         self.clearance.fill(f64::INFINITY);
 
         let mut a_prev = 0.0;
@@ -729,8 +841,9 @@ impl<'a> Planner<'a> {
         for k in 0..=n {
             let t = k as f64 * dt;
             let [s, y, th, v] = self.rows[k];
-            let fp = self.host.footprint_at_pose(s, y, th);
-            let ext = fp.extent();
+            let [xw, yw, psi, _] = self.world[k];
+            let fp = self.host.footprint_at_pose(xw, yw, psi);
+            let (cs, ext) = self.road.frenet_extent(&fp);
             let reject = |reason| Rejection { t, reason };
 
             // The road.
@@ -768,8 +881,8 @@ impl<'a> Planner<'a> {
                 if !shares {
                     continue;
                 }
-                let vj = self.v_along[j];
-                match relative_extents(fp.center.0, &ext, a.fp.center.0, &a.ext) {
+                let vj = a.v_along;
+                match relative_extents(cs, &ext, a.cs, &a.ext) {
                     Relative::Ahead(g) => {
                         let v_hw = (g - p.min_gap) / p.time_headway;
                         let v_brk = vj + (2.0 * b * (g - p.min_gap).max(0.0)).sqrt();
@@ -791,7 +904,9 @@ impl<'a> Planner<'a> {
                     }
                 }
             }
-            let v_des = v_des.clamp(0.0, v_lim);
+            let v_des = v_des
+                .min(self.curve.at(s + v * p.speed_tau))
+                .clamp(0.0, v_lim);
             if v >= SPEED_EPS {
                 let h = nearest / v;
                 min_headway = min_headway.min(h);
@@ -809,7 +924,7 @@ impl<'a> Planner<'a> {
                 None => violation_since = None,
             }
             if let Some(j) = binding
-                && self.v_along[j].abs() < PARKED_SPEED
+                && self.samples[k * na + j].v_along.abs() < PARKED_SPEED
                 && (v < STANDSTILL_SPEED || k == n)
             {
                 return Err(reject(Reason::Blocked { actor: j }));
@@ -819,11 +934,24 @@ impl<'a> Planner<'a> {
             }
 
             // Longitudinal step.
+            let kap = line.curvature_at(s);
+            let sd = v * th.cos() / (1.0 - kap * y);
             let mut a = ((v_des - v) / p.speed_tau).clamp(p.max_decel, p.max_accel);
             let mut v1 = v + a * dt;
             if v1 < 0.0 {
                 v1 = 0.0;
                 a = -v / dt;
+            }
+            // The curve limit at the predicted station, as far as the deceleration allows.
+            let s_pred = s + dt * sd;
+            let k_pred = line.curvature_at(s_pred);
+            if k_pred != 0.0 {
+                let v_cap = (a_lat * (1.0 - k_pred * y) / k_pred.abs()).sqrt();
+                let v_floor = (v + p.max_decel * dt).max(0.0);
+                if v1 > v_cap.max(v_floor) {
+                    v1 = v_cap.max(v_floor);
+                    a = (v1 - v) / dt;
+                }
             }
 
             // Lateral step and the pose.
@@ -840,14 +968,16 @@ impl<'a> Planner<'a> {
             } else {
                 return Err(reject(Reason::LateralSpeed));
             };
+            let k1 = line.curvature_at(s_pred);
+            let s1 = s + 0.5 * dt * (sd + v1 * th1.cos() / (1.0 - k1 * y1));
+            let (x1w, y1w, psi1) = line.pose_to_world(s1, y1, th1);
             let v_mid = 0.5 * (v + v1);
             if v_mid >= SPEED_EPS {
-                let delta = (p.wheelbase * (th1 - th) / (dt * v_mid)).atan();
+                let delta = (p.wheelbase * (psi1 - psi) / (dt * v_mid)).atan();
                 if delta.abs() > p.max_steer {
                     return Err(reject(Reason::Steering { delta }));
                 }
             }
-            let s1 = s + 0.5 * dt * (v * th.cos() + v1 * th1.cos());
 
             let jerk = (a - a_prev) / dt;
             cost += dt
@@ -857,6 +987,7 @@ impl<'a> Planner<'a> {
                     + p.w_jerk * jerk * jerk);
             a_prev = a;
             self.rows.push([s1, y1, th1, v1]);
+            self.world.push([x1w, y1w, psi1, v1]);
         }
         cost += p.w_completion * c.lateral.end();
         Ok(Outcome {
@@ -883,15 +1014,17 @@ impl<'a> Planner<'a> {
             return f;
         }
         let prev = self.sweep[j];
-        let [s0, y0, th0, _] = self.rows[k - 1];
-        let [s1, y1, th1, _] = self.rows[k];
+        let [s0, y0, th0, _] = self.world[k - 1];
+        let [s1, y1, th1, _] = self.world[k];
         let a0 = self.samples[(k - 1) * na + j];
         let rel = (
             (s1 - s0) - (a.fp.center.0 - a0.fp.center.0),
             (y1 - y0) - (a.fp.center.1 - a0.fp.center.1),
         );
         let arm = (0.5 * self.host.length - self.host.rear_overhang).abs() + fp.circumradius();
-        let d_lip = rel.0.hypot(rel.1) + arm * (th1 - th0).abs();
+        let d_lip = rel.0.hypot(rel.1)
+            + arm * (th1 - th0).abs()
+            + a.fp.circumradius() * (a.fp.heading - a0.fp.heading).abs();
         if 0.5 * (prev.circle + circle - d_lip) >= self.clearance[j] {
             self.sweep[j] = Sweep {
                 circle,
@@ -929,7 +1062,7 @@ impl<'a> Planner<'a> {
                     y0 + u * (y1 - y0),
                     th0 + u * (th1 - th0),
                 );
-                distance(&h, &actor.footprint_at(t0 + u * self.p.dt))
+                distance(&h, &actor.footprint_at(&self.road.line, t0 + u * self.p.dt))
             };
             best = best.min(0.5 * (f_prev + f_i - piece));
             f_prev = f_i;
@@ -1058,11 +1191,11 @@ pub fn plan(
     actors: &[Actor],
     params: &PlannerParams,
 ) -> Result<Plan, PlanError> {
-    road.validate()?;
+    let road = &Road::new(road)?;
     host.validate()?;
     validate_actors(actors)?;
     params.validate()?;
-    let x0 = host.initial_state();
+    let x0 = road.host_initial_state(host);
     if !road.contains(&host.footprint(&x0)) {
         return Err(SettingsError::new(
             "host.state",
@@ -1104,6 +1237,7 @@ pub fn plan(
     let cands = candidates(road, host, params, lane, target);
     let mut pl = Planner::new(road, host, actors, params);
     let mut best_rows: Vec<[f64; 4]> = Vec::with_capacity(pl.n + 1);
+    let mut best_world: Vec<[f64; 4]> = Vec::with_capacity(pl.n + 1);
     let mut best: Option<(usize, Outcome, Vec<f64>)> = None;
     let mut closest: Option<(usize, Rejection)> = None;
     let mut feasible = 0;
@@ -1113,6 +1247,7 @@ pub fn plan(
                 feasible += 1;
                 if best.as_ref().is_none_or(|(_, b, _)| out.cost < b.cost) {
                     std::mem::swap(&mut pl.rows, &mut best_rows);
+                    std::mem::swap(&mut pl.world, &mut best_world);
                     let mut cl = best.take().map(|(_, _, v)| v).unwrap_or_default();
                     cl.clone_from(&pl.clearance);
                     best = Some((i, out, cl));
@@ -1133,7 +1268,7 @@ pub fn plan(
         });
     };
     let t: Vec<f64> = (0..best_rows.len()).map(|k| k as f64 * params.dt).collect();
-    let x: Vec<State> = best_rows
+    let x: Vec<State> = best_world
         .iter()
         .map(|&[s, y, th, v]| State::new(s, y, th, 0.0, v, 0.0))
         .collect();
@@ -1209,6 +1344,8 @@ mod tests {
     fn evasion_changes_lanes_behind_the_car_without_collision() {
         let (road, host, actors, p) = evasion();
         let plan = plan(&road, &host, &actors, &p).unwrap();
+        let road = Road::new(&road).unwrap();
+        let line = road.line.clone();
         let Maneuver::LaneChange {
             from,
             to,
@@ -1232,7 +1369,7 @@ mod tests {
             let fp = host_footprint(&host, &r.sample(t));
             assert!(road.contains(&fp), "off the road at {t}");
             for (j, a) in actors.iter().enumerate() {
-                let d = distance(&fp, &actor_footprint(a, t));
+                let d = distance(&fp, &actor_footprint(&line, a, t));
                 assert!(
                     d >= plan.min_clearance[j] - FP_TOL,
                     "{} at {t}: {d}",
@@ -1243,7 +1380,7 @@ mod tests {
         }
 
         // Alongside the van the host is out of its way by the margin.
-        let van = actor_footprint(&actors[0], 0.0).extent();
+        let van = actor_footprint(&line, &actors[0], 0.0).extent();
         let mut passed = false;
         for (t, x) in rows(&plan) {
             let e = host_footprint(&host, x).extent();
@@ -1263,7 +1400,7 @@ mod tests {
                 continue;
             }
             let fp = host_footprint(&host, x);
-            let car = actor_footprint(&actors[1], t).extent();
+            let car = actor_footprint(&line, &actors[1], t).extent();
             assert!(fp.extent().s_hi < car.s_lo, "not behind the car at {t}");
             assert_eq!(
                 road.lanes_of(&fp),
@@ -1386,6 +1523,133 @@ mod tests {
         let last = plan.reference.states().last().copied().unwrap();
         assert!((last[idx::Y] - 1.75).abs() < FP_TOL);
         assert!(last[idx::S] > 120.0);
+    }
+
+    /// A left curve of R = 300 m (clothoid entry) with a slower car ahead in the host's lane.
+    fn curve_scene(k: f64) -> (RoadParams, HostParams, Vec<Actor>, PlannerParams) {
+        use crate::road::RoadSegment;
+        let road = RoadParams {
+            speed_limit: 25.0,
+            segments: vec![
+                RoadSegment::line(30.0),
+                RoadSegment::clothoid(60.0, 0.0, k),
+                // At most 2.5 rad of turn: the line must not come back near itself.
+                RoadSegment::arc((2.5 / k).min(900.0), k),
+            ],
+            ..RoadParams::default()
+        };
+        let host = HostParams::new([100.0, 1.75, 0.0, 25.0]);
+        let actors = vec![Actor::new("slow", 160.0, 1.75, 15.0)];
+        (road, host, actors, PlannerParams::default())
+    }
+
+    /// The Frenet projection of O(1e3) m world points is exact to ~1e-9 m; corners of
+    /// footprints are compared with the road edges at this tolerance.
+    const FRENET_TOL: f64 = 1e-7;
+    /// The curve cap uses the curvature at the Euler-predicted station `s_k + dt s'_k`,
+    /// which differs from the planned `s_k+1` by `dt^2 |a| / 2 <= 0.02` m; on the clothoid
+    /// the curvature changes by `0.02 m * kappa / 60 m` over that, i.e. the speed bound by
+    /// a relative 1e-6 (2.5e-5 m/s at 25 m/s), and the offset used is `y_k`, not `y_k+1`,
+    /// a relative `kappa |y_k+1 - y_k| / 2 <= 1e-4`.
+    const CURVE_CAP_TOL: f64 = 5e-3;
+    /// The preview plans for the tightest lane path (`kappa_eff` at the left edge, a 1.8 %
+    /// lower speed bound than the lane centre's at R = 100 m on a 3.5 m road): the speed in
+    /// the arc is between `sqrt(a_lat / kappa_eff)` and the host lane's bound.
+    const ARC_SPEED_SLACK: f64 = 0.04;
+
+    #[test]
+    fn lane_change_on_a_curve_stays_on_the_road_and_ends_on_the_lane_centre() {
+        let (road_p, host, actors, p) = curve_scene(1.0 / 300.0);
+        let plan = plan(&road_p, &host, &actors, &p).unwrap();
+        let Maneuver::LaneChange { to: 1, .. } = plan.maneuver else {
+            panic!("expected a change to lane 1, got {}", plan.maneuver);
+        };
+        let merge_end = plan.maneuver.merge_end().unwrap();
+        let road = Road::new(&road_p).unwrap();
+        let r = &plan.reference;
+        let mut k = 0;
+        while k as f64 * 0.01 <= r.t_end() {
+            let t = k as f64 * 0.01;
+            let fp = host_footprint(&host, &r.sample(t));
+            let (_, e) = road.frenet_extent(&fp);
+            assert!(
+                e.y_lo >= -FRENET_TOL && e.y_hi <= road.width() + FRENET_TOL,
+                "off the road at {t}: {e:?}"
+            );
+            for a in &actors {
+                assert!(
+                    distance(&fp, &a.footprint_at(&road.line, t)) >= p.safety_margin - SWEEP_STEP
+                );
+            }
+            k += 1;
+        }
+        // After the merge: on the centre of lane 1, heading along the road.
+        for (t, x) in rows(&plan) {
+            if t < merge_end {
+                continue;
+            }
+            let (s, y) = road.line.to_frenet(x[idx::S], x[idx::Y]);
+            assert!((y - road.lane_center(1)).abs() < FRENET_TOL, "{t}: y = {y}");
+            let rel = x[idx::THETA] - road.line.heading_at(s);
+            assert!(rel.abs() < FRENET_TOL, "{t}: relative heading {rel}");
+        }
+        // The world reference is the road frame mapped: the first row is the host's pose.
+        let x0 = r.states()[0];
+        let w0 = road.host_initial_state(&host);
+        assert_eq!(
+            (x0[idx::S], x0[idx::Y], x0[idx::THETA]),
+            (w0[idx::S], w0[idx::Y], w0[idx::THETA])
+        );
+    }
+
+    #[test]
+    fn curve_speed_limit_holds_along_the_plan() {
+        // R = 100 m: 25 m/s would need 6.25 m/s^2; the limit of 3 m/s^2 allows ~17 m/s.
+        let (mut road_p, _, _, p) = curve_scene(0.01);
+        road_p.lanes = 1;
+        let host = HostParams::new([0.0, 1.75, 0.0, 25.0]);
+        let plan = plan(&road_p, &host, &[], &p).unwrap();
+        assert_eq!(plan.maneuver, Maneuver::KeepLane { lane: 0 });
+        let road = Road::new(&road_p).unwrap();
+        let mut braked_before = false;
+        let mut min_v = f64::INFINITY;
+        for (t, x) in rows(&plan) {
+            let (s, y) = road.line.to_frenet(x[idx::S], x[idx::Y]);
+            let k = road.line.curvature_at(s);
+            let v = x[idx::V];
+            min_v = min_v.min(v);
+            if k != 0.0 {
+                let v_cap = (p.max_lateral_accel * (1.0 - k * y) / k.abs()).sqrt();
+                assert!(v <= v_cap * (1.0 + CURVE_CAP_TOL), "{t}: v = {v} > {v_cap}");
+            } else if v < 25.0 - 1.0 {
+                braked_before = true;
+            }
+        }
+        assert!(braked_before, "no braking before the curve");
+        // In the arc the speed settles at the bound of the lane: sqrt(3 (100 - 1.75)).
+        let v_arc = (3.0f64 * (100.0 - 1.75)).sqrt();
+        assert!(
+            min_v > v_arc * (1.0 - ARC_SPEED_SLACK) && min_v <= v_arc * (1.0 + CURVE_CAP_TOL),
+            "{min_v} vs {v_arc}"
+        );
+        // The implied steering accounts for the road's curvature: within the optimizer's
+        // bound although the road alone needs atan(2.8 / 98.25) = 0.0285 rad.
+        let xs = plan.reference.states();
+        let in_arc = |x: &State| {
+            let (s, _) = road.line.to_frenet(x[idx::S], x[idx::Y]);
+            s > 90.0 + 1.0 && s < road.line.length() - 1.0
+        };
+        let mut checked = 0;
+        for w in xs.windows(2) {
+            if in_arc(&w[0]) && in_arc(&w[1]) {
+                let dpsi = w[1][idx::THETA] - w[0][idx::THETA];
+                let v_mid = 0.5 * (w[0][idx::V] + w[1][idx::V]);
+                let delta = (p.wheelbase * dpsi / (p.dt * v_mid)).atan();
+                assert!((delta - (2.8f64 / 98.25).atan()).abs() < FP_TOL, "{delta}");
+                checked += 1;
+            }
+        }
+        assert!(checked > 50, "{checked}");
     }
 
     #[test]

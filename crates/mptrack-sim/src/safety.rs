@@ -1,15 +1,17 @@
 //! Safety metrics of a run on a road: clearances to every actor, time headway, overlap.
 //!
-//! For the host at state `x(t)` and each actor `j` at its predicted pose at `t`:
+//! For the host at the world state `x(t)` and each actor `j` at its predicted pose at `t`:
 //! `d_j = min_t dist(F_host(x(t)), F_j(t))`, the smallest Euclidean distance between the
-//! two footprint rectangles (0 when they overlap), and the time headway
-//! `h(t) = g_lead(t) / v(t)` to the nearest actor ahead in the lanes the host occupies.
-//! `min_time_headway_settled` takes the minimum only over the times the host's footprint
-//! lies within one lane (outside lane changes), where the headway rule applies.
+//! two world footprint rectangles (0 when they overlap), and the time headway
+//! `h(t) = g_lead(t) / v(t)` to the nearest actor ahead in the lanes the host occupies, the
+//! lanes and the gap in the road frame (the Frenet coordinates of the footprints' corners,
+//! see [`crate::road`]). `min_time_headway_settled` takes the minimum only over the times the
+//! host's footprint lies within one lane (outside lane changes), where the headway rule
+//! applies.
 
 use serde::Serialize;
 
-use crate::road::{Actor, HostParams, RoadParams, actor_footprint, distance, time_headway};
+use crate::road::{Actor, HostParams, Road, RoadParams, distance, time_headway};
 use mptrack::model::State;
 
 /// Safety metrics (`"safety"` in `metrics.json`).
@@ -25,7 +27,8 @@ pub struct SafetyMetrics {
     pub overlap: bool,
 }
 
-/// Evaluates the metrics over `(t, x)` samples of the host's actual trajectory.
+/// Evaluates the metrics over `(t, x)` samples of the host's actual (world) trajectory on a
+/// validated road.
 pub fn evaluate<'a>(
     samples: impl IntoIterator<Item = (f64, &'a State)>,
     road: &RoadParams,
@@ -35,10 +38,11 @@ pub fn evaluate<'a>(
     let mut min_d = vec![f64::INFINITY; actors.len()];
     let mut h_all = f64::INFINITY;
     let mut h_settled = f64::INFINITY;
+    let road = &Road::from_validated(road);
     for (t, x) in samples {
         let fp = host.footprint(x);
         for (j, a) in actors.iter().enumerate() {
-            min_d[j] = min_d[j].min(distance(&fp, &actor_footprint(a, t)));
+            min_d[j] = min_d[j].min(distance(&fp, &a.footprint_at(&road.line, t)));
         }
         let h = time_headway(x, host, actors, t, road);
         h_all = h_all.min(h);

@@ -167,6 +167,9 @@ impl Scenario {
             }
             _ => {}
         }
+        if let Some(r) = &self.road {
+            r.validate()?;
+        }
         if !self.actors.is_empty() && self.road.is_none() {
             return Err(SettingsError::new(
                 "actors",
@@ -283,9 +286,10 @@ impl Scenario {
     pub fn closed_loop_settings(&self) -> ClosedLoopSettings {
         let mut simulation = self.simulation.clone();
         if simulation.initial_state.is_none()
-            && let Some(h) = &self.host
+            && let (Some(h), Some(r)) = (&self.host, &self.road)
         {
-            simulation.initial_state = Some(h.initial_state().into());
+            let x0 = crate::road::Road::from_validated(r).host_initial_state(h);
+            simulation.initial_state = Some(x0.into());
         }
         ClosedLoopSettings {
             vehicle: self.vehicle,
@@ -358,6 +362,7 @@ impl Scenario {
                 lanes: 2,
                 lane_width: 3.5,
                 speed_limit: 27.0,
+                ..RoadParams::default()
             }),
             host: Some(host),
             actors: vec![van, car],

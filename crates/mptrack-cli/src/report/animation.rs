@@ -73,13 +73,34 @@ pub(super) fn anim_data(tv: &TopView) -> Value {
         s_rear.push(round_to(x[idx::S], 2));
         y_rear.push(round_to(x[idx::Y], 3));
     }
+    let line = tv.road.reference_line();
     let actors: Vec<Value> = tv
         .actors
         .iter()
         .map(|a| {
+            if a.trajectory.is_empty() {
+                return json!({
+                    "name": a.name, "l": a.length, "w": a.width, "s": a.s, "y": a.y,
+                    "psi": a.heading, "v": a.speed
+                });
+            }
+            // A given trajectory: its centre and heading at the host's sample times.
+            let (mut ax, mut ay, mut ah) = (Vec::new(), Vec::new(), Vec::new());
+            let mut prev: Option<f64> = None;
+            for &i in &ids {
+                let fp = actor_footprint(&line, a, tv.t[i]);
+                let mut h = fp.heading;
+                if let Some(p) = prev {
+                    h = p + (h - p + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU)
+                        - std::f64::consts::PI;
+                }
+                prev = Some(h);
+                ax.push(round_to(fp.center.0, 3));
+                ay.push(round_to(fp.center.1, 3));
+                ah.push(round_to(h, 5));
+            }
             json!({
-                "name": a.name, "l": a.length, "w": a.width, "s": a.s, "y": a.y,
-                "psi": a.heading, "v": a.speed
+                "name": a.name, "l": a.length, "w": a.width, "cx": ax, "cy": ay, "th": ah
             })
         })
         .collect();
@@ -126,6 +147,7 @@ fn anim_polyline(ts: &[f64], xs: &[State]) -> String {
 
 pub(super) fn animation(h: &mut String, tv: &TopView) -> anyhow::Result<()> {
     let road = &tv.road;
+    let line = road.reference_line();
     let rw = road.width();
     // The drawn s range: the whole run plus a window on each side.
     let (mut s_lo, mut s_hi) = (f64::INFINITY, f64::NEG_INFINITY);
@@ -136,7 +158,7 @@ pub(super) fn animation(h: &mut String, tv: &TopView) -> anyhow::Result<()> {
     let t_end = tv.t[tv.t.len() - 1];
     for a in &tv.actors {
         for t in [tv.t[0], t_end] {
-            let c = actor_footprint(a, t).center;
+            let c = actor_footprint(&line, a, t).center;
             s_lo = s_lo.min(c.0);
             s_hi = s_hi.max(c.0);
         }

@@ -20,7 +20,10 @@
 //!
 //! # Coordinates
 //! The road frame of `mptrack_sim::road`: `s` along the road, `y` to the left, right road edge at
-//! `y = 0`, metres and radians. SVG `y` points down, so the static view maps `(s, y)` to
+//! `y = 0`, metres and radians. On the default straight road it is the world frame; a curved
+//! road gets a world overview first ([`top_view`], road lines as world polylines) and the
+//! strips and the animation show the scene straightened into the road frame
+//! ([`scene::straightened`]). SVG `y` points down, so the static view maps `(s, y)` to
 //! pixels with a strip map (see [`top_view`]) and the animation draws in metres with `y`
 //! negated.
 //!
@@ -99,9 +102,21 @@ pub fn render_report(input: &ReportInput) -> anyhow::Result<String> {
         Some(tv) if !tv.t.is_empty() => {
             h.push_str("<h2 id=\"top-view\">Top view</h2>\n");
             scene::scene_table(&mut h, tv)?;
-            top_view::static_top_view(&mut h, tv)?;
-            h.push_str("<h2 id=\"animation\">Animated top view</h2>\n");
-            animation::animation(&mut h, tv)?;
+            if tv.road.is_default_geometry() {
+                top_view::static_top_view(&mut h, tv)?;
+                h.push_str("<h2 id=\"animation\">Animated top view</h2>\n");
+                animation::animation(&mut h, tv)?;
+            } else {
+                top_view::world_view(&mut h, tv)?;
+                h.push_str(
+                    "<p>The same run in the road frame, straightened: station s along the \
+                     reference line (the right road edge) and offset y to its left.</p>\n",
+                );
+                let st = scene::straightened(tv);
+                top_view::static_top_view(&mut h, &st)?;
+                h.push_str("<h2 id=\"animation\">Animated top view</h2>\n");
+                animation::animation(&mut h, &st)?;
+            }
         }
         Some(_) => h.push_str(
             "<h2 id=\"top-view\">Top view</h2>\n<p class=\"note\">The run has no samples.</p>\n",

@@ -4,7 +4,7 @@
 use std::fmt::Write as _;
 
 use anyhow::bail;
-use mptrack::model::State;
+use mptrack::model::{State, idx};
 use mptrack_sim::road::{Actor, HostParams, RoadParams};
 
 use super::format::{esc, fmt_fixed, fmt_plain};
@@ -13,7 +13,8 @@ use super::format::{esc, fmt_fixed, fmt_plain};
 pub struct TopView {
     /// Road.
     pub road: RoadParams,
-    /// Actors (their footprints at time t come from `mptrack_sim::road::actor_footprint`).
+    /// Actors (their world footprints at time t come from
+    /// `mptrack_sim::road::actor_footprint`).
     pub actors: Vec<Actor>,
     /// Host size and initial pose.
     pub host: HostParams,
@@ -192,7 +193,76 @@ pub(super) fn snapshot_times(t_first: f64, t_last: f64, tol: f64) -> Vec<f64> {
 
 /// Whether an actor never moves (its footprint is drawn once).
 pub(super) fn is_parked(a: &Actor) -> bool {
-    a.speed.abs() < 1e-9
+    a.trajectory.is_empty() && a.speed.abs() < 1e-9
+}
+
+/// Sampling interval of the actors' road-frame trajectories in a straightened scene (s).
+pub const STRAIGHTENED_DT: f64 = 0.1;
+
+/// The scene of a curved road in its road frame, "straightened": every world state mapped
+/// to `(s, y, theta - phi(s))` on the reference line, every moving actor replaced by its
+/// road-frame trajectory sampled every [`STRAIGHTENED_DT`] over the run (parked actors keep
+/// their road-frame pose), on the straight road of the same lanes. A straight road's scene
+/// is returned as it is.
+pub fn straightened(tv: &TopView) -> TopView {
+    let line = tv.road.reference_line();
+    let road = RoadParams {
+        origin: [0.0; 3],
+        segments: Vec::new(),
+        points: Vec::new(),
+        ..tv.road.clone()
+    };
+    let to_road = |x: &State| {
+        let (s, y) = line.to_frenet(x[idx::S], x[idx::Y]);
+        let mut r = *x;
+        r[idx::S] = s;
+        r[idx::Y] = y;
+        r[idx::THETA] = x[idx::THETA] - line.heading_at(s);
+        r
+    };
+    let (t0, t1) = match (tv.t.first(), tv.t.last()) {
+        (Some(a), Some(b)) => (*a, *b),
+        _ => (0.0, 0.0),
+    };
+    let n = (((t1 - t0) / STRAIGHTENED_DT).ceil().max(0.0) as usize).min(1_000_000);
+    let actors = tv
+        .actors
+        .iter()
+        .map(|a| {
+            if is_parked(a) {
+                return a.clone();
+            }
+            let traj = (0..=n)
+                .map(|k| {
+                    let t = (t0 + k as f64 * STRAIGHTENED_DT).min(t1);
+                    let fp = a.footprint_at(&line, t);
+                    let (s, y) = line.to_frenet(fp.center.0, fp.center.1);
+                    let v = a.speed_along_road_at(&line, t);
+                    [t, s, y, fp.heading - line.heading_at(s), v]
+                })
+                .collect::<Vec<_>>();
+            let mut traj: Vec<[f64; 5]> = traj;
+            traj.dedup_by(|b, a| b[0] <= a[0]);
+            Actor {
+                trajectory: traj,
+                s: f64::NAN,
+                y: f64::NAN,
+                heading: 0.0,
+                speed: 0.0,
+                ..a.clone()
+            }
+        })
+        .collect();
+    TopView {
+        road,
+        actors,
+        host: tv.host,
+        t: tv.t.clone(),
+        actual: tv.actual.iter().map(to_road).collect(),
+        nominal: tv.nominal.iter().map(to_road).collect(),
+        planned_t: tv.planned_t.clone(),
+        planned: tv.planned.iter().map(to_road).collect(),
+    }
 }
 
 /// A time label: `"3 s"`, `"7.5 s"` (rounded to 0.1 s).
@@ -217,6 +287,26 @@ pub(super) fn scene_table(h: &mut String, tv: &TopView) -> anyhow::Result<()> {
         fmt_plain(tv.host.state[1]),
         fmt_plain(tv.host.state[3]),
     )?;
+    if !road.is_default_geometry() {
+        let line = road.reference_line();
+        let k = line.max_abs_curvature(0.0, line.length());
+        writeln!(
+            h,
+            "<p>The road is curved: its reference line (the right edge) has {} m of {}; \
+             tightest radius {} m. Positions s, y are station and offset on it.</p>",
+            fmt_fixed(line.length(), 1),
+            if road.points.is_empty() {
+                "lines, arcs and clothoids"
+            } else {
+                "a smoothed polyline"
+            },
+            if k > 0.0 {
+                fmt_fixed(1.0 / k, 1)
+            } else {
+                "∞".to_owned()
+            }
+        )?;
+    }
     if tv.actors.is_empty() {
         h.push_str("<p class=\"note\">No actors.</p>\n");
         return Ok(());
@@ -227,6 +317,23 @@ pub(super) fn scene_table(h: &mut String, tv: &TopView) -> anyhow::Result<()> {
          <th>lane</th><th>heading [rad]</th><th>speed [m/s]</th></tr>\n",
     );
     for (i, a) in tv.actors.iter().enumerate() {
+        if !a.trajectory.is_empty() {
+            let r0 = a.trajectory[0];
+            writeln!(
+                h,
+                "<tr><td><span style=\"color:{}\">■</span> {}</td><td class=\"num\">{} × {}</td>\
+                 <td colspan=\"5\">given trajectory of {} rows from t = {} s at x = {} m, y = {} m (world)</td></tr>",
+                actor_paint(i).fill,
+                esc(&a.name),
+                fmt_plain(a.length),
+                fmt_plain(a.width),
+                a.trajectory.len(),
+                fmt_plain(r0[0]),
+                fmt_plain(r0[1]),
+                fmt_plain(r0[2]),
+            )?;
+            continue;
+        }
         let lane = road
             .lane_of(a.y)
             .map_or_else(|| "off road".to_owned(), |l| l.to_string());

@@ -64,6 +64,7 @@ fn synthetic(duration: f64, summary: RunSummary) -> ReportInput {
         lanes: 2,
         lane_width: LANE_W,
         speed_limit: 27.0,
+        ..RoadParams::default()
     };
     let van = Actor::new("van", 185.0, 0.5 * LANE_W, 0.0).with_size(6.0, 2.2);
     let car = Actor::new("car<&>", 45.0, 1.5 * LANE_W, 21.0);

@@ -170,6 +170,7 @@ fn planned_in_run(tv: &TopView) -> Vec<State> {
 
 pub(super) fn static_top_view(h: &mut String, tv: &TopView) -> anyhow::Result<()> {
     let road = &tv.road;
+    let line = road.reference_line();
     let rw = road.width();
     let n = tv.t.len();
     let (t_first, t_last) = (tv.t[0], tv.t[n - 1]);
@@ -198,7 +199,7 @@ pub(super) fn static_top_view(h: &mut String, tv: &TopView) -> anyhow::Result<()
     }
     for a in &tv.actors {
         for &t in &snaps {
-            for (s, _) in actor_footprint(a, t).corners() {
+            for (s, _) in actor_footprint(&line, a, t).corners() {
                 take(s);
             }
         }
@@ -322,7 +323,7 @@ pub(super) fn static_top_view(h: &mut String, tv: &TopView) -> anyhow::Result<()
                     h,
                     "<polygon points=\"{}\" fill=\"{fill}\" fill-opacity=\"{}\" stroke=\"{stroke}\" \
                      stroke-opacity=\"{}\"/>",
-                    polygon(&actor_footprint(a, t), to_px),
+                    polygon(&actor_footprint(&line, a, t), to_px),
                     fmt_fixed(0.75 * op, 2),
                     fmt_fixed(op, 2)
                 )?;
@@ -378,7 +379,7 @@ pub(super) fn static_top_view(h: &mut String, tv: &TopView) -> anyhow::Result<()
         for (i, a) in tv.actors.iter().enumerate() {
             let color = actor_paint(i).text;
             if is_parked(a) {
-                let c = actor_footprint(a, snaps[0]).center;
+                let c = actor_footprint(&line, a, snaps[0]).center;
                 if m.contains(c.0) {
                     label(
                         h,
@@ -393,7 +394,7 @@ pub(super) fn static_top_view(h: &mut String, tv: &TopView) -> anyhow::Result<()
             }
             let mut last_x = f64::NEG_INFINITY;
             for &t in &snaps {
-                let c = actor_footprint(a, t).center;
+                let c = actor_footprint(&line, a, t).center;
                 if m.contains(c.0) && m.x(c.0) - last_x > 60.0 {
                     last_x = m.x(c.0);
                     label(
@@ -552,4 +553,233 @@ mod tests {
             vec![(0.0, 0.0), (2.0, 0.0), (2.0, 2.0)]
         );
     }
+}
+
+/// Largest height of the world overview's drawing, px (a tall region is scaled down).
+const WORLD_MAX_H_PX: f64 = 760.0;
+/// Margin around the driven region in the world overview (m).
+const WORLD_MARGIN_M: f64 = 6.0;
+/// Road drawn beyond the driven stations on each side in the world overview (m).
+const WORLD_ROAD_EXTRA_M: f64 = 40.0;
+/// Station step of the road polylines of the world overview (m): on R = 100 m the chord
+/// of a 1 m step is 1.25 mm off the arc.
+const WORLD_ROAD_STEP_M: f64 = 1.0;
+
+fn points_attr(pts: &[(f64, f64)]) -> String {
+    let mut p = String::new();
+    for (k, q) in pts.iter().enumerate() {
+        if k > 0 {
+            p.push(' ');
+        }
+        let _ = write!(p, "{},{}", fmt_fixed(q.0, 1), fmt_fixed(q.1, 1));
+    }
+    p
+}
+
+/// The world overview of a curved road: the road edges and lane lines as world polylines,
+/// the footprints at the snapshot times and the three rear-axle paths, to true scale and
+/// fitted to the driven region (x to the right, y up).
+pub(super) fn world_view(h: &mut String, tv: &TopView) -> anyhow::Result<()> {
+    let road = &tv.road;
+    let line = road.reference_line();
+    let n = tv.t.len();
+    let (t_first, t_last) = (tv.t[0], tv.t[n - 1]);
+    let tol = if n > 1 {
+        (tv.t[n - 1] - tv.t[n - 2]) * 1.5
+    } else {
+        0.0
+    };
+    let snaps = snapshot_times(t_first, t_last, tol);
+    let planned = planned_in_run(tv);
+
+    // The driven region: host footprints of the run and the actors at the snapshots.
+    let (mut x_lo, mut x_hi, mut y_lo, mut y_hi) = (
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+    );
+    let (mut st_lo, mut st_hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    let mut take = |x: f64, y: f64| {
+        if x.is_finite() && y.is_finite() {
+            x_lo = x_lo.min(x);
+            x_hi = x_hi.max(x);
+            y_lo = y_lo.min(y);
+            y_hi = y_hi.max(y);
+            let (s, _) = line.to_frenet(x, y);
+            st_lo = st_lo.min(s);
+            st_hi = st_hi.max(s);
+        }
+    };
+    for x in tv.actual.iter().chain(&planned) {
+        for (px, py) in host_footprint(&tv.host, x).corners() {
+            take(px, py);
+        }
+    }
+    for a in &tv.actors {
+        for &t in &snaps {
+            for (px, py) in actor_footprint(&line, a, t).corners() {
+                take(px, py);
+            }
+        }
+    }
+    if !(x_lo.is_finite() && y_lo.is_finite()) {
+        bail!("top view: no finite positions to draw");
+    }
+    let (x_lo, x_hi) = (x_lo - WORLD_MARGIN_M, x_hi + WORLD_MARGIN_M);
+    let (y_lo, y_hi) = (y_lo - WORLD_MARGIN_M, y_hi + WORLD_MARGIN_M);
+    let plot_w = VIEW_W_PX - VIEW_LEFT_PX - VIEW_RIGHT_PX;
+    let ppm = (plot_w / (x_hi - x_lo)).min(WORLD_MAX_H_PX / (y_hi - y_lo));
+    let (w_px, h_px) = ((x_hi - x_lo) * ppm, (y_hi - y_lo) * ppm);
+    let left = VIEW_LEFT_PX + 0.5 * (plot_w - w_px);
+    let top = LEGEND_H_PX;
+    let total_h = top + h_px + TICKS_H_PX + 8.0;
+    let px = |x: f64, y: f64| (left + (x - x_lo) * ppm, top + (y_hi - y) * ppm);
+
+    h.push_str("<figure>\n");
+    writeln!(
+        h,
+        "<svg viewBox=\"0 0 {} {}\" width=\"{}\" role=\"img\" aria-label=\"world top view\" \
+         font-family=\"system-ui,'DejaVu Sans',Arial,sans-serif\" font-size=\"12\">",
+        fmt_fixed(VIEW_W_PX, 0),
+        fmt_fixed(total_h, 0),
+        fmt_fixed(VIEW_W_PX, 0)
+    )?;
+    legend(h, tv)?;
+    writeln!(
+        h,
+        "<clipPath id=\"mpt-wv-clip\"><rect x=\"{}\" y=\"{}\" width=\"{}\" height=\"{}\"/></clipPath>\
+         <rect x=\"{}\" y=\"{}\" width=\"{}\" height=\"{}\" fill=\"#eef2e8\"/>\
+         <g clip-path=\"url(#mpt-wv-clip)\">",
+        fmt_fixed(left, 1),
+        fmt_fixed(top, 1),
+        fmt_fixed(w_px, 1),
+        fmt_fixed(h_px, 1),
+        fmt_fixed(left, 1),
+        fmt_fixed(top, 1),
+        fmt_fixed(w_px, 1),
+        fmt_fixed(h_px, 1)
+    )?;
+    let bounds = road.boundary_polylines(
+        st_lo - WORLD_ROAD_EXTRA_M,
+        st_hi + WORLD_ROAD_EXTRA_M,
+        WORLD_ROAD_STEP_M,
+    );
+    let to_px = |pl: &[(f64, f64)]| -> Vec<(f64, f64)> {
+        let p: Vec<(f64, f64)> = pl.iter().map(|&(x, y)| px(x, y)).collect();
+        simplify(&p, SIMPLIFY_PX)
+    };
+    if let (Some(right), Some(left_edge)) = (bounds.first(), bounds.last()) {
+        // The road surface: the right edge out, the left edge back.
+        let mut surface: Vec<(f64, f64)> = right.clone();
+        surface.extend(left_edge.iter().rev());
+        writeln!(
+            h,
+            "<polygon points=\"{}\" fill=\"#e4e4e4\"/>",
+            points_attr(&to_px(&surface))
+        )?;
+    }
+    for (i, pl) in bounds.iter().enumerate() {
+        let edge = i == 0 || i + 1 == bounds.len();
+        let style = if edge {
+            "stroke=\"#222\" stroke-width=\"2\"".to_owned()
+        } else {
+            format!(
+                "stroke=\"#555\" stroke-width=\"1.5\" stroke-dasharray=\"{} {}\"",
+                fmt_fixed((3.0 * ppm).max(1.0), 1),
+                fmt_fixed((9.0 * ppm).max(2.0), 1)
+            )
+        };
+        writeln!(
+            h,
+            "<polyline points=\"{}\" fill=\"none\" {style}/>",
+            points_attr(&to_px(pl))
+        )?;
+    }
+    let fade = |k: usize| {
+        if snaps.len() > 1 {
+            0.3 + 0.7 * k as f64 / (snaps.len() - 1) as f64
+        } else {
+            1.0
+        }
+    };
+    for (i, a) in tv.actors.iter().enumerate() {
+        let Paint { fill, stroke, .. } = actor_paint(i);
+        let times: &[f64] = if is_parked(a) { &snaps[..1] } else { &snaps };
+        for (j, &t) in times.iter().enumerate() {
+            let op = if is_parked(a) { 1.0 } else { fade(j) };
+            writeln!(
+                h,
+                "<polygon points=\"{}\" fill=\"{fill}\" fill-opacity=\"{}\" stroke=\"{stroke}\" \
+                 stroke-opacity=\"{}\" stroke-width=\"1\"/>",
+                polygon(&actor_footprint(&line, a, t), px),
+                fmt_fixed(0.75 * op, 2),
+                fmt_fixed(op, 2)
+            )?;
+        }
+    }
+    for (j, &t) in snaps.iter().enumerate() {
+        let x = state_at(&tv.t, &tv.actual, t);
+        let op = fade(j);
+        writeln!(
+            h,
+            "<polygon points=\"{}\" fill=\"{}\" fill-opacity=\"{}\" stroke=\"{}\" \
+             stroke-opacity=\"{}\" stroke-width=\"1\"/>",
+            polygon(&host_footprint(&tv.host, &x), px),
+            HOST_PAINT.fill,
+            fmt_fixed(0.75 * op, 2),
+            HOST_PAINT.stroke,
+            fmt_fixed(op, 2)
+        )?;
+    }
+    for (xs, (_, color, dash), width) in [
+        (&planned, PATH_PLANNED, 1.6),
+        (&tv.nominal, PATH_NOMINAL, 2.0),
+        (&tv.actual, PATH_ACTUAL, 1.4),
+    ] {
+        let pts: Vec<(f64, f64)> = xs.iter().map(|x| px(x[idx::S], x[idx::Y])).collect();
+        if pts.len() > 1 {
+            writeln!(
+                h,
+                "<polyline points=\"{}\" fill=\"none\" stroke=\"{color}\" stroke-width=\"{width}\"{}/>",
+                points_attr(&simplify(&pts, SIMPLIFY_PX)),
+                dash_attr(dash)
+            )?;
+        }
+    }
+    h.push_str("</g>\n");
+    // Frame and a scale bar.
+    writeln!(
+        h,
+        "<rect x=\"{}\" y=\"{}\" width=\"{}\" height=\"{}\" fill=\"none\" stroke=\"#888\"/>",
+        fmt_fixed(left, 1),
+        fmt_fixed(top, 1),
+        fmt_fixed(w_px, 1),
+        fmt_fixed(h_px, 1)
+    )?;
+    let bar = tick_step(x_hi - x_lo, 6.0);
+    let (bx, by) = (left, top + h_px + 14.0);
+    writeln!(
+        h,
+        "<line x1=\"{}\" y1=\"{}\" x2=\"{}\" y2=\"{}\" stroke=\"#333\" stroke-width=\"2\"/>\
+         <text x=\"{}\" y=\"{}\" fill=\"#333\">{} m</text>",
+        fmt_fixed(bx, 1),
+        fmt_fixed(by, 1),
+        fmt_fixed(bx + bar * ppm, 1),
+        fmt_fixed(by, 1),
+        fmt_fixed(bx + bar * ppm + 6.0, 1),
+        fmt_fixed(by + 4.0, 1),
+        fmt_fixed(bar, 0)
+    )?;
+    h.push_str("</svg>\n");
+    let times: Vec<String> = snaps.iter().map(|&t| fmt_fixed(t, 1)).collect();
+    writeln!(
+        h,
+        "<figcaption><b>World top view</b> to true scale (x to the right, y up), fitted to the \
+         driven region: the road edges (solid) and lane lines (dashed) of the curved road, \
+         footprints of the host and the actors at t = {} s, older ones fainter, and the \
+         planned, nominal and actual rear-axle paths.</figcaption>\n</figure>",
+        times.join(", ")
+    )?;
+    Ok(())
 }
