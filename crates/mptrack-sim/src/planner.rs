@@ -1652,6 +1652,36 @@ mod tests {
         assert!(checked > 50, "{checked}");
     }
 
+    /// A trajectory sampled from constant-speed motion is interpolated exactly up to the
+    /// rounding of O(500) m positions.
+    const TRAJECTORY_TOL: f64 = 1e-9;
+
+    #[test]
+    fn a_trajectory_actor_is_planned_around_like_the_lane_actor_it_copies() {
+        let (road, host, actors, p) = evasion();
+        let car = &actors[1];
+        // The car's motion as world samples every 2 s (linear motion: exact interpolation).
+        let traj: Vec<[f64; 5]> = (0..=12)
+            .map(|i| {
+                let t = 2.0 * i as f64;
+                [t, car.s + car.speed * t, car.y, 0.0, car.speed]
+            })
+            .collect();
+        let copy = Actor::with_trajectory("car", traj);
+        let line = crate::road::ReferenceLine::default();
+        for t in [0.0, 0.05, 3.3, 17.9] {
+            let (a, b) = (car.footprint_at(&line, t), copy.footprint_at(&line, t));
+            assert!((a.center.0 - b.center.0).abs() < TRAJECTORY_TOL);
+            assert_eq!((a.center.1, a.heading), (b.center.1, b.heading));
+        }
+        let a = plan(&road, &host, &actors, &p).unwrap();
+        let b = plan(&road, &host, &[actors[0].clone(), copy], &p).unwrap();
+        assert_eq!(a.maneuver, b.maneuver);
+        for (x, y) in a.reference.states().iter().zip(b.reference.states()) {
+            assert!((x - y).abs().max() < TRAJECTORY_TOL * 10.0, "{x} vs {y}");
+        }
+    }
+
     #[test]
     fn validation_names_fields() {
         let (road, host, actors, p) = evasion();

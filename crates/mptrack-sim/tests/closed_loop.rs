@@ -137,6 +137,7 @@ fn shipped_planned_scenarios_are_safe_and_tracked() {
         "evasive_lane_change.toml",
         "slow_lead_lane_change.toml",
         "double_lane_change.toml",
+        "curve_lane_change_r300.toml",
     ] {
         let sc = load(name);
         let res = run(&sc);
@@ -379,4 +380,50 @@ fn own_and_clarabel_backends_give_the_same_log() {
             .max((a.u_cmd - b.u_cmd).amax());
     }
     assert!(worst < BACKEND_LOG_TOL, "logs differ by {worst}");
+}
+
+/// Lateral offset of the plant from the target lane centre at the end of the curved lane
+/// change: the tracking errors of the run are centimetres (its lateral maximum is bounded by
+/// `LAT_MAX_TARGET`).
+const CURVE_END_OFFSET_TOL: f64 = LAT_MAX_TARGET;
+
+#[test]
+fn lane_change_in_an_r300_curve_finds_the_gap_and_is_tracked() {
+    use mptrack_sim::planner::Maneuver;
+    use mptrack_sim::road::Road;
+    let sc = load("curve_lane_change_r300.toml");
+    let plan = sc.plan().unwrap().unwrap();
+    let Maneuver::LaneChange {
+        from: 0,
+        to: 1,
+        start,
+        ..
+    } = plan.maneuver
+    else {
+        panic!("expected a change to lane 1, got {}", plan.maneuver);
+    };
+    // The car passing on the left blocks an immediate change.
+    assert!(start > 0.0, "{}", plan.maneuver);
+    let res = run(&sc);
+    let m = &res.metrics;
+    assert_eq!(m.qp.failures, 0);
+    assert!(
+        m.rms.lat <= CURVE_LAT_RMS_TARGET,
+        "lateral RMS {}",
+        m.rms.lat
+    );
+    let safety = sc.safety(&res.log).unwrap();
+    assert!(!safety.overlap, "{safety:?}");
+    for (actor, d) in &safety.min_distance {
+        assert!(*d >= sc.planner.safety_margin, "{actor} at {d} m");
+    }
+    // The run ends in the centre of lane 1, in the curve.
+    let road = Road::new(sc.road.as_ref().unwrap()).unwrap();
+    let last = res.log.last().unwrap().plant;
+    let (s, y) = road.line.to_frenet(last[idx::S], last[idx::Y]);
+    assert!(road.line.curvature_at(s) > 0.0, "left the curve at s = {s}");
+    assert!(
+        (y - road.lane_center(1)).abs() < CURVE_END_OFFSET_TOL,
+        "y = {y}"
+    );
 }

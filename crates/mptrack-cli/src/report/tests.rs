@@ -312,3 +312,69 @@ fn report_writes_file() {
     let text = std::fs::read_to_string(&path).expect("read");
     assert!(text.contains("</html>"));
 }
+
+/// The synthetic run on a left curve of R = 300 m: every state mapped from the road frame
+/// to the world; an actor with a given trajectory added.
+fn synthetic_curved() -> ReportInput {
+    use mptrack_sim::road::RoadSegment;
+    let mut input = synthetic(15.0, full_summary());
+    let tv = input.top_view.as_mut().unwrap();
+    tv.road.segments = vec![
+        RoadSegment::line(20.0),
+        RoadSegment::arc(500.0, 1.0 / 300.0),
+    ];
+    let line = tv.road.reference_line();
+    let to_world = |x: &State| {
+        let (px, py, th) = line.pose_to_world(x[idx::S], x[idx::Y], x[idx::THETA]);
+        let mut w = *x;
+        w[idx::S] = px;
+        w[idx::Y] = py;
+        w[idx::THETA] = th;
+        w
+    };
+    tv.actual = tv.actual.iter().map(to_world).collect();
+    tv.nominal = tv.nominal.iter().map(to_world).collect();
+    tv.planned = tv.planned.iter().map(to_world).collect();
+    tv.actors.push(Actor::with_trajectory(
+        "walker",
+        vec![[0.0, 60.0, 20.0, -1.5, 1.0], [15.0, 61.0, 5.0, -1.5, 1.0]],
+    ));
+    input
+}
+
+/// Straightening maps the world back to the road frame through the Frenet projection,
+/// exact to ~1e-9 m on O(300) m coordinates.
+const STRAIGHTEN_TOL: f64 = 1e-7;
+
+#[test]
+fn report_draws_a_curved_road_in_the_world_and_straightened() {
+    let input = synthetic_curved();
+    let html = render_report(&input).expect("report");
+    assert!(html.contains("aria-label=\"world top view\""));
+    assert!(html.contains("aria-label=\"top view\""));
+    assert!(html.contains("The road is curved"));
+    assert!(html.contains("given trajectory of 2 rows"));
+    // The straightened scene is the synthetic straight one again.
+    let tv = input.top_view.as_ref().unwrap();
+    let st = super::scene::straightened(tv);
+    let straight = synthetic(15.0, full_summary());
+    let orig = straight.top_view.as_ref().unwrap();
+    assert!(st.road.is_default_geometry());
+    for (a, b) in st.actual.iter().zip(&orig.actual) {
+        for i in [idx::S, idx::Y, idx::THETA] {
+            assert!(
+                (a[i] - b[i]).abs() < STRAIGHTEN_TOL,
+                "{i}: {} vs {}",
+                a[i],
+                b[i]
+            );
+        }
+    }
+    // The moving car becomes a road-frame trajectory; the parked van stays as it is.
+    assert!(st.actors[0].trajectory.is_empty());
+    assert!(!st.actors[1].trajectory.is_empty());
+    // The animation data carries the trajectory actors' own samples.
+    let data = anim_data(&st);
+    let n = data["t"].as_array().unwrap().len();
+    assert_eq!(data["actors"][1]["cx"].as_array().unwrap().len(), n);
+}
