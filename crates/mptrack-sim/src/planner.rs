@@ -731,7 +731,7 @@ impl CurveSpeed {
             return f64::INFINITY;
         }
         let u = (s - self.s0) / self.ds;
-        if !(u > 0.0) {
+        if u.is_nan() || u <= 0.0 {
             return self.v[0];
         }
         let i = u.floor() as usize;

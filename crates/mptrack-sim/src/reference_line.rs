@@ -472,7 +472,7 @@ impl ReferenceLine {
             let tt = t0.0 * t1.0 + t0.1 * t1.1;
             let disc = vt * vt + 2.0 * (1.0 - tt) * vv;
             let den = vt + disc.max(0.0).sqrt();
-            if !(den > 0.0) {
+            if den.is_nan() || den <= 0.0 {
                 return Err(SettingsError::new(
                     format!("road.points[{}]", index[i + 1]),
                     "the polyline doubles back here",
@@ -801,7 +801,7 @@ mod tests {
                 fact *= k as f64;
                 zk *= z;
             }
-            let term = zk / fact * u.powi(2 * k as i32 + 1) / (2 * k + 1) as f64;
+            let term = zk / fact * u.powi(2 * k + 1) / (2 * k + 1) as f64;
             match k % 4 {
                 0 => c += term,
                 1 => s += term,

@@ -586,7 +586,7 @@ impl Actor {
                     SettingsError::new(e.field, format!("({}) {}", COLUMNS[c], e.message))
                 })?;
             }
-            if r > 0 && !(row[0] > self.trajectory[r - 1][0]) {
+            if r > 0 && row[0] <= self.trajectory[r - 1][0] {
                 return Err(SettingsError::new(
                     format!("actors[{index}].trajectory[{r}][0]"),
                     format!(
@@ -626,7 +626,7 @@ impl Actor {
         if tr.is_empty() {
             return [f64::NAN; 4];
         }
-        if !(t > tr[0][0]) {
+        if t.is_nan() || t <= tr[0][0] {
             return row(&tr[0]);
         }
         let last = tr[tr.len() - 1];
@@ -655,7 +655,7 @@ impl Actor {
             for _ in 0..ACTOR_NEWTON_ITERATIONS {
                 let g = (s - self.s) - ybar * (line.heading_at(s) - phi0) - along;
                 let dg = 1.0 - ybar * line.curvature_at(s);
-                if !(dg > 0.0) {
+                if dg.is_nan() || dg <= 0.0 {
                     break;
                 }
                 s -= g / dg;

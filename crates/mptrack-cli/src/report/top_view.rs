@@ -539,22 +539,6 @@ fn legend(h: &mut String, tv: &TopView) -> anyhow::Result<()> {
     Ok(())
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn report_simplify_keeps_corners_and_drops_collinear_points() {
-        let line: Vec<(f64, f64)> = (0..=10).map(|k| (k as f64, 0.0)).collect();
-        assert_eq!(simplify(&line, 0.25), vec![(0.0, 0.0), (10.0, 0.0)]);
-        let corner = [(0.0, 0.0), (1.0, 0.0), (2.0, 0.0), (2.0, 1.0), (2.0, 2.0)];
-        assert_eq!(
-            simplify(&corner, 0.25),
-            vec![(0.0, 0.0), (2.0, 0.0), (2.0, 2.0)]
-        );
-    }
-}
-
 /// Largest height of the world overview's drawing, px (a tall region is scaled down).
 const WORLD_MAX_H_PX: f64 = 760.0;
 /// Margin around the driven region in the world overview (m).
@@ -782,4 +766,20 @@ pub(super) fn world_view(h: &mut String, tv: &TopView) -> anyhow::Result<()> {
         times.join(", ")
     )?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn report_simplify_keeps_corners_and_drops_collinear_points() {
+        let line: Vec<(f64, f64)> = (0..=10).map(|k| (k as f64, 0.0)).collect();
+        assert_eq!(simplify(&line, 0.25), vec![(0.0, 0.0), (10.0, 0.0)]);
+        let corner = [(0.0, 0.0), (1.0, 0.0), (2.0, 0.0), (2.0, 1.0), (2.0, 2.0)];
+        assert_eq!(
+            simplify(&corner, 0.25),
+            vec![(0.0, 0.0), (2.0, 0.0), (2.0, 2.0)]
+        );
+    }
 }
