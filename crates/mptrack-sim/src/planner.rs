@@ -1652,6 +1652,40 @@ mod tests {
         assert!(checked > 50, "{checked}");
     }
 
+    /// Points on a circle make the circle (module doc of `reference_line`); the plans on the
+    /// two descriptions of the road differ by the rounding of the biarc construction over
+    /// ~100 arcs, far below a millimetre.
+    const POLYLINE_PLAN_TOL: f64 = 1e-6;
+
+    #[test]
+    fn a_polyline_road_plans_like_the_segments_it_samples() {
+        let r = 300.0;
+        let (seg_road, host, actors, p) = curve_scene(1.0 / r);
+        let line = seg_road.reference_line();
+        // The arc part sampled every 5 m; the road before it given as a straight start.
+        let pts: Vec<[f64; 2]> = (0..=180)
+            .map(|i| {
+                let (x, y) = line.to_world(90.0 + 5.0 * i as f64, 0.0);
+                [x, y]
+            })
+            .collect();
+        let poly_road = RoadParams {
+            segments: Vec::new(),
+            points: pts,
+            ..seg_road.clone()
+        };
+        // The host and the actor moved to the polyline's stations (it starts at s = 90).
+        let host2 = HostParams::new([host.state[0] + 10.0, 1.75, 0.0, 25.0]);
+        let seg_host = HostParams::new([host.state[0] + 100.0, 1.75, 0.0, 25.0]);
+        let shift = |a: &Actor, ds: f64| Actor::new(a.name.clone(), a.s + ds, a.y, a.speed);
+        let a = plan(&seg_road, &seg_host, &[shift(&actors[0], 100.0)], &p).unwrap();
+        let b = plan(&poly_road, &host2, &[shift(&actors[0], 10.0)], &p).unwrap();
+        assert_eq!(a.maneuver, b.maneuver);
+        for (x, y) in a.reference.states().iter().zip(b.reference.states()) {
+            assert!((x - y).abs().max() < POLYLINE_PLAN_TOL, "{x} vs {y}");
+        }
+    }
+
     /// A trajectory sampled from constant-speed motion is interpolated exactly up to the
     /// rounding of O(500) m positions.
     const TRAJECTORY_TOL: f64 = 1e-9;

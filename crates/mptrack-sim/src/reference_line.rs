@@ -321,7 +321,13 @@ pub struct ReferenceLine {
     end: (f64, f64, f64),
     pieces: Vec<Piece>,
     length: f64,
+    /// Runs of `CHUNK` consecutive pieces for the projection: `(first piece, start x, start
+    /// y, length)`; every point of a run is within its length of its start.
+    chunks: Vec<(usize, f64, f64, f64)>,
 }
+
+/// Pieces per run of the projection's two-level search.
+const CHUNK: usize = 16;
 
 impl Default for ReferenceLine {
     fn default() -> Self {
@@ -338,6 +344,7 @@ impl ReferenceLine {
             end: origin,
             pieces: Vec::new(),
             length: 0.0,
+            chunks: Vec::new(),
         }
     }
 
@@ -381,6 +388,7 @@ impl ReferenceLine {
         for (i, &(l, k0, k1)) in spans.iter().enumerate() {
             line.push(l, k0, k1, i);
         }
+        line.build_chunks();
         Ok(line)
     }
 
@@ -486,7 +494,36 @@ impl ReferenceLine {
             line.push_arc_to(joint, i);
             line.push_arc_to(p1, i);
         }
+        line.build_chunks();
         Ok(line)
+    }
+
+    fn build_chunks(&mut self) {
+        self.chunks = self
+            .pieces
+            .chunks(CHUNK)
+            .enumerate()
+            .map(|(c, run)| {
+                let len = run.iter().map(|p| p.len).sum::<f64>();
+                (c * CHUNK, run[0].x0, run[0].y0, len)
+            })
+            .collect();
+    }
+
+    /// Projects `p` on the pieces of run `c`, keeping the best `(s, d2)`.
+    fn project_chunk(&self, c: usize, p: (f64, f64), best: &mut (f64, f64)) {
+        let first = self.chunks[c].0;
+        let last = (first + CHUNK).min(self.pieces.len());
+        for pc in &self.pieces[first..last] {
+            let lb = (p.0 - pc.x0).hypot(p.1 - pc.y0) - pc.len;
+            if lb > 0.0 && lb * lb >= best.1 {
+                continue;
+            }
+            let (u, d2) = pc.project(p);
+            if d2 < best.1 {
+                *best = (pc.s0 + u, d2);
+            }
+        }
     }
 
     /// Appends an arc from the end pose through `target` (a zero-length arc is skipped).
@@ -667,19 +704,30 @@ impl ReferenceLine {
             best_s = self.length + u;
             best_d2 = off * off;
         }
-        for pc in &self.pieces {
-            // The piece lies within len / 2 of its start-end midpoint's neighbourhood: a
-            // lower bound of the distance by the circle of radius len around its start.
-            let lb = (x - pc.x0).hypot(y - pc.y0) - pc.len;
-            if lb > 0.0 && lb * lb >= best_d2 {
-                continue;
-            }
-            let (u, d2) = pc.project(p);
-            if d2 < best_d2 {
-                best_d2 = d2;
-                best_s = pc.s0 + u;
+        // Every point of a piece (or run of pieces) lies within its length of its start: a
+        // lower bound of the distance. The run whose start is nearest is searched first, so
+        // that the bound prunes most of the others.
+        let mut best = (best_s, best_d2);
+        let nearest = (0..self.chunks.len())
+            .min_by(|&a, &b| {
+                let d = |c: usize| (x - self.chunks[c].1).hypot(y - self.chunks[c].2);
+                d(a).total_cmp(&d(b))
+            })
+            .unwrap_or(0);
+        for c in [nearest.saturating_sub(1), nearest, nearest + 1] {
+            if c < self.chunks.len() {
+                self.project_chunk(c, p, &mut best);
             }
         }
+        for c in 0..self.chunks.len() {
+            let (_, cx, cy, len) = self.chunks[c];
+            let lb = (x - cx).hypot(y - cy) - len;
+            if (lb > 0.0 && lb * lb >= best.1) || c + 1 >= nearest && c <= nearest + 1 {
+                continue;
+            }
+            self.project_chunk(c, p, &mut best);
+        }
+        let best_s = best.0;
         let (rx, ry, phi) = self.pose_at(best_s);
         let (sp, cp) = phi.sin_cos();
         (best_s, cp * (y - ry) - sp * (x - rx))

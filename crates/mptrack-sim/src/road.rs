@@ -77,7 +77,9 @@
 //! g_lead   = max(0, s_lo,j - s_hi,host)        g_follow = max(0, s_lo,host - s_hi,j)
 //! ```
 //!
-//! and the time headway of the host at speed `v` to its nearest leader is
+//! (station differences along the reference line: at offset `y` on a curve they are
+//! `1 / (1 - kappa y)` times the distance along the lane, 1.8 % more at `y = 5.25` m on
+//! R = 300 m) and the time headway of the host at speed `v` to its nearest leader is
 //!
 //! ```text
 //! h = g_lead / v   (s),   h = +inf when no actor leads or v < SPEED_EPS
@@ -708,8 +710,9 @@ pub fn validate_actors(actors: &[Actor]) -> Result<(), SettingsError> {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct HostParams {
-    /// Initial `[s, y, theta, v]` of the rear axle (m, m, rad, m/s), as in the model of
-    /// eq. 2. Required.
+    /// Initial `[s, y, theta, v]` of the rear axle (m, m, rad, m/s) in the road frame
+    /// (station, offset, heading relative to the road; on the default straight road the
+    /// world pose of the model of eq. 2). Required.
     pub state: [f64; 4],
     /// Length bumper to bumper (m). Default 4.8.
     #[serde(default = "default_length")]
@@ -773,7 +776,8 @@ impl HostParams {
         Ok(())
     }
 
-    /// The initial full model state `[s, y, theta, 0, v, 0]`.
+    /// The initial full model state `[s, y, theta, 0, v, 0]` taken as a world pose (right
+    /// on the default straight road; on any road use [`Road::host_initial_state`]).
     pub fn initial_state(&self) -> State {
         let [s, y, theta, v] = self.state;
         State::new(s, y, theta, 0.0, v, 0.0)

@@ -433,6 +433,47 @@ mod tests {
         );
     }
 
+    fn curve_file() -> String {
+        include_str!("../../../scenarios/curve_lane_change_r300.toml").to_owned()
+    }
+
+    #[test]
+    fn road_geometry_errors_name_the_field() {
+        let bad = curve_file().replace(
+            "{ arc = 900.0, curvature = 0.0033333333333333335 }",
+            "{ arc = 900.0, curvature = nan }",
+        );
+        let e = Scenario::from_toml_str(&bad).unwrap_err();
+        assert!(e.to_string().contains("road.segments[2].curvature"), "{e}");
+        let bad = curve_file().replace("{ line = 30.0 }", "{ line = 0.0 }");
+        let e = Scenario::from_toml_str(&bad).unwrap_err();
+        assert!(e.to_string().contains("road.segments[0].line"), "{e}");
+        let bad = curve_file().replace("{ line = 30.0 }", "{ line = 30.0, arc = 1.0 }");
+        let e = Scenario::from_toml_str(&bad).unwrap_err();
+        assert!(e.to_string().contains("road.segments[0]"), "{e}");
+        let bad = curve_file().replace(
+            "s = 165.0",
+            "trajectory = [[0.0, 1.0, 2.0, 0.0, 1.0]]\ns = 165.0",
+        );
+        let s = Scenario::from_toml_str(&bad).unwrap();
+        match s.plan().unwrap() {
+            Err(crate::planner::PlanError::Settings(e)) => assert_eq!(e.field, "actors[0].s"),
+            other => panic!("{other:?}"),
+        }
+    }
+
+    #[test]
+    fn curved_scenario_round_trips_through_toml() {
+        let s = Scenario::from_toml_str(&curve_file()).unwrap();
+        let text = toml::to_string(&s).unwrap();
+        assert_eq!(Scenario::from_toml_str(&text).unwrap(), s);
+        // The host starts at the world pose of its road-frame state.
+        let x0 = s.closed_loop_settings().simulation.initial_state.unwrap();
+        let line = s.road.as_ref().unwrap().reference_line();
+        let (x, y, th) = line.pose_to_world(100.0, 1.75, 0.0);
+        assert_eq!((x0[0], x0[1], x0[2]), (x, y, th));
+    }
+
     #[test]
     fn paper_scenario_round_trips_through_toml() {
         let s = Scenario::paper_trajectory_optimization();
