@@ -231,3 +231,54 @@ fn reference_rows_are_capped() {
     let e = Reference::new(t, vec![State::zeros(); n]).unwrap_err();
     assert!(e.to_string().contains("at most"), "{e}");
 }
+
+#[test]
+fn road_geometry_and_trajectory_caps() {
+    use mptrack_sim::reference_line::{self, ReferenceLine, RoadSegment};
+    // A polyline of MAX_POINTS points along a gentle wave, and one point more.
+    let wave = |n: usize| -> Vec<(f64, f64)> {
+        (0..n)
+            .map(|i| (i as f64, 0.5 * (i as f64 * 0.01).sin()))
+            .collect()
+    };
+    edge(
+        "road.points",
+        ReferenceLine::from_points(&wave(reference_line::MAX_POINTS)).map(|_| ()),
+        ReferenceLine::from_points(&wave(reference_line::MAX_POINTS + 1)).map(|_| ()),
+    );
+    let segments = |n: usize| {
+        RoadParams {
+            segments: vec![RoadSegment::line(1.0); n],
+            ..Default::default()
+        }
+        .validate()
+    };
+    edge(
+        "road.segments",
+        segments(reference_line::MAX_SEGMENTS),
+        segments(reference_line::MAX_SEGMENTS + 1),
+    );
+    let curvature = |k: f64| {
+        RoadParams {
+            lanes: 1,
+            lane_width: 1.0,
+            segments: vec![RoadSegment::arc(1.0, k)],
+            ..Default::default()
+        }
+        .validate()
+    };
+    edge(
+        "road.segments[0].curvature",
+        curvature(reference_line::MAX_CURVATURE),
+        curvature(reference_line::MAX_CURVATURE * BEYOND),
+    );
+    let rows = |n: usize| {
+        let traj: Vec<[f64; 5]> = (0..n).map(|i| [i as f64, 0.0, 1.75, 0.0, 0.0]).collect();
+        Actor::with_trajectory("a", traj).validate(0)
+    };
+    edge(
+        "actors[0].trajectory",
+        rows(road::MAX_TRAJECTORY_SAMPLES),
+        rows(road::MAX_TRAJECTORY_SAMPLES + 1),
+    );
+}
