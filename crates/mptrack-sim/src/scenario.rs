@@ -181,6 +181,9 @@ impl Scenario {
             }
             _ => {}
         }
+        if let Some(r) = &self.road {
+            r.validate()?;
+        }
         if !self.actors.is_empty() && self.road.is_none() {
             return Err(SettingsError::new(
                 "actors",
@@ -297,9 +300,10 @@ impl Scenario {
     pub fn closed_loop_settings(&self) -> ClosedLoopSettings {
         let mut simulation = self.simulation.clone();
         if simulation.initial_state.is_none()
-            && let Some(h) = &self.host
+            && let (Some(h), Some(r)) = (&self.host, &self.road)
         {
-            simulation.initial_state = Some(h.initial_state().into());
+            let x0 = crate::road::Road::from_validated(r).host_initial_state(h);
+            simulation.initial_state = Some(x0.into());
         }
         ClosedLoopSettings {
             vehicle: self.vehicle,
@@ -372,6 +376,7 @@ impl Scenario {
                 lanes: 2,
                 lane_width: 3.5,
                 speed_limit: 27.0,
+                ..RoadParams::default()
             }),
             host: Some(host),
             actors: vec![van, car],
@@ -440,6 +445,47 @@ mod tests {
             Scenario::from_toml_str(text).unwrap(),
             Scenario::paper_trajectory_optimization()
         );
+    }
+
+    fn curve_file() -> String {
+        include_str!("../../../scenarios/curve_lane_change_r300.toml").to_owned()
+    }
+
+    #[test]
+    fn road_geometry_errors_name_the_field() {
+        let bad = curve_file().replace(
+            "{ arc = 900.0, curvature = 0.0033333333333333335 }",
+            "{ arc = 900.0, curvature = nan }",
+        );
+        let e = Scenario::from_toml_str(&bad).unwrap_err();
+        assert!(e.to_string().contains("road.segments[2].curvature"), "{e}");
+        let bad = curve_file().replace("{ line = 30.0 }", "{ line = 0.0 }");
+        let e = Scenario::from_toml_str(&bad).unwrap_err();
+        assert!(e.to_string().contains("road.segments[0].line"), "{e}");
+        let bad = curve_file().replace("{ line = 30.0 }", "{ line = 30.0, arc = 1.0 }");
+        let e = Scenario::from_toml_str(&bad).unwrap_err();
+        assert!(e.to_string().contains("road.segments[0]"), "{e}");
+        let bad = curve_file().replace(
+            "s = 165.0",
+            "trajectory = [[0.0, 1.0, 2.0, 0.0, 1.0]]\ns = 165.0",
+        );
+        let s = Scenario::from_toml_str(&bad).unwrap();
+        match s.plan().unwrap() {
+            Err(crate::planner::PlanError::Settings(e)) => assert_eq!(e.field, "actors[0].s"),
+            other => panic!("{other:?}"),
+        }
+    }
+
+    #[test]
+    fn curved_scenario_round_trips_through_toml() {
+        let s = Scenario::from_toml_str(&curve_file()).unwrap();
+        let text = toml::to_string(&s).unwrap();
+        assert_eq!(Scenario::from_toml_str(&text).unwrap(), s);
+        // The host starts at the world pose of its road-frame state.
+        let x0 = s.closed_loop_settings().simulation.initial_state.unwrap();
+        let line = s.road.as_ref().unwrap().reference_line();
+        let (x, y, th) = line.pose_to_world(100.0, 1.75, 0.0);
+        assert_eq!((x0[0], x0[1], x0[2]), (x, y, th));
     }
 
     #[test]
