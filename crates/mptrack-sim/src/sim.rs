@@ -102,6 +102,24 @@ pub struct LogRow {
     pub err: PathErrors,
     /// Whether the command was clipped.
     pub saturated: bool,
+    /// What the controller did in this step, with its cause.
+    pub status: StepStatus,
+    /// The trajectory optimization's report, if a QP was solved in this step.
+    pub qp: Option<QpReport>,
+    /// Whether the optimizer's initial state was reset to the measured state.
+    pub reset: bool,
+}
+
+/// What a QP solve of one step reported, without its wall-clock time (that is in
+/// [`SimResult::solve_time_us`], so that logs of the same seed stay bit-identical).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct QpReport {
+    /// Outcome.
+    pub status: mptrack::qp::SolveStatus,
+    /// Solver iterations.
+    pub iterations: usize,
+    /// Objective at the returned point.
+    pub objective: f64,
 }
 
 /// Number of columns of a log row ([`LOG_COLUMNS`]).
@@ -288,6 +306,9 @@ pub struct SimResult {
     pub log: Vec<LogRow>,
     /// Metrics.
     pub metrics: Metrics,
+    /// Build + solve time of the trajectory optimization \[us\] per log row, `None` in
+    /// the rows where no QP was solved (wall clock: differs between runs).
+    pub solve_time_us: Vec<Option<f64>>,
     /// Wall-clock time of the run.
     pub wall_time: Duration,
 }
@@ -312,6 +333,7 @@ pub fn run(
     let mut log = Vec::with_capacity(steps);
     let mut solve_us = Vec::new();
     let mut lqr_us = Vec::new();
+    let mut step_solve_us = Vec::with_capacity(steps);
     let mut m = Metrics::default();
     let start = Instant::now();
     for k in 0..steps {
@@ -332,6 +354,7 @@ pub fn run(
             m.qp.solves += 1;
             m.qp.failures += 1;
         }
+        step_solve_us.push(out.solve.map(|i| i.solve_time.as_secs_f64() * 1e6));
         if let Some(d) = out.lqr_time {
             lqr_us.push(d.as_secs_f64() * 1e6);
         }
@@ -354,6 +377,13 @@ pub fn run(
             u_cmd: out.u_cmd,
             err: mptrack::reference::path_errors(&r, &x),
             saturated: out.saturated,
+            status: out.status,
+            qp: out.solve.map(|i| QpReport {
+                status: i.status,
+                iterations: i.iterations,
+                objective: i.objective,
+            }),
+            reset: out.reset,
         });
         plant.advance(&faults.actuation(t, out.u_cmd), dt);
         if k % 50 == 0 {
@@ -409,6 +439,7 @@ pub fn run(
     SimResult {
         log,
         metrics: m,
+        solve_time_us: step_solve_us,
         wall_time: wall,
     }
 }
@@ -651,6 +682,9 @@ mod tests {
                 speed: 10.0,
             },
             saturated: false,
+            status: StepStatus::Solved,
+            qp: None,
+            reset: false,
         };
         let v = row.values();
         let at = |name: &str| v[LOG_COLUMNS.iter().position(|c| *c == name).unwrap()];
