@@ -5,6 +5,7 @@
 mod bench;
 mod compare;
 mod io;
+mod mcap_log;
 mod model_check;
 mod optimize;
 mod plot;
@@ -156,6 +157,9 @@ enum Command {
         /// Also run every scheme (as `compare` does) and print and save one table.
         #[arg(long)]
         compare: bool,
+        /// Also write the run as DIR/run.mcap for Foxglove (docs/foxglove.md).
+        #[arg(long)]
+        mcap: bool,
     },
     /// Every scheme (the paper's three and the baselines) on the same scenario, plant and
     /// seed: one table in compare.csv, compare.json and compare.md.
@@ -243,6 +247,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         solver: None,
         reference: None,
         compare: false,
+        mcap: false,
     });
     match command {
         Command::Optimize {
@@ -293,6 +298,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             solver,
             reference,
             compare,
+            mcap,
         } => {
             let ls = io::scenario_or(scenario.as_deref(), Scenario::evasive_lane_change)?;
             run::run(
@@ -303,6 +309,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                     solver: solver.map(Into::into),
                     compare,
                     reference,
+                    mcap,
                 },
             )
         }

@@ -29,6 +29,8 @@ pub struct RunOptions {
     pub compare: bool,
     /// Reference CSV overriding the scenario's.
     pub reference: Option<PathBuf>,
+    /// Also write the run as MCAP for Foxglove ([`crate::mcap_log`]).
+    pub mcap: bool,
 }
 
 /// A closed-loop run ready to go: settings and reference.
@@ -128,6 +130,17 @@ pub fn run(ls: &LoadedScenario, o: &RunOptions) -> Result<()> {
     }
     let (cl, res) = simulate(&p, &ls.origin, true)?;
     write_log(&o.out.join("log.csv"), &res)?;
+    if o.mcap {
+        let path = o.out.join(crate::mcap_log::FILE_NAME);
+        let w = crate::mcap_log::write(&path, &ls.scenario, &p.settings, &res)?;
+        println!(
+            "wrote {} ({} messages, {:.2} MB, {:.0} ms)",
+            path.display(),
+            w.messages,
+            w.bytes as f64 / 1e6,
+            w.elapsed.as_secs_f64() * 1e3
+        );
+    }
     let summary = RunSummary::new(&ls.scenario, &res);
     io::write_json(
         &o.out.join("metrics.json"),
