@@ -5,7 +5,10 @@
 #   2. a venv in target/pyenv (python3.11 if present, else python3) with the tools pinned in
 #      scripts/python-requirements.txt
 #   3. the wheel, built by maturin and installed into the venv
-#   4. pytest on crates/mptrack-py/tests, and examples/python/closed_loop.py (headless)
+#   4. Foxglove's official JSON schemas: the npm package @foxglove/schemas at a pinned
+#      version and checksum, unpacked into target/foxglove-schemas (never committed), for
+#      the run.mcap test
+#   5. pytest on crates/mptrack-py/tests, and examples/python/closed_loop.py (headless)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 ROOT=$PWD
@@ -33,6 +36,31 @@ rm -rf "$WHEELS"
     --interpreter "$VENV/bin/python"
 "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check --force-reinstall \
     --no-deps "$WHEELS"/mptrack-*.whl
+
+# Node.js and npm unpack @foxglove/schemas: its JSON schemas are a JavaScript module, one
+# export per type, written out here as `<title>.json` (foxglove.SceneUpdate.json, ...).
+FOXGLOVE_SCHEMAS_VERSION=2.1.0
+FOXGLOVE_SCHEMAS_SHA256=c6d2746e10bbb451a680307b6e5ec3b186de3263df2a41869a7757b3042fcbf0
+FGS=$TARGET/foxglove-schemas/$FOXGLOVE_SCHEMAS_VERSION
+echo "== Foxglove's JSON schemas (@foxglove/schemas@$FOXGLOVE_SCHEMAS_VERSION) in $FGS"
+if [ ! -f "$FGS/.done" ]; then
+    for tool in npm node; do
+        command -v "$tool" >/dev/null || { echo "$tool is needed for the run.mcap test" >&2; exit 1; }
+    done
+    rm -rf "$FGS"
+    mkdir -p "$FGS/json"
+    TGZ=$(cd "$FGS" && npm pack --silent "@foxglove/schemas@$FOXGLOVE_SCHEMAS_VERSION")
+    echo "$FOXGLOVE_SCHEMAS_SHA256  $FGS/$TGZ" | sha256sum --check --quiet
+    tar -xzf "$FGS/$TGZ" -C "$FGS"
+    node -e '
+        const fs = require("fs");
+        const [index, out] = process.argv.slice(1);
+        for (const s of Object.values(require(index))) {
+            fs.writeFileSync(`${out}/${s.title}.json`, JSON.stringify(s));
+        }' "$FGS/package/dist/jsonschema/index.js" "$FGS/json"
+    touch "$FGS/.done"
+fi
+export FOXGLOVE_SCHEMAS=$FGS/json
 
 echo "== pytest"
 # The tests compare against the binary: build it (a no-op after cargo test).
