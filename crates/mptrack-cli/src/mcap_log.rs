@@ -102,8 +102,6 @@ pub fn write(
         .into_inner()
         .map_err(|e| e.into_error())
         .with_context(|| format!("writing {}", path.display()))?;
-    file.sync_all()
-        .with_context(|| format!("writing {}", path.display()))?;
     let bytes = file.metadata().map(|m| m.len()).unwrap_or(0);
     Ok(Written {
         bytes,

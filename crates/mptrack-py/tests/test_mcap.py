@@ -21,7 +21,6 @@ from conftest import SCENARIOS, read_csv
 # A 3 s run: long enough for every rate of the log to publish several times
 # (the static topics every 1 s, the trails every 0.1 s).
 DURATION = 3.0
-FEEDBACK_DT = 0.02  # [s], the evasive lane change's feedback step (50 Hz)
 
 PER_STEP = [
     "/mptrack/scene/vehicles",
@@ -89,8 +88,13 @@ def test_channels_counts_and_times(run_dir):
         last[channel.topic] = message.log_time
     for topic in PER_STEP:
         assert counts[topic] == rows, topic
-    trail = round(0.1 / FEEDBACK_DT)
-    static = round(1.0 / FEEDBACK_DT)
+    with open(run_dir / "run.mcap", "rb") as f:
+        (meta,) = [m for m in make_reader(f).iter_metadata() if m.name == "mptrack.run"]
+    dt = float(meta.metadata["feedback_dt_s"])
+    # Periods of 0.1 s (trails) and 1 s (static content), in feedback steps.
+    trail = max(1, round(0.1 / dt))
+    static = max(1, round(1.0 / dt))
+    assert (trail, static) == (5, 50)  # the evasive lane change's 50 Hz feedback
     assert counts["/mptrack/path/actual"] == -(-rows // trail)
     assert counts["/mptrack/scene/road"] == -(-rows // static)
     assert sum(counts.values()) == summary.statistics.message_count
