@@ -31,7 +31,7 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result};
 use mptrack::control::StepStatus;
 use mptrack::model::{State, idx};
-use mptrack_sim::road::{HostParams, RoadParams};
+use mptrack_sim::road::{HostParams, ReferenceLine};
 use mptrack_sim::scenario::Scenario;
 use mptrack_sim::sim::{ClosedLoopSettings, LOG_COLUMNS, LogRow, SimResult};
 use serde::Serialize;
@@ -66,8 +66,11 @@ pub const TRAIL_PERIOD: f64 = 0.1;
 /// Period of the messages that do not change (road, reference) \[s\].
 pub const STATIC_PERIOD: f64 = 1.0;
 
-/// How far the drawn road reaches beyond the first and last `s` of the run \[m\].
+/// How far the drawn road reaches beyond the first and last station of the run \[m\].
 const ROAD_MARGIN: f64 = 50.0;
+/// Sampling step of the road lines along the reference line \[m\]: a chord of 2 m is
+/// `R - sqrt(R^2 - 1)` = 5 mm off an arc of radius `R` = 100 m.
+const ROAD_STEP: f64 = 2.0;
 /// Height of the vehicle boxes \[m\] (the scenario gives only length and width).
 const VEHICLE_HEIGHT: f64 = 1.5;
 /// Height of the paths above the road plane \[m\], so they are drawn over the lane lines.
@@ -155,7 +158,11 @@ pub fn write_to<W: Write + Seek>(
     let t0 = log_rows.first().map_or(0.0, |r| r.t);
     write_metadata(&mut log.w, scenario, settings, t0)?;
 
-    let mut road_ch = scenario.road.map(|_| log.channel(TOPIC_ROAD)).transpose()?;
+    let mut road_ch = scenario
+        .road
+        .as_ref()
+        .map(|_| log.channel(TOPIC_ROAD))
+        .transpose()?;
     let mut vehicles_ch = log.channel(TOPIC_VEHICLES)?;
     let mut tf_ch = log.channel(TOPIC_TF)?;
     let mut ref_ch = log.channel(TOPIC_REFERENCE)?;
@@ -173,9 +180,13 @@ pub fn write_to<W: Write + Seek>(
     let host = scenario
         .host
         .unwrap_or_else(|| HostParams::new([0.0, 0.0, 0.0, 0.0]));
-    let road_lines = scenario.road.map(|road| {
-        let (s_lo, s_hi) = s_range(log_rows);
-        road_polylines(&road, s_lo - ROAD_MARGIN, s_hi + ROAD_MARGIN)
+    let line = scenario
+        .road
+        .as_ref()
+        .map_or_else(ReferenceLine::default, |r| r.reference_line());
+    let road_lines = scenario.road.as_ref().map(|road| {
+        let (s_lo, s_hi) = station_range(&line, log_rows);
+        road.boundary_polylines(s_lo - ROAD_MARGIN, s_hi + ROAD_MARGIN, ROAD_STEP)
     });
     let reference_path: Vec<Pose> = trail_rows(log_rows, log_rows.len(), trail)
         .map(|r| pose_of(&r.reference, PATH_Z))
@@ -218,7 +229,7 @@ pub fn write_to<W: Write + Seek>(
         log.put(
             &mut vehicles_ch,
             ns,
-            &vehicles_update(stamp, row, &host, scenario),
+            &vehicles_update(stamp, row, &host, &line, scenario),
         )?;
         let x = &row.plant;
         log.put(
@@ -306,27 +317,17 @@ fn trail_rows(rows: &[LogRow], n: usize, stride: usize) -> impl Iterator<Item = 
         .chain(last.map(|l| &rows[l]))
 }
 
-/// Smallest and largest `s` of the plant and the reference over the run \[m\].
-fn s_range(rows: &[LogRow]) -> (f64, f64) {
+/// Smallest and largest station along the road's reference line of the plant and the
+/// reference positions over the run \[m\].
+fn station_range(line: &ReferenceLine, rows: &[LogRow]) -> (f64, f64) {
     rows.iter()
-        .flat_map(|r| [r.plant[idx::S], r.reference[idx::S]])
+        .flat_map(|r| [&r.plant, &r.reference])
+        .map(|x| line.to_frenet(x[idx::S], x[idx::Y]).0)
         .filter(|s| s.is_finite())
         .fold(None, |acc: Option<(f64, f64)>, s| {
             Some(acc.map_or((s, s), |(lo, hi)| (lo.min(s), hi.max(s))))
         })
         .unwrap_or((0.0, 0.0))
-}
-
-/// World polylines `(x, y)` \[m\] of the road's edges and lane lines between `s_from` and
-/// `s_to`, right edge first, left edge last: today's straight road along `s`, lines at
-/// `y = i w`, `i = 0..=n`.
-fn road_polylines(road: &RoadParams, s_from: f64, s_to: f64) -> Vec<Vec<(f64, f64)>> {
-    (0..=road.lanes)
-        .map(|i| {
-            let y = i as f64 * road.lane_width;
-            vec![(s_from, y), (s_to, y)]
-        })
-        .collect()
 }
 
 fn write_metadata<W: Write + Seek>(
@@ -719,7 +720,15 @@ fn footprint_entity(
     e
 }
 
-fn vehicles_update(stamp: Time, row: &LogRow, host: &HostParams, sc: &Scenario) -> SceneUpdate {
+/// The host at the plant's state and each actor at `t` (world footprints; `line` is the
+/// road's reference line, which the actors' lane-following motion needs).
+fn vehicles_update(
+    stamp: Time,
+    row: &LogRow,
+    host: &HostParams,
+    line: &ReferenceLine,
+    sc: &Scenario,
+) -> SceneUpdate {
     let mut entities = vec![footprint_entity(
         stamp,
         "host".into(),
@@ -731,7 +740,7 @@ fn vehicles_update(stamp: Time, row: &LogRow, host: &HostParams, sc: &Scenario) 
         footprint_entity(
             stamp,
             format!("actor/{}", a.name),
-            &a.footprint_at(row.t),
+            &a.footprint_at(line, row.t),
             ACTOR_COLOR,
             Some(&a.name),
         )

@@ -224,7 +224,7 @@ fn a_short_run_reads_back_with_its_channels_counts_and_schemas() {
             }
             TOPIC_ROAD => {
                 let lines = v["entities"][0]["lines"].as_array().unwrap();
-                assert_eq!(lines.len(), sc.road.unwrap().lanes + 1);
+                assert_eq!(lines.len(), sc.road.as_ref().unwrap().lanes + 1);
             }
             _ => {}
         }
@@ -339,4 +339,119 @@ fn the_test_validator_rejects_bad_messages() {
     let mut negative = good;
     negative["timestamp"]["sec"] = Value::from(-1);
     assert!(validate(&tf, &negative, "tf").is_err());
+}
+
+/// Radius of the curved test road \[m\].
+const ARC_RADIUS: f64 = 200.0;
+
+/// Positions on an arc are closed-form sines and cosines of `s / R` at 200 m from the
+/// centre: exact to about 1e-13 m; a micron leaves room for the line's own evaluation.
+const CIRCLE_TOL: f64 = 1e-6;
+
+/// A run of 2 s at 20 m/s along the centre of lane 0 of a left arc of radius
+/// [`ARC_RADIUS`] from the origin (heading 0), with a parked actor at station 120 m.
+fn arc_run() -> (Scenario, ClosedLoopSettings, SimResult) {
+    use mptrack::model::State;
+    use mptrack_sim::road::{Actor, RoadParams, RoadSegment};
+    let road = RoadParams {
+        segments: vec![RoadSegment::arc(400.0, 1.0 / ARC_RADIUS)],
+        ..RoadParams::default()
+    };
+    let line = road.reference_line();
+    let mut sc = Scenario::evasive_lane_change();
+    sc.actors = vec![Actor::new("parked", 120.0, 5.25, 0.0)];
+    sc.road = Some(road);
+    let settings = ClosedLoopSettings::default();
+    let dt = settings.feedback.dt;
+    let log = (0..100)
+        .map(|k| {
+            let t = k as f64 * dt;
+            let (x, y, theta) = line.pose_to_world(60.0 + 20.0 * t, 1.75, 0.0);
+            let st = State::new(x, y, theta, 0.0, 20.0, 0.0);
+            mptrack_sim::sim::LogRow {
+                t,
+                plant: st,
+                est: st,
+                nom: st,
+                reference: st,
+                u_ff: Default::default(),
+                u_fb: Default::default(),
+                u_cmd: Default::default(),
+                err: Default::default(),
+                saturated: false,
+                status: StepStatus::Tracking,
+                qp: None,
+                reset: false,
+            }
+        })
+        .collect::<Vec<_>>();
+    let res = SimResult {
+        solve_time_us: vec![None; log.len()],
+        log,
+        metrics: Default::default(),
+        wall_time: Duration::ZERO,
+    };
+    (sc, settings, res)
+}
+
+/// The world point at station `s`, offset `y` of the test arc: the centre `(0, R)` plus
+/// `(R - y) (sin(s/R), -cos(s/R))`.
+fn on_arc(s: f64, y: f64) -> (f64, f64) {
+    let a = s / ARC_RADIUS;
+    (
+        (ARC_RADIUS - y) * a.sin(),
+        ARC_RADIUS - (ARC_RADIUS - y) * a.cos(),
+    )
+}
+
+#[test]
+fn a_curved_road_is_drawn_along_its_arc_with_the_actors_on_it() {
+    let (sc, settings, res) = arc_run();
+    let (cursor, _) = write_to(Cursor::new(Vec::new()), &sc, &settings, &res).expect("write");
+    let buf = cursor.into_inner();
+    let road = sc.road.as_ref().unwrap();
+    let mut checked = 0;
+    for m in mcap::MessageStream::new(&buf).expect("a stream") {
+        let m = m.expect("a message");
+        let v: Value = serde_json::from_slice(&m.data).unwrap();
+        if m.channel.topic == TOPIC_ROAD {
+            let lines = v["entities"][0]["lines"].as_array().unwrap();
+            assert_eq!(lines.len(), road.lanes + 1);
+            for (i, l) in lines.iter().enumerate() {
+                let offset = i as f64 * road.lane_width;
+                let pts = l["points"].as_array().unwrap();
+                for p in pts {
+                    let (x, y) = (p["x"].as_f64().unwrap(), p["y"].as_f64().unwrap());
+                    let r = x.hypot(y - ARC_RADIUS);
+                    assert!(
+                        (r - (ARC_RADIUS - offset)).abs() <= CIRCLE_TOL,
+                        "line {i}: r {r}"
+                    );
+                }
+                // From ROAD_MARGIN before the first station of the run (60 m) to
+                // ROAD_MARGIN after the last (60 + 20 * 1.98 m).
+                let station = |p: &Value| {
+                    let (x, y) = (p["x"].as_f64().unwrap(), p["y"].as_f64().unwrap());
+                    ARC_RADIUS * x.atan2(ARC_RADIUS - y)
+                };
+                let last_s = 60.0 + 20.0 * 99.0 * settings.feedback.dt;
+                assert!((station(&pts[0]) - (60.0 - ROAD_MARGIN)).abs() <= CIRCLE_TOL);
+                assert!(
+                    (station(pts.last().unwrap()) - (last_s + ROAD_MARGIN)).abs() <= CIRCLE_TOL
+                );
+            }
+            checked += 1;
+        }
+        if m.channel.topic == TOPIC_VEHICLES {
+            let cube = &v["entities"][1]["cubes"][0]["pose"];
+            let (x, y) = on_arc(120.0, 5.25);
+            assert!((cube["position"]["x"].as_f64().unwrap() - x).abs() <= CIRCLE_TOL);
+            assert!((cube["position"]["y"].as_f64().unwrap() - y).abs() <= CIRCLE_TOL);
+            // The actor heads along the arc: yaw s / R, so q_z = sin(s / 2R).
+            let qz = (0.5 * 120.0 / ARC_RADIUS).sin();
+            assert!((cube["orientation"]["z"].as_f64().unwrap() - qz).abs() <= CIRCLE_TOL);
+            checked += 1;
+        }
+    }
+    assert!(checked > 100);
 }
