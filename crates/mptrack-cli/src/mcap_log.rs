@@ -127,8 +127,8 @@ pub const TOPICS: [(&str, &str); 10] = [
     (TOPIC_SOLVER, "mptrack.SolverStatus"),
 ];
 
-/// Row indices at which a message of period `period` \[s\] is published, for log rows
-/// `dt` apart: every `max(1, round(period / dt))`-th row from the first.
+/// The row stride of a message of period `period` \[s\] for log rows `dt` \[s\] apart: it
+/// is published at every `max(1, round(period / dt))`-th row from the first.
 pub fn stride(period: f64, dt: f64) -> usize {
     ((period / dt).round() as usize).max(1)
 }
@@ -188,7 +188,7 @@ pub fn write_to<W: Write + Seek>(
         let (s_lo, s_hi) = station_range(&line, log_rows);
         road.boundary_polylines(s_lo - ROAD_MARGIN, s_hi + ROAD_MARGIN, ROAD_STEP)
     });
-    let reference_path: Vec<Pose> = trail_rows(log_rows, log_rows.len(), trail)
+    let reference_path: Vec<Pose> = trail_rows(log_rows, trail)
         .map(|r| pose_of(&r.reference, PATH_Z))
         .collect();
     let mut nominal_path = Vec::new();
@@ -308,13 +308,10 @@ fn finite_or_null(v: f64) -> Value {
     }
 }
 
-/// The rows `0, stride, 2 stride, ...` of the first `n`, and row `n - 1`.
-fn trail_rows(rows: &[LogRow], n: usize, stride: usize) -> impl Iterator<Item = &LogRow> {
-    let last = n.checked_sub(1).filter(|l| l % stride != 0);
-    rows[..n]
-        .iter()
-        .step_by(stride)
-        .chain(last.map(|l| &rows[l]))
+/// The rows `0, stride, 2 stride, ...` and the last row.
+fn trail_rows(rows: &[LogRow], stride: usize) -> impl Iterator<Item = &LogRow> {
+    let last = rows.len().checked_sub(1).filter(|l| l % stride != 0);
+    rows.iter().step_by(stride).chain(last.map(|l| &rows[l]))
 }
 
 /// Smallest and largest station along the road's reference line of the plant and the
