@@ -39,22 +39,25 @@
 //! # Structure
 //!
 //! A dense step costs about 5000 multiply-adds. We work on the 6×6 blocks
-//! `P = [P11 P12; P12' P22]` and use that `C` is diagonal, that `A_fb` has about 13
-//! nonzeros of 36 and `B` two of 12. With `T = P11 A`, `V = P12' A` (`A = A_fb(k)`):
+//! `P = [P11 P12; P21 P22]` (`P21 = P12'`, kept as a block of its own so that nothing is
+//! ever transposed) and use that `C` is diagonal and `Bz = [B; 0]`. With `W = P Az`:
 //!
 //! ```text
-//! Az' P Az = | A'T + V'C + C V + C P22 C    V' + C P22 |
-//!            | (sym.)                        P22        |
-//! G  = Bz' P Az = [G1 G2] = [B'(T + P12 C), B' P12]     (2×12)
-//! S  = Rbar + Bz' P Bz = Rbar + B' P11 B                (2×2)
-//! K  = S^{-1} G,    P_k = Qbar + Az' P Az - G' K
+//! W11 = P11 A + P12 C,   X21 = P21 A + P22 C
+//! X11 = A' W11 + C X21,  X12 = A' P12 + C P22          Az' P Az = [X11 X12; X21 P22]
+//! G1' = A' (P11 B) + C (P21 B),   G2' = P21 B          G = Bz' P Az = [G1 G2] (2×12)
+//! S   = Rbar + B' (P11 B)                               (2×2)
+//! K'  = G' S^{-1},   P_k = Qbar + Az' P Az - G' K
 //! ```
 //!
-//! (`Az' P Bz K = G' S^{-1} G`, so the last line is the recursion above). With
-//! `X12 = V' + C P22` the top-left block is `A'T + C V + X12 C`. `T`, `A'T = T'A` and `V`
-//! run over the nonzeros of `A` only (about 80 multiply-adds each); every product with `C`
-//! is a masked copy, `S^{-1}` is an explicit 2×2 inverse and `G' K` a rank-2 update: about
-//! 700 flops per step instead of 5000. A test checks the gains against a plain dense
+//! (`Az' P Bz K = G' S^{-1} G`, so the last line is the recursion above). Every product is
+//! a 6×6 block times a 6×6 or 6×2 block by columns: columns are padded to eight lanes (one
+//! AVX-512 register), the right factor's entries are broadcast, `A'` is gathered from `A`
+//! by rows, `S^{-1}` is an explicit 2×2 inverse and `G' K` a rank-2 update: about 1100
+//! multiply-adds of which 180 are whole-column (8-lane) operations. On x86-64 the pass
+//! runs an AVX-512 kernel with fused multiply-add ([`riccati_step_avx512`]) or the portable
+//! kernel compiled for AVX2 and FMA, chosen at run time; elsewhere the portable kernel
+//! without FMA. They differ in rounding only; tests check each against a plain dense
 //! recursion.
 //!
 //! The paper writes `A_fb(t) = df/dx` of the continuous model; the discrete error model
@@ -105,9 +108,6 @@ pub type AugMatrix = SMatrix<f64, NZ, NZ>;
 pub type AugInputMatrix = SMatrix<f64, NZ, NU>;
 /// Feedback gain `K_k`, 2×12 (`u_fb = -K_k z`).
 pub type Gain = SMatrix<f64, NU, NZ>;
-
-/// A 2×6 block of `G` or `K` stored by rows: `m[u]` is row `u`.
-type Rows = [[f64; NX]; NU];
 
 /// Settings of the TVLQR feedback (`[feedback]` in a scenario file). Defaults are the
 /// paper's (Sec. IV.B).
@@ -301,159 +301,125 @@ impl LqrStatus {
     }
 }
 
-/// The nonzeros of a 6×C stage matrix in column-major order, with the start of each
-/// column: the entries of column `c` are `start[c]..start[c + 1]`.
-#[derive(Debug, Clone, Copy)]
-struct Nonzeros {
-    /// Number of entries in use.
-    len: usize,
-    /// First entry of each column, and `len` at `start[C]`.
-    start: [u8; NX + 1],
-    /// Row indices.
-    row: [usize; NX * NX],
-    /// Column indices.
-    col: [usize; NX * NX],
-    /// Values.
-    val: [f64; NX * NX],
-}
+/// A column of a 6-row block, padded to eight lanes (lanes 6 and 7 stay zero): one AVX-512
+/// register or two AVX2 registers, so that every column operation is whole vectors.
+type Col = [f64; 8];
+/// A 6×6 block stored as six padded columns: `m[c][r]` is entry `(r, c)`.
+type Block = [Col; NX];
 
-impl Nonzeros {
-    fn empty() -> Self {
-        Self {
-            len: 0,
-            start: [0; NX + 1],
-            row: [0; NX * NX],
-            col: [0; NX * NX],
-            val: [0.0; NX * NX],
-        }
-    }
+const ZERO_COL: Col = [0.0; 8];
 
-    /// Overwrites the list with the nonzeros of `m` (6×C, C <= 6; exact zeros skipped).
-    #[inline(always)]
-    fn set_from<const C: usize>(&mut self, m: &SMatrix<f64, NX, C>) {
-        self.len = 0;
-        for c in 0..C {
-            self.start[c] = self.len as u8;
-            for r in 0..NX {
-                let v = m[(r, c)];
-                if v != 0.0 {
-                    self.row[self.len] = r;
-                    self.col[self.len] = c;
-                    self.val[self.len] = v;
-                    self.len += 1;
-                }
-            }
-        }
-        for c in C..=NX {
-            self.start[c] = self.len as u8;
-        }
-    }
-}
-
-/// The columns of a 6×6 matrix: `cols(m)[c][r] = m[(r, c)]` (nalgebra is column-major).
-fn cols(m: &StateMatrix) -> &[[f64; NX]; NX] {
-    &m.data.0
-}
-
-fn cols_mut(m: &mut StateMatrix) -> &mut [[f64; NX]; NX] {
-    &mut m.data.0
-}
-
-/// `y += alpha x` on a column.
+/// `acc + a b`, fused where the build has FMA (`FMA = true` only in the FMA builds).
 #[inline(always)]
-fn axpy(y: &mut [f64; NX], alpha: f64, x: &[f64; NX]) {
+fn madd<const FMA: bool>(acc: f64, a: f64, b: f64) -> f64 {
+    if FMA { a.mul_add(b, acc) } else { acc + a * b }
+}
+
+/// `y += a x` over the eight lanes.
+#[inline(always)]
+fn axpy<const FMA: bool>(y: &mut Col, a: f64, x: &Col) {
     for (yi, xi) in y.iter_mut().zip(x) {
-        *yi += alpha * xi;
+        *yi = madd::<FMA>(*yi, a, *xi);
     }
 }
 
-/// `out = m A` over the nonzeros of `A`: column `c` of `out` is `sum_r a_rc m[:, r]`,
-/// summed from zero in increasing `r`, in registers.
+/// `y += m ⊙ x` (a 0/1 mask: a masked copy, exact).
 #[inline(always)]
-fn mul_sparse_into(out: &mut StateMatrix, m: &StateMatrix, a: &Nonzeros) {
-    let (out, m) = (cols_mut(out), cols(m));
-    for (c, oc) in out.iter_mut().enumerate() {
-        let mut acc = [0.0; NX];
-        for l in a.start[c] as usize..a.start[c + 1] as usize {
-            axpy(&mut acc, a.val[l], &m[a.row[l]]);
-        }
-        *oc = acc;
+fn add_masked(y: &mut Col, m: &Col, x: &Col) {
+    for i in 0..8 {
+        y[i] += m[i] * x[i];
     }
 }
 
-/// `out = B' m` (2×6, by rows) over the nonzeros of `B`: row `u` gets `b_ru m[r, :]`.
+/// `out = L R` for a 6×6 block `L` and a 6×C block `R`, both by columns: column `j` is
+/// `sum_s L[:, s] R[s, j]`, accumulated in registers.
 #[inline(always)]
-fn bt_mul_into(out: &mut Rows, b: &Nonzeros, m: &StateMatrix) {
-    *out = [[0.0; NX]; NU];
-    let m = cols(m);
-    for l in 0..b.len {
-        let (r, row, v) = (b.row[l], &mut out[b.col[l]], b.val[l]);
-        for (o, mc) in row.iter_mut().zip(m) {
-            *o += v * mc[r];
+fn prod<const FMA: bool, const C: usize>(out: &mut [Col; C], l: &Block, r: &[Col; C]) {
+    for (o, rc) in out.iter_mut().zip(r) {
+        let mut acc = ZERO_COL;
+        for s in 0..NX {
+            axpy::<FMA>(&mut acc, rc[s], &l[s]);
         }
+        *o = acc;
     }
 }
 
-/// `m <- (m + m') / 2`.
-#[inline(always)]
-fn symmetrize(m: &mut StateMatrix) {
-    for j in 0..NX {
-        for i in 0..j {
-            let s = 0.5 * (m[(i, j)] + m[(j, i)]);
-            m[(i, j)] = s;
-            m[(j, i)] = s;
-        }
+/// A diagonal block `diag(d)`.
+fn diagonal(d: &[f64]) -> Block {
+    let mut m = [ZERO_COL; NX];
+    for (i, c) in m.iter_mut().enumerate() {
+        c[i] = d[i];
     }
+    m
+}
+
+/// A padded copy of a 6-vector.
+fn padded(v: &State) -> Col {
+    let mut c = ZERO_COL;
+    c[..NX].copy_from_slice(v.as_slice());
+    c
 }
 
 /// Work storage of the backward pass (all fixed-size, on the struct).
 #[derive(Debug, Clone)]
 struct Workspace {
-    /// `P11`, `P12`, `P22`: blocks of the cost-to-go Hessian `P_{k+1}` (then `P_k`), 6×6.
-    p11: StateMatrix,
-    p12: StateMatrix,
-    p22: StateMatrix,
-    /// `T = P11 A`, then `W1 = T + P12 C` (the top-left block of `P Az`), 6×6.
-    t: StateMatrix,
-    /// A transpose buffer (`T'`, then `P12'`), 6×6.
-    tr: StateMatrix,
-    /// `V = P12' A`, 6×6.
-    v: StateMatrix,
-    /// `V' = A' P12`, 6×6.
-    vt: StateMatrix,
-    /// The top-left block of `Az' P Az`, `A'T + C V + X12 C`, 6×6.
-    x11: StateMatrix,
-    /// The top-right block of `Az' P Az`, `X12 = V' + C P22`, 6×6.
-    x12: StateMatrix,
-    /// `G1 = B' W1`, `G2 = B' P12`, 2×6 by rows.
-    g1: Rows,
-    g2: Rows,
-    /// `K1 = S^{-1} G1`, `K2 = S^{-1} G2`, 2×6 by rows.
-    k1: Rows,
-    k2: Rows,
-    /// Nonzeros of `A_fb(k)`.
-    a_nz: Nonzeros,
+    /// The blocks of the cost-to-go Hessian `P_{k+1}` (then `P_k`):
+    /// `P = [P11 P12; P21 P22]`, `P21 = P12'` kept as a block of its own, so that every
+    /// product below is block times block by columns and nothing is transposed.
+    p11: Block,
+    p12: Block,
+    p21: Block,
+    p22: Block,
+    /// `A = A_fb(k)` by columns, and `A'` by columns (the rows of `A`).
+    a: Block,
+    at: Block,
+    /// The blocks of `Az' P Az` (`X22 = P22`) and `W11` (see [`riccati_step`]).
+    w11: Block,
+    x11: Block,
+    x12: Block,
+    x21: Block,
+    /// `P11 B`, `G1'`, `G2'`, `K1'`, `K2'`: 6×2 by columns.
+    pb: [Col; NU],
+    g1: [Col; NU],
+    g2: [Col; NU],
+    k1: [Col; NU],
+    k2: [Col; NU],
 }
 
 impl Workspace {
     fn new() -> Self {
         Self {
-            p11: StateMatrix::zeros(),
-            p12: StateMatrix::zeros(),
-            p22: StateMatrix::zeros(),
-            t: StateMatrix::zeros(),
-            tr: StateMatrix::zeros(),
-            v: StateMatrix::zeros(),
-            vt: StateMatrix::zeros(),
-            x11: StateMatrix::zeros(),
-            x12: StateMatrix::zeros(),
-            g1: [[0.0; NX]; NU],
-            g2: [[0.0; NX]; NU],
-            k1: [[0.0; NX]; NU],
-            k2: [[0.0; NX]; NU],
-            a_nz: Nonzeros::empty(),
+            p11: [ZERO_COL; NX],
+            p12: [ZERO_COL; NX],
+            p21: [ZERO_COL; NX],
+            p22: [ZERO_COL; NX],
+            a: [ZERO_COL; NX],
+            at: [ZERO_COL; NX],
+            w11: [ZERO_COL; NX],
+            x11: [ZERO_COL; NX],
+            x12: [ZERO_COL; NX],
+            x21: [ZERO_COL; NX],
+            pb: [ZERO_COL; NU],
+            g1: [ZERO_COL; NU],
+            g2: [ZERO_COL; NU],
+            k1: [ZERO_COL; NU],
+            k2: [ZERO_COL; NU],
         }
     }
+}
+
+/// The stage-independent data of the recursion, padded.
+#[derive(Debug, Clone)]
+struct Fixed {
+    /// `B` by columns.
+    b: [Col; NU],
+    /// `diag C` as 0/1.
+    c: Col,
+    /// `diag Qbar` over `x~` and over `v~`, as blocks.
+    q_x: Block,
+    q_v: Block,
+    /// `diag Rbar`.
+    r: Input,
 }
 
 /// The TVLQR with integral action and its workspace (module doc).
@@ -463,15 +429,7 @@ pub struct Tvlqr {
     model: KinematicModel,
     /// `B` of eq. 3 at the feedback `dt`, 6×2.
     b: InputMatrix,
-    /// Nonzeros of `B`.
-    b_nz: Nonzeros,
-    /// `diag C` as 0/1.
-    c: State,
-    /// `diag Qbar` over `x~` and over `v~`.
-    q_x: State,
-    q_v: State,
-    /// `diag Rbar`.
-    r: Input,
+    fixed: Fixed,
     /// `diag Pbar`.
     p_bar: AugState,
     /// `K_k`, `k = 0..N-1`, of the last successful update (zeros before it).
@@ -508,18 +466,23 @@ impl Tvlqr {
         params.validate()?;
         horizon_in_range(horizon_steps)?;
         let b = paper_b(&params, settings.dt);
-        let mut b_nz = Nonzeros::empty();
-        b_nz.set_from(&b);
         let q = settings.q_bar_diagonal();
+        let c = State::from_fn(|i, _| if settings.integrate[i] { 1.0 } else { 0.0 });
+        let fixed = Fixed {
+            b: [
+                padded(&b.column(0).into_owned()),
+                padded(&b.column(1).into_owned()),
+            ],
+            c: padded(&c),
+            q_x: diagonal(&q.as_slice()[..NX]),
+            q_v: diagonal(&q.as_slice()[NX..]),
+            r: Input::from_column_slice(&settings.input_weight),
+        };
         Ok(Self {
             settings: settings.clone(),
             model: KinematicModel::new(params),
             b,
-            b_nz,
-            c: State::from_fn(|i, _| if settings.integrate[i] { 1.0 } else { 0.0 }),
-            q_x: q.fixed_rows::<NX>(0).into_owned(),
-            q_v: q.fixed_rows::<NX>(NX).into_owned(),
-            r: Input::from_column_slice(&settings.input_weight),
+            fixed,
             p_bar: settings.p_bar_diagonal(),
             gains: vec![Gain::zeros(); horizon_steps],
             gains_work: vec![Gain::zeros(); horizon_steps],
@@ -602,25 +565,30 @@ impl Tvlqr {
             return LqrStatus::NonFinite { stage };
         }
         let ws = &self.ws;
-        let mut p_entries = ws.p11.iter().chain(ws.p12.iter()).chain(ws.p22.iter());
-        if !p_entries.all(|v| v.is_finite()) {
+        let blocks = [&ws.p11, &ws.p12, &ws.p21, &ws.p22];
+        if !blocks
+            .iter()
+            .all(|m| m.iter().flatten().all(|v| v.is_finite()))
+        {
             return LqrStatus::NonFinite { stage: 0 };
         }
-        self.p0.fixed_view_mut::<NX, NX>(0, 0).copy_from(&ws.p11);
-        self.p0.fixed_view_mut::<NX, NX>(0, NX).copy_from(&ws.p12);
-        self.p0
-            .fixed_view_mut::<NX, NX>(NX, 0)
-            .copy_from(&ws.p12.transpose());
-        self.p0.fixed_view_mut::<NX, NX>(NX, NX).copy_from(&ws.p22);
+        for j in 0..NX {
+            for i in 0..NX {
+                self.p0[(i, j)] = ws.p11[j][i];
+                self.p0[(i, NX + j)] = ws.p12[j][i];
+                self.p0[(NX + i, j)] = ws.p21[j][i];
+                self.p0[(NX + i, NX + j)] = ws.p22[j][i];
+            }
+        }
         std::mem::swap(&mut self.gains, &mut self.gains_work);
         self.has_gains = true;
         LqrStatus::Updated
     }
 
     /// The backward recursion `P_N = Pbar`, then `K_k`, `P_k` for `k = N-1..0` into
-    /// `gains_work` and the workspace; `Err(k)` if stage `k` fails. Runs the AVX2 build of
-    /// the same code where the CPU has it (the operations and their order are the same, no
-    /// fused multiply-add: bitwise equal results).
+    /// `gains_work` and the workspace; `Err(k)` if stage `k` fails. Runs a build for
+    /// AVX-512 or AVX2, with fused multiply-add, where the CPU has them (chosen at run time);
+    /// the builds differ in rounding only.
     fn backward_pass(
         &mut self,
         x_nom: &[State],
@@ -628,26 +596,65 @@ impl Tvlqr {
         curvature: Option<&[(f64, f64)]>,
     ) -> Result<(), usize> {
         #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: AVX2 was detected just above.
-            return unsafe { self.backward_pass_avx2(x_nom, u_ff, curvature) };
+        {
+            if std::arch::is_x86_feature_detected!("avx512f")
+                && std::arch::is_x86_feature_detected!("fma")
+            {
+                // SAFETY: AVX-512F and FMA were detected just above.
+                return unsafe { self.backward_pass_avx512(x_nom, u_ff, curvature) };
+            }
+            if std::arch::is_x86_feature_detected!("avx2")
+                && std::arch::is_x86_feature_detected!("fma")
+            {
+                // SAFETY: AVX2 and FMA were detected just above.
+                return unsafe { self.backward_pass_avx2(x_nom, u_ff, curvature) };
+            }
         }
-        self.backward_pass_body(x_nom, u_ff, curvature)
+        self.backward_pass_portable(x_nom, u_ff, curvature)
     }
 
-    /// [`Tvlqr::backward_pass`] compiled for AVX2.
+    /// The portable build of the pass (no FMA; the fallback, and the cross-check of the
+    /// AVX-512 kernel in the tests).
+    fn backward_pass_portable(
+        &mut self,
+        x_nom: &[State],
+        u_ff: &[Input],
+        curvature: Option<&[(f64, f64)]>,
+    ) -> Result<(), usize> {
+        self.backward_pass_body(x_nom, u_ff, curvature, riccati_step::<false>)
+    }
+
+    /// [`Tvlqr::backward_pass`] with the AVX-512 kernel ([`riccati_step_avx512`]).
     ///
     /// # Safety
-    /// The CPU must support AVX2.
+    /// The CPU must support AVX-512F and FMA.
     #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
+    #[target_feature(enable = "avx512f,avx2,fma")]
+    unsafe fn backward_pass_avx512(
+        &mut self,
+        x_nom: &[State],
+        u_ff: &[Input],
+        curvature: Option<&[(f64, f64)]>,
+    ) -> Result<(), usize> {
+        self.backward_pass_body(x_nom, u_ff, curvature, |ws, f, a, g| {
+            // SAFETY: the caller guarantees AVX-512F and FMA.
+            unsafe { riccati_step_avx512(ws, f, a, g) }
+        })
+    }
+
+    /// [`Tvlqr::backward_pass`] with the portable kernel compiled for AVX2 with FMA.
+    ///
+    /// # Safety
+    /// The CPU must support AVX2 and FMA.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
     unsafe fn backward_pass_avx2(
         &mut self,
         x_nom: &[State],
         u_ff: &[Input],
         curvature: Option<&[(f64, f64)]>,
     ) -> Result<(), usize> {
-        self.backward_pass_body(x_nom, u_ff, curvature)
+        self.backward_pass_body(x_nom, u_ff, curvature, riccati_step::<true>)
     }
 
     #[inline(always)]
@@ -656,13 +663,15 @@ impl Tvlqr {
         x_nom: &[State],
         u_ff: &[Input],
         curvature: Option<&[(f64, f64)]>,
+        step: impl Fn(&mut Workspace, &Fixed, &StateMatrix, &mut Gain) -> bool,
     ) -> Result<(), usize> {
         let n = self.gains.len();
         let dt = self.settings.dt;
         let ws = &mut self.ws;
-        ws.p11 = StateMatrix::from_diagonal(&self.p_bar.fixed_rows::<NX>(0));
-        ws.p12.fill(0.0);
-        ws.p22 = StateMatrix::from_diagonal(&self.p_bar.fixed_rows::<NX>(NX));
+        ws.p11 = diagonal(&self.p_bar.as_slice()[..NX]);
+        ws.p12 = [ZERO_COL; NX];
+        ws.p21 = [ZERO_COL; NX];
+        ws.p22 = diagonal(&self.p_bar.as_slice()[NX..]);
         for k in (0..n).rev() {
             // A_fb(k) = I + dt df/dx, as `jacobian_stage` forms it (its B and affine term
             // are not needed here).
@@ -679,9 +688,8 @@ impl Tvlqr {
                 }
             };
             let a = StateMatrix::identity() + jx * dt;
-            ws.a_nz.set_from(&a);
             let gain = &mut self.gains_work[k];
-            if !riccati_step(ws, &self.b_nz, &self.c, &self.q_x, &self.q_v, &self.r, gain) {
+            if !step(ws, &self.fixed, &a, gain) {
                 return Err(k);
             }
         }
@@ -714,82 +722,82 @@ impl Tvlqr {
 
     /// The integrator update `v~(k+1) = v~(k) + C x~(k)`.
     pub fn next_integral(&self, v_int: &State, x_err: &State) -> State {
-        v_int + self.c.component_mul(x_err)
+        State::from_fn(|i, _| v_int[i] + self.fixed.c[i] * x_err[i])
     }
 }
 
-/// One step of the structured recursion (module doc): reads `P_{k+1}` from `ws`, writes
-/// `K_k` into `gain` and `P_k` into `ws`. Returns `false` (with `ws` and `gain`
-/// unspecified) if `S` is not positive definite or `K_k` is not finite.
-///
-/// With `X12 = V' + C P22`, the top-left block `A'T + V'C + C V + C P22 C` of `Az' P Az`
-/// is `A'T + C V + X12 C`; `C` is a 0/1 diagonal, so every `C` product is a masked copy.
+/// One step of the structured recursion (module doc), portable: reads `P_{k+1}` from `ws`
+/// and `A = A_fb(k)` from `a`, writes `K_k` into `gain` and `P_k` into `ws`. Returns
+/// `false` (with `ws` and `gain` unspecified) if `S` is not positive definite or `K_k` is
+/// not finite. Every product is a block times a block by columns (six or two columns,
+/// padded to eight lanes); `C` is a 0/1 mask.
 #[inline(always)]
-fn riccati_step(
+fn riccati_step<const FMA: bool>(
     ws: &mut Workspace,
-    b_nz: &Nonzeros,
-    c: &State,
-    q_x: &State,
-    q_v: &State,
-    r: &Input,
+    f: &Fixed,
+    a: &StateMatrix,
     gain: &mut Gain,
 ) -> bool {
-    let a = &ws.a_nz;
-    // T = P11 A; A'T = A' P11 A = T' A; V = P12' A; V'.
-    mul_sparse_into(&mut ws.t, &ws.p11, a);
-    ws.t.transpose_to(&mut ws.tr);
-    mul_sparse_into(&mut ws.x11, &ws.tr, a);
-    ws.p12.transpose_to(&mut ws.tr);
-    mul_sparse_into(&mut ws.v, &ws.tr, a);
-    ws.v.transpose_to(&mut ws.vt);
-    {
-        let (x11, x12, t) = (
-            cols_mut(&mut ws.x11),
-            cols_mut(&mut ws.x12),
-            cols_mut(&mut ws.t),
-        );
-        let (v, vt, p12, p22) = (cols(&ws.v), cols(&ws.vt), cols(&ws.p12), cols(&ws.p22));
-        for j in 0..NX {
-            let (mut c11, mut c12) = (x11[j], [0.0; NX]);
-            for i in 0..NX {
-                c12[i] = vt[j][i] + c[i] * p22[j][i];
-                c11[i] += c[i] * v[j][i];
-            }
-            if c[j] != 0.0 {
-                axpy(&mut c11, 1.0, &c12);
-                // W1 = T + P12 C, in place of T.
-                axpy(&mut t[j], 1.0, &p12[j]);
-            }
-            x11[j] = c11;
-            x12[j] = c12;
+    for c in 0..NX {
+        ws.a[c][..NX].copy_from_slice(a.column(c).as_slice());
+        for r in 0..NX {
+            ws.at[r][c] = a[(r, c)];
         }
     }
-    bt_mul_into(&mut ws.g1, b_nz, &ws.t);
-    bt_mul_into(&mut ws.g2, b_nz, &ws.p12);
+    let mask = &f.c;
+    prod::<FMA, NX>(&mut ws.w11, &ws.p11, &ws.a);
+    prod::<FMA, NX>(&mut ws.x21, &ws.p21, &ws.a);
+    for c in 0..NX {
+        let m = mask[c];
+        for i in 0..8 {
+            ws.w11[c][i] += m * ws.p12[c][i];
+            ws.x21[c][i] += m * ws.p22[c][i];
+        }
+    }
+    prod::<FMA, NX>(&mut ws.x11, &ws.at, &ws.w11);
+    prod::<FMA, NX>(&mut ws.x12, &ws.at, &ws.p12);
+    for j in 0..NX {
+        add_masked(&mut ws.x11[j], mask, &ws.x21[j]);
+        add_masked(&mut ws.x12[j], mask, &ws.p22[j]);
+    }
+    prod::<FMA, NU>(&mut ws.pb, &ws.p11, &f.b);
+    prod::<FMA, NU>(&mut ws.g2, &ws.p21, &f.b);
+    prod::<FMA, NU>(&mut ws.g1, &ws.at, &ws.pb);
+    for u in 0..NU {
+        add_masked(&mut ws.g1[u], mask, &ws.g2[u]);
+    }
     // S = Rbar + B' P11 B.
-    let mut s = SMatrix::<f64, NU, NU>::from_diagonal(r);
-    for l in 0..b_nz.len {
-        for m in 0..b_nz.len {
-            s[(b_nz.col[l], b_nz.col[m])] +=
-                b_nz.val[l] * b_nz.val[m] * ws.p11[(b_nz.row[l], b_nz.row[m])];
+    let mut s = [[0.0; NU]; NU];
+    for u in 0..NU {
+        for v in 0..NU {
+            let mut acc = if u == v { f.r[u] } else { 0.0 };
+            for r in 0..NX {
+                acc = madd::<FMA>(acc, f.b[u][r], ws.pb[v][r]);
+            }
+            s[u][v] = acc;
         }
     }
-    let det = s[(0, 0)] * s[(1, 1)] - s[(0, 1)] * s[(1, 0)];
-    if !(det.is_finite() && det > 0.0 && s[(0, 0)] > 0.0) {
+    let det = s[0][0] * s[1][1] - s[0][1] * s[1][0];
+    if !(det.is_finite() && det > 0.0 && s[0][0] > 0.0) {
         return false;
     }
     let s_inv = [
-        [s[(1, 1)] / det, -s[(0, 1)] / det],
-        [-s[(1, 0)] / det, s[(0, 0)] / det],
+        [s[1][1] / det, -s[0][1] / det],
+        [-s[1][0] / det, s[0][0] / det],
     ];
+    // K1' = G1' S^{-1}, K2' = G2' S^{-1} (6×2 by columns).
+    let mut bad = ZERO_COL;
     for u in 0..NU {
-        for j in 0..NX {
-            ws.k1[u][j] = s_inv[u][0] * ws.g1[0][j] + s_inv[u][1] * ws.g1[1][j];
-            ws.k2[u][j] = s_inv[u][0] * ws.g2[0][j] + s_inv[u][1] * ws.g2[1][j];
+        for i in 0..8 {
+            let k1 = ws.g1[0][i] * s_inv[0][u] + ws.g1[1][i] * s_inv[1][u];
+            let k2 = ws.g2[0][i] * s_inv[0][u] + ws.g2[1][i] * s_inv[1][u];
+            ws.k1[u][i] = k1;
+            ws.k2[u][i] = k2;
+            // `x - x` is 0 for finite x and NaN otherwise.
+            bad[i] += (k1 - k1) + (k2 - k2);
         }
     }
-    let finite = ws.k1.iter().chain(&ws.k2).flatten().all(|v| v.is_finite());
-    if !finite {
+    if bad.iter().sum::<f64>() != 0.0 {
         return false;
     }
     let gc = &mut gain.data.0;
@@ -799,34 +807,174 @@ fn riccati_step(
             gc[NX + j][u] = ws.k2[u][j];
         }
     }
-    // P_k = Qbar + Az' P Az - G' K, block by block, overwriting P_{k+1}; column j of
-    // G1' K1 is sum_u G1[u, :]' K1[u, j].
-    {
-        let (p11, p12, p22) = (
-            cols_mut(&mut ws.p11),
-            cols_mut(&mut ws.p12),
-            cols_mut(&mut ws.p22),
-        );
-        let (x11, x12) = (cols(&ws.x11), cols(&ws.x12));
-        let (g1, g2, k1, k2) = (&ws.g1, &ws.g2, &ws.k1, &ws.k2);
-        // Each column is built in registers and stored once (storing it and reading it
-        // back at once would stall on store forwarding).
-        for j in 0..NX {
-            let (mut c11, mut c12, mut c22) = (x11[j], x12[j], p22[j]);
-            for u in 0..NU {
-                axpy(&mut c11, -k1[u][j], &g1[u]);
-                axpy(&mut c12, -k2[u][j], &g1[u]);
-                axpy(&mut c22, -k2[u][j], &g2[u]);
+    // P_k = Qbar + Az' P Az - G' K, block by block; column j of G1' K1 is
+    // sum_u G1'[:, u] K1'[j, u]. Each column is built in registers and stored once.
+    for j in 0..NX {
+        let (mut c11, mut c12, mut c21, mut c22) = (ws.x11[j], ws.x12[j], ws.x21[j], ws.p22[j]);
+        for u in 0..NU {
+            axpy::<FMA>(&mut c11, -ws.k1[u][j], &ws.g1[u]);
+            axpy::<FMA>(&mut c12, -ws.k2[u][j], &ws.g1[u]);
+            axpy::<FMA>(&mut c21, -ws.k1[u][j], &ws.g2[u]);
+            axpy::<FMA>(&mut c22, -ws.k2[u][j], &ws.g2[u]);
+        }
+        for i in 0..8 {
+            c11[i] += f.q_x[j][i];
+            c22[i] += f.q_v[j][i];
+        }
+        ws.p11[j] = c11;
+        ws.p12[j] = c12;
+        ws.p21[j] = c21;
+        ws.p22[j] = c22;
+    }
+    true
+}
+
+/// [`riccati_step`] with AVX-512 intrinsics and fused multiply-add: one register per
+/// padded column, every block product `L R` as broadcasts of `R`'s entries times `L`'s
+/// columns (two partial sums per column), `A'` gathered from `a` by rows.
+///
+/// # Safety
+/// The CPU must support AVX-512F and FMA.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,fma")]
+unsafe fn riccati_step_avx512(
+    ws: &mut Workspace,
+    f: &Fixed,
+    a: &StateMatrix,
+    gain: &mut Gain,
+) -> bool {
+    use std::arch::x86_64::*;
+    // Loads and stores of whole padded columns (8 lanes, in bounds of a `Col`).
+    macro_rules! ld {
+        ($c:expr) => {
+            unsafe { _mm512_loadu_pd($c.as_ptr()) }
+        };
+    }
+    macro_rules! st {
+        ($c:expr, $v:expr) => {
+            unsafe { _mm512_storeu_pd($c.as_mut_ptr(), $v) }
+        };
+    }
+    // `sum_s l[s] r[s]` for a column `r` in memory (6 entries), two partial sums.
+    macro_rules! col_prod {
+        ($l:expr, $r:expr) => {{
+            let r: &[f64] = &$r[..NX];
+            let l = &$l;
+            let e = _mm512_mul_pd(l[0], _mm512_set1_pd(r[0]));
+            let o = _mm512_mul_pd(l[1], _mm512_set1_pd(r[1]));
+            let e = _mm512_fmadd_pd(l[2], _mm512_set1_pd(r[2]), e);
+            let o = _mm512_fmadd_pd(l[3], _mm512_set1_pd(r[3]), o);
+            let e = _mm512_fmadd_pd(l[4], _mm512_set1_pd(r[4]), e);
+            let o = _mm512_fmadd_pd(l[5], _mm512_set1_pd(r[5]), o);
+            _mm512_add_pd(e, o)
+        }};
+    }
+    let ad: &[f64] = a.as_slice();
+    // Columns of A (entry (s, j) at ad[6 j + s]) are read as scalars; the rows of A
+    // (the columns of A') are gathered: lane c of row r is ad[6 c + r].
+    let idx = _mm512_set_epi64(0, 0, 30, 24, 18, 12, 6, 0);
+    let mut at = [_mm512_setzero_pd(); NX];
+    for (r, v) in at.iter_mut().enumerate() {
+        // SAFETY: lanes 0..6 read ad[r + 6 c] < 36; lanes 6, 7 are masked off.
+        *v = unsafe {
+            _mm512_mask_i64gather_pd::<8>(_mm512_setzero_pd(), 0x3f, idx, ad.as_ptr().add(r))
+        };
+    }
+    let mask = ld!(f.c);
+    let mut p11 = [_mm512_setzero_pd(); NX];
+    let mut p21 = [_mm512_setzero_pd(); NX];
+    for s in 0..NX {
+        p11[s] = ld!(ws.p11[s]);
+        p21[s] = ld!(ws.p21[s]);
+    }
+    // W11 = P11 A + P12 C, X21 = P21 A + P22 C, over the nonzeros of A's columns (the
+    // stage matrices have 16 of 36, at fixed places, so the branches predict).
+    for j in 0..NX {
+        let aj = &ad[NX * j..NX * j + NX];
+        let cj = _mm512_set1_pd(f.c[j]);
+        let mut w = _mm512_mul_pd(ld!(ws.p12[j]), cj);
+        let mut x = _mm512_mul_pd(ld!(ws.p22[j]), cj);
+        for s in 0..NX {
+            if aj[s] != 0.0 {
+                let v = _mm512_set1_pd(aj[s]);
+                w = _mm512_fmadd_pd(p11[s], v, w);
+                x = _mm512_fmadd_pd(p21[s], v, x);
             }
-            c11[j] += q_x[j];
-            c22[j] += q_v[j];
-            p11[j] = c11;
-            p12[j] = c12;
-            p22[j] = c22;
+        }
+        st!(ws.w11[j], w);
+        st!(ws.x21[j], x);
+    }
+    // X11 = A' W11 + C X21, X12 = A' P12 + C P22.
+    for j in 0..NX {
+        let x11 = _mm512_fmadd_pd(mask, ld!(ws.x21[j]), col_prod!(at, ws.w11[j]));
+        let x12 = _mm512_fmadd_pd(mask, ld!(ws.p22[j]), col_prod!(at, ws.p12[j]));
+        st!(ws.x11[j], x11);
+        st!(ws.x12[j], x12);
+    }
+    // P11 B, G2' = P21 B, G1' = A' P11 B + C G2'.
+    let mut pb = [_mm512_setzero_pd(); NU];
+    let mut g1 = [_mm512_setzero_pd(); NU];
+    let mut g2 = [_mm512_setzero_pd(); NU];
+    for u in 0..NU {
+        pb[u] = col_prod!(p11, f.b[u]);
+        g2[u] = col_prod!(p21, f.b[u]);
+        st!(ws.pb[u], pb[u]);
+    }
+    for u in 0..NU {
+        g1[u] = _mm512_fmadd_pd(mask, g2[u], col_prod!(at, ws.pb[u]));
+    }
+    // S = Rbar + B' P11 B (symmetric: one off-diagonal entry).
+    let b0 = ld!(f.b[0]);
+    let b1 = ld!(f.b[1]);
+    let s00 = f.r[0] + _mm512_reduce_add_pd(_mm512_mul_pd(b0, pb[0]));
+    let s11 = f.r[1] + _mm512_reduce_add_pd(_mm512_mul_pd(b1, pb[1]));
+    let s01 = _mm512_reduce_add_pd(_mm512_mul_pd(b0, pb[1]));
+    let det = s00 * s11 - s01 * s01;
+    if !(det.is_finite() && det > 0.0 && s00 > 0.0) {
+        return false;
+    }
+    let inv = 1.0 / det;
+    let s_inv = [[s11 * inv, -s01 * inv], [-s01 * inv, s00 * inv]];
+    // K1' = G1' S^{-1}, K2' = G2' S^{-1}.
+    let mut k1 = [_mm512_setzero_pd(); NU];
+    let mut k2 = [_mm512_setzero_pd(); NU];
+    let zero = _mm512_setzero_pd();
+    let mut bad: __mmask8 = 0;
+    for u in 0..NU {
+        let (i0, i1) = (_mm512_set1_pd(s_inv[0][u]), _mm512_set1_pd(s_inv[1][u]));
+        k1[u] = _mm512_fmadd_pd(g1[1], i1, _mm512_mul_pd(g1[0], i0));
+        k2[u] = _mm512_fmadd_pd(g2[1], i1, _mm512_mul_pd(g2[0], i0));
+        // `x - x` is 0 for finite x and NaN otherwise; NaN compares unequal.
+        bad |= _mm512_cmp_pd_mask::<_CMP_NEQ_UQ>(_mm512_sub_pd(k1[u], k1[u]), zero);
+        bad |= _mm512_cmp_pd_mask::<_CMP_NEQ_UQ>(_mm512_sub_pd(k2[u], k2[u]), zero);
+        st!(ws.k1[u], k1[u]);
+        st!(ws.k2[u], k2[u]);
+    }
+    if bad != 0 {
+        return false;
+    }
+    let gc = &mut gain.data.0;
+    for j in 0..NX {
+        for u in 0..NU {
+            gc[j][u] = ws.k1[u][j];
+            gc[NX + j][u] = ws.k2[u][j];
         }
     }
-    symmetrize(&mut ws.p11);
-    symmetrize(&mut ws.p22);
+    // P_k = Qbar + Az' P Az - G' K; column j of G1' K1 is sum_u G1'[:, u] K1'[j, u].
+    for j in 0..NX {
+        let (k10, k11) = (_mm512_set1_pd(ws.k1[0][j]), _mm512_set1_pd(ws.k1[1][j]));
+        let (k20, k21) = (_mm512_set1_pd(ws.k2[0][j]), _mm512_set1_pd(ws.k2[1][j]));
+        let c11 = _mm512_add_pd(ld!(ws.x11[j]), ld!(f.q_x[j]));
+        let c11 = _mm512_fnmadd_pd(g1[1], k11, _mm512_fnmadd_pd(g1[0], k10, c11));
+        let c12 = _mm512_fnmadd_pd(g1[1], k21, _mm512_fnmadd_pd(g1[0], k20, ld!(ws.x12[j])));
+        let c21 = _mm512_fnmadd_pd(g2[1], k11, _mm512_fnmadd_pd(g2[0], k10, ld!(ws.x21[j])));
+        let c22 = _mm512_add_pd(ld!(ws.p22[j]), ld!(f.q_v[j]));
+        let c22 = _mm512_fnmadd_pd(g2[1], k21, _mm512_fnmadd_pd(g2[0], k20, c22));
+        st!(ws.p11[j], c11);
+        st!(ws.p12[j], c12);
+        st!(ws.p21[j], c21);
+        st!(ws.p22[j], c22);
+    }
     true
 }
 
@@ -1239,6 +1387,15 @@ mod tests {
                 let kf = DMatrix::from_fn(NU, NZ, |i, j| lqr.gain(k)[(i, j)]);
                 let err = (kf - kd).amax() / scale;
                 prop_assert!(err < EQUIVALENCE_TOL, "stage {}: relative error {}", k, err);
+            }
+            // The portable kernel (the fallback on CPUs without AVX-512 or AVX2) against
+            // the one the dispatch chose here, into the work buffer.
+            prop_assert!(lqr.backward_pass_portable(&x_nom, &u_ff, None).is_ok());
+            for (k, kd) in dense.iter().enumerate() {
+                let kp = &lqr.gains_work[k];
+                let kf = DMatrix::from_fn(NU, NZ, |i, j| kp[(i, j)]);
+                let err = (kf - kd).amax() / scale;
+                prop_assert!(err < EQUIVALENCE_TOL, "portable, stage {}: relative error {}", k, err);
             }
         }
     }
