@@ -35,6 +35,15 @@ fn main() -> Result<(), mptrack::Error> {
         cholesky_in_place(&mut m, 1e-13).unwrap();
     });
     let mut gi = GoldfarbIdnani::new(qp.n(), qp.m());
+    let info = gi.solve(&qp, None);
+    println!(
+        "paper test: n = {}, m = {}, cold GI: {} iterations, {} active sides, {:?}",
+        qp.n(),
+        qp.m(),
+        info.iterations,
+        gi.n_active(),
+        info.status
+    );
     let solve = best_us(|| {
         gi.solve(&qp, None);
     });

@@ -95,8 +95,8 @@ pub fn cholesky_in_place(m: &mut DMatrix<f64>, rel_tol: f64) -> Result<(), NotPo
         max_diag = max_diag.max(m[(i, i)].abs());
     }
     let tol = rel_tol * max_diag.max(f64::MIN_POSITIVE);
-    // Left-looking, blocked by four columns, vectorised where the CPU allows; bitwise
-    // equal to the plain column-by-column form (`super::kernels`).
+    // Left-looking, blocked by four columns, vectorised where the CPU allows
+    // (`super::kernels`).
     super::kernels::cholesky_lower(m.as_mut_slice(), n, tol).map_err(|p| NotPositiveDefinite {
         pivot: p.index,
         value: p.value,
@@ -121,6 +121,8 @@ pub struct GoldfarbIdnani {
     m: usize,
     /// `L`, Cholesky factor of `P` (lower triangle), n×n.
     l: DMatrix<f64>,
+    /// `1 / L[i, i]`, n.
+    inv_diag: Vec<f64>,
     /// `W = P^{-1} N_A`, active columns only, n×n storage.
     w: DMatrix<f64>,
     /// `S = N_A' P^{-1} N_A`, q×q used, n×n storage.
@@ -160,30 +162,81 @@ pub struct GoldfarbIdnani {
     res_m: DVector<f64>,
 }
 
-/// Solves `L y = b` in place (`L` lower, column-major, n×n), skipping the leading zeros of
-/// `b` below `start`.
-fn forward_solve(l: &DMatrix<f64>, b: &mut [f64], start: usize) {
+/// Solves `L y = b` in place (`L` lower, column-major, n×n; `inv_diag[j] = 1 / L[j, j]`),
+/// skipping the leading zeros of `b` below `start`. Blocked by four columns: the 4×4
+/// diagonal block is solved, then the rows below take the four columns in one pass
+/// (`b_i -= ((L_ij y_j + L_ij+1 y_j+1) + L_ij+2 y_j+2) + L_ij+3 y_j+3`), which vectorises
+/// and leaves a dependency chain of one block instead of one column.
+fn forward_solve(l: &DMatrix<f64>, inv_diag: &[f64], b: &mut [f64], start: usize) {
     let n = l.nrows();
     let ld = l.as_slice();
-    for j in start..n {
-        let yj = b[j] / ld[j * n + j];
-        b[j] = yj;
-        if yj != 0.0 {
-            let col = &ld[j * n + j + 1..j * n + n];
-            for (bi, li) in b[j + 1..n].iter_mut().zip(col) {
-                *bi -= yj * li;
-            }
+    let mut j = start;
+    while j + 4 <= n {
+        let c = [
+            &ld[j * n..j * n + n],
+            &ld[(j + 1) * n..(j + 1) * n + n],
+            &ld[(j + 2) * n..(j + 2) * n + n],
+            &ld[(j + 3) * n..(j + 3) * n + n],
+        ];
+        let y0 = b[j] * inv_diag[j];
+        let y1 = (b[j + 1] - c[0][j + 1] * y0) * inv_diag[j + 1];
+        let y2 = (b[j + 2] - (c[0][j + 2] * y0 + c[1][j + 2] * y1)) * inv_diag[j + 2];
+        let y3 = (b[j + 3] - ((c[0][j + 3] * y0 + c[1][j + 3] * y1) + c[2][j + 3] * y2))
+            * inv_diag[j + 3];
+        b[j] = y0;
+        b[j + 1] = y1;
+        b[j + 2] = y2;
+        b[j + 3] = y3;
+        let lo = j + 4;
+        let (c0, c1, c2, c3) = (&c[0][lo..], &c[1][lo..], &c[2][lo..], &c[3][lo..]);
+        for (i, bi) in b[lo..n].iter_mut().enumerate() {
+            *bi -= ((c0[i] * y0 + c1[i] * y1) + c2[i] * y2) + c3[i] * y3;
         }
+        j += 4;
+    }
+    while j < n {
+        let yj = b[j] * inv_diag[j];
+        b[j] = yj;
+        let col = &ld[j * n + j + 1..j * n + n];
+        for (bi, li) in b[j + 1..n].iter_mut().zip(col) {
+            *bi -= yj * li;
+        }
+        j += 1;
     }
 }
 
-/// Solves `L' x = y` in place.
-fn backward_solve(l: &DMatrix<f64>, b: &mut [f64]) {
+/// Solves `L' x = y` in place (`inv_diag` as in [`forward_solve`]). Blocked by four rows
+/// from the bottom: the four dot products with the solved tail are independent (they
+/// overlap in the CPU), then the 4×4 block is solved.
+fn backward_solve(l: &DMatrix<f64>, inv_diag: &[f64], b: &mut [f64]) {
     let n = l.nrows();
     let ld = l.as_slice();
-    for i in (0..n).rev() {
+    let mut hi = n;
+    while hi >= 4 {
+        let i = hi - 4;
+        let col = |r: usize| &ld[r * n..r * n + n];
+        let tail = &b[hi..n];
+        let d = [
+            dot(&col(i)[hi..n], tail),
+            dot(&col(i + 1)[hi..n], tail),
+            dot(&col(i + 2)[hi..n], tail),
+            dot(&col(i + 3)[hi..n], tail),
+        ];
+        let x3 = (b[i + 3] - d[3]) * inv_diag[i + 3];
+        let x2 = (b[i + 2] - d[2] - col(i + 2)[i + 3] * x3) * inv_diag[i + 2];
+        let x1 =
+            (b[i + 1] - d[1] - (col(i + 1)[i + 2] * x2 + col(i + 1)[i + 3] * x3)) * inv_diag[i + 1];
+        let x0 = (b[i] - d[0] - ((col(i)[i + 1] * x1 + col(i)[i + 2] * x2) + col(i)[i + 3] * x3))
+            * inv_diag[i];
+        b[i] = x0;
+        b[i + 1] = x1;
+        b[i + 2] = x2;
+        b[i + 3] = x3;
+        hi = i;
+    }
+    for i in (0..hi).rev() {
         let col = &ld[i * n + i + 1..i * n + n];
-        b[i] = (b[i] - dot(col, &b[i + 1..n])) / ld[i * n + i];
+        b[i] = (b[i] - dot(col, &b[i + 1..n])) * inv_diag[i];
     }
 }
 
@@ -219,6 +272,7 @@ impl GoldfarbIdnani {
             n,
             m,
             l: DMatrix::zeros(n, n),
+            inv_diag: vec![0.0; n],
             w: DMatrix::zeros(n, n),
             s: DMatrix::zeros(n, n),
             ls: DMatrix::zeros(n, n),
@@ -290,8 +344,8 @@ impl GoldfarbIdnani {
             }
             0
         };
-        forward_solve(&self.l, wp, start);
-        backward_solve(&self.l, wp);
+        forward_solve(&self.l, &self.inv_diag, wp, start);
+        backward_solve(&self.l, &self.inv_diag, wp);
     }
 
     /// `v = N_A' w_p` into `rv[0..q]`.
@@ -507,8 +561,11 @@ impl GoldfarbIdnani {
         for (x, q) in self.x0.iter_mut().zip(qp.q.iter()) {
             *x = -q;
         }
-        forward_solve(&self.l, self.x0.as_mut_slice(), 0);
-        backward_solve(&self.l, self.x0.as_mut_slice());
+        for (i, d) in self.inv_diag.iter_mut().enumerate() {
+            *d = 1.0 / self.l[(i, i)];
+        }
+        forward_solve(&self.l, &self.inv_diag, self.x0.as_mut_slice(), 0);
+        backward_solve(&self.l, &self.inv_diag, self.x0.as_mut_slice());
         Ok(())
     }
 

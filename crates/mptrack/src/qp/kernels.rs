@@ -9,12 +9,15 @@
 //! ```
 //!
 //! loads each `L[i, k]` once for the four columns (the unblocked form loads it once per
-//! column), and on x86-64 with AVX2 it runs four rows per instruction. Every entry sees
-//! the same floating-point operations in the same order as the plain column-by-column
-//! form ([`cholesky_lower_reference`]): the sum over `k` goes in groups of four,
-//! `c -= ((l0 c0 + l1 c1) + l2 c2) + l3 c3`, then one at a time; no fused multiply-add.
-//! The two are therefore bitwise identical (a test checks it), and so is the solver's
-//! output on machines with and without AVX2.
+//! column). On x86-64 with AVX-512 and FMA the rows below the panel's diagonal block go
+//! sixteen at a time (two vectors per column) with fused multiply-add, `c -= L[j, k]
+//! L[i, k]` one `k` at a time; otherwise AVX2 runs four rows per instruction with every
+//! entry seeing the same floating-point operations in the same order as the plain
+//! column-by-column form ([`cholesky_lower_reference`]): the sum over `k` goes in groups
+//! of four, `c -= ((l0 c0 + l1 c1) + l2 c2) + l3 c3`, then one at a time, no fused
+//! multiply-add, so that the AVX2 and the scalar builds are bitwise identical (a test
+//! checks it) and the fused one differs from them in rounding only (checked to
+//! `FUSED_TOL`).
 //!
 //! # Memory
 //! Nothing here allocates.
@@ -34,6 +37,21 @@ fn has_avx2() -> bool {
     #[cfg(target_arch = "x86_64")]
     {
         std::arch::is_x86_feature_detected!("avx2")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// `true` when the AVX-512 path may run (AVX-512F, FMA and AVX2).
+#[inline]
+fn has_avx512() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx512f")
+            && std::arch::is_x86_feature_detected!("fma")
+            && has_avx2()
     }
     #[cfg(not(target_arch = "x86_64"))]
     {
@@ -193,6 +211,70 @@ unsafe fn panel_rows_avx2(data: &mut [f64], n: usize, j0: usize, i0: usize, m: u
     }
 }
 
+/// The panel update of [`panel_rows_scalar`] with AVX-512 and fused multiply-add for the
+/// rows `i0..i0 + 8 m`, all strictly below the panel's diagonal block (`i0 >= j0 + 4`):
+/// sixteen rows (two vectors per column, eight accumulators) at a time, then eight. Each
+/// entry gets `c -= L[j, k] L[i, k]` one `k` at a time, fused: it differs from the
+/// reference order in rounding only.
+///
+/// # Safety
+/// The caller must have checked that the CPU supports AVX-512F, and `i0 + 8 m <= n`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,fma")]
+unsafe fn panel_rows_avx512(data: &mut [f64], n: usize, j0: usize, i0: usize, m: usize) {
+    use std::arch::x86_64::*;
+    assert!(i0 + 8 * m <= n && (j0 + 4) * n <= data.len() && i0 >= j0 + 4);
+    let p = data.as_mut_ptr();
+    let mut blk = 0;
+    while blk + 2 <= m {
+        let i = i0 + 8 * blk;
+        // SAFETY: every index below is < (j0 + 4) n <= data.len(): rows i..i+16 <= n of
+        // columns k < j0 and j0..j0+4 (asserted above).
+        unsafe {
+            let mut lo = [_mm512_setzero_pd(); 4];
+            let mut hi = [_mm512_setzero_pd(); 4];
+            for c in 0..4 {
+                lo[c] = _mm512_loadu_pd(p.add((j0 + c) * n + i));
+                hi[c] = _mm512_loadu_pd(p.add((j0 + c) * n + i + 8));
+            }
+            for k in 0..j0 {
+                let x0 = _mm512_loadu_pd(p.add(k * n + i));
+                let x1 = _mm512_loadu_pd(p.add(k * n + i + 8));
+                for c in 0..4 {
+                    let l = _mm512_set1_pd(*p.add(k * n + j0 + c));
+                    lo[c] = _mm512_fnmadd_pd(l, x0, lo[c]);
+                    hi[c] = _mm512_fnmadd_pd(l, x1, hi[c]);
+                }
+            }
+            for c in 0..4 {
+                _mm512_storeu_pd(p.add((j0 + c) * n + i), lo[c]);
+                _mm512_storeu_pd(p.add((j0 + c) * n + i + 8), hi[c]);
+            }
+        }
+        blk += 2;
+    }
+    if blk < m {
+        let i = i0 + 8 * blk;
+        // SAFETY: as above, rows i..i+8 <= n.
+        unsafe {
+            let mut acc = [_mm512_setzero_pd(); 4];
+            for c in 0..4 {
+                acc[c] = _mm512_loadu_pd(p.add((j0 + c) * n + i));
+            }
+            for k in 0..j0 {
+                let x = _mm512_loadu_pd(p.add(k * n + i));
+                for c in 0..4 {
+                    let l = _mm512_set1_pd(*p.add(k * n + j0 + c));
+                    acc[c] = _mm512_fnmadd_pd(l, x, acc[c]);
+                }
+            }
+            for c in 0..4 {
+                _mm512_storeu_pd(p.add((j0 + c) * n + i), acc[c]);
+            }
+        }
+    }
+}
+
 /// Inside the panel `j0..j0+4`: the single updates `k = j0..j-1` of column `j`, then its
 /// pivot.
 #[inline(always)]
@@ -299,15 +381,51 @@ fn cholesky_blocked(
 
 /// In-place lower Cholesky factor of the n×n column-major `data` (lower triangle read and
 /// overwritten, strict upper triangle untouched), failing on a pivot `<= tol`. Bitwise
-/// equal to [`cholesky_lower_reference`] (module doc).
+/// equal to [`cholesky_lower_reference`] except on the fused AVX-512 path (module doc).
 pub(crate) fn cholesky_lower(data: &mut [f64], n: usize, tol: f64) -> Result<(), Pivot> {
     assert_eq!(data.len(), n * n);
+    #[cfg(target_arch = "x86_64")]
+    if has_avx512() {
+        // SAFETY: AVX-512F, FMA and AVX2 were detected.
+        return unsafe { cholesky_avx512(data, n, tol) };
+    }
     #[cfg(target_arch = "x86_64")]
     if has_avx2() {
         // SAFETY: AVX2 was detected.
         return unsafe { cholesky_avx2(data, n, tol) };
     }
     cholesky_blocked(data, n, tol, panel_rows_scalar, false)
+}
+
+/// [`cholesky_blocked`] with the fused AVX-512 panel kernel below the diagonal block (the
+/// diagonal block and a remainder of fewer than eight rows take the AVX2 kernel).
+///
+/// # Safety
+/// The CPU must support AVX-512F, FMA and AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx2,fma")]
+unsafe fn cholesky_avx512(data: &mut [f64], n: usize, tol: f64) -> Result<(), Pivot> {
+    cholesky_blocked(
+        data,
+        n,
+        tol,
+        |d, n, j0, i0| {
+            // The diagonal block (i0 = j0, four rows that exist since the panel has four
+            // columns), then eight rows at a time, then four, then single rows.
+            // SAFETY: AVX2, AVX-512F and FMA were detected by the caller; j0 + 4 <= n.
+            unsafe { panel_rows_avx2(d, n, j0, i0, 1) };
+            let i1 = i0 + 4;
+            let m8 = (n - i1) / 8;
+            // SAFETY: i1 + 8 m8 <= n and i1 = j0 + 4.
+            unsafe { panel_rows_avx512(d, n, j0, i1, m8) };
+            let i2 = i1 + 8 * m8;
+            let m4 = (n - i2) / 4;
+            // SAFETY: i2 + 4 m4 <= n.
+            unsafe { panel_rows_avx2(d, n, j0, i2, m4) };
+            panel_rows_scalar(d, n, j0, i2 + 4 * m4);
+        },
+        true,
+    )
 }
 
 /// [`cholesky_blocked`] with the AVX2 panel kernel, compiled for AVX2 throughout.
@@ -364,24 +482,43 @@ mod tests {
         m
     }
 
+    /// The fused kernel sums each entry's at most n products in another order with one
+    /// rounding fewer per product: a relative difference of at most about `n eps` times
+    /// the growth `max |L| / min diag L`, which is below 10 for these `G G' + n I`
+    /// (n <= 101: 1e-13); 10× margin.
+    const FUSED_TOL: f64 = 1e-12;
+
     #[test]
     fn blocked_factor_is_bitwise_the_reference_factor_and_keeps_the_upper_triangle() {
         let mut seed = 3;
-        for n in [1, 2, 3, 4, 5, 7, 8, 9, 12, 13, 31, 50, 100, 101] {
+        for n in [1, 2, 3, 4, 5, 7, 8, 9, 12, 13, 20, 31, 50, 100, 101] {
             let m = spd(n, &mut seed);
             let (mut a, mut b, mut c) = (m.clone(), m.clone(), m.clone());
             cholesky_lower_reference(&mut a, n, 1e-13).expect("SPD");
             cholesky_lower(&mut b, n, 1e-13).expect("SPD");
             cholesky_blocked(&mut c, n, 1e-13, panel_rows_scalar, false).expect("SPD");
             assert!(
-                a.iter().zip(&b).all(|(x, y)| x.to_bits() == y.to_bits()),
-                "n = {n}"
-            );
-            assert!(
                 a.iter().zip(&c).all(|(x, y)| x.to_bits() == y.to_bits()),
                 "n = {n}"
             );
+            // The AVX2 kernel is bitwise the reference; the fused AVX-512 one (the
+            // dispatch's choice where the CPU has it) agrees to rounding.
+            #[cfg(target_arch = "x86_64")]
+            if has_avx2() {
+                let mut d = m.clone();
+                // SAFETY: AVX2 was detected.
+                unsafe { cholesky_avx2(&mut d, n, 1e-13) }.expect("SPD");
+                assert!(
+                    a.iter().zip(&d).all(|(x, y)| x.to_bits() == y.to_bits()),
+                    "AVX2, n = {n}"
+                );
+            }
+            let scale = a.iter().fold(0.0f64, |s, x| s.max(x.abs()));
             for j in 0..n {
+                for i in j..n {
+                    let (x, y) = (a[j * n + i], b[j * n + i]);
+                    assert!((x - y).abs() <= FUSED_TOL * scale, "n = {n}, ({i}, {j})");
+                }
                 for i in 0..j {
                     assert_eq!(b[j * n + i], -7.0, "upper ({i}, {j}) of n = {n} changed");
                 }
