@@ -168,6 +168,26 @@ pub struct GoldfarbIdnani {
 /// (`b_i -= ((L_ij y_j + L_ij+1 y_j+1) + L_ij+2 y_j+2) + L_ij+3 y_j+3`), which vectorises
 /// and leaves a dependency chain of one block instead of one column.
 fn forward_solve(l: &DMatrix<f64>, inv_diag: &[f64], b: &mut [f64], start: usize) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: AVX2 was detected just above.
+        return unsafe { forward_solve_avx2(l, inv_diag, b, start) };
+    }
+    forward_solve_body(l, inv_diag, b, start)
+}
+
+/// [`forward_solve`] compiled for AVX2 (the same operations).
+///
+/// # Safety
+/// The CPU must support AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn forward_solve_avx2(l: &DMatrix<f64>, inv_diag: &[f64], b: &mut [f64], start: usize) {
+    forward_solve_body(l, inv_diag, b, start)
+}
+
+#[inline(always)]
+fn forward_solve_body(l: &DMatrix<f64>, inv_diag: &[f64], b: &mut [f64], start: usize) {
     let n = l.nrows();
     let ld = l.as_slice();
     let mut j = start;
@@ -209,6 +229,77 @@ fn forward_solve(l: &DMatrix<f64>, inv_diag: &[f64], b: &mut [f64], start: usize
 /// from the bottom: the four dot products with the solved tail are independent (they
 /// overlap in the CPU), then the 4×4 block is solved.
 fn backward_solve(l: &DMatrix<f64>, inv_diag: &[f64], b: &mut [f64]) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+        // SAFETY: AVX2 and FMA were detected just above.
+        return unsafe { backward_solve_avx2(l, inv_diag, b) };
+    }
+    backward_solve_body(l, inv_diag, b, |c, x| {
+        [dot(c[0], x), dot(c[1], x), dot(c[2], x), dot(c[3], x)]
+    })
+}
+
+/// [`backward_solve`] with the four dot products of a block in AVX2 registers (one load
+/// of the tail for four columns), fused multiply-add.
+///
+/// # Safety
+/// The CPU must support AVX2 and FMA.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn backward_solve_avx2(l: &DMatrix<f64>, inv_diag: &[f64], b: &mut [f64]) {
+    backward_solve_body(l, inv_diag, b, |c, x| {
+        // SAFETY: the caller guarantees AVX2 and FMA.
+        unsafe { dot4_avx2(c, x) }
+    })
+}
+
+/// `[c0 . x, c1 . x, c2 . x, c3 . x]`, all of `x`'s length.
+///
+/// # Safety
+/// The CPU must support AVX2 and FMA.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn dot4_avx2(c: [&[f64]; 4], x: &[f64]) -> [f64; 4] {
+    use std::arch::x86_64::*;
+    let len = x.len();
+    assert!(c.iter().all(|ci| ci.len() == len));
+    let mut acc = [_mm256_setzero_pd(); 4];
+    let mut i = 0;
+    while i + 4 <= len {
+        // SAFETY: i + 4 <= len, the length of x and of every c[k] (asserted).
+        unsafe {
+            let xv = _mm256_loadu_pd(x.as_ptr().add(i));
+            for k in 0..4 {
+                acc[k] = _mm256_fmadd_pd(_mm256_loadu_pd(c[k].as_ptr().add(i)), xv, acc[k]);
+            }
+        }
+        i += 4;
+    }
+    // Horizontal sums of the four accumulators into one vector [s0, s1, s2, s3].
+    let t0 = _mm256_hadd_pd(acc[0], acc[1]);
+    let t1 = _mm256_hadd_pd(acc[2], acc[3]);
+    let sum = _mm256_add_pd(
+        _mm256_permute2f128_pd::<0x20>(t0, t1),
+        _mm256_permute2f128_pd::<0x31>(t0, t1),
+    );
+    let mut out = [0.0; 4];
+    // SAFETY: `out` holds four f64.
+    unsafe { _mm256_storeu_pd(out.as_mut_ptr(), sum) };
+    for j in i..len {
+        for k in 0..4 {
+            out[k] += c[k][j] * x[j];
+        }
+    }
+    out
+}
+
+#[inline(always)]
+fn backward_solve_body(
+    l: &DMatrix<f64>,
+    inv_diag: &[f64],
+    b: &mut [f64],
+    dot4: impl Fn([&[f64]; 4], &[f64]) -> [f64; 4],
+) {
     let n = l.nrows();
     let ld = l.as_slice();
     let mut hi = n;
@@ -216,12 +307,15 @@ fn backward_solve(l: &DMatrix<f64>, inv_diag: &[f64], b: &mut [f64]) {
         let i = hi - 4;
         let col = |r: usize| &ld[r * n..r * n + n];
         let tail = &b[hi..n];
-        let d = [
-            dot(&col(i)[hi..n], tail),
-            dot(&col(i + 1)[hi..n], tail),
-            dot(&col(i + 2)[hi..n], tail),
-            dot(&col(i + 3)[hi..n], tail),
-        ];
+        let d = dot4(
+            [
+                &col(i)[hi..n],
+                &col(i + 1)[hi..n],
+                &col(i + 2)[hi..n],
+                &col(i + 3)[hi..n],
+            ],
+            tail,
+        );
         let x3 = (b[i + 3] - d[3]) * inv_diag[i + 3];
         let x2 = (b[i + 2] - d[2] - col(i + 2)[i + 3] * x3) * inv_diag[i + 2];
         let x1 =
@@ -240,15 +334,15 @@ fn backward_solve(l: &DMatrix<f64>, inv_diag: &[f64], b: &mut [f64]) {
     }
 }
 
-/// `a . b` with four independent partial sums: the backward solves are chains of dot
+/// `a . b` with eight independent partial sums: the backward solves are chains of dot
 /// products, and one accumulator would make them wait on the adder's latency.
-#[inline]
+#[inline(always)]
 fn dot(a: &[f64], b: &[f64]) -> f64 {
-    let mut acc = [0.0; 4];
-    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
+    let mut acc = [0.0; 8];
+    let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
     let (ra, rb) = (ca.remainder(), cb.remainder());
     for (x, y) in ca.zip(cb) {
-        for k in 0..4 {
+        for k in 0..8 {
             acc[k] += x[k] * y[k];
         }
     }
@@ -256,7 +350,7 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
     for (x, y) in ra.iter().zip(rb) {
         tail += x * y;
     }
-    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
+    (((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7]))) + tail
 }
 
 impl GoldfarbIdnani {

@@ -132,14 +132,7 @@ impl DenseQp {
         let n = self.n();
         let m = self.m();
         // work_n = P x
-        work_n.fill(0.0);
-        for j in 0..n {
-            let col = self.p.column(j);
-            let xj = x[j];
-            for i in 0..n {
-                work_n[i] += col[i] * xj;
-            }
-        }
+        mat_vec(self.p.as_slice(), n, x, work_n);
         let px_max = work_n.iter().fold(0.0f64, |a, b| a.max(b.abs()));
         let mut objective = 0.0;
         for i in 0..n {
@@ -196,6 +189,38 @@ impl DenseQp {
             },
             objective,
         )
+    }
+}
+
+/// `out = M x` for the column-major n×n `m` (column axpys, vectorised where the CPU has
+/// AVX2; the same operations either way).
+fn mat_vec(m: &[f64], n: usize, x: &[f64], out: &mut [f64]) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: AVX2 was detected just above.
+        return unsafe { mat_vec_avx2(m, n, x, out) };
+    }
+    mat_vec_body(m, n, x, out)
+}
+
+/// [`mat_vec`] compiled for AVX2.
+///
+/// # Safety
+/// The CPU must support AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn mat_vec_avx2(m: &[f64], n: usize, x: &[f64], out: &mut [f64]) {
+    mat_vec_body(m, n, x, out)
+}
+
+#[inline(always)]
+fn mat_vec_body(m: &[f64], n: usize, x: &[f64], out: &mut [f64]) {
+    let out = &mut out[..n];
+    out.fill(0.0);
+    for (col, xj) in m.chunks_exact(n).zip(x) {
+        for (o, c) in out.iter_mut().zip(col) {
+            *o += c * xj;
+        }
     }
 }
 
