@@ -367,15 +367,89 @@ impl<const NX: usize, const NU: usize> Condenser<NX, NU> {
         self.hessian_tracking_part_body(b, pd)
     }
 
-    /// [`Condenser::hessian_tracking_part`] compiled for AVX2 (same operations, no fused
-    /// multiply-add).
+    /// [`Condenser::hessian_tracking_part`] with AVX2, fused into one pass per block column:
+    /// four stacked rows at a time, `T <- T A_{j+1}` and `H_ij = T_i B_j` are formed in
+    /// registers and stored once (no zero fill, no copy, no second pass). Every entry gets
+    /// the same operations in the same order as the portable form (no fused
+    /// multiply-add), so the result is bitwise the same.
     ///
     /// # Safety
     /// The CPU must support AVX2.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     unsafe fn hessian_tracking_part_avx2(&mut self, b: &[SMatrix<f64, NX, NU>], pd: &mut [f64]) {
-        self.hessian_tracking_part_body(b, pd)
+        use std::arch::x86_64::*;
+        let nn = self.spec.horizon;
+        let n = NU * nn;
+        assert!(pd.len() == n * n && self.t_cols.len() == NX * n);
+        let tc = &mut self.t_cols;
+        for i in 0..nn {
+            let t: SMatrix<f64, NU, NX> = (b[i].transpose() * self.p[i + 1]) * 2.0;
+            let hii = t * b[i];
+            set_block(pd, n, i, i, &hii);
+            for r in 0..NX {
+                for u in 0..NU {
+                    tc[r * n + NU * i + u] = t[(u, r)];
+                }
+            }
+        }
+        let tp = tc.as_mut_ptr();
+        let pp = pd.as_mut_ptr();
+        for j in (0..nn.saturating_sub(1)).rev() {
+            let lo = NU * (j + 1);
+            let (a_nz, b_nz) = (&self.a_nz[j + 1], &self.b_nz[j]);
+            let mut e = lo;
+            while e + 4 <= n {
+                // SAFETY: rows e..e+4 <= n of the NX columns of `tc` (NX n long) and of the
+                // n columns of `pd` (n n long); the mirror writes rows < n of columns < n.
+                unsafe {
+                    let mut tnew = [_mm256_setzero_pd(); NX];
+                    for &(r, cc, v) in a_nz {
+                        let x = _mm256_loadu_pd(tp.add(r * n + e));
+                        tnew[cc] = _mm256_add_pd(tnew[cc], _mm256_mul_pd(x, _mm256_set1_pd(v)));
+                    }
+                    for (cc, t) in tnew.iter().enumerate() {
+                        _mm256_storeu_pd(tp.add(cc * n + e), *t);
+                    }
+                    for c in 0..NU {
+                        let mut h = _mm256_setzero_pd();
+                        for &(r, cc, v) in b_nz {
+                            if cc == c {
+                                h = _mm256_add_pd(h, _mm256_mul_pd(tnew[r], _mm256_set1_pd(v)));
+                            }
+                        }
+                        let col = NU * j + c;
+                        _mm256_storeu_pd(pp.add(col * n + e), h);
+                        let mut hv = [0.0; 4];
+                        _mm256_storeu_pd(hv.as_mut_ptr(), h);
+                        for (q, hq) in hv.iter().enumerate() {
+                            *pp.add((e + q) * n + col) = *hq;
+                        }
+                    }
+                }
+                e += 4;
+            }
+            for e in e..n {
+                let mut tnew = [0.0; NX];
+                for &(r, cc, v) in a_nz {
+                    tnew[cc] += tc[r * n + e] * v;
+                }
+                for (cc, t) in tnew.iter().enumerate() {
+                    tc[cc * n + e] = *t;
+                }
+                for c in 0..NU {
+                    let mut h = 0.0;
+                    for &(r, cc, v) in b_nz {
+                        if cc == c {
+                            h += tnew[r] * v;
+                        }
+                    }
+                    let col = NU * j + c;
+                    pd[col * n + e] = h;
+                    pd[e * n + col] = h;
+                }
+            }
+        }
     }
 
     #[inline(always)]
