@@ -887,20 +887,13 @@ unsafe fn riccati_step_avx512(
         p11[s] = ld!(ws.p11[s]);
         p21[s] = ld!(ws.p21[s]);
     }
-    // W11 = P11 A + P12 C, X21 = P21 A + P22 C, over the nonzeros of A's columns (the
-    // stage matrices have 16 of 36, at fixed places, so the branches predict).
+    // W11 = P11 A + P12 C, X21 = P21 A + P22 C (dense: the zeros of A cost less than
+    // branches that would skip them).
     for j in 0..NX {
         let aj = &ad[NX * j..NX * j + NX];
         let cj = _mm512_set1_pd(f.c[j]);
-        let mut w = _mm512_mul_pd(ld!(ws.p12[j]), cj);
-        let mut x = _mm512_mul_pd(ld!(ws.p22[j]), cj);
-        for s in 0..NX {
-            if aj[s] != 0.0 {
-                let v = _mm512_set1_pd(aj[s]);
-                w = _mm512_fmadd_pd(p11[s], v, w);
-                x = _mm512_fmadd_pd(p21[s], v, x);
-            }
-        }
+        let w = _mm512_fmadd_pd(ld!(ws.p12[j]), cj, col_prod!(p11, aj));
+        let x = _mm512_fmadd_pd(ld!(ws.p22[j]), cj, col_prod!(p21, aj));
         st!(ws.w11[j], w);
         st!(ws.x21[j], x);
     }
