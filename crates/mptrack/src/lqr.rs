@@ -786,18 +786,17 @@ fn riccati_step<const FMA: bool>(
         [-s[1][0] / det, s[0][0] / det],
     ];
     // K1' = G1' S^{-1}, K2' = G2' S^{-1} (6×2 by columns).
-    let mut bad = ZERO_COL;
+    let mut finite = true;
     for u in 0..NU {
         for i in 0..8 {
             let k1 = ws.g1[0][i] * s_inv[0][u] + ws.g1[1][i] * s_inv[1][u];
             let k2 = ws.g2[0][i] * s_inv[0][u] + ws.g2[1][i] * s_inv[1][u];
             ws.k1[u][i] = k1;
             ws.k2[u][i] = k2;
-            // `x - x` is 0 for finite x and NaN otherwise.
-            bad[i] += (k1 - k1) + (k2 - k2);
+            finite &= k1.is_finite() & k2.is_finite();
         }
     }
-    if bad.iter().sum::<f64>() != 0.0 {
+    if !finite {
         return false;
     }
     let gc = &mut gain.data.0;
