@@ -9,6 +9,7 @@
 #![warn(missing_docs)]
 #![allow(clippy::needless_range_loop)]
 
+pub mod commonroad;
 pub mod faults;
 pub mod model_check;
 pub mod planner;

@@ -1,0 +1,1850 @@
+//! CommonRoad scenarios in (format 2020a), CommonRoad solutions out.
+//!
+//! [`parse`] reads a CommonRoad scenario XML text into a [`Document`]: the lanelets with
+//! their bounds and neighbours, the static and dynamic obstacles, the (first) planning
+//! problem and `timeStepSize`. [`Document::to_scenario`] maps it onto a [`Scenario`] for a
+//! CommonRoad vehicle ([`CrVehicle`]), so that everything downstream (planner, closed loop,
+//! metrics) runs unchanged, and returns the warnings about what it did not take over.
+//! [`solution_xml`] writes the executed trajectory as a CommonRoad solution. docs/commonroad.md
+//! describes the mapping, what is refused and the solution format.
+//!
+//! # The road
+//!
+//! The host's lanelet is the one whose polygon contains the planning problem's initial
+//! position. From it, `adjacentRight` neighbours of the same driving direction lead to the
+//! rightmost lane; that lane's chain of predecessors and successors (one each, no branching)
+//! is lane 0, and the `adjacentLeft` neighbours of the same direction of each lanelet of the
+//! chain are lanes 1, 2, ... The reference line is the right bound of lane 0, its polylines
+//! joined; the lane width `w` is the mean distance between the bounds. Refused with an error:
+//! branching, lane chains that do not line up (the left neighbour's successor is not the
+//! successor's left neighbour), a lane count that changes along the road, lanes whose width
+//! differs from `w` by more than [`LANE_WIDTH_TOL`], a goal on a lane of the opposite
+//! direction.
+//!
+//! # Positions
+//!
+//! CommonRoad positions are world coordinates (m) of the shape's centre; a vehicle's state
+//! is at its centre of gravity (CoG). mptrack's host state is at the rear axle, `l_r`
+//! ([`CrVehicle::b`]) behind the CoG along the heading `psi`:
+//!
+//! ```text
+//! (x_rear, y_rear) = (x_cog, y_cog) - l_r (cos psi, sin psi)
+//! ```
+//!
+//! and the solution shifts the executed trajectory back by `+ l_r (cos psi, sin psi)`.
+//!
+//! # Errors
+//!
+//! Every error names the element and its line in the file ([`CommonRoadError`]); nothing
+//! panics on any input. The sizes are capped by the `MAX_*` constants.
+
+use std::collections::{HashMap, HashSet};
+use std::fmt;
+
+use roxmltree::Node;
+
+/// Largest scenario text accepted (bytes): 64 MiB, a few hundred km of lanelets.
+pub const MAX_XML_BYTES: usize = 64 << 20;
+
+/// Most lanelets of a file.
+pub const MAX_LANELETS: usize = 10_000;
+
+/// Most points of one lanelet bound.
+pub const MAX_BOUND_POINTS: usize = 100_000;
+
+/// Most obstacles (static and dynamic) of a file: the planner's cap on actors.
+pub const MAX_OBSTACLES: usize = crate::road::MAX_ACTORS;
+
+/// Most states of one obstacle trajectory (an hour at 0.1 s, over twice
+/// [`crate::sim::MAX_DURATION`] at the usual step).
+pub const MAX_TRAJECTORY_STATES: usize = 100_000;
+
+/// Largest `|x|`, `|y|` of a position (m), [`crate::road::MAX_POSITION`].
+pub const MAX_COORDINATE: f64 = crate::road::MAX_POSITION;
+
+/// Largest deviation of a lanelet's width from the road's lane width (m): mptrack's road has
+/// one lane width, so a lane 0.25 m narrower or wider than the mean would move its bounds
+/// by up to that much, a quarter of the planner's default clearance budget per side.
+pub const LANE_WIDTH_TOL: f64 = 0.25;
+
+/// Largest gap between the end of a lanelet's bound and the start of its successor's (m):
+/// CommonRoad maps share the vertex exactly, up to the files' 4 decimals.
+pub const JOIN_TOL: f64 = 0.01;
+
+/// Smallest `timeStepSize` accepted (s).
+pub const MIN_TIME_STEP: f64 = 1e-3;
+
+/// Largest `timeStepSize` accepted (s).
+pub const MAX_TIME_STEP: f64 = 10.0;
+
+/// A CommonRoad scenario that could not be read: the element, its line, what is wrong.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct CommonRoadError {
+    /// Line in the file (1-based), as an editor shows it; 0 when the error is about the
+    /// whole file.
+    pub line: u32,
+    /// The element (tag name), for example `lanelet`; empty when about the whole file.
+    pub element: String,
+    /// What is wrong.
+    pub message: String,
+}
+
+impl fmt::Display for CommonRoadError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        if self.element.is_empty() {
+            write!(f, "CommonRoad: {}", self.message)
+        } else {
+            write!(
+                f,
+                "CommonRoad: line {}, <{}>: {}",
+                self.line, self.element, self.message
+            )
+        }
+    }
+}
+
+impl std::error::Error for CommonRoadError {}
+
+type Result<T> = std::result::Result<T, CommonRoadError>;
+
+fn whole_file(message: impl Into<String>) -> CommonRoadError {
+    CommonRoadError {
+        line: 0,
+        element: String::new(),
+        message: message.into(),
+    }
+}
+
+/// Where an element is in the file: its tag and line.
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub struct Origin {
+    /// Tag name.
+    pub element: String,
+    /// Line (1-based).
+    pub line: u32,
+}
+
+impl Origin {
+    fn of(n: Node) -> Self {
+        Self {
+            element: n.tag_name().name().to_string(),
+            line: n.document().text_pos_at(n.range().start).row,
+        }
+    }
+
+    /// An error about this element.
+    pub fn error(&self, message: impl Into<String>) -> CommonRoadError {
+        CommonRoadError {
+            line: self.line,
+            element: self.element.clone(),
+            message: message.into(),
+        }
+    }
+}
+
+fn error(n: Node, message: impl Into<String>) -> CommonRoadError {
+    Origin::of(n).error(message)
+}
+
+// ---------------------------------------------------------------------------------------
+// The document model
+// ---------------------------------------------------------------------------------------
+
+/// A point (m), world coordinates.
+pub type Point = [f64; 2];
+
+/// The driving direction of a neighbour lanelet.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum DrivingDir {
+    /// Same direction.
+    Same,
+    /// Opposite direction.
+    Opposite,
+}
+
+/// A `<lanelet>`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Lanelet {
+    /// `id`.
+    pub id: i64,
+    /// `<leftBound>` points (m).
+    pub left: Vec<Point>,
+    /// `<rightBound>` points (m).
+    pub right: Vec<Point>,
+    /// `<predecessor ref>`s.
+    pub predecessors: Vec<i64>,
+    /// `<successor ref>`s.
+    pub successors: Vec<i64>,
+    /// `<adjacentLeft ref drivingDir>`.
+    pub adjacent_left: Option<(i64, DrivingDir)>,
+    /// `<adjacentRight ref drivingDir>`.
+    pub adjacent_right: Option<(i64, DrivingDir)>,
+    /// Whether it has a `<stopLine>`.
+    pub stop_line: bool,
+    /// `<trafficSignRef ref>`s.
+    pub traffic_signs: Vec<i64>,
+    /// `<trafficLightRef ref>`s.
+    pub traffic_lights: Vec<i64>,
+    /// Where it is in the file.
+    pub origin: Origin,
+}
+
+/// A state of an obstacle or the initial state of a planning problem: exact values.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CrState {
+    /// Time step (integer, in units of `timeStepSize`).
+    pub time_step: i64,
+    /// Position of the centre (CoG for a vehicle) (m).
+    pub position: Point,
+    /// Orientation (rad).
+    pub orientation: f64,
+    /// Speed (m/s); 0 when the file gives none (a static obstacle).
+    pub velocity: f64,
+}
+
+/// A `<staticObstacle>` or `<dynamicObstacle>` with a rectangle (or circle) shape.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Obstacle {
+    /// `id`.
+    pub id: i64,
+    /// `<type>`, for example `car` or `parkedVehicle`.
+    pub kind: String,
+    /// Whether it is a dynamic obstacle.
+    pub dynamic: bool,
+    /// Length of the rectangle along its orientation (m).
+    pub length: f64,
+    /// Width of the rectangle (m).
+    pub width: f64,
+    /// `<initialState>`.
+    pub initial: CrState,
+    /// `<trajectory>` states, in increasing time (empty for a static obstacle).
+    pub trajectory: Vec<CrState>,
+    /// Where it is in the file.
+    pub origin: Origin,
+}
+
+/// The position part of a goal state.
+#[derive(Debug, Clone, PartialEq)]
+pub enum GoalPosition {
+    /// No position: any place.
+    Anywhere,
+    /// `<lanelet ref>`s.
+    Lanelets(Vec<i64>),
+    /// A shape, by its centre (m): a rectangle's or circle's centre, a polygon's vertex mean.
+    Shape(Point),
+}
+
+/// A `<goalState>`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Goal {
+    /// `<time>` interval `[start, end]` (time steps).
+    pub time: (i64, i64),
+    /// `<velocity>` interval (m/s), if given.
+    pub velocity: Option<(f64, f64)>,
+    /// `<position>`.
+    pub position: GoalPosition,
+    /// Where it is in the file.
+    pub origin: Origin,
+}
+
+/// A `<planningProblem>`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlanningProblem {
+    /// `id`.
+    pub id: i64,
+    /// `<initialState>`.
+    pub initial: CrState,
+    /// `<goalState>`s (one of them must be reached).
+    pub goals: Vec<Goal>,
+    /// Where it is in the file.
+    pub origin: Origin,
+}
+
+/// A `<trafficSign>`: its id, its `<trafficSignID>`s and `<additionalValue>`s.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrafficSign {
+    /// `id`.
+    pub id: i64,
+    /// `(trafficSignID, additional values)` of each `<trafficSignElement>`.
+    pub elements: Vec<(String, Vec<String>)>,
+    /// Where it is in the file.
+    pub origin: Origin,
+}
+
+/// A CommonRoad scenario file as read.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Document {
+    /// `benchmarkID` (2020a; `-1` when the file has none).
+    pub benchmark_id: String,
+    /// `commonRoadVersion`.
+    pub version: String,
+    /// `timeStepSize` (s).
+    pub dt: f64,
+    /// The lanelets.
+    pub lanelets: Vec<Lanelet>,
+    /// The traffic signs.
+    pub traffic_signs: Vec<TrafficSign>,
+    /// Ids of the traffic lights.
+    pub traffic_lights: Vec<(i64, Origin)>,
+    /// Ids of the intersections and the lanelets they name.
+    pub intersections: Vec<(i64, Vec<i64>, Origin)>,
+    /// Static and dynamic obstacles, in file order.
+    pub obstacles: Vec<Obstacle>,
+    /// The planning problem (the first one of the file).
+    pub planning_problem: PlanningProblem,
+    /// Warnings of the reading (elements ignored).
+    pub warnings: Vec<String>,
+}
+
+// ---------------------------------------------------------------------------------------
+// Reading
+// ---------------------------------------------------------------------------------------
+
+fn children<'a, 'i>(n: Node<'a, 'i>, name: &'a str) -> impl Iterator<Item = Node<'a, 'i>> + 'a {
+    n.children()
+        .filter(move |c| c.is_element() && c.tag_name().name() == name)
+}
+
+fn child<'a, 'i>(n: Node<'a, 'i>, name: &str) -> Option<Node<'a, 'i>> {
+    n.children()
+        .find(|c| c.is_element() && c.tag_name().name() == name)
+}
+
+fn req_child<'a, 'i>(n: Node<'a, 'i>, name: &str) -> Result<Node<'a, 'i>> {
+    child(n, name).ok_or_else(|| error(n, format!("missing <{name}>")))
+}
+
+fn attr<'a>(n: Node<'a, '_>, name: &str) -> Result<&'a str> {
+    n.attribute(name)
+        .ok_or_else(|| error(n, format!("missing attribute `{name}`")))
+}
+
+fn attr_i64(n: Node, name: &str) -> Result<i64> {
+    let v = attr(n, name)?;
+    v.trim()
+        .parse()
+        .map_err(|_| error(n, format!("attribute `{name}` = `{v}` is not an integer")))
+}
+
+fn text<'a>(n: Node<'a, '_>) -> &'a str {
+    n.text().map(str::trim).unwrap_or("")
+}
+
+fn number(n: Node) -> Result<f64> {
+    let t = text(n);
+    match t.parse::<f64>() {
+        Ok(v) if v.is_finite() => Ok(v),
+        _ => Err(error(n, format!("`{t}` is not a finite number"))),
+    }
+}
+
+fn integer(n: Node) -> Result<i64> {
+    let t = text(n);
+    t.parse::<i64>()
+        .map_err(|_| error(n, format!("`{t}` is not an integer")))
+}
+
+fn coordinate(n: Node) -> Result<f64> {
+    let v = number(n)?;
+    if v.abs() > MAX_COORDINATE {
+        return Err(error(
+            n,
+            format!("{v} m is beyond the largest coordinate, {MAX_COORDINATE} m"),
+        ));
+    }
+    Ok(v)
+}
+
+fn point(n: Node) -> Result<Point> {
+    Ok([
+        coordinate(req_child(n, "x")?)?,
+        coordinate(req_child(n, "y")?)?,
+    ])
+}
+
+/// `<exact>v</exact>` of a state field; an interval is refused (mptrack needs exact values).
+fn exact<'a, 'i>(n: Node<'a, 'i>) -> Result<Node<'a, 'i>> {
+    match child(n, "exact") {
+        Some(e) => Ok(e),
+        None if child(n, "intervalStart").is_some() => Err(error(
+            n,
+            "an interval where an exact value is needed (uncertain states are not supported)",
+        )),
+        None => Err(error(n, "missing <exact>")),
+    }
+}
+
+/// `<intervalStart>`, `<intervalEnd>` (or `<exact>`, an interval of one value).
+fn interval(n: Node, f: fn(Node) -> Result<f64>) -> Result<(f64, f64)> {
+    if let Some(e) = child(n, "exact") {
+        let v = f(e)?;
+        return Ok((v, v));
+    }
+    let lo = f(req_child(n, "intervalStart")?)?;
+    let hi = f(req_child(n, "intervalEnd")?)?;
+    if hi < lo {
+        return Err(error(
+            n,
+            format!("the interval ends ({hi}) before it starts ({lo})"),
+        ));
+    }
+    Ok((lo, hi))
+}
+
+fn bound(n: Node) -> Result<Vec<Point>> {
+    let mut pts = Vec::new();
+    for p in children(n, "point") {
+        if pts.len() == MAX_BOUND_POINTS {
+            return Err(error(n, format!("more than {MAX_BOUND_POINTS} points")));
+        }
+        pts.push(point(p)?);
+    }
+    if pts.len() < 2 {
+        return Err(error(
+            n,
+            format!("needs at least 2 points, has {}", pts.len()),
+        ));
+    }
+    Ok(pts)
+}
+
+fn reference(n: Node) -> Result<i64> {
+    attr_i64(n, "ref")
+}
+
+fn adjacent(n: Node) -> Result<(i64, DrivingDir)> {
+    let dir = match attr(n, "drivingDir")? {
+        "same" => DrivingDir::Same,
+        "opposite" => DrivingDir::Opposite,
+        other => {
+            return Err(error(
+                n,
+                format!("drivingDir `{other}` is neither `same` nor `opposite`"),
+            ));
+        }
+    };
+    Ok((reference(n)?, dir))
+}
+
+fn lanelet(n: Node, warnings: &mut Vec<String>) -> Result<Lanelet> {
+    let id = attr_i64(n, "id")?;
+    let left = bound(req_child(n, "leftBound")?)?;
+    let right = bound(req_child(n, "rightBound")?)?;
+    let refs = |name| children(n, name).map(reference).collect::<Result<Vec<_>>>();
+    let one = |name| child(n, name).map(adjacent).transpose();
+    let l = Lanelet {
+        id,
+        left,
+        right,
+        predecessors: refs("predecessor")?,
+        successors: refs("successor")?,
+        adjacent_left: one("adjacentLeft")?,
+        adjacent_right: one("adjacentRight")?,
+        stop_line: child(n, "stopLine").is_some(),
+        traffic_signs: refs("trafficSignRef")?,
+        traffic_lights: refs("trafficLightRef")?,
+        origin: Origin::of(n),
+    };
+    for c in n.children().filter(|c| c.is_element()) {
+        let name = c.tag_name().name();
+        if !matches!(
+            name,
+            "leftBound"
+                | "rightBound"
+                | "predecessor"
+                | "successor"
+                | "adjacentLeft"
+                | "adjacentRight"
+                | "stopLine"
+                | "laneletType"
+                | "userOneWay"
+                | "userBidirectional"
+                | "trafficSignRef"
+                | "trafficLightRef"
+        ) {
+            warnings.push(format!(
+                "line {}: <{name}> of lanelet {id} is not read",
+                Origin::of(c).line
+            ));
+        }
+    }
+    Ok(l)
+}
+
+/// An exact state: `<time>`, `<position><point>`, `<orientation>`, `<velocity>` (optional
+/// for a static obstacle: 0).
+fn state(n: Node, need_velocity: bool) -> Result<CrState> {
+    let time_step = integer(exact(req_child(n, "time")?)?)?;
+    let pos = req_child(n, "position")?;
+    let position = match child(pos, "point") {
+        Some(p) => point(p)?,
+        None => {
+            return Err(error(
+                pos,
+                "a position that is not a <point> (an uncertain position) is not supported",
+            ));
+        }
+    };
+    let orientation = number(exact(req_child(n, "orientation")?)?)?;
+    let velocity = match child(n, "velocity") {
+        Some(v) => number(exact(v)?)?,
+        None if need_velocity => return Err(error(n, "missing <velocity>")),
+        None => 0.0,
+    };
+    Ok(CrState {
+        time_step,
+        position,
+        orientation,
+        velocity,
+    })
+}
+
+/// The shape of an obstacle as `(length, width)`: a rectangle centred on the state's
+/// position; a circle as its bounding square (with a warning).
+fn shape(n: Node, id: i64, warnings: &mut Vec<String>) -> Result<(f64, f64)> {
+    let s = req_child(n, "shape")?;
+    let parts: Vec<Node> = s.children().filter(|c| c.is_element()).collect();
+    let [part] = parts[..] else {
+        return Err(error(
+            s,
+            format!(
+                "obstacle {id}: a shape of {} parts; only one rectangle (or circle) is supported",
+                parts.len()
+            ),
+        ));
+    };
+    let positive = |c: Node| -> Result<f64> {
+        let v = number(c)?;
+        if v > 0.0 && v <= crate::road::MAX_SIZE {
+            Ok(v)
+        } else {
+            Err(error(
+                c,
+                format!("must be in (0, {}] m, got {v}", crate::road::MAX_SIZE),
+            ))
+        }
+    };
+    let centred = |p: Node| -> Result<()> {
+        if let Some(c) = child(p, "center") {
+            let [x, y] = point(c)?;
+            if x != 0.0 || y != 0.0 {
+                return Err(error(
+                    c,
+                    format!("obstacle {id}: a shape off the obstacle's position is not supported"),
+                ));
+            }
+        }
+        Ok(())
+    };
+    match part.tag_name().name() {
+        "rectangle" => {
+            centred(part)?;
+            if let Some(o) = child(part, "orientation")
+                && number(o)? != 0.0
+            {
+                return Err(error(
+                    o,
+                    format!(
+                        "obstacle {id}: a rectangle turned against the obstacle's orientation is not supported"
+                    ),
+                ));
+            }
+            Ok((
+                positive(req_child(part, "length")?)?,
+                positive(req_child(part, "width")?)?,
+            ))
+        }
+        "circle" => {
+            centred(part)?;
+            let r = positive(req_child(part, "radius")?)?;
+            warnings.push(format!(
+                "line {}: obstacle {id}: the circle of radius {r} m is taken as its bounding square ({} m)",
+                Origin::of(part).line,
+                2.0 * r
+            ));
+            Ok((2.0 * r, 2.0 * r))
+        }
+        other => Err(error(
+            part,
+            format!(
+                "obstacle {id}: a <{other}> shape is not supported (only rectangles and circles)"
+            ),
+        )),
+    }
+}
+
+fn obstacle(n: Node, dynamic: bool, warnings: &mut Vec<String>) -> Result<Obstacle> {
+    let id = attr_i64(n, "id")?;
+    let kind = text(req_child(n, "type")?).to_string();
+    let (length, width) = shape(n, id, warnings)?;
+    let initial = state(req_child(n, "initialState")?, dynamic)?;
+    let mut trajectory = Vec::new();
+    if dynamic {
+        if let Some(t) = child(n, "trajectory") {
+            for s in children(t, "state") {
+                if trajectory.len() == MAX_TRAJECTORY_STATES {
+                    return Err(error(
+                        t,
+                        format!("more than {MAX_TRAJECTORY_STATES} states"),
+                    ));
+                }
+                let st = state(s, true)?;
+                let last = trajectory
+                    .last()
+                    .map_or(initial.time_step, |p: &CrState| p.time_step);
+                if st.time_step <= last {
+                    return Err(error(
+                        s,
+                        format!(
+                            "time step {} does not follow the previous one ({last})",
+                            st.time_step
+                        ),
+                    ));
+                }
+                trajectory.push(st);
+            }
+        } else if let Some(o) = child(n, "occupancySet") {
+            return Err(error(
+                o,
+                format!("obstacle {id}: set-based predictions (occupancySet) are not supported"),
+            ));
+        } else {
+            warnings.push(format!(
+                "line {}: dynamic obstacle {id} has no trajectory: it is taken to drive on at its initial speed and heading",
+                Origin::of(n).line
+            ));
+        }
+    }
+    for c in n.children().filter(|c| c.is_element()) {
+        let name = c.tag_name().name();
+        if !matches!(
+            name,
+            "type" | "shape" | "initialState" | "trajectory" | "occupancySet"
+        ) {
+            warnings.push(format!(
+                "line {}: <{name}> of obstacle {id} is not read",
+                Origin::of(c).line
+            ));
+        }
+    }
+    Ok(Obstacle {
+        id,
+        kind,
+        dynamic,
+        length,
+        width,
+        initial,
+        trajectory,
+        origin: Origin::of(n),
+    })
+}
+
+fn shape_centre(n: Node) -> Result<Point> {
+    match n.tag_name().name() {
+        "rectangle" | "circle" => point(req_child(n, "center")?),
+        "polygon" => {
+            let pts = children(n, "point")
+                .map(point)
+                .collect::<Result<Vec<_>>>()?;
+            if pts.len() < 3 {
+                return Err(error(n, "a polygon needs at least 3 points"));
+            }
+            let k = pts.len() as f64;
+            Ok([
+                pts.iter().map(|p| p[0]).sum::<f64>() / k,
+                pts.iter().map(|p| p[1]).sum::<f64>() / k,
+            ])
+        }
+        other => Err(error(
+            n,
+            format!("a goal position <{other}> is not supported"),
+        )),
+    }
+}
+
+fn goal(n: Node) -> Result<Goal> {
+    let t = req_child(n, "time")?;
+    let (lo, hi) = interval(t, |c| integer(c).map(|v| v as f64))?;
+    let velocity = child(n, "velocity")
+        .map(|v| interval(v, number))
+        .transpose()?;
+    let position = match child(n, "position") {
+        None => GoalPosition::Anywhere,
+        Some(p) => {
+            let lanelets = children(p, "lanelet")
+                .map(reference)
+                .collect::<Result<Vec<_>>>()?;
+            if !lanelets.is_empty() {
+                GoalPosition::Lanelets(lanelets)
+            } else {
+                let shapes: Vec<Node> = p.children().filter(|c| c.is_element()).collect();
+                match shapes[..] {
+                    [] => return Err(error(p, "an empty goal position")),
+                    [s] => GoalPosition::Shape(shape_centre(s)?),
+                    _ => {
+                        return Err(error(
+                            p,
+                            "a goal position of several shapes is not supported",
+                        ));
+                    }
+                }
+            }
+        }
+    };
+    Ok(Goal {
+        time: (lo as i64, hi as i64),
+        velocity,
+        position,
+        origin: Origin::of(n),
+    })
+}
+
+fn planning_problem(n: Node) -> Result<PlanningProblem> {
+    let id = attr_i64(n, "id")?;
+    let initial = state(req_child(n, "initialState")?, true)?;
+    let goals = children(n, "goalState")
+        .map(goal)
+        .collect::<Result<Vec<_>>>()?;
+    if goals.is_empty() {
+        return Err(error(n, "missing <goalState>"));
+    }
+    Ok(PlanningProblem {
+        id,
+        initial,
+        goals,
+        origin: Origin::of(n),
+    })
+}
+
+fn traffic_sign(n: Node) -> Result<TrafficSign> {
+    let id = attr_i64(n, "id")?;
+    let elements = children(n, "trafficSignElement")
+        .map(|e| {
+            Ok((
+                text(req_child(e, "trafficSignID")?).to_string(),
+                children(e, "additionalValue")
+                    .map(|v| text(v).to_string())
+                    .collect(),
+            ))
+        })
+        .collect::<Result<Vec<_>>>()?;
+    Ok(TrafficSign {
+        id,
+        elements,
+        origin: Origin::of(n),
+    })
+}
+
+/// Reads a CommonRoad scenario (format 2020a) from XML text.
+pub fn parse(text: &str) -> Result<Document> {
+    if text.len() > MAX_XML_BYTES {
+        return Err(whole_file(format!(
+            "the file has {} bytes, more than the {MAX_XML_BYTES} accepted",
+            text.len()
+        )));
+    }
+    let doc = roxmltree::Document::parse(text).map_err(|e| {
+        let p = e.pos();
+        CommonRoadError {
+            line: p.row,
+            element: "xml".into(),
+            message: format!("not well-formed XML: {e}"),
+        }
+    })?;
+    let root = doc.root_element();
+    if root.tag_name().name() != "commonRoad" {
+        return Err(error(
+            root,
+            "the root element is not <commonRoad>: not a CommonRoad scenario",
+        ));
+    }
+    let version = attr(root, "commonRoadVersion")?.to_string();
+    if version != "2020a" {
+        return Err(error(
+            root,
+            format!("commonRoadVersion `{version}`: only format 2020a is read"),
+        ));
+    }
+    let dt = match attr(root, "timeStepSize")?.trim().parse::<f64>() {
+        Ok(v) if (MIN_TIME_STEP..=MAX_TIME_STEP).contains(&v) => v,
+        _ => {
+            return Err(error(
+                root,
+                format!(
+                    "timeStepSize `{}` is not a number in [{MIN_TIME_STEP}, {MAX_TIME_STEP}] s",
+                    attr(root, "timeStepSize")?
+                ),
+            ));
+        }
+    };
+    let benchmark_id = root
+        .attribute("benchmarkID")
+        .unwrap_or("-1")
+        .trim()
+        .to_string();
+    let mut warnings = Vec::new();
+    let mut lanelets = Vec::new();
+    let mut traffic_signs = Vec::new();
+    let mut traffic_lights = Vec::new();
+    let mut intersections = Vec::new();
+    let mut obstacles = Vec::new();
+    let mut problems = Vec::new();
+    for n in root.children().filter(|c| c.is_element()) {
+        let line = Origin::of(n).line;
+        match n.tag_name().name() {
+            "location" | "scenarioTags" => {}
+            "lanelet" => {
+                if lanelets.len() == MAX_LANELETS {
+                    return Err(error(n, format!("more than {MAX_LANELETS} lanelets")));
+                }
+                lanelets.push(lanelet(n, &mut warnings)?);
+            }
+            "trafficSign" => traffic_signs.push(traffic_sign(n)?),
+            "trafficLight" => traffic_lights.push((attr_i64(n, "id")?, Origin::of(n))),
+            "intersection" => {
+                let mut refs = Vec::new();
+                for d in n.descendants().filter(|d| d.is_element()) {
+                    if let Some(r) = d.attribute("ref") {
+                        refs.push(r.trim().parse::<i64>().map_err(|_| {
+                            error(d, format!("attribute `ref` = `{r}` is not an integer"))
+                        })?);
+                    }
+                }
+                intersections.push((attr_i64(n, "id")?, refs, Origin::of(n)));
+            }
+            name @ ("staticObstacle" | "dynamicObstacle") => {
+                if obstacles.len() == MAX_OBSTACLES {
+                    return Err(error(n, format!("more than {MAX_OBSTACLES} obstacles")));
+                }
+                obstacles.push(obstacle(n, name == "dynamicObstacle", &mut warnings)?);
+            }
+            "obstacle" => {
+                return Err(error(
+                    n,
+                    "an <obstacle> element is format 2018b; only 2020a is read",
+                ));
+            }
+            "planningProblem" => problems.push(n),
+            name @ ("environmentObstacle" | "phantomObstacle") => {
+                warnings.push(format!(
+                    "line {line}: <{name}> {} is ignored (mptrack's world has vehicles only)",
+                    n.attribute("id").unwrap_or("?")
+                ));
+            }
+            other => warnings.push(format!("line {line}: <{other}> is not read")),
+        }
+    }
+    let Some(&first) = problems.first() else {
+        return Err(error(root, "the file has no <planningProblem>"));
+    };
+    if problems.len() > 1 {
+        warnings.push(format!(
+            "the file has {} planning problems; only the first (line {}) is solved",
+            problems.len(),
+            Origin::of(first).line
+        ));
+    }
+    let planning_problem = planning_problem(first)?;
+    check_unique_ids(&lanelets, &obstacles)?;
+    Ok(Document {
+        benchmark_id,
+        version,
+        dt,
+        lanelets,
+        traffic_signs,
+        traffic_lights,
+        intersections,
+        obstacles,
+        planning_problem,
+        warnings,
+    })
+}
+
+fn check_unique_ids(lanelets: &[Lanelet], obstacles: &[Obstacle]) -> Result<()> {
+    let mut seen = HashSet::new();
+    for l in lanelets {
+        if !seen.insert(l.id) {
+            return Err(l.origin.error(format!("lanelet id {} is used twice", l.id)));
+        }
+    }
+    let mut seen = HashSet::new();
+    for o in obstacles {
+        if !seen.insert(o.id) {
+            return Err(o
+                .origin
+                .error(format!("obstacle id {} is used twice", o.id)));
+        }
+    }
+    Ok(())
+}
+
+// ---------------------------------------------------------------------------------------
+// Geometry helpers
+// ---------------------------------------------------------------------------------------
+
+fn dist(a: Point, b: Point) -> f64 {
+    (a[0] - b[0]).hypot(a[1] - b[1])
+}
+
+/// Distance from `p` to the polyline `line` (m).
+fn distance_to_polyline(p: Point, line: &[Point]) -> f64 {
+    line.windows(2)
+        .map(|w| {
+            let (a, b) = (w[0], w[1]);
+            let d = [b[0] - a[0], b[1] - a[1]];
+            let l2 = d[0] * d[0] + d[1] * d[1];
+            let u = if l2 > 0.0 {
+                (((p[0] - a[0]) * d[0] + (p[1] - a[1]) * d[1]) / l2).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
+            dist(p, [a[0] + u * d[0], a[1] + u * d[1]])
+        })
+        .fold(f64::INFINITY, f64::min)
+}
+
+/// Whether `p` lies in the polygon of a lanelet (right bound forward, left bound back),
+/// by the even-odd rule.
+fn lanelet_contains(l: &Lanelet, p: Point) -> bool {
+    let ring: Vec<Point> = l.right.iter().chain(l.left.iter().rev()).copied().collect();
+    let mut inside = false;
+    let n = ring.len();
+    for i in 0..n {
+        let (a, b) = (ring[i], ring[(i + 1) % n]);
+        if (a[1] > p[1]) != (b[1] > p[1]) {
+            let x = a[0] + (p[1] - a[1]) / (b[1] - a[1]) * (b[0] - a[0]);
+            if p[0] < x {
+                inside = !inside;
+            }
+        }
+    }
+    inside
+}
+
+// ---------------------------------------------------------------------------------------
+// The road
+// ---------------------------------------------------------------------------------------
+
+/// The lanes of the road found around the host: `lanes[i][j]` is the index (into
+/// [`Document::lanelets`]) of the lanelet of lane `i` (0 = rightmost) in column `j` along
+/// the road.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RoadLayout {
+    /// Lanelet indices per lane and column.
+    pub lanes: Vec<Vec<usize>>,
+    /// The reference line: the right bound of lane 0, joined (m).
+    pub reference: Vec<Point>,
+    /// The lane width `w` (m).
+    pub lane_width: f64,
+}
+
+impl RoadLayout {
+    /// The lane of the lanelet with index `k`, if it is on the road.
+    pub fn lane_of_lanelet(&self, k: usize) -> Option<usize> {
+        self.lanes.iter().position(|lane| lane.contains(&k))
+    }
+}
+
+impl Document {
+    fn index(&self) -> HashMap<i64, usize> {
+        self.lanelets
+            .iter()
+            .enumerate()
+            .map(|(k, l)| (l.id, k))
+            .collect()
+    }
+
+    fn lookup(&self, ids: &HashMap<i64, usize>, id: i64, from: &Lanelet) -> Result<usize> {
+        ids.get(&id).copied().ok_or_else(|| {
+            from.origin.error(format!(
+                "lanelet {} refers to lanelet {id}, which does not exist",
+                from.id
+            ))
+        })
+    }
+
+    /// The lanes of the road around the host (see the module doc).
+    pub fn road_layout(&self) -> Result<RoadLayout> {
+        let ids = self.index();
+        let pp = &self.planning_problem;
+        let p0 = pp.initial.position;
+        let Some(start) = self.lanelets.iter().position(|l| lanelet_contains(l, p0)) else {
+            return Err(pp.origin.error(format!(
+                "the initial position ({}, {}) is on no lanelet",
+                p0[0], p0[1]
+            )));
+        };
+        // To the rightmost lane of the same direction.
+        let mut k = start;
+        let mut guard = 0;
+        while let Some((r, DrivingDir::Same)) = self.lanelets[k].adjacent_right {
+            k = self.lookup(&ids, r, &self.lanelets[k])?;
+            guard += 1;
+            if guard > crate::road::MAX_LANES {
+                return Err(self.lanelets[k].origin.error(format!(
+                    "more than {} lanes to the right, or a loop of adjacentRight",
+                    crate::road::MAX_LANES
+                )));
+            }
+        }
+        // Its chain: back to the first lanelet, then forward.
+        let single = |l: &Lanelet, refs: &[i64], what: &str| -> Result<Option<i64>> {
+            match refs {
+                [] => Ok(None),
+                [r] => Ok(Some(*r)),
+                _ => Err(l.origin.error(format!(
+                    "lanelet {} has {} {what}s: branching roads are not supported",
+                    l.id,
+                    refs.len()
+                ))),
+            }
+        };
+        let mut first = k;
+        let mut visited = HashSet::from([k]);
+        while let Some(p) = single(
+            &self.lanelets[first],
+            &self.lanelets[first].predecessors,
+            "predecessor",
+        )? {
+            let q = self.lookup(&ids, p, &self.lanelets[first])?;
+            if !visited.insert(q) {
+                return Err(self.lanelets[q].origin.error(format!(
+                    "lanelet {} is on a loop of predecessors: closed roads are not supported",
+                    self.lanelets[q].id
+                )));
+            }
+            first = q;
+        }
+        let mut chain = vec![first];
+        let mut visited = HashSet::from([first]);
+        let mut cur = first;
+        while let Some(s) = single(
+            &self.lanelets[cur],
+            &self.lanelets[cur].successors,
+            "successor",
+        )? {
+            let q = self.lookup(&ids, s, &self.lanelets[cur])?;
+            if !visited.insert(q) {
+                return Err(self.lanelets[q].origin.error(format!(
+                    "lanelet {} is on a loop of successors: closed roads are not supported",
+                    self.lanelets[q].id
+                )));
+            }
+            chain.push(q);
+            cur = q;
+        }
+        // The lanes to the left, column by column.
+        let mut lanes = vec![chain];
+        loop {
+            let prev = lanes.last().expect("lane 0");
+            let lefts: Vec<Option<usize>> = prev
+                .iter()
+                .map(|&k| match self.lanelets[k].adjacent_left {
+                    Some((l, DrivingDir::Same)) => {
+                        self.lookup(&ids, l, &self.lanelets[k]).map(Some)
+                    }
+                    _ => Ok(None),
+                })
+                .collect::<Result<_>>()?;
+            if lefts.iter().all(Option::is_none) {
+                break;
+            }
+            if let Some(j) = lefts.iter().position(Option::is_none) {
+                let l = &self.lanelets[prev[j]];
+                return Err(l.origin.error(format!(
+                    "lanelet {} has no left neighbour of the same direction while the lanelets \
+                     beside it do: a lane count that changes along the road is not supported",
+                    l.id
+                )));
+            }
+            let lane: Vec<usize> = lefts.into_iter().flatten().collect();
+            if lanes.len() == crate::road::MAX_LANES {
+                return Err(self.lanelets[lane[0]]
+                    .origin
+                    .error(format!("more than {} lanes", crate::road::MAX_LANES)));
+            }
+            lanes.push(lane);
+        }
+        // Every lane's chain must be the column-wise neighbours.
+        for lane in &lanes[1..] {
+            for w in lane.windows(2) {
+                let (a, b) = (&self.lanelets[w[0]], &self.lanelets[w[1]]);
+                if a.successors != [b.id] {
+                    return Err(a.origin.error(format!(
+                        "lanelet {}'s successors are {:?}, not lanelet {}, its right neighbour's \
+                         successor's left neighbour: lanes that do not line up are not supported",
+                        a.id, a.successors, b.id
+                    )));
+                }
+            }
+        }
+        // The reference line: lane 0's right bounds, joined.
+        let mut reference: Vec<Point> = Vec::new();
+        for &k in &lanes[0] {
+            let l = &self.lanelets[k];
+            if let Some(&last) = reference.last() {
+                let gap = dist(last, l.right[0]);
+                if gap > JOIN_TOL {
+                    return Err(l.origin.error(format!(
+                        "the right bound of lanelet {} starts {gap:.3} m from the end of its \
+                         predecessor's (more than {JOIN_TOL} m): the lanes do not join",
+                        l.id
+                    )));
+                }
+                reference.extend_from_slice(&l.right[1..]);
+            } else {
+                reference.extend_from_slice(&l.right);
+            }
+        }
+        // The lane width: mean over the left-bound vertices of every lanelet of their
+        // distance to its right bound; each within LANE_WIDTH_TOL of the mean.
+        let widths: Vec<(usize, f64, f64)> = lanes
+            .iter()
+            .flatten()
+            .map(|&k| {
+                let l = &self.lanelets[k];
+                let d: Vec<f64> = l
+                    .left
+                    .iter()
+                    .map(|&p| distance_to_polyline(p, &l.right))
+                    .collect();
+                let lo = d.iter().copied().fold(f64::INFINITY, f64::min);
+                let hi = d.iter().copied().fold(0.0, f64::max);
+                (k, lo, hi)
+            })
+            .collect();
+        let (mut sum, mut count) = (0.0, 0usize);
+        for &k in lanes.iter().flatten() {
+            let l = &self.lanelets[k];
+            for &p in &l.left {
+                sum += distance_to_polyline(p, &l.right);
+                count += 1;
+            }
+        }
+        let lane_width = sum / count as f64;
+        for (k, lo, hi) in widths {
+            if (hi - lane_width).abs() > LANE_WIDTH_TOL || (lo - lane_width).abs() > LANE_WIDTH_TOL
+            {
+                let l = &self.lanelets[k];
+                return Err(l.origin.error(format!(
+                    "lanelet {} is {lo:.3} to {hi:.3} m wide, the road's lanes {lane_width:.3} m on \
+                     average: lanes of different widths (by more than {LANE_WIDTH_TOL} m) are not \
+                     supported",
+                    l.id
+                )));
+            }
+        }
+        Ok(RoadLayout {
+            lanes,
+            reference,
+            lane_width,
+        })
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// Vehicles and solutions
+// ---------------------------------------------------------------------------------------
+
+/// A CommonRoad vehicle type: the parameters of commonroad-vehicle-models
+/// (`parameters_vehicle<id>`) that mptrack uses.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CrVehicle {
+    /// The vehicle type id of CommonRoad's vehicle ids (`KS2`: 2).
+    pub id: u8,
+    /// The car the parameters come from.
+    pub name: &'static str,
+    /// Length `l` (m).
+    pub length: f64,
+    /// Width `w` (m).
+    pub width: f64,
+    /// Distance `a` from the centre of gravity to the front axle (m).
+    pub a: f64,
+    /// Distance `b` = `l_r` from the centre of gravity to the rear axle (m).
+    pub b: f64,
+    /// Largest steering angle (rad).
+    pub max_steer: f64,
+    /// Largest steering rate (rad/s).
+    pub max_steer_rate: f64,
+    /// Largest speed (m/s).
+    pub max_speed: f64,
+}
+
+impl CrVehicle {
+    /// The wheelbase `a + b` (m).
+    pub fn wheelbase(&self) -> f64 {
+        self.a + self.b
+    }
+
+    /// The vehicle of type `id` (1, 2 or 3).
+    pub fn by_id(id: u8) -> Option<&'static CrVehicle> {
+        VEHICLES.iter().find(|v| v.id == id)
+    }
+}
+
+/// CommonRoad's passenger cars, from commonroad-vehicle-models 3.0.2
+/// (`parameters/parameters_vehicle{1,2,3}.yaml`). Type 4, the truck, is a trailer model (KST)
+/// and is not offered.
+pub const VEHICLES: [CrVehicle; 3] = [
+    CrVehicle {
+        id: 1,
+        name: "Ford Escort",
+        length: 4.298,
+        width: 1.674,
+        a: 0.88392,
+        b: 1.50876,
+        max_steer: 0.91,
+        max_steer_rate: 0.4,
+        max_speed: 45.8,
+    },
+    CrVehicle {
+        id: 2,
+        name: "BMW 320i",
+        length: 4.508,
+        width: 1.61,
+        a: 1.1561957064,
+        b: 1.4227170936,
+        max_steer: 1.066,
+        max_steer_rate: 0.4,
+        max_speed: 50.8,
+    },
+    CrVehicle {
+        id: 3,
+        name: "VW Vanagon",
+        length: 4.569,
+        width: 1.844,
+        a: 1.1507916024,
+        b: 1.3211363976,
+        max_steer: 1.023,
+        max_steer_rate: 0.4,
+        max_speed: 41.7,
+    },
+];
+
+/// The default vehicle: the BMW 320i (type 2).
+pub const DEFAULT_VEHICLE: CrVehicle = VEHICLES[1];
+
+/// The vehicle model of a solution's trajectory.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum CrModel {
+    /// Kinematic single track (`ksState`: position, steering angle, velocity, orientation).
+    #[default]
+    Ks,
+    /// Single track (`stState`: KS's fields and yaw rate and slip angle).
+    St,
+}
+
+impl CrModel {
+    /// `KS` or `ST`, as in a vehicle id.
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            CrModel::Ks => "KS",
+            CrModel::St => "ST",
+        }
+    }
+}
+
+/// The cost function id of the solutions: `SM1`, CommonRoad's smoothness cost (in
+/// commonroad-drivability-checker's evaluation: 50 acceleration + 50 steering angle + 50
+/// steering rate + 50 orientation offset + 20 velocity offset + 1 path length), the closest
+/// of the standard ids to what the trajectory optimizer minimises. Every id is valid for KS
+/// and ST; the id names how a solution is scored, it changes nothing in the trajectory.
+pub const COST_FUNCTION: &str = "SM1";
+
+/// One sample of the executed trajectory in world coordinates, at the rear axle.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WorldSample {
+    /// Time since the planning problem's initial state (s).
+    pub t: f64,
+    /// Rear-axle position (m).
+    pub x: f64,
+    /// Rear-axle position (m).
+    pub y: f64,
+    /// Heading `psi` (rad), world frame, continuous (not wrapped).
+    pub psi: f64,
+    /// Speed (m/s).
+    pub v: f64,
+    /// Front-wheel steering angle of mptrack's plant (rad).
+    pub delta: f64,
+}
+
+/// A state of the solution, at the centre of gravity.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SolutionState {
+    /// Time step (the planning problem's initial time step + k).
+    pub time_step: i64,
+    /// CoG position (m).
+    pub x: f64,
+    /// CoG position (m).
+    pub y: f64,
+    /// Steering angle of the CommonRoad vehicle (rad).
+    pub steering_angle: f64,
+    /// Speed (m/s).
+    pub velocity: f64,
+    /// Orientation (rad).
+    pub orientation: f64,
+    /// Yaw rate (rad/s) (ST).
+    pub yaw_rate: f64,
+    /// Slip angle at the CoG (rad) (ST).
+    pub slip_angle: f64,
+}
+
+/// What a solution is for.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SolutionSpec {
+    /// The scenario's `benchmarkID`.
+    pub scenario_id: String,
+    /// The planning problem's id.
+    pub planning_problem_id: i64,
+    /// `timeStepSize` (s).
+    pub dt: f64,
+    /// The planning problem's initial time step.
+    pub initial_time_step: i64,
+    /// The vehicle model of the states.
+    pub model: CrModel,
+    /// The vehicle.
+    pub vehicle: CrVehicle,
+    /// The wheelbase of the plant that produced the samples (m): the steering angle is
+    /// converted to the CommonRoad vehicle's so that both turn on the same curvature.
+    pub plant_wheelbase: f64,
+}
+
+/// Slack when counting time steps: `t_end / dt` is a ratio of decimal numbers whose rounding
+/// must not drop the last step.
+const STEP_SLACK: f64 = 1e-9;
+
+/// The samples resampled on the scenario's time grid `t_k = k dt` (linear interpolation),
+/// shifted from the rear axle to the centre of gravity, `k = 0 ..= floor(t_end / dt)`.
+///
+/// The steering angle is that of the CommonRoad vehicle on the same curvature,
+/// `delta_cr = atan(L_cr / L tan delta)`; for ST the yaw rate and slip angle are the
+/// kinematic ones, `psi' = v tan(delta_cr) / L_cr`, `beta = atan(l_r / L_cr tan delta_cr)`.
+/// Samples must start at `t = 0` and increase in time; otherwise the result is empty.
+pub fn solution_states(samples: &[WorldSample], spec: &SolutionSpec) -> Vec<SolutionState> {
+    let Some(last) = samples.last() else {
+        return Vec::new();
+    };
+    if samples[0].t.abs() > STEP_SLACK * spec.dt.max(1.0)
+        || samples
+            .windows(2)
+            .any(|w| w[1].t.partial_cmp(&w[0].t) != Some(std::cmp::Ordering::Greater))
+    {
+        return Vec::new();
+    }
+    let steps = (last.t / spec.dt + STEP_SLACK).floor() as usize;
+    let l_cr = spec.vehicle.wheelbase();
+    let mut j = 0;
+    (0..=steps)
+        .map(|k| {
+            let t = k as f64 * spec.dt;
+            while j + 2 < samples.len() && samples[j + 1].t <= t {
+                j += 1;
+            }
+            let (a, b) = if samples.len() == 1 {
+                (samples[0], samples[0])
+            } else {
+                (samples[j], samples[j + 1])
+            };
+            let u = if b.t > a.t {
+                ((t - a.t) / (b.t - a.t)).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
+            let lerp = |p: f64, q: f64| p + u * (q - p);
+            let psi = lerp(a.psi, b.psi);
+            let v = lerp(a.v, b.v);
+            let delta = lerp(a.delta, b.delta);
+            let steering = (l_cr / spec.plant_wheelbase * delta.tan()).atan();
+            let (sp, cp) = psi.sin_cos();
+            SolutionState {
+                time_step: spec.initial_time_step + k as i64,
+                x: lerp(a.x, b.x) + spec.vehicle.b * cp,
+                y: lerp(a.y, b.y) + spec.vehicle.b * sp,
+                steering_angle: steering,
+                velocity: v,
+                orientation: psi,
+                yaw_rate: v * steering.tan() / l_cr,
+                slip_angle: (spec.vehicle.b / l_cr * steering.tan()).atan(),
+            }
+        })
+        .collect()
+}
+
+/// The benchmark id of a solution: `<model><vehicle>:<cost>:<scenario id>:2020a`.
+pub fn benchmark_id(spec: &SolutionSpec) -> String {
+    format!(
+        "{}{}:{COST_FUNCTION}:{}:2020a",
+        spec.model.as_str(),
+        spec.vehicle.id,
+        spec.scenario_id
+    )
+}
+
+/// The CommonRoad solution XML of the states (see docs/commonroad.md).
+pub fn solution_xml(states: &[SolutionState], spec: &SolutionSpec) -> String {
+    use std::fmt::Write;
+    let (traj, st) = match spec.model {
+        CrModel::Ks => ("ksTrajectory", "ksState"),
+        CrModel::St => ("stTrajectory", "stState"),
+    };
+    let mut s = String::with_capacity(256 + states.len() * 320);
+    let _ = writeln!(s, r#"<?xml version="1.0" encoding="utf-8"?>"#);
+    let _ = writeln!(
+        s,
+        r#"<CommonRoadSolution benchmark_id="{}">"#,
+        xml_escape(&benchmark_id(spec))
+    );
+    let _ = writeln!(
+        s,
+        r#"  <{traj} planningProblem="{}">"#,
+        spec.planning_problem_id
+    );
+    for x in states {
+        let _ = writeln!(s, "    <{st}>");
+        let mut field = |name: &str, v: f64| {
+            let _ = writeln!(s, "      <{name}>{v:?}</{name}>");
+        };
+        field("x", x.x);
+        field("y", x.y);
+        field("steeringAngle", x.steering_angle);
+        field("velocity", x.velocity);
+        field("orientation", x.orientation);
+        if spec.model == CrModel::St {
+            field("yawRate", x.yaw_rate);
+            field("slipAngle", x.slip_angle);
+        }
+        let _ = writeln!(s, "      <time>{}</time>", x.time_step);
+        let _ = writeln!(s, "    </{st}>");
+    }
+    let _ = writeln!(s, "  </{traj}>");
+    let _ = writeln!(s, "</CommonRoadSolution>");
+    s
+}
+
+fn xml_escape(t: &str) -> String {
+    t.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const SHIPPED: &str = include_str!("../../../scenarios/commonroad/curved_lane_change.xml");
+
+    /// The shipped file's coordinates have 4 decimals (commonroad-io's default precision):
+    /// each is within half a unit of the last place of the exact value.
+    const FILE_ROUNDING: f64 = 0.5e-4;
+
+    /// A straight lanelet from x0 to x1 between y = lo and y = hi.
+    fn lanelet_xml(id: i64, x0: f64, x1: f64, lo: f64, hi: f64, extra: &str) -> String {
+        let b = |y: f64| {
+            format!(
+                "<point><x>{x0}</x><y>{y}</y></point><point><x>{}</x><y>{y}</y></point><point><x>{x1}</x><y>{y}</y></point>",
+                0.5 * (x0 + x1)
+            )
+        };
+        format!(
+            "<lanelet id=\"{id}\"><leftBound>{}</leftBound><rightBound>{}</rightBound>{extra}</lanelet>\n",
+            b(hi),
+            b(lo)
+        )
+    }
+
+    fn state_xml(t: i64, x: f64, y: f64, psi: f64, v: f64) -> String {
+        format!(
+            "<time><exact>{t}</exact></time><position><point><x>{x}</x><y>{y}</y></point></position>\
+             <orientation><exact>{psi}</exact></orientation><velocity><exact>{v}</exact></velocity>"
+        )
+    }
+
+    /// Two straight lanes of 3.5 m, two columns (0..100, 100..200 m): lane 0 = 1, 2; lane
+    /// 1 = 3, 4. `obstacles` and `goal` are inserted as given.
+    fn two_lanes(obstacles: &str, goal: &str) -> String {
+        let mut s = String::from(
+            "<?xml version=\"1.0\"?>\n<commonRoad timeStepSize=\"0.1\" commonRoadVersion=\"2020a\" benchmarkID=\"ZAM_Test-1_1_T-1\">\n",
+        );
+        let adj = |l: Option<i64>, r: Option<i64>| {
+            let mut e = String::new();
+            if let Some(l) = l {
+                e += &format!("<adjacentLeft ref=\"{l}\" drivingDir=\"same\"/>");
+            }
+            if let Some(r) = r {
+                e += &format!("<adjacentRight ref=\"{r}\" drivingDir=\"same\"/>");
+            }
+            e
+        };
+        s += &lanelet_xml(
+            1,
+            0.0,
+            100.0,
+            0.0,
+            3.5,
+            &format!("<successor ref=\"2\"/>{}", adj(Some(3), None)),
+        );
+        s += &lanelet_xml(
+            2,
+            100.0,
+            200.0,
+            0.0,
+            3.5,
+            &format!("<predecessor ref=\"1\"/>{}", adj(Some(4), None)),
+        );
+        s += &lanelet_xml(
+            3,
+            0.0,
+            100.0,
+            3.5,
+            7.0,
+            &format!("<successor ref=\"4\"/>{}", adj(None, Some(1))),
+        );
+        s += &lanelet_xml(
+            4,
+            100.0,
+            200.0,
+            3.5,
+            7.0,
+            &format!("<predecessor ref=\"3\"/>{}", adj(None, Some(2))),
+        );
+        s += obstacles;
+        s += &format!(
+            "<planningProblem id=\"7\"><initialState>{}</initialState>{goal}</planningProblem>\n</commonRoad>\n",
+            state_xml(0, 11.42, 1.75, 0.0, 20.0)
+        );
+        s
+    }
+
+    const GOAL_LANELET_4: &str = "<goalState><time><intervalStart>20</intervalStart><intervalEnd>80</intervalEnd></time>\
+        <position><lanelet ref=\"4\"/></position></goalState>";
+
+    fn err(text: &str) -> CommonRoadError {
+        parse(text)
+            .and_then(|d| d.road_layout().map(|_| d))
+            .unwrap_err()
+    }
+
+    #[test]
+    fn shipped_file_is_read() {
+        let d = parse(SHIPPED).expect("the shipped scenario parses");
+        assert_eq!(d.version, "2020a");
+        assert_eq!(d.benchmark_id, "ZAM_CurvedLaneChange-1_1_T-1");
+        assert_eq!(d.dt, 0.1);
+        assert_eq!(d.lanelets.len(), 8);
+        assert_eq!(d.obstacles.len(), 2);
+        let van = &d.obstacles[0];
+        assert!(!van.dynamic && van.kind == "parkedVehicle");
+        assert_eq!((van.length, van.width), (5.5, 2.1));
+        let car = &d.obstacles[1];
+        assert!(car.dynamic && car.trajectory.len() == 250);
+        assert_eq!(car.trajectory[0].time_step, 1);
+        assert_eq!(car.trajectory[249].time_step, 250);
+        let pp = &d.planning_problem;
+        assert_eq!(pp.id, 1);
+        assert_eq!(pp.initial.velocity, 20.0);
+        // CoG = rear axle (10, 1.75) + l_r along +x.
+        assert!((pp.initial.position[0] - (10.0 + DEFAULT_VEHICLE.b)).abs() <= FILE_ROUNDING);
+        assert_eq!(pp.goals.len(), 1);
+        assert_eq!(pp.goals[0].time, (50, 150));
+        assert_eq!(pp.goals[0].velocity, Some((10.0, 30.0)));
+        assert_eq!(pp.goals[0].position, GoalPosition::Lanelets(vec![7]));
+        assert!(d.warnings.is_empty(), "{:?}", d.warnings);
+
+        let road = d.road_layout().expect("the road");
+        let ids = |lane: &Vec<usize>| lane.iter().map(|&k| d.lanelets[k].id).collect::<Vec<_>>();
+        assert_eq!(ids(&road.lanes[0]), [1, 2, 3, 4]);
+        assert_eq!(ids(&road.lanes[1]), [5, 6, 7, 8]);
+        // The width: the bounds are polylines of 2 m chords on R = 300 m (sagitta
+        // 2^2 / (8 R) = 1.7 mm) with 4-decimal vertices.
+        let sagitta = 2.0f64.powi(2) / (8.0 * 300.0);
+        assert!(
+            (road.lane_width - 3.5).abs() <= sagitta + 2.0 * FILE_ROUNDING,
+            "{}",
+            road.lane_width
+        );
+        // The reference line starts at the origin and has the four bounds' points, shared
+        // ends once.
+        assert_eq!(road.reference[0], [0.0, 0.0]);
+        let n: usize = road.lanes[0]
+            .iter()
+            .map(|&k| d.lanelets[k].right.len())
+            .sum();
+        assert_eq!(road.reference.len(), n - 3);
+    }
+
+    #[test]
+    fn adjacency_gives_lanes() {
+        let d = parse(&two_lanes("", GOAL_LANELET_4)).unwrap();
+        let road = d.road_layout().unwrap();
+        assert_eq!(road.lanes, vec![vec![0, 1], vec![2, 3]]);
+        assert_eq!(road.lane_width, 3.5);
+        assert_eq!(
+            road.reference,
+            [
+                [0.0, 0.0],
+                [50.0, 0.0],
+                [100.0, 0.0],
+                [150.0, 0.0],
+                [200.0, 0.0]
+            ]
+        );
+        assert_eq!(road.lane_of_lanelet(3), Some(1));
+        // The host in the left lane still finds lane 0 to its right.
+        let text = two_lanes("", GOAL_LANELET_4).replace("<y>1.75</y>", "<y>5.25</y>");
+        assert_eq!(
+            parse(&text).unwrap().road_layout().unwrap().lanes[0],
+            [0, 1]
+        );
+    }
+
+    #[test]
+    fn obstacles_are_read() {
+        let obstacles = format!(
+            "<staticObstacle id=\"30\"><type>parkedVehicle</type><shape><rectangle><length>5</length><width>2</width></rectangle></shape>\
+             <initialState><time><exact>0</exact></time><position><point><x>80</x><y>1.2</y></point></position>\
+             <orientation><exact>0.1</exact></orientation></initialState></staticObstacle>\n\
+             <dynamicObstacle id=\"31\"><type>car</type><shape><circle><radius>1</radius></circle></shape>\
+             <initialState>{}</initialState><trajectory><state>{}</state><state>{}</state></trajectory></dynamicObstacle>\n",
+            state_xml(0, 30.0, 5.25, 0.0, 15.0),
+            state_xml(1, 31.5, 5.25, 0.0, 15.0),
+            state_xml(2, 33.0, 5.25, 0.0, 15.0)
+        );
+        let d = parse(&two_lanes(&obstacles, GOAL_LANELET_4)).unwrap();
+        let (a, b) = (&d.obstacles[0], &d.obstacles[1]);
+        assert_eq!((a.id, a.dynamic, a.length, a.width), (30, false, 5.0, 2.0));
+        assert_eq!(a.initial.position, [80.0, 1.2]);
+        assert_eq!((a.initial.orientation, a.initial.velocity), (0.1, 0.0));
+        assert_eq!((b.id, b.dynamic, b.length, b.width), (31, true, 2.0, 2.0));
+        assert_eq!(
+            b.trajectory.iter().map(|s| s.time_step).collect::<Vec<_>>(),
+            [1, 2]
+        );
+        assert_eq!(b.trajectory[1].position, [33.0, 5.25]);
+        // The circle is approximated, and says so.
+        assert_eq!(d.warnings.len(), 1);
+        assert!(
+            d.warnings[0].contains("bounding square"),
+            "{}",
+            d.warnings[0]
+        );
+    }
+
+    #[test]
+    fn goal_shapes() {
+        let g = "<goalState><time><intervalStart>5</intervalStart><intervalEnd>9</intervalEnd></time>\
+                 <position><rectangle><length>10</length><width>3</width><orientation>0</orientation>\
+                 <center><x>150</x><y>5.25</y></center></rectangle></position></goalState>";
+        let d = parse(&two_lanes("", g)).unwrap();
+        let goal = &d.planning_problem.goals[0];
+        assert_eq!(goal.time, (5, 9));
+        assert_eq!(goal.position, GoalPosition::Shape([150.0, 5.25]));
+        assert_eq!(goal.velocity, None);
+    }
+
+    /// Each broken input gives an error naming the element and its line, never a panic.
+    #[test]
+    fn bad_input_is_named() {
+        let ok = two_lanes("", GOAL_LANELET_4);
+        let line_of = |text: &str, needle: &str| -> u32 {
+            text[..text.find(needle).unwrap()].matches('\n').count() as u32 + 1
+        };
+        // Not well-formed.
+        let e = err(&ok.replace("</lanelet>\n<lanelet id=\"2\"", "\n<lanelet id=\"2\""));
+        assert_eq!(e.element, "xml");
+        assert!(e.message.contains("not well-formed"), "{e}");
+        // A missing attribute.
+        let text = ok.replace("<lanelet id=\"3\">", "<lanelet>");
+        let e = err(&text);
+        assert_eq!(
+            (e.element.as_str(), e.line),
+            ("lanelet", line_of(&text, "<lanelet><left"))
+        );
+        assert!(e.message.contains("`id`"), "{e}");
+        // A missing element.
+        let e = err(&ok.replace("<velocity><exact>20</exact></velocity>", ""));
+        assert_eq!(e.element, "initialState");
+        assert!(e.message.contains("<velocity>"), "{e}");
+        // Not a number.
+        let e = err(&ok.replace("<x>11.42</x>", "<x>eleven</x>"));
+        assert_eq!(e.element, "x");
+        assert!(e.message.contains("`eleven`"), "{e}");
+        // An unsupported shape.
+        let poly = "<staticObstacle id=\"9\"><type>unknown</type><shape><polygon><point><x>0</x><y>0</y></point></polygon></shape>\
+                    <initialState><time><exact>0</exact></time><position><point><x>80</x><y>1</y></point></position>\
+                    <orientation><exact>0</exact></orientation></initialState></staticObstacle>\n";
+        let e = err(&two_lanes(poly, GOAL_LANELET_4));
+        assert_eq!(e.element, "polygon");
+        assert!(e.message.contains("not supported"), "{e}");
+        // Format 2018b.
+        let e = err(&ok.replace("2020a", "2018b"));
+        assert_eq!(e.element, "commonRoad");
+        assert!(e.message.contains("2018b"), "{e}");
+        // An uncertain initial state.
+        let e = err(&ok.replace(
+            "<orientation><exact>0</exact></orientation><velocity><exact>20</exact>",
+            "<orientation><intervalStart>0</intervalStart><intervalEnd>0.1</intervalEnd></orientation><velocity><exact>20</exact>",
+        ));
+        assert_eq!(e.element, "orientation");
+        // No planning problem.
+        let text = ok[..ok.find("<planningProblem").unwrap()].to_string() + "</commonRoad>";
+        assert!(err(&text).message.contains("no <planningProblem>"));
+        // Not CommonRoad at all; empty; binary garbage.
+        assert!(err("<root/>").message.contains("not <commonRoad>"));
+        assert_eq!(err("").element, "xml");
+        assert_eq!(err("\u{0}\u{1}<").element, "xml");
+    }
+
+    #[test]
+    fn unsupported_networks_are_refused() {
+        let ok = two_lanes("", GOAL_LANELET_4);
+        // Branching: lanelet 1 with two successors.
+        let e = err(&ok.replace(
+            "<successor ref=\"2\"/>",
+            "<successor ref=\"2\"/><successor ref=\"4\"/>",
+        ));
+        assert_eq!(e.element, "lanelet");
+        assert!(e.message.contains("branching"), "{e}");
+        // A lane of another width: lanelet 4 is 4.5 m wide.
+        let text = ok.replace(
+            "<y>7</y></point><point><x>150</x><y>7</y></point><point><x>200</x><y>7</y>",
+            "<y>8</y></point><point><x>150</x><y>8</y></point><point><x>200</x><y>8</y>",
+        );
+        let e = err(&text);
+        assert!(e.message.contains("different widths"), "{e}");
+        // A lane that ends: lanelet 2 has no left neighbour.
+        let e = err(&ok.replace(
+            "<predecessor ref=\"1\"/><adjacentLeft ref=\"4\" drivingDir=\"same\"/>",
+            "<predecessor ref=\"1\"/>",
+        ));
+        assert!(e.message.contains("lane count"), "{e}");
+        // A reference to a lanelet that does not exist.
+        let e = err(&ok.replace("<successor ref=\"2\"/>", "<successor ref=\"99\"/>"));
+        assert!(e.message.contains("lanelet 99"), "{e}");
+        // The host off the road.
+        let e = err(&ok.replace("<y>1.75</y>", "<y>-5</y>"));
+        assert_eq!(e.element, "planningProblem");
+    }
+
+    #[test]
+    fn caps_are_enforced() {
+        let big = " ".repeat(MAX_XML_BYTES + 1);
+        assert!(err(&big).message.contains("bytes"));
+        let mut many = String::new();
+        for k in 0..=MAX_OBSTACLES {
+            many += &format!(
+                "<staticObstacle id=\"{}\"><type>unknown</type><shape><rectangle><length>1</length><width>1</width></rectangle></shape>\
+                 <initialState><time><exact>0</exact></time><position><point><x>1</x><y>1</y></point></position>\
+                 <orientation><exact>0</exact></orientation></initialState></staticObstacle>",
+                1000 + k
+            );
+        }
+        assert!(
+            err(&two_lanes(&many, GOAL_LANELET_4))
+                .message
+                .contains("obstacles")
+        );
+    }
+
+    fn spec(model: CrModel) -> SolutionSpec {
+        SolutionSpec {
+            scenario_id: "ZAM_Test-1_1_T-1".into(),
+            planning_problem_id: 7,
+            dt: 0.1,
+            initial_time_step: 3,
+            model,
+            vehicle: DEFAULT_VEHICLE,
+            plant_wheelbase: DEFAULT_VEHICLE.wheelbase(),
+        }
+    }
+
+    /// Interpolating a straight, constant-speed drive is exact to rounding: the positions
+    /// are a few hundred metres, so a few ulps of that.
+    const GRID_TOL: f64 = 1e-9;
+
+    #[test]
+    fn solution_states_lie_on_the_grid_at_the_cog() {
+        // A straight drive at 20 m/s along psi = 0.3, logged every 0.03 s (not a divisor
+        // of the 0.1 s step) for 2.0 s.
+        let psi: f64 = 0.3;
+        let samples: Vec<WorldSample> = (0..=66)
+            .map(|k| {
+                let t = k as f64 * 0.03;
+                WorldSample {
+                    t,
+                    x: 5.0 + 20.0 * t * psi.cos(),
+                    y: -2.0 + 20.0 * t * psi.sin(),
+                    psi,
+                    v: 20.0,
+                    delta: 0.0,
+                }
+            })
+            .collect();
+        let s = spec(CrModel::Ks);
+        let states = solution_states(&samples, &s);
+        // 1.98 s of log: steps 0..=19.
+        assert_eq!(states.len(), 20);
+        for (k, x) in states.iter().enumerate() {
+            let t = k as f64 * 0.1;
+            assert_eq!(x.time_step, 3 + k as i64);
+            let (xr, yr) = (5.0 + 20.0 * t * psi.cos(), -2.0 + 20.0 * t * psi.sin());
+            assert!((x.x - (xr + DEFAULT_VEHICLE.b * psi.cos())).abs() < GRID_TOL);
+            assert!((x.y - (yr + DEFAULT_VEHICLE.b * psi.sin())).abs() < GRID_TOL);
+            assert_eq!(
+                (x.orientation, x.velocity, x.steering_angle),
+                (psi, 20.0, 0.0)
+            );
+        }
+        let xml = solution_xml(&states, &s);
+        let doc = roxmltree::Document::parse(&xml).expect("well-formed");
+        let root = doc.root_element();
+        assert_eq!(
+            root.attribute("benchmark_id"),
+            Some("KS2:SM1:ZAM_Test-1_1_T-1:2020a")
+        );
+        let traj = child(root, "ksTrajectory").expect("ksTrajectory");
+        assert_eq!(traj.attribute("planningProblem"), Some("7"));
+        let first = child(traj, "ksState").unwrap();
+        let names: Vec<&str> = first
+            .children()
+            .filter(|c| c.is_element())
+            .map(|c| c.tag_name().name())
+            .collect();
+        assert_eq!(
+            names,
+            ["x", "y", "steeringAngle", "velocity", "orientation", "time"]
+        );
+        assert_eq!(text(child(first, "time").unwrap()), "3");
+        // Numbers round-trip exactly.
+        assert_eq!(number(child(first, "x").unwrap()).unwrap(), states[0].x);
+        assert_eq!(children(traj, "ksState").count(), 20);
+    }
+
+    #[test]
+    fn st_states_carry_the_kinematic_yaw_rate_and_slip() {
+        // A plant of wheelbase 2.8 m on a circle of curvature kappa = tan(0.05) / 2.8.
+        let l = 2.8;
+        let delta: f64 = 0.05;
+        let samples = [0.0, 0.1].map(|t| WorldSample {
+            t,
+            x: 0.0,
+            y: 0.0,
+            psi: 0.0,
+            v: 10.0,
+            delta,
+        });
+        let mut s = spec(CrModel::St);
+        s.plant_wheelbase = l;
+        let st = solution_states(&samples, &s);
+        let kappa = delta.tan() / l;
+        let l_cr = DEFAULT_VEHICLE.wheelbase();
+        assert!((st[0].steering_angle.tan() / l_cr - kappa).abs() < GRID_TOL);
+        assert!((st[0].yaw_rate - 10.0 * kappa).abs() < GRID_TOL);
+        assert!((st[0].slip_angle.tan() - DEFAULT_VEHICLE.b * kappa).abs() < GRID_TOL);
+        let xml = solution_xml(&st, &s);
+        assert!(xml.contains("<stTrajectory planningProblem=\"7\">") && xml.contains("<yawRate>"));
+        assert!(xml.contains("ST2:SM1:"));
+        // Unordered samples give nothing rather than a wrong trajectory.
+        assert!(solution_states(&[samples[1], samples[0]], &s).is_empty());
+    }
+}
