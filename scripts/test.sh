@@ -6,6 +6,9 @@
 #      scripts/python-requirements.txt
 #   3. the wheel, built by maturin and installed into the venv
 #   4. pytest on crates/mptrack-py/tests, and examples/python/closed_loop.py (headless)
+#   5. a venv in target/crenv (python3.11) with CommonRoad's tools pinned in
+#      scripts/commonroad-requirements.txt: the shipped CommonRoad scenario is regenerated and
+#      compared, and pytest on tests/commonroad checks mptrack's solutions with them
 set -euo pipefail
 cd "$(dirname "$0")/.."
 ROOT=$PWD
@@ -51,3 +54,29 @@ esac
 echo "== examples/python/closed_loop.py"
 mkdir -p out
 MPLBACKEND=Agg "$VENV/bin/python" examples/python/closed_loop.py --out out/closed_loop.png
+
+echo "== CommonRoad venv ($TARGET/crenv)"
+CRENV=$TARGET/crenv
+CRPY=$(command -v python3.11) || { echo "python3.11 is needed for the CommonRoad tests" >&2; exit 1; }
+CRREQ=scripts/commonroad-requirements.txt
+CRSTAMP=$CRENV/.requirements
+if [ ! -x "$CRENV/bin/python" ] || ! cmp -s "$CRREQ" "$CRSTAMP"; then
+    rm -rf "$CRENV"
+    "$CRPY" -m venv "$CRENV"
+    "$CRENV/bin/python" -m pip install --quiet --disable-pip-version-check -r "$CRREQ"
+    cp "$CRREQ" "$CRSTAMP"
+fi
+
+echo "== CommonRoad scenario (scripts/make_commonroad_scenario.py --check)"
+"$CRENV/bin/python" scripts/make_commonroad_scenario.py --check
+
+echo "== pytest tests/commonroad (CommonRoad's drivability checker on mptrack's solutions)"
+set +e
+"$CRENV/bin/python" -m pytest -q -p no:cacheprovider tests/commonroad
+rc=$?
+set -e
+case $rc in
+    0) ;;
+    5) echo "pytest collected no CommonRoad tests" >&2; exit 1 ;;
+    *) echo "CommonRoad pytest failed (exit $rc)" >&2; exit "$rc" ;;
+esac
