@@ -279,6 +279,7 @@ pub fn run(ls: &LoadedScenario, o: &CompareOptions) -> Result<()> {
             solver: o.solver,
             compare: true,
             reference: o.reference.clone(),
+            commonroad: Default::default(),
         },
     )?;
     io::ensure_dir(&o.out)?;

@@ -17,18 +17,17 @@ pub struct LoadedScenario {
     pub base: PathBuf,
     /// A name for messages: the file path or `built-in <name>`.
     pub origin: String,
+    /// The CommonRoad file it was mapped from (docs/commonroad.md), if any.
+    pub commonroad: Option<std::sync::Arc<mptrack_sim::commonroad::Document>>,
 }
 
-/// Reads and parses a scenario TOML file. Errors name the file and the field.
+/// Reads and parses a scenario TOML file, or a CommonRoad XML file (text starting with `<`).
+/// Errors name the file and the field.
 pub fn load_scenario(path: &Path) -> Result<LoadedScenario> {
     let text = fs::read_to_string(path)
         .with_context(|| format!("cannot read scenario file {}", path.display()))?;
     if text.trim_start().starts_with('<') {
-        anyhow::bail!(
-            "scenario file {} is XML (a CommonRoad scenario?), but scenario files are TOML \
-             (docs/scenario.md); CommonRoad scenarios are not read yet",
-            path.display()
-        );
+        return crate::commonroad::load(path, &text);
     }
     let scenario = Scenario::from_toml_str(&text).context(InFile::new("scenario", path))?;
     let base = path
@@ -39,6 +38,7 @@ pub fn load_scenario(path: &Path) -> Result<LoadedScenario> {
         scenario,
         base,
         origin: path.display().to_string(),
+        commonroad: None,
     })
 }
 
@@ -85,6 +85,7 @@ pub fn builtin(scenario: Scenario) -> LoadedScenario {
         scenario,
         base: PathBuf::from("."),
         origin,
+        commonroad: None,
     }
 }
 

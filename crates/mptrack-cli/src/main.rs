@@ -3,6 +3,7 @@
 //! With no arguments it runs the built-in default; see `mptrack --help`.
 
 mod bench;
+mod commonroad;
 mod compare;
 mod io;
 mod model_check;
@@ -156,6 +157,12 @@ enum Command {
         /// Also run every scheme (as `compare` does) and print and save one table.
         #[arg(long)]
         compare: bool,
+        /// Vehicle model of solution.xml (CommonRoad scenarios, docs/commonroad.md).
+        #[arg(long, value_enum, default_value = "ks")]
+        commonroad_model: commonroad::ModelArg,
+        /// CommonRoad vehicle type: 1 Ford Escort, 2 BMW 320i, 3 VW Vanagon.
+        #[arg(long, default_value_t = 2)]
+        commonroad_vehicle: u8,
     },
     /// Every scheme (the paper's three and the baselines) on the same scenario, plant and
     /// seed: one table in compare.csv, compare.json and compare.md.
@@ -243,6 +250,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         solver: None,
         reference: None,
         compare: false,
+        commonroad_model: commonroad::ModelArg::Ks,
+        commonroad_vehicle: 2,
     });
     match command {
         Command::Optimize {
@@ -293,7 +302,11 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             solver,
             reference,
             compare,
+            commonroad_model,
+            commonroad_vehicle,
         } => {
+            let commonroad =
+                commonroad::CommonRoadOptions::new(commonroad_model, commonroad_vehicle)?;
             let ls = io::scenario_or(scenario.as_deref(), Scenario::evasive_lane_change)?;
             run::run(
                 &ls,
@@ -303,6 +316,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                     solver: solver.map(Into::into),
                     compare,
                     reference,
+                    commonroad,
                 },
             )
         }

@@ -29,6 +29,8 @@ pub struct RunOptions {
     pub compare: bool,
     /// Reference CSV overriding the scenario's.
     pub reference: Option<PathBuf>,
+    /// The solution's vehicle model and vehicle (CommonRoad scenarios).
+    pub commonroad: crate::commonroad::CommonRoadOptions,
 }
 
 /// A closed-loop run ready to go: settings and reference.
@@ -117,6 +119,8 @@ pub fn simulate(p: &Prepared, origin: &str, show: bool) -> Result<(ClosedLoop, S
 
 /// Runs the command.
 pub fn run(ls: &LoadedScenario, o: &RunOptions) -> Result<()> {
+    let remapped = crate::commonroad::for_vehicle(ls, &o.commonroad)?;
+    let ls = remapped.as_ref().unwrap_or(ls);
     let p = prepare(ls, o)?;
     io::ensure_dir(&o.out)?;
     if let Some(plan) = &p.plan {
@@ -133,6 +137,9 @@ pub fn run(ls: &LoadedScenario, o: &RunOptions) -> Result<()> {
         &o.out.join("metrics.json"),
         &serde_json::to_value(&summary).context("metrics.json")?,
     )?;
+    if let Some(path) = crate::commonroad::write_solution(ls, &res, &o.commonroad, &o.out)? {
+        println!("CommonRoad solution: {}", path.display());
+    }
     let figures = plot_run(&o.out, &cl, &res, &p.settings)?;
     print_summary(&ls.origin, &p, &res.metrics);
     if let Some(sm) = &summary.safety {

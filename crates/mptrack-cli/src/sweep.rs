@@ -661,6 +661,7 @@ impl Setup<'_> {
                 scenario,
                 base: self.ls.base.clone(),
                 origin: format!("{} (seed {seed}, scheme {scheme})", self.ls.origin),
+                commonroad: None,
             };
             let reference = match &self.reference {
                 Some(r) => r.clone(),

@@ -43,6 +43,11 @@ use std::fmt;
 
 use roxmltree::Node;
 
+use crate::road::{Actor, HostParams, ReferenceLine, RoadParams};
+use crate::scenario::Scenario;
+use crate::sim::LogRow;
+use mptrack::model::idx;
+
 /// Largest scenario text accepted (bytes): 64 MiB, a few hundred km of lanelets.
 pub const MAX_XML_BYTES: usize = 64 << 20;
 
@@ -1140,6 +1145,436 @@ impl Document {
             lane_width,
         })
     }
+}
+
+// ---------------------------------------------------------------------------------------
+// The mapping onto a Scenario
+// ---------------------------------------------------------------------------------------
+
+/// A CommonRoad scenario as an mptrack [`Scenario`], and the warnings of the mapping.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Mapped {
+    /// The scenario (road, host, actors, planner target lane, duration).
+    pub scenario: Scenario,
+    /// What was not taken over (the reading's warnings are in [`Document::warnings`]).
+    pub warnings: Vec<String>,
+}
+
+/// Most ids listed in one warning.
+const MAX_LISTED: usize = 10;
+
+fn id_list(ids: &[i64]) -> String {
+    let mut s = ids
+        .iter()
+        .take(MAX_LISTED)
+        .map(i64::to_string)
+        .collect::<Vec<_>>()
+        .join(", ");
+    if ids.len() > MAX_LISTED {
+        s += &format!(" and {} more", ids.len() - MAX_LISTED);
+    }
+    s
+}
+
+/// Time from the planning problem's initial time step to `time_step` (s).
+fn time_of(time_step: i64, k0: i64, dt: f64) -> f64 {
+    (time_step - k0) as f64 * dt
+}
+
+impl Document {
+    /// The scenario for the CommonRoad vehicle `vehicle` (see the module doc and
+    /// docs/commonroad.md).
+    pub fn to_scenario(&self, vehicle: &CrVehicle) -> Result<Mapped> {
+        let mut warnings = Vec::new();
+        let layout = self.road_layout()?;
+        let on_road: HashSet<usize> = layout.lanes.iter().flatten().copied().collect();
+        let road_ids: HashSet<i64> = on_road.iter().map(|&k| self.lanelets[k].id).collect();
+        self.check_road_elements(&layout, &road_ids, &mut warnings)?;
+
+        let pp = &self.planning_problem;
+        let k0 = pp.initial.time_step;
+        let goal = &pp.goals[0];
+        if pp.goals.len() > 1 {
+            warnings.push(format!(
+                "planning problem {}: {} goal states; only the first (line {}) is planned for",
+                pp.id,
+                pp.goals.len(),
+                goal.origin.line
+            ));
+        }
+        // Speed: the initial speed, clamped into the goal's velocity interval.
+        let speed_limit = match goal.velocity {
+            Some((lo, hi)) => pp.initial.velocity.clamp(lo, hi),
+            None => pp.initial.velocity,
+        };
+        if !(crate::planner::STANDSTILL_SPEED..=crate::road::MAX_SPEED).contains(&speed_limit) {
+            return Err(goal.origin.error(format!(
+                "the desired speed (the initial speed {} m/s in the goal's velocity interval) is \
+                 {speed_limit} m/s: mptrack plans drives between {} and {} m/s, not stops",
+                pp.initial.velocity,
+                crate::planner::STANDSTILL_SPEED,
+                crate::road::MAX_SPEED
+            )));
+        }
+        let road = RoadParams {
+            lanes: layout.lanes.len(),
+            lane_width: layout.lane_width,
+            speed_limit,
+            points: layout.reference.clone(),
+            ..RoadParams::default()
+        };
+        let line = road.try_reference_line().map_err(|e| {
+            self.lanelets[layout.lanes[0][0]].origin.error(format!(
+                "the right bound of the rightmost lane is not a usable reference line: {e}"
+            ))
+        })?;
+        road.validate().map_err(|e| {
+            self.lanelets[layout.lanes[0][0]]
+                .origin
+                .error(format!("the road: {e}"))
+        })?;
+        self.check_lane_offsets(&layout, &line)?;
+
+        // The host, at the rear axle, in the road frame.
+        let (sp, cp) = pp.initial.orientation.sin_cos();
+        let rear = [
+            pp.initial.position[0] - vehicle.b * cp,
+            pp.initial.position[1] - vehicle.b * sp,
+        ];
+        let (s0, y0) = line.to_frenet(rear[0], rear[1]);
+        let theta0 = wrap(pp.initial.orientation - line.heading_at(s0));
+        let host = HostParams {
+            state: [s0, y0, theta0, pp.initial.velocity],
+            length: vehicle.length,
+            width: vehicle.width,
+            rear_overhang: 0.5 * vehicle.length - vehicle.b,
+        };
+
+        // The target lane.
+        let host_lane = road.lane_of(y0).ok_or_else(|| {
+            pp.origin
+                .error("the host's rear axle is off the road (between the road's lanes)")
+        })?;
+        let target = self.goal_lane(goal, &layout, &road, &line)?;
+        let target_lane = match target {
+            Some(t) if t == host_lane => {
+                warnings.push(format!(
+                    "line {}: the goal is in the host's own lane {t}: the planner keeps it unless a \
+                     change to the lane beside it costs less",
+                    goal.origin.line
+                ));
+                None
+            }
+            t => t,
+        };
+
+        // Obstacles.
+        let mut actors = Vec::with_capacity(self.obstacles.len());
+        for o in &self.obstacles {
+            actors.push(self.actor(o, k0, &line, &mut warnings));
+        }
+
+        // Duration and horizons.
+        let duration = time_of(goal.time.1, k0, self.dt);
+        if !(duration > 0.0 && duration <= crate::sim::MAX_DURATION) {
+            return Err(goal.origin.error(format!(
+                "the goal's time interval ends at time step {}, {duration} s after the initial \
+                 state (time step {k0}): the run needs (0, {}] s",
+                goal.time.1,
+                crate::sim::MAX_DURATION
+            )));
+        }
+        let mut scenario = Scenario::closed_loop_defaults();
+        scenario.name = Some(format!("CommonRoad {}", self.benchmark_id));
+        let optimizer_horizon = scenario.optimizer.horizon as f64 * scenario.optimizer.dt;
+        scenario.simulation.duration = duration;
+        scenario.planner.horizon = scenario
+            .planner
+            .horizon
+            .max(duration + optimizer_horizon + PLAN_MARGIN);
+        scenario.planner.target_lane = target_lane;
+        scenario.planner.wheelbase = vehicle.wheelbase();
+        scenario.vehicle.wheelbase = vehicle.wheelbase();
+        scenario.plant.wheelbase = vehicle.wheelbase();
+        scenario.plant.max_steer_rate = scenario.plant.max_steer_rate.min(vehicle.max_steer_rate);
+        scenario.plant.max_steer = scenario.plant.max_steer.min(vehicle.max_steer);
+        scenario.road = Some(road);
+        scenario.host = Some(host);
+        scenario.actors = actors;
+        scenario
+            .validate()
+            .map_err(|e| pp.origin.error(format!("the mapped scenario: {e}")))?;
+        Ok(Mapped { scenario, warnings })
+    }
+
+    /// Errors for traffic lights, stop lines and intersections on the road; warnings for
+    /// what is ignored.
+    fn check_road_elements(
+        &self,
+        layout: &RoadLayout,
+        road_ids: &HashSet<i64>,
+        warnings: &mut Vec<String>,
+    ) -> Result<()> {
+        for &k in layout.lanes.iter().flatten() {
+            let l = &self.lanelets[k];
+            if l.stop_line {
+                return Err(l.origin.error(format!(
+                    "lanelet {} has a stop line: mptrack's road has none",
+                    l.id
+                )));
+            }
+            if let Some(t) = l.traffic_lights.first() {
+                return Err(l.origin.error(format!(
+                    "lanelet {} has traffic light {t}: traffic lights are not supported",
+                    l.id
+                )));
+            }
+        }
+        for (id, refs, origin) in &self.intersections {
+            if let Some(r) = refs.iter().find(|r| road_ids.contains(r)) {
+                return Err(origin.error(format!(
+                    "intersection {id} includes lanelet {r} of the road: intersections are not supported"
+                )));
+            }
+            warnings.push(format!(
+                "line {}: intersection {id} is off the road and ignored",
+                origin.line
+            ));
+        }
+        if !self.traffic_lights.is_empty() {
+            let ids: Vec<i64> = self.traffic_lights.iter().map(|t| t.0).collect();
+            warnings.push(format!(
+                "traffic lights {} are off the road and ignored",
+                id_list(&ids)
+            ));
+        }
+        if !self.traffic_signs.is_empty() {
+            let ids: Vec<i64> = self.traffic_signs.iter().map(|t| t.id).collect();
+            warnings.push(format!(
+                "traffic signs {} are ignored (the desired speed comes from the planning problem)",
+                id_list(&ids)
+            ));
+        }
+        let off: Vec<i64> = self
+            .lanelets
+            .iter()
+            .filter(|l| !road_ids.contains(&l.id))
+            .map(|l| l.id)
+            .collect();
+        if !off.is_empty() {
+            warnings.push(format!(
+                "lanelets {} are not on the host's road (not same-direction neighbours of its lanes) and are ignored",
+                id_list(&off)
+            ));
+        }
+        Ok(())
+    }
+
+    /// Every lane's left bound lies `(i + 1) w` left of the reference line, within
+    /// `LANE_WIDTH_TOL`.
+    fn check_lane_offsets(&self, layout: &RoadLayout, line: &ReferenceLine) -> Result<()> {
+        let w = layout.lane_width;
+        for (i, lane) in layout.lanes.iter().enumerate() {
+            let want = (i + 1) as f64 * w;
+            for &k in lane {
+                let l = &self.lanelets[k];
+                for p in &l.left {
+                    let (_, y) = line.to_frenet(p[0], p[1]);
+                    if (y - want).abs() > LANE_WIDTH_TOL {
+                        return Err(l.origin.error(format!(
+                            "the left bound of lanelet {} (lane {i}) passes ({}, {}) at {y:.3} m \
+                             from the road's right edge, not {want:.3} m: lanes of different widths \
+                             (by more than {LANE_WIDTH_TOL} m) are not supported",
+                            l.id, p[0], p[1]
+                        )));
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The lane of the goal position; `None` for a goal anywhere.
+    fn goal_lane(
+        &self,
+        goal: &Goal,
+        layout: &RoadLayout,
+        road: &RoadParams,
+        line: &ReferenceLine,
+    ) -> Result<Option<usize>> {
+        match &goal.position {
+            GoalPosition::Anywhere => Ok(None),
+            GoalPosition::Shape(c) => {
+                let (_, y) = line.to_frenet(c[0], c[1]);
+                road.lane_of(y).map(Some).ok_or_else(|| {
+                    goal.origin.error(format!(
+                        "the goal's centre ({}, {}) is {y:.2} m from the road's right edge, off \
+                         the road's {} m",
+                        c[0],
+                        c[1],
+                        road.width()
+                    ))
+                })
+            }
+            GoalPosition::Lanelets(ids) => {
+                let index = self.index();
+                let mut lane = None;
+                for id in ids {
+                    let Some(&k) = index.get(id) else {
+                        return Err(goal
+                            .origin
+                            .error(format!("goal lanelet {id} does not exist")));
+                    };
+                    let Some(i) = layout.lane_of_lanelet(k) else {
+                        let opposite = layout.lanes.iter().flatten().any(|&r| {
+                            let l = &self.lanelets[r];
+                            l.adjacent_left == Some((*id, DrivingDir::Opposite))
+                                || l.adjacent_right == Some((*id, DrivingDir::Opposite))
+                        });
+                        return Err(goal.origin.error(if opposite {
+                            format!(
+                                "goal lanelet {id} is a lane of the opposite direction: mptrack \
+                                 plans on the lanes of the host's direction only"
+                            )
+                        } else {
+                            format!("goal lanelet {id} is not on the host's road")
+                        }));
+                    };
+                    match lane {
+                        Some(j) if j != i => {
+                            return Err(goal.origin.error(format!(
+                                "the goal's lanelets lie on lanes {j} and {i}: a goal on one lane is needed"
+                            )));
+                        }
+                        _ => lane = Some(i),
+                    }
+                }
+                Ok(lane)
+            }
+        }
+    }
+
+    /// The actor of an obstacle.
+    fn actor(
+        &self,
+        o: &Obstacle,
+        k0: i64,
+        line: &ReferenceLine,
+        warnings: &mut Vec<String>,
+    ) -> Actor {
+        let name = format!(
+            "{}_{}",
+            if o.kind.is_empty() {
+                "obstacle"
+            } else {
+                &o.kind
+            },
+            o.id
+        );
+        if o.initial.time_step > k0 {
+            warnings.push(format!(
+                "line {}: obstacle {} appears at time step {}, after the initial state's {k0}: \
+                 it stands at its first pose before",
+                o.origin.line, o.id, o.initial.time_step
+            ));
+        }
+        let mut a = Actor::new(name, 0.0, 0.0, 0.0).with_size(o.length, o.width);
+        if !o.dynamic {
+            let (s, y) = line.to_frenet(o.initial.position[0], o.initial.position[1]);
+            a.s = s;
+            a.y = y;
+            a.heading = wrap(o.initial.orientation - line.heading_at(s));
+            return a;
+        }
+        let row = |st: &CrState| {
+            [
+                time_of(st.time_step, k0, self.dt),
+                st.position[0],
+                st.position[1],
+                st.orientation,
+                st.velocity,
+            ]
+        };
+        let mut rows: Vec<[f64; 5]> = std::iter::once(&o.initial)
+            .chain(&o.trajectory)
+            .map(row)
+            .collect();
+        if o.trajectory.is_empty() {
+            // No prediction: on at the initial speed and heading over the run.
+            let [t, x, y, h, v] = rows[0];
+            let tau = crate::sim::MAX_DURATION;
+            rows.push([t + tau, x + v * tau * h.cos(), y + v * tau * h.sin(), h, v]);
+        }
+        a.s = f64::NAN;
+        a.y = f64::NAN;
+        a.trajectory = rows;
+        a
+    }
+
+    /// The solution parameters for a run of the planning problem.
+    pub fn solution_spec(
+        &self,
+        model: CrModel,
+        vehicle: &CrVehicle,
+        plant_wheelbase: f64,
+    ) -> SolutionSpec {
+        SolutionSpec {
+            scenario_id: self.benchmark_id.clone(),
+            planning_problem_id: self.planning_problem.id,
+            dt: self.dt,
+            initial_time_step: self.planning_problem.initial.time_step,
+            model,
+            vehicle: *vehicle,
+            plant_wheelbase,
+        }
+    }
+
+    /// The CommonRoad solution XML of a run of `scenario` (mapped from this document) with
+    /// the log `log` (world-frame plant states).
+    pub fn solution_xml(
+        &self,
+        scenario: &Scenario,
+        log: &[LogRow],
+        model: CrModel,
+        vehicle: &CrVehicle,
+    ) -> Result<String> {
+        let spec = self.solution_spec(model, vehicle, scenario.plant.wheelbase);
+        let samples = world_samples(log);
+        let states = solution_states(&samples, &spec);
+        if states.is_empty() {
+            return Err(whole_file(
+                "the run's log is empty or not increasing in time: no solution",
+            ));
+        }
+        Ok(solution_xml(&states, &spec))
+    }
+}
+
+/// Time the plan covers beyond the run and the optimizer's horizon (s), so that the last
+/// horizon never needs the reference extended.
+const PLAN_MARGIN: f64 = 1.0;
+
+/// An angle wrapped into `(-pi, pi]` (rad).
+fn wrap(a: f64) -> f64 {
+    use std::f64::consts::{PI, TAU};
+    let w = (a + PI).rem_euclid(TAU) - PI;
+    if w <= -PI { w + TAU } else { w }
+}
+
+/// The plant's states of a log as world samples (the closed loop runs in world coordinates:
+/// `s, y, theta` of the plant are `x, y, psi`), times from the first row.
+pub fn world_samples(log: &[LogRow]) -> Vec<WorldSample> {
+    let t0 = log.first().map_or(0.0, |r| r.t);
+    log.iter()
+        .map(|r| WorldSample {
+            t: r.t - t0,
+            x: r.plant[idx::S],
+            y: r.plant[idx::Y],
+            psi: r.plant[idx::THETA],
+            v: r.plant[idx::V],
+            delta: r.plant[idx::DELTA],
+        })
+        .collect()
 }
 
 // ---------------------------------------------------------------------------------------
