@@ -390,3 +390,111 @@ fn compare_writes_one_table_over_every_scheme() {
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(stdout.contains("lateral MPC"), "{stdout}");
 }
+
+/// A straight two-lane CommonRoad scenario (lanelets 1 | 2 beside each other, 0..300 m), the
+/// host at 20 m/s in the right lane, a parked car ahead in it, the goal the left lane within
+/// `end` time steps of 0.1 s.
+fn commonroad_xml(end: u32) -> String {
+    let bound = |y: f64| {
+        (0..=6)
+            .map(|k| format!("<point><x>{}</x><y>{y}</y></point>", 50 * k))
+            .collect::<String>()
+    };
+    let lanelet = |id: u32, lo: f64, adj: &str| {
+        format!(
+            "<lanelet id=\"{id}\"><leftBound>{}</leftBound><rightBound>{}</rightBound>{adj}</lanelet>\n",
+            bound(lo + 3.5),
+            bound(lo)
+        )
+    };
+    format!(
+        "<?xml version=\"1.0\"?>\n<commonRoad timeStepSize=\"0.1\" commonRoadVersion=\"2020a\" benchmarkID=\"ZAM_Cli-1_1_T-1\">\n{}{}\
+         <staticObstacle id=\"10\"><type>parkedVehicle</type><shape><rectangle><length>4.5</length><width>1.8</width></rectangle></shape>\
+         <initialState><time><exact>0</exact></time><position><point><x>120</x><y>1.5</y></point></position>\
+         <orientation><exact>0</exact></orientation></initialState></staticObstacle>\n\
+         <planningProblem id=\"3\"><initialState><time><exact>0</exact></time><position><point><x>11.42</x><y>1.75</y></point></position>\
+         <orientation><exact>0</exact></orientation><velocity><exact>20</exact></velocity></initialState>\
+         <goalState><time><intervalStart>1</intervalStart><intervalEnd>{end}</intervalEnd></time><position><lanelet ref=\"2\"/></position></goalState>\
+         </planningProblem>\n</commonRoad>\n",
+        lanelet(1, 0.0, "<adjacentLeft ref=\"2\" drivingDir=\"same\"/>"),
+        lanelet(
+            2,
+            3.5,
+            "<adjacentRight ref=\"1\" drivingDir=\"same\"/><trafficSignRef ref=\"40\"/>"
+        ),
+    )
+}
+
+#[test]
+fn a_commonroad_run_writes_a_solution_on_the_time_grid() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    fs::write(d.join("cr.xml"), commonroad_xml(30)).unwrap();
+    let o = mptrack(&["run", "cr.xml", "--out", "o"], d);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let xml = fs::read_to_string(d.join("o").join("solution.xml")).unwrap();
+    assert!(
+        xml.contains("benchmark_id=\"KS2:SM1:ZAM_Cli-1_1_T-1:2020a\""),
+        "{xml}"
+    );
+    assert!(xml.contains("<ksTrajectory planningProblem=\"3\">"));
+    // 3 s at 0.1 s: time steps 0..=29, each once (the log's last row is at the start of
+    // the last feedback step, 0.1 s before the end).
+    for k in 0..=29 {
+        assert_eq!(
+            xml.matches(&format!("<time>{k}</time>")).count(),
+            1,
+            "step {k}"
+        );
+    }
+    assert!(!xml.contains("<time>30</time>"));
+    // The first state is the planning problem's initial state (at the CoG).
+    assert!(xml.contains("<x>11.42</x>"), "{xml}");
+    // The unknown traffic sign reference is reported, not silently dropped.
+    assert!(stderr(&o).contains("warning:"), "{}", stderr(&o));
+
+    let o = mptrack(
+        &[
+            "run",
+            "cr.xml",
+            "--out",
+            "st",
+            "--commonroad-model",
+            "st",
+            "--commonroad-vehicle",
+            "3",
+        ],
+        d,
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let xml = fs::read_to_string(d.join("st").join("solution.xml")).unwrap();
+    assert!(xml.contains("benchmark_id=\"ST3:SM1:") && xml.contains("<yawRate>"));
+    let o = mptrack(
+        &["run", "cr.xml", "--out", "v9", "--commonroad-vehicle", "9"],
+        d,
+    );
+    expect_error(&o, &["--commonroad-vehicle 9"]);
+}
+
+#[test]
+fn a_commonroad_file_mptrack_cannot_express_names_element_and_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    // Lanelet 1 branches (a second successor).
+    let text = commonroad_xml(30).replacen(
+        "<adjacentLeft ref=\"2\"",
+        "<successor ref=\"2\"/><successor ref=\"1\"/><adjacentLeft ref=\"2\"",
+        1,
+    );
+    fs::write(d.join("branch.xml"), text).unwrap();
+    let o = mptrack(&["run", "branch.xml", "--out", "o"], d);
+    expect_error(&o, &["branch.xml", "line 3, <lanelet>", "branching"]);
+    let o = mptrack(&["--error-format", "json", "optimize", "branch.xml"], d);
+    let v: serde_json::Value = serde_json::from_str(stderr(&o).trim()).unwrap();
+    assert_eq!(
+        (v["kind"].as_str(), v["line"].as_u64()),
+        (Some("parse"), Some(3))
+    );
+    assert!(v["file"].as_str().unwrap().ends_with("branch.xml"));
+    assert!(!d.join("o").exists());
+}

@@ -63,7 +63,11 @@ fn an_xml_scenario_is_named_as_such() {
     let out = mptrack().arg("run").arg(&file).output().unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(1), "{err}");
-    assert!(err.contains("scenario.xml") && err.contains("XML"), "{err}");
+    // Read as CommonRoad: the error names the file, the element and its line.
+    assert!(
+        err.contains("scenario.xml") && err.contains("CommonRoad: line 2, <commonRoad>"),
+        "{err}"
+    );
 }
 
 /// `--error-format json`: one object on stderr that a program can act on.

@@ -1348,8 +1348,16 @@ impl Document {
                 id_list(&ids)
             ));
         }
-        if !self.traffic_signs.is_empty() {
-            let ids: Vec<i64> = self.traffic_signs.iter().map(|t| t.id).collect();
+        let mut sign_ids: Vec<i64> = self.traffic_signs.iter().map(|t| t.id).collect();
+        for &k in layout.lanes.iter().flatten() {
+            for r in &self.lanelets[k].traffic_signs {
+                if !sign_ids.contains(r) {
+                    sign_ids.push(*r);
+                }
+            }
+        }
+        if !sign_ids.is_empty() {
+            let ids = sign_ids;
             warnings.push(format!(
                 "traffic signs {} are ignored (the desired speed comes from the planning problem)",
                 id_list(&ids)
@@ -2281,5 +2289,227 @@ mod tests {
         assert!(xml.contains("ST2:SM1:"));
         // Unordered samples give nothing rather than a wrong trajectory.
         assert!(solution_states(&[samples[1], samples[0]], &s).is_empty());
+    }
+
+    /// Positions through the reference line's Frenet frame: the straight test road is the
+    /// x axis, so the frame is exact to rounding of a few hundred metres.
+    const FRAME_TOL: f64 = 1e-9;
+
+    #[test]
+    fn two_lanes_map_onto_a_scenario() {
+        let obstacles = format!(
+            "<staticObstacle id=\"30\"><type>parkedVehicle</type><shape><rectangle><length>5</length><width>2</width></rectangle></shape>\
+             <initialState><time><exact>0</exact></time><position><point><x>80</x><y>1.2</y></point></position>\
+             <orientation><exact>0.1</exact></orientation></initialState></staticObstacle>\n\
+             <dynamicObstacle id=\"31\"><type>car</type><shape><rectangle><length>4</length><width>1.8</width></rectangle></shape>\
+             <initialState>{}</initialState><trajectory><state>{}</state></trajectory></dynamicObstacle>\n",
+            state_xml(0, 30.0, 5.25, 0.0, 15.0),
+            state_xml(1, 31.5, 5.25, 0.0, 15.0),
+        );
+        let d = parse(&two_lanes(&obstacles, GOAL_LANELET_4)).unwrap();
+        let m = d.to_scenario(&DEFAULT_VEHICLE).unwrap();
+        let sc = &m.scenario;
+        let road = sc.road.as_ref().unwrap();
+        assert_eq!(
+            (road.lanes, road.lane_width, road.speed_limit),
+            (2, 3.5, 20.0)
+        );
+        assert_eq!(road.points.len(), 5);
+        // The host: CoG at x = 11.42, the rear axle l_r behind it.
+        let host = sc.host.as_ref().unwrap();
+        assert!((host.state[0] - (11.42 - DEFAULT_VEHICLE.b)).abs() < FRAME_TOL);
+        assert!((host.state[1] - 1.75).abs() < FRAME_TOL);
+        assert_eq!((host.state[2], host.state[3]), (0.0, 20.0));
+        assert_eq!((host.length, host.width), (4.508, 1.61));
+        assert!((host.rear_overhang - (0.5 * 4.508 - DEFAULT_VEHICLE.b)).abs() < FRAME_TOL);
+        assert_eq!(sc.vehicle.wheelbase, DEFAULT_VEHICLE.wheelbase());
+        assert_eq!(sc.plant.wheelbase, DEFAULT_VEHICLE.wheelbase());
+        assert_eq!(sc.planner.wheelbase, DEFAULT_VEHICLE.wheelbase());
+        assert_eq!(sc.plant.max_steer_rate, 0.4);
+        // The goal: lanelet 4 is lane 1; its time interval ends at step 80 = 8 s.
+        assert_eq!(sc.planner.target_lane, Some(1));
+        assert!((sc.simulation.duration - 8.0).abs() < FRAME_TOL);
+        assert!(sc.planner.horizon >= 8.0 + 5.0);
+        // The obstacles.
+        let (van, car) = (&sc.actors[0], &sc.actors[1]);
+        assert_eq!(van.name, "parkedVehicle_30");
+        assert!((van.s - 80.0).abs() < FRAME_TOL && (van.y - 1.2).abs() < FRAME_TOL);
+        assert!((van.heading - 0.1).abs() < FRAME_TOL);
+        assert_eq!((van.speed, van.length, van.width), (0.0, 5.0, 2.0));
+        assert!(van.trajectory.is_empty());
+        assert_eq!(car.name, "car_31");
+        assert_eq!(
+            car.trajectory,
+            [[0.0, 30.0, 5.25, 0.0, 15.0], [0.1, 31.5, 5.25, 0.0, 15.0]]
+        );
+        assert!(m.warnings.is_empty(), "{:?}", m.warnings);
+
+        // Another vehicle: the Ford Escort's size and l_r.
+        let v1 = CrVehicle::by_id(1).unwrap();
+        let m1 = d.to_scenario(v1).unwrap();
+        let h1 = m1.scenario.host.unwrap();
+        assert!((h1.state[0] - (11.42 - v1.b)).abs() < FRAME_TOL);
+        assert_eq!((h1.length, h1.width), (v1.length, v1.width));
+        assert!(CrVehicle::by_id(4).is_none());
+    }
+
+    #[test]
+    fn goals_give_the_target_lane() {
+        let with_goal = |g: &str| two_lanes("", g);
+        let rect = |y: f64| {
+            format!(
+                "<goalState><time><intervalStart>5</intervalStart><intervalEnd>90</intervalEnd></time>\
+                 <position><rectangle><length>10</length><width>3</width><center><x>150</x><y>{y}</y></center></rectangle></position></goalState>"
+            )
+        };
+        let lane = |g: &str| {
+            parse(&with_goal(g))
+                .unwrap()
+                .to_scenario(&DEFAULT_VEHICLE)
+                .map(|m| (m.scenario.planner.target_lane, m.warnings))
+        };
+        assert_eq!(lane(&rect(5.0)).unwrap().0, Some(1));
+        // In the host's lane: no change is forced, and a warning says so.
+        let (t, w) = lane(&rect(1.0)).unwrap();
+        assert_eq!(t, None);
+        assert!(w[0].contains("own lane"), "{w:?}");
+        // Off the road.
+        let e = lane(&rect(12.0)).unwrap_err();
+        assert_eq!(e.element, "goalState");
+        assert!(e.message.contains("off the road"), "{e}");
+        // Lanelets on two lanes.
+        let two = GOAL_LANELET_4.replace(
+            "<lanelet ref=\"4\"/>",
+            "<lanelet ref=\"4\"/><lanelet ref=\"1\"/>",
+        );
+        assert!(lane(&two).unwrap_err().message.contains("lanes 1 and 0"));
+        // Velocity: the initial 20 m/s clamped into [10, 15].
+        let slow = GOAL_LANELET_4.replace(
+            "<position>",
+            "<velocity><intervalStart>10</intervalStart><intervalEnd>15</intervalEnd></velocity><position>",
+        );
+        let d = parse(&with_goal(&slow)).unwrap();
+        assert_eq!(
+            d.to_scenario(&DEFAULT_VEHICLE)
+                .unwrap()
+                .scenario
+                .road
+                .unwrap()
+                .speed_limit,
+            15.0
+        );
+        // A stop is not a drive.
+        let stop = slow.replace(
+            "<intervalStart>10</intervalStart><intervalEnd>15</intervalEnd>",
+            "<exact>0</exact>",
+        );
+        assert!(lane(&stop).unwrap_err().message.contains("not stops"));
+    }
+
+    #[test]
+    fn an_oncoming_goal_and_road_furniture_are_refused() {
+        // Lanelet 5: an oncoming lane left of lane 1's second lanelet.
+        let ok = two_lanes("", GOAL_LANELET_4);
+        let oncoming = lanelet_xml(
+            5,
+            200.0,
+            100.0,
+            10.5,
+            7.0,
+            "<adjacentLeft ref=\"4\" drivingDir=\"opposite\"/>",
+        );
+        let with5 = ok
+            .replace(
+                "<predecessor ref=\"3\"/><adjacentRight ref=\"2\" drivingDir=\"same\"/>",
+                "<predecessor ref=\"3\"/><adjacentLeft ref=\"5\" drivingDir=\"opposite\"/><adjacentRight ref=\"2\" drivingDir=\"same\"/>",
+            )
+            .replace("<planningProblem", &format!("{oncoming}<planningProblem"));
+        let m = parse(&with5)
+            .unwrap()
+            .to_scenario(&DEFAULT_VEHICLE)
+            .unwrap();
+        assert_eq!(m.scenario.road.unwrap().lanes, 2);
+        assert!(
+            m.warnings
+                .iter()
+                .any(|w| w.contains("lanelets 5 are not on the host's road")),
+            "{:?}",
+            m.warnings
+        );
+        let e = parse(&with5.replace("<lanelet ref=\"4\"/>", "<lanelet ref=\"5\"/>"))
+            .unwrap()
+            .to_scenario(&DEFAULT_VEHICLE)
+            .unwrap_err();
+        assert!(e.message.contains("opposite direction"), "{e}");
+        // A traffic light on the road.
+        let light = ok.replace(
+            "<successor ref=\"2\"/>",
+            "<successor ref=\"2\"/><trafficLightRef ref=\"50\"/>",
+        );
+        let e = parse(&light)
+            .unwrap()
+            .to_scenario(&DEFAULT_VEHICLE)
+            .unwrap_err();
+        assert_eq!(e.element, "lanelet");
+        assert!(e.message.contains("traffic light 50"), "{e}");
+        // A stop line.
+        let stop = ok.replace(
+            "<successor ref=\"2\"/>",
+            "<successor ref=\"2\"/><stopLine><point><x>90</x><y>0</y></point><point><x>90</x><y>3.5</y></point><lineMarking>solid</lineMarking></stopLine>",
+        );
+        assert!(
+            parse(&stop)
+                .unwrap()
+                .to_scenario(&DEFAULT_VEHICLE)
+                .unwrap_err()
+                .message
+                .contains("stop line")
+        );
+        // An intersection over a road lanelet.
+        let inter = ok.replace(
+            "<planningProblem",
+            "<intersection id=\"60\"><incoming id=\"61\"><incomingLanelet ref=\"2\"/></incoming></intersection>\n<planningProblem",
+        );
+        let e = parse(&inter)
+            .unwrap()
+            .to_scenario(&DEFAULT_VEHICLE)
+            .unwrap_err();
+        assert_eq!(e.element, "intersection");
+        assert!(e.message.contains("lanelet 2"), "{e}");
+    }
+
+    /// The shipped scenario through the biarc reference line: its vertices are on the exact
+    /// road to 4 decimals and the biarcs through points of a circle are that circle, so
+    /// Frenet positions are exact to the file's rounding except near the two junctions of
+    /// straight and arc, where the biarcs round the curvature step off: 1 cm covers both.
+    const SHIPPED_FRAME_TOL: f64 = 0.01;
+
+    #[test]
+    fn shipped_file_maps_onto_a_scenario() {
+        let d = parse(SHIPPED).unwrap();
+        let m = d.to_scenario(&DEFAULT_VEHICLE).unwrap();
+        assert!(m.warnings.is_empty(), "{:?}", m.warnings);
+        let sc = &m.scenario;
+        let road = sc.road.as_ref().unwrap();
+        assert_eq!(road.lanes, 2);
+        assert!((road.lane_width - 3.5).abs() < SHIPPED_FRAME_TOL);
+        let host = sc.host.unwrap();
+        assert!(
+            (host.state[0] - 10.0).abs() < SHIPPED_FRAME_TOL,
+            "{:?}",
+            host.state
+        );
+        assert!((host.state[1] - 1.75).abs() < SHIPPED_FRAME_TOL);
+        assert!(host.state[2].abs() < SHIPPED_FRAME_TOL);
+        assert_eq!(sc.planner.target_lane, Some(1));
+        assert!((sc.simulation.duration - 15.0).abs() < FRAME_TOL);
+        let van = &sc.actors[0];
+        assert!(
+            (van.s - 150.0).abs() < SHIPPED_FRAME_TOL && (van.y - 1.2).abs() < SHIPPED_FRAME_TOL
+        );
+        assert!(van.heading.abs() < SHIPPED_FRAME_TOL);
+        let car = &sc.actors[1];
+        assert_eq!(car.trajectory.len(), 251);
+        assert!((car.trajectory[250][0] - 25.0).abs() < FRAME_TOL);
     }
 }
