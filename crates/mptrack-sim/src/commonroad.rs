@@ -2512,4 +2512,34 @@ mod tests {
         assert_eq!(car.trajectory.len(), 251);
         assert!((car.trajectory[250][0] - 25.0).abs() < FRAME_TOL);
     }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(64))]
+
+        /// Cut or corrupted files give errors, never panics: a prefix of a valid file, and
+        /// a valid file with one character replaced (digits into letters, signs, dots...).
+        #[test]
+        fn broken_files_never_panic(cut in 0.0..1.0f64, at in 0.0..1.0f64, c in proptest::char::any()) {
+            let ok = two_lanes(
+                &format!(
+                    "<dynamicObstacle id=\"31\"><type>car</type><shape><rectangle><length>4</length><width>1.8</width></rectangle></shape>\
+                     <initialState>{}</initialState><trajectory><state>{}</state></trajectory></dynamicObstacle>\n",
+                    state_xml(0, 30.0, 5.25, 0.0, 15.0),
+                    state_xml(1, 31.5, 5.25, 0.0, 15.0)
+                ),
+                GOAL_LANELET_4,
+            );
+            let chars: Vec<char> = ok.chars().collect();
+            let prefix: String = chars[..(cut * chars.len() as f64) as usize].iter().collect();
+            let mut changed = chars.clone();
+            let k = ((at * chars.len() as f64) as usize).min(chars.len() - 1);
+            changed[k] = c;
+            let changed: String = changed.into_iter().collect();
+            for text in [prefix, changed] {
+                if let Ok(d) = parse(&text) {
+                    let _ = d.to_scenario(&DEFAULT_VEHICLE);
+                }
+            }
+        }
+    }
 }
