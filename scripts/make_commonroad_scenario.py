@@ -25,8 +25,10 @@ The scenario (all lengths in m, speeds in m/s, angles in rad, time steps of 0.1 
   van        a static obstacle (parked vehicle) 5.5 x 2.1 m centred at sigma = 150 m,
              1.2 m left of the edge: it blocks most of the right lane, on the arc.
   car        a dynamic obstacle 4.8 x 1.9 m in the left lane (centre 5.25 m left of the
-             edge), CoG at sigma = 80 m at time step 0, driving along the lane centre at a
-             constant 20 m/s; its trajectory covers time steps 1..250 (25 s).
+             edge), CoG at sigma = 20 m at time step 0 (beside the host's front), driving
+             along the lane centre at a constant 24 m/s: it overtakes the host, which must
+             merge behind it with its time headway before reaching the van; its trajectory
+             covers time steps 1..250 (25 s; beyond the road's end it goes on straight).
   goal       the left lane's third lanelet (7, sigma = 160..280 m, the second half of the
              arc) between time steps 50 and 150 (5..15 s), at 10..30 m/s: reaching it
              needs the lane change.
@@ -80,7 +82,7 @@ L_R = 1.4227170936
 HOST_SIGMA_REAR = 10.0
 HOST_SPEED = 20.0
 VAN = dict(sigma=150.0, offset=1.2, length=5.5, width=2.1)
-CAR = dict(sigma=80.0, offset=5.25, length=4.8, width=1.9, speed=20.0)
+CAR = dict(sigma=20.0, offset=5.25, length=4.8, width=1.9, speed=24.0)
 CAR_STEPS = 250
 GOAL_LANELET = 7
 GOAL_STEPS = (50, 150)

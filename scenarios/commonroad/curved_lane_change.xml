@@ -4541,15 +4541,15 @@
       </time>
       <position>
         <point>
-          <x>79.1836</x>
-          <y>7.8661</y>
+          <x>20.0</x>
+          <y>5.25</y>
         </point>
       </position>
       <orientation>
-        <exact>0.1333</exact>
+        <exact>0.0</exact>
       </orientation>
       <velocity>
-        <exact>20.0</exact>
+        <exact>24.0</exact>
       </velocity>
       <acceleration>
         <exact>0.0</exact>
@@ -4568,15 +4568,15 @@
         </time>
         <position>
           <point>
-            <x>81.1303</x>
-            <y>8.1338</y>
+            <x>22.4</x>
+            <y>5.25</y>
           </point>
         </position>
         <orientation>
-          <exact>0.14</exact>
+          <exact>0.0</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
@@ -4585,15 +4585,15 @@
         </time>
         <position>
           <point>
-            <x>83.0751</x>
-            <y>8.4145</y>
+            <x>24.8</x>
+            <y>5.25</y>
           </point>
         </position>
         <orientation>
-          <exact>0.1466</exact>
+          <exact>0.0</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
@@ -4602,15 +4602,15 @@
         </time>
         <position>
           <point>
-            <x>85.0181</x>
-            <y>8.7081</y>
+            <x>27.2</x>
+            <y>5.25</y>
           </point>
         </position>
         <orientation>
-          <exact>0.1533</exact>
+          <exact>0.0</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
@@ -4619,15 +4619,15 @@
         </time>
         <position>
           <point>
-            <x>86.9590</x>
-            <y>9.0147</y>
+            <x>29.6</x>
+            <y>5.25</y>
           </point>
         </position>
         <orientation>
-          <exact>0.16</exact>
+          <exact>0.0</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
@@ -4636,20 +4636,428 @@
         </time>
         <position>
           <point>
-            <x>88.8978</x>
-            <y>9.3342</y>
+            <x>32.0</x>
+            <y>5.25</y>
           </point>
         </position>
         <orientation>
-          <exact>0.1666</exact>
+          <exact>0.0</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
           <exact>6</exact>
+        </time>
+        <position>
+          <point>
+            <x>34.4</x>
+            <y>5.25</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>0.0</exact>
+        </orientation>
+        <velocity>
+          <exact>24.0</exact>
+        </velocity>
+      </state>
+      <state>
+        <time>
+          <exact>7</exact>
+        </time>
+        <position>
+          <point>
+            <x>36.8</x>
+            <y>5.25</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>0.0</exact>
+        </orientation>
+        <velocity>
+          <exact>24.0</exact>
+        </velocity>
+      </state>
+      <state>
+        <time>
+          <exact>8</exact>
+        </time>
+        <position>
+          <point>
+            <x>39.2</x>
+            <y>5.25</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>0.0</exact>
+        </orientation>
+        <velocity>
+          <exact>24.0</exact>
+        </velocity>
+      </state>
+      <state>
+        <time>
+          <exact>9</exact>
+        </time>
+        <position>
+          <point>
+            <x>41.5719</x>
+            <y>5.2541</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>0.0053</exact>
+        </orientation>
+        <velocity>
+          <exact>24.0</exact>
+        </velocity>
+      </state>
+      <state>
+        <time>
+          <exact>10</exact>
+        </time>
+        <position>
+          <point>
+            <x>43.9298</x>
+            <y>5.2761</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>0.0133</exact>
+        </orientation>
+        <velocity>
+          <exact>24.0</exact>
+        </velocity>
+      </state>
+      <state>
+        <time>
+          <exact>11</exact>
+        </time>
+        <position>
+          <point>
+            <x>46.2875</x>
+            <y>5.3170</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>0.0213</exact>
+        </orientation>
+        <velocity>
+          <exact>24.0</exact>
+        </velocity>
+      </state>
+      <state>
+        <time>
+          <exact>12</exact>
+        </time>
+        <position>
+          <point>
+            <x>48.6447</x>
+            <y>5.3767</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>0.0293</exact>
+        </orientation>
+        <velocity>
+          <exact>24.0</exact>
+        </velocity>
+      </state>
+      <state>
+        <time>
+          <exact>13</exact>
+        </time>
+        <position>
+          <point>
+            <x>51.0014</x>
+            <y>5.4553</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>0.0373</exact>
+        </orientation>
+        <velocity>
+          <exact>24.0</exact>
+        </velocity>
+      </state>
+      <state>
+        <time>
+          <exact>14</exact>
+        </time>
+        <position>
+          <point>
+            <x>53.3574</x>
+            <y>5.5528</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>0.0453</exact>
+        </orientation>
+        <velocity>
+          <exact>24.0</exact>
+        </velocity>
+      </state>
+      <state>
+        <time>
+          <exact>15</exact>
+        </time>
+        <position>
+          <point>
+            <x>55.7125</x>
+            <y>5.6691</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>0.0533</exact>
+        </orientation>
+        <velocity>
+          <exact>24.0</exact>
+        </velocity>
+      </state>
+      <state>
+        <time>
+          <exact>16</exact>
+        </time>
+        <position>
+          <point>
+            <x>58.0666</x>
+            <y>5.8042</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>0.0613</exact>
+        </orientation>
+        <velocity>
+          <exact>24.0</exact>
+        </velocity>
+      </state>
+      <state>
+        <time>
+          <exact>17</exact>
+        </time>
+        <position>
+          <point>
+            <x>60.4196</x>
+            <y>5.9581</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>0.0693</exact>
+        </orientation>
+        <velocity>
+          <exact>24.0</exact>
+        </velocity>
+      </state>
+      <state>
+        <time>
+          <exact>18</exact>
+        </time>
+        <position>
+          <point>
+            <x>62.7712</x>
+            <y>6.1309</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>0.0773</exact>
+        </orientation>
+        <velocity>
+          <exact>24.0</exact>
+        </velocity>
+      </state>
+      <state>
+        <time>
+          <exact>19</exact>
+        </time>
+        <position>
+          <point>
+            <x>65.1214</x>
+            <y>6.3225</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>0.0853</exact>
+        </orientation>
+        <velocity>
+          <exact>24.0</exact>
+        </velocity>
+      </state>
+      <state>
+        <time>
+          <exact>20</exact>
+        </time>
+        <position>
+          <point>
+            <x>67.4700</x>
+            <y>6.5328</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>0.0933</exact>
+        </orientation>
+        <velocity>
+          <exact>24.0</exact>
+        </velocity>
+      </state>
+      <state>
+        <time>
+          <exact>21</exact>
+        </time>
+        <position>
+          <point>
+            <x>69.8169</x>
+            <y>6.7620</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>0.1013</exact>
+        </orientation>
+        <velocity>
+          <exact>24.0</exact>
+        </velocity>
+      </state>
+      <state>
+        <time>
+          <exact>22</exact>
+        </time>
+        <position>
+          <point>
+            <x>72.1618</x>
+            <y>7.0099</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>0.1093</exact>
+        </orientation>
+        <velocity>
+          <exact>24.0</exact>
+        </velocity>
+      </state>
+      <state>
+        <time>
+          <exact>23</exact>
+        </time>
+        <position>
+          <point>
+            <x>74.5047</x>
+            <y>7.2766</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>0.1173</exact>
+        </orientation>
+        <velocity>
+          <exact>24.0</exact>
+        </velocity>
+      </state>
+      <state>
+        <time>
+          <exact>24</exact>
+        </time>
+        <position>
+          <point>
+            <x>76.8453</x>
+            <y>7.5620</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>0.1253</exact>
+        </orientation>
+        <velocity>
+          <exact>24.0</exact>
+        </velocity>
+      </state>
+      <state>
+        <time>
+          <exact>25</exact>
+        </time>
+        <position>
+          <point>
+            <x>79.1836</x>
+            <y>7.8661</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>0.1333</exact>
+        </orientation>
+        <velocity>
+          <exact>24.0</exact>
+        </velocity>
+      </state>
+      <state>
+        <time>
+          <exact>26</exact>
+        </time>
+        <position>
+          <point>
+            <x>81.5194</x>
+            <y>8.1889</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>0.1413</exact>
+        </orientation>
+        <velocity>
+          <exact>24.0</exact>
+        </velocity>
+      </state>
+      <state>
+        <time>
+          <exact>27</exact>
+        </time>
+        <position>
+          <point>
+            <x>83.8525</x>
+            <y>8.5304</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>0.1493</exact>
+        </orientation>
+        <velocity>
+          <exact>24.0</exact>
+        </velocity>
+      </state>
+      <state>
+        <time>
+          <exact>28</exact>
+        </time>
+        <position>
+          <point>
+            <x>86.1829</x>
+            <y>8.8905</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>0.1573</exact>
+        </orientation>
+        <velocity>
+          <exact>24.0</exact>
+        </velocity>
+      </state>
+      <state>
+        <time>
+          <exact>29</exact>
+        </time>
+        <position>
+          <point>
+            <x>88.5102</x>
+            <y>9.2693</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>0.1653</exact>
+        </orientation>
+        <velocity>
+          <exact>24.0</exact>
+        </velocity>
+      </state>
+      <state>
+        <time>
+          <exact>30</exact>
         </time>
         <position>
           <point>
@@ -4661,97 +5069,80 @@
           <exact>0.1733</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>7</exact>
+          <exact>31</exact>
         </time>
         <position>
           <point>
-            <x>92.7689</x>
-            <y>10.0120</y>
+            <x>93.1555</x>
+            <y>10.0826</y>
           </point>
         </position>
         <orientation>
-          <exact>0.18</exact>
+          <exact>0.1813</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>8</exact>
+          <exact>32</exact>
         </time>
         <position>
           <point>
-            <x>94.7010</x>
-            <y>10.3703</y>
+            <x>95.4731</x>
+            <y>10.5172</y>
           </point>
         </position>
         <orientation>
-          <exact>0.1866</exact>
+          <exact>0.1893</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>9</exact>
+          <exact>33</exact>
         </time>
         <position>
           <point>
-            <x>96.6306</x>
-            <y>10.7414</y>
+            <x>97.7872</x>
+            <y>10.9702</y>
           </point>
         </position>
         <orientation>
-          <exact>0.1933</exact>
+          <exact>0.1973</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>10</exact>
+          <exact>34</exact>
         </time>
         <position>
           <point>
-            <x>98.5577</x>
-            <y>11.1253</y>
+            <x>100.0976</x>
+            <y>11.4417</y>
           </point>
         </position>
         <orientation>
-          <exact>0.2</exact>
+          <exact>0.2053</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>11</exact>
-        </time>
-        <position>
-          <point>
-            <x>100.4823</x>
-            <y>11.5221</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>0.2066</exact>
-        </orientation>
-        <velocity>
-          <exact>20.0</exact>
-        </velocity>
-      </state>
-      <state>
-        <time>
-          <exact>12</exact>
+          <exact>35</exact>
         </time>
         <position>
           <point>
@@ -4763,97 +5154,80 @@
           <exact>0.2133</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>13</exact>
+          <exact>36</exact>
         </time>
         <position>
           <point>
-            <x>104.3231</x>
-            <y>12.3542</y>
+            <x>104.7066</x>
+            <y>12.4402</y>
           </point>
         </position>
         <orientation>
-          <exact>0.22</exact>
+          <exact>0.2213</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>14</exact>
+          <exact>37</exact>
         </time>
         <position>
           <point>
-            <x>106.2393</x>
-            <y>12.7894</y>
+            <x>107.0050</x>
+            <y>12.9670</y>
           </point>
         </position>
         <orientation>
-          <exact>0.2266</exact>
+          <exact>0.2293</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>15</exact>
+          <exact>38</exact>
         </time>
         <position>
           <point>
-            <x>108.1526</x>
-            <y>13.2374</y>
+            <x>109.2991</x>
+            <y>13.5123</y>
           </point>
         </position>
         <orientation>
-          <exact>0.2333</exact>
+          <exact>0.2373</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>16</exact>
+          <exact>39</exact>
         </time>
         <position>
           <point>
-            <x>110.0628</x>
-            <y>13.6981</y>
+            <x>111.5887</x>
+            <y>14.0758</y>
           </point>
         </position>
         <orientation>
-          <exact>0.24</exact>
+          <exact>0.2453</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>17</exact>
-        </time>
-        <position>
-          <point>
-            <x>111.9699</x>
-            <y>14.1715</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>0.2466</exact>
-        </orientation>
-        <velocity>
-          <exact>20.0</exact>
-        </velocity>
-      </state>
-      <state>
-        <time>
-          <exact>18</exact>
+          <exact>40</exact>
         </time>
         <position>
           <point>
@@ -4865,97 +5239,80 @@
           <exact>0.2533</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>19</exact>
+          <exact>41</exact>
         </time>
         <position>
           <point>
-            <x>115.7744</x>
-            <y>15.1565</y>
+            <x>116.1542</x>
+            <y>15.2578</y>
           </point>
         </position>
         <orientation>
-          <exact>0.26</exact>
+          <exact>0.2613</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>20</exact>
+          <exact>42</exact>
         </time>
         <position>
           <point>
-            <x>117.6717</x>
-            <y>15.6680</y>
+            <x>118.4296</x>
+            <y>15.8761</y>
           </point>
         </position>
         <orientation>
-          <exact>0.2666</exact>
+          <exact>0.2693</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>21</exact>
+          <exact>43</exact>
         </time>
         <position>
           <point>
-            <x>119.5655</x>
-            <y>16.1921</y>
+            <x>120.7001</x>
+            <y>16.5127</y>
           </point>
         </position>
         <orientation>
-          <exact>0.2733</exact>
+          <exact>0.2773</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>22</exact>
+          <exact>44</exact>
         </time>
         <position>
           <point>
-            <x>121.4558</x>
-            <y>16.7289</y>
+            <x>122.9654</x>
+            <y>17.1673</y>
           </point>
         </position>
         <orientation>
-          <exact>0.28</exact>
+          <exact>0.2853</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>23</exact>
-        </time>
-        <position>
-          <point>
-            <x>123.3424</x>
-            <y>17.2782</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>0.2866</exact>
-        </orientation>
-        <velocity>
-          <exact>20.0</exact>
-        </velocity>
-      </state>
-      <state>
-        <time>
-          <exact>24</exact>
+          <exact>45</exact>
         </time>
         <position>
           <point>
@@ -4967,97 +5324,80 @@
           <exact>0.2933</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>25</exact>
+          <exact>46</exact>
         </time>
         <position>
           <point>
-            <x>127.1045</x>
-            <y>18.4145</y>
+            <x>127.4799</x>
+            <y>18.5309</y>
           </point>
         </position>
         <orientation>
-          <exact>0.3</exact>
+          <exact>0.3013</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>26</exact>
+          <exact>47</exact>
         </time>
         <position>
           <point>
-            <x>128.9798</x>
-            <y>19.0015</y>
+            <x>129.7288</x>
+            <y>19.2397</y>
           </point>
         </position>
         <orientation>
-          <exact>0.3066</exact>
+          <exact>0.3093</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>27</exact>
+          <exact>48</exact>
         </time>
         <position>
           <point>
-            <x>130.8511</x>
-            <y>19.6009</y>
+            <x>131.9720</x>
+            <y>19.9666</y>
           </point>
         </position>
         <orientation>
-          <exact>0.3133</exact>
+          <exact>0.3173</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>28</exact>
+          <exact>49</exact>
         </time>
         <position>
           <point>
-            <x>132.7184</x>
-            <y>20.2128</y>
+            <x>134.2093</x>
+            <y>20.7113</y>
           </point>
         </position>
         <orientation>
-          <exact>0.32</exact>
+          <exact>0.3253</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>29</exact>
-        </time>
-        <position>
-          <point>
-            <x>134.5816</x>
-            <y>20.8371</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>0.3266</exact>
-        </orientation>
-        <velocity>
-          <exact>20.0</exact>
-        </velocity>
-      </state>
-      <state>
-        <time>
-          <exact>30</exact>
+          <exact>50</exact>
         </time>
         <position>
           <point>
@@ -5069,97 +5409,80 @@
           <exact>0.3333</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>31</exact>
+          <exact>51</exact>
         </time>
         <position>
           <point>
-            <x>138.2953</x>
-            <y>22.1230</y>
+            <x>138.6657</x>
+            <y>22.2543</y>
           </point>
         </position>
         <orientation>
-          <exact>0.34</exact>
+          <exact>0.3413</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>32</exact>
+          <exact>52</exact>
         </time>
         <position>
           <point>
-            <x>140.1456</x>
-            <y>22.7845</y>
+            <x>140.8845</x>
+            <y>23.0525</y>
           </point>
         </position>
         <orientation>
-          <exact>0.3466</exact>
+          <exact>0.3493</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>33</exact>
+          <exact>53</exact>
         </time>
         <position>
           <point>
-            <x>141.9914</x>
-            <y>23.4583</y>
+            <x>143.0968</x>
+            <y>23.8685</y>
           </point>
         </position>
         <orientation>
-          <exact>0.3533</exact>
+          <exact>0.3573</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>34</exact>
+          <exact>54</exact>
         </time>
         <position>
           <point>
-            <x>143.8328</x>
-            <y>24.1444</y>
+            <x>145.3025</x>
+            <y>24.7021</y>
           </point>
         </position>
         <orientation>
-          <exact>0.36</exact>
+          <exact>0.3653</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>35</exact>
-        </time>
-        <position>
-          <point>
-            <x>145.6695</x>
-            <y>24.8427</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>0.3666</exact>
-        </orientation>
-        <velocity>
-          <exact>20.0</exact>
-        </velocity>
-      </state>
-      <state>
-        <time>
-          <exact>36</exact>
+          <exact>55</exact>
         </time>
         <position>
           <point>
@@ -5171,97 +5494,80 @@
           <exact>0.3733</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>37</exact>
+          <exact>56</exact>
         </time>
         <position>
           <point>
-            <x>149.3288</x>
-            <y>26.2760</y>
+            <x>149.6936</x>
+            <y>26.4221</y>
           </point>
         </position>
         <orientation>
-          <exact>0.38</exact>
+          <exact>0.3813</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>38</exact>
+          <exact>57</exact>
         </time>
         <position>
           <point>
-            <x>151.1511</x>
-            <y>27.0110</y>
+            <x>151.8787</x>
+            <y>27.3084</y>
           </point>
         </position>
         <orientation>
-          <exact>0.3866</exact>
+          <exact>0.3893</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>39</exact>
+          <exact>58</exact>
         </time>
         <position>
           <point>
-            <x>152.9686</x>
-            <y>27.7581</y>
+            <x>154.0566</x>
+            <y>28.2121</y>
           </point>
         </position>
         <orientation>
-          <exact>0.3933</exact>
+          <exact>0.3973</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>40</exact>
+          <exact>59</exact>
         </time>
         <position>
           <point>
-            <x>154.7810</x>
-            <y>28.5172</y>
+            <x>156.2273</x>
+            <y>29.1332</y>
           </point>
         </position>
         <orientation>
-          <exact>0.4</exact>
+          <exact>0.4053</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>41</exact>
-        </time>
-        <position>
-          <point>
-            <x>156.5883</x>
-            <y>29.2885</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>0.4066</exact>
-        </orientation>
-        <velocity>
-          <exact>20.0</exact>
-        </velocity>
-      </state>
-      <state>
-        <time>
-          <exact>42</exact>
+          <exact>60</exact>
         </time>
         <position>
           <point>
@@ -5273,97 +5579,80 @@
           <exact>0.4133</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>43</exact>
+          <exact>61</exact>
         </time>
         <position>
           <point>
-            <x>160.1873</x>
-            <y>30.8670</y>
+            <x>160.5461</x>
+            <y>31.0275</y>
           </point>
         </position>
         <orientation>
-          <exact>0.42</exact>
+          <exact>0.4213</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>44</exact>
+          <exact>62</exact>
         </time>
         <position>
           <point>
-            <x>161.9789</x>
-            <y>31.6742</y>
+            <x>162.6940</x>
+            <y>32.0004</y>
           </point>
         </position>
         <orientation>
-          <exact>0.4266</exact>
+          <exact>0.4293</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>45</exact>
+          <exact>63</exact>
         </time>
         <position>
           <point>
-            <x>163.7650</x>
-            <y>32.4934</y>
+            <x>164.8340</x>
+            <y>32.9906</y>
           </point>
         </position>
         <orientation>
-          <exact>0.4333</exact>
+          <exact>0.4373</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>46</exact>
+          <exact>64</exact>
         </time>
         <position>
           <point>
-            <x>165.5456</x>
-            <y>33.3244</y>
+            <x>166.9661</x>
+            <y>33.9978</y>
           </point>
         </position>
         <orientation>
-          <exact>0.44</exact>
+          <exact>0.4453</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>47</exact>
-        </time>
-        <position>
-          <point>
-            <x>167.3206</x>
-            <y>34.1673</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>0.4466</exact>
-        </orientation>
-        <velocity>
-          <exact>20.0</exact>
-        </velocity>
-      </state>
-      <state>
-        <time>
-          <exact>48</exact>
+          <exact>65</exact>
         </time>
         <position>
           <point>
@@ -5375,97 +5664,80 @@
           <exact>0.4533</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>49</exact>
+          <exact>66</exact>
         </time>
         <position>
           <point>
-            <x>170.8537</x>
-            <y>35.8885</y>
+            <x>171.2057</x>
+            <y>36.0632</y>
           </point>
         </position>
         <orientation>
-          <exact>0.46</exact>
+          <exact>0.4613</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>50</exact>
+          <exact>67</exact>
         </time>
         <position>
           <point>
-            <x>172.6115</x>
-            <y>36.7667</y>
+            <x>173.3130</x>
+            <y>37.1213</y>
           </point>
         </position>
         <orientation>
-          <exact>0.4666</exact>
+          <exact>0.4693</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>51</exact>
+          <exact>68</exact>
         </time>
         <position>
           <point>
-            <x>174.3634</x>
-            <y>37.6566</y>
+            <x>175.4117</x>
+            <y>38.1962</y>
           </point>
         </position>
         <orientation>
-          <exact>0.4733</exact>
+          <exact>0.4773</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>52</exact>
+          <exact>69</exact>
         </time>
         <position>
           <point>
-            <x>176.1094</x>
-            <y>38.5582</y>
+            <x>177.5018</x>
+            <y>39.2878</y>
           </point>
         </position>
         <orientation>
-          <exact>0.48</exact>
+          <exact>0.4853</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>53</exact>
-        </time>
-        <position>
-          <point>
-            <x>177.8493</x>
-            <y>39.4714</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>0.4866</exact>
-        </orientation>
-        <velocity>
-          <exact>20.0</exact>
-        </velocity>
-      </state>
-      <state>
-        <time>
-          <exact>54</exact>
+          <exact>70</exact>
         </time>
         <position>
           <point>
@@ -5477,97 +5749,80 @@
           <exact>0.4933</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>55</exact>
+          <exact>71</exact>
         </time>
         <position>
           <point>
-            <x>181.3106</x>
-            <y>41.3325</y>
+            <x>181.6554</x>
+            <y>41.5211</y>
           </point>
         </position>
         <orientation>
-          <exact>0.5</exact>
+          <exact>0.5013</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>56</exact>
+          <exact>72</exact>
         </time>
         <position>
           <point>
-            <x>183.0319</x>
-            <y>42.2803</y>
+            <x>183.7187</x>
+            <y>42.6626</y>
           </point>
         </position>
         <orientation>
-          <exact>0.5066</exact>
+          <exact>0.5093</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>57</exact>
+          <exact>73</exact>
         </time>
         <position>
           <point>
-            <x>184.7469</x>
-            <y>43.2396</y>
+            <x>185.7727</x>
+            <y>43.8206</y>
           </point>
         </position>
         <orientation>
-          <exact>0.5133</exact>
+          <exact>0.5173</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>58</exact>
+          <exact>74</exact>
         </time>
         <position>
           <point>
-            <x>186.4554</x>
-            <y>44.2102</y>
+            <x>187.8175</x>
+            <y>44.9950</y>
           </point>
         </position>
         <orientation>
-          <exact>0.52</exact>
+          <exact>0.5253</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>59</exact>
-        </time>
-        <position>
-          <point>
-            <x>188.1574</x>
-            <y>45.1923</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>0.5266</exact>
-        </orientation>
-        <velocity>
-          <exact>20.0</exact>
-        </velocity>
-      </state>
-      <state>
-        <time>
-          <exact>60</exact>
+          <exact>75</exact>
         </time>
         <position>
           <point>
@@ -5579,97 +5834,80 @@
           <exact>0.5333</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>61</exact>
+          <exact>76</exact>
         </time>
         <position>
           <point>
-            <x>191.5415</x>
-            <y>47.1903</y>
+            <x>191.8785</x>
+            <y>47.3926</y>
           </point>
         </position>
         <orientation>
-          <exact>0.54</exact>
+          <exact>0.5413</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>62</exact>
+          <exact>77</exact>
         </time>
         <position>
           <point>
-            <x>193.2236</x>
-            <y>48.2062</y>
+            <x>193.8945</x>
+            <y>48.6157</y>
           </point>
         </position>
         <orientation>
-          <exact>0.5466</exact>
+          <exact>0.5493</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>63</exact>
+          <exact>78</exact>
         </time>
         <position>
           <point>
-            <x>194.8988</x>
-            <y>49.2333</y>
+            <x>195.9006</x>
+            <y>49.8549</y>
           </point>
         </position>
         <orientation>
-          <exact>0.5533</exact>
+          <exact>0.5573</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>64</exact>
+          <exact>79</exact>
         </time>
         <position>
           <point>
-            <x>196.5671</x>
-            <y>50.2715</y>
+            <x>197.8967</x>
+            <y>51.1101</y>
           </point>
         </position>
         <orientation>
-          <exact>0.56</exact>
+          <exact>0.5653</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>65</exact>
-        </time>
-        <position>
-          <point>
-            <x>198.2284</x>
-            <y>51.3208</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>0.5666</exact>
-        </orientation>
-        <velocity>
-          <exact>20.0</exact>
-        </velocity>
-      </state>
-      <state>
-        <time>
-          <exact>66</exact>
+          <exact>80</exact>
         </time>
         <position>
           <point>
@@ -5681,97 +5919,80 @@
           <exact>0.5733</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>67</exact>
+          <exact>81</exact>
         </time>
         <position>
           <point>
-            <x>201.5300</x>
-            <y>53.4526</y>
+            <x>201.8586</x>
+            <y>53.6682</y>
           </point>
         </position>
         <orientation>
-          <exact>0.58</exact>
+          <exact>0.5813</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>68</exact>
+          <exact>82</exact>
         </time>
         <position>
           <point>
-            <x>203.1701</x>
-            <y>54.5349</y>
+            <x>203.8240</x>
+            <y>54.9709</y>
           </point>
         </position>
         <orientation>
-          <exact>0.5866</exact>
+          <exact>0.5893</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>69</exact>
+          <exact>83</exact>
         </time>
         <position>
           <point>
-            <x>204.8028</x>
-            <y>55.6282</y>
+            <x>205.7790</x>
+            <y>56.2893</y>
           </point>
         </position>
         <orientation>
-          <exact>0.5933</exact>
+          <exact>0.5973</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>70</exact>
+          <exact>84</exact>
         </time>
         <position>
           <point>
-            <x>206.4283</x>
-            <y>56.7323</y>
+            <x>207.7234</x>
+            <y>57.6234</y>
           </point>
         </position>
         <orientation>
-          <exact>0.6</exact>
+          <exact>0.6053</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>71</exact>
-        </time>
-        <position>
-          <point>
-            <x>208.0464</x>
-            <y>57.8472</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>0.6066</exact>
-        </orientation>
-        <velocity>
-          <exact>20.0</exact>
-        </velocity>
-      </state>
-      <state>
-        <time>
-          <exact>72</exact>
+          <exact>85</exact>
         </time>
         <position>
           <point>
@@ -5783,97 +6004,80 @@
           <exact>0.6133</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>73</exact>
+          <exact>86</exact>
         </time>
         <position>
           <point>
-            <x>211.2601</x>
-            <y>60.1093</y>
+            <x>211.5798</x>
+            <y>60.3378</y>
           </point>
         </position>
         <orientation>
-          <exact>0.62</exact>
+          <exact>0.6213</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>74</exact>
+          <exact>87</exact>
         </time>
         <position>
           <point>
-            <x>212.8555</x>
-            <y>61.2563</y>
+            <x>213.4916</x>
+            <y>61.7181</y>
           </point>
         </position>
         <orientation>
-          <exact>0.6266</exact>
+          <exact>0.6293</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>75</exact>
+          <exact>88</exact>
         </time>
         <position>
           <point>
-            <x>214.4433</x>
-            <y>62.4140</y>
+            <x>215.3922</x>
+            <y>63.1137</y>
           </point>
         </position>
         <orientation>
-          <exact>0.6333</exact>
+          <exact>0.6373</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>76</exact>
+          <exact>89</exact>
         </time>
         <position>
           <point>
-            <x>216.0233</x>
-            <y>63.5822</y>
+            <x>217.2817</x>
+            <y>64.5244</y>
           </point>
         </position>
         <orientation>
-          <exact>0.64</exact>
+          <exact>0.6453</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>77</exact>
-        </time>
-        <position>
-          <point>
-            <x>217.5955</x>
-            <y>64.7610</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>0.6466</exact>
-        </orientation>
-        <velocity>
-          <exact>20.0</exact>
-        </velocity>
-      </state>
-      <state>
-        <time>
-          <exact>78</exact>
+          <exact>90</exact>
         </time>
         <position>
           <point>
@@ -5885,97 +6089,80 @@
           <exact>0.6533</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>79</exact>
+          <exact>91</exact>
         </time>
         <position>
           <point>
-            <x>220.7161</x>
-            <y>67.1497</y>
+            <x>221.0264</x>
+            <y>67.3909</y>
           </point>
         </position>
         <orientation>
-          <exact>0.66</exact>
+          <exact>0.6613</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>80</exact>
+          <exact>92</exact>
         </time>
         <position>
           <point>
-            <x>222.2644</x>
-            <y>68.3597</y>
+            <x>222.8815</x>
+            <y>68.8465</y>
           </point>
         </position>
         <orientation>
-          <exact>0.6666</exact>
+          <exact>0.6693</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>81</exact>
+          <exact>93</exact>
         </time>
         <position>
           <point>
-            <x>223.8047</x>
-            <y>69.5799</y>
+            <x>224.7249</x>
+            <y>70.3170</y>
           </point>
         </position>
         <orientation>
-          <exact>0.6733</exact>
+          <exact>0.6773</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>82</exact>
+          <exact>94</exact>
         </time>
         <position>
           <point>
-            <x>225.3367</x>
-            <y>70.8104</y>
+            <x>226.5564</x>
+            <y>71.8021</y>
           </point>
         </position>
         <orientation>
-          <exact>0.68</exact>
+          <exact>0.6853</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>83</exact>
-        </time>
-        <position>
-          <point>
-            <x>226.8605</x>
-            <y>72.0511</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>0.6866</exact>
-        </orientation>
-        <velocity>
-          <exact>20.0</exact>
-        </velocity>
-      </state>
-      <state>
-        <time>
-          <exact>84</exact>
+          <exact>95</exact>
         </time>
         <position>
           <point>
@@ -5987,97 +6174,80 @@
           <exact>0.6933</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>85</exact>
+          <exact>96</exact>
         </time>
         <position>
           <point>
-            <x>229.8831</x>
-            <y>74.5627</y>
+            <x>230.1835</x>
+            <y>74.8161</y>
           </point>
         </position>
         <orientation>
-          <exact>0.7</exact>
+          <exact>0.7013</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>86</exact>
+          <exact>97</exact>
         </time>
         <position>
           <point>
-            <x>231.3818</x>
-            <y>75.8336</y>
+            <x>231.9789</x>
+            <y>76.3448</y>
           </point>
         </position>
         <orientation>
-          <exact>0.7066</exact>
+          <exact>0.7093</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>87</exact>
+          <exact>98</exact>
         </time>
         <position>
           <point>
-            <x>232.8720</x>
-            <y>77.1145</y>
+            <x>233.7620</x>
+            <y>77.8877</y>
           </point>
         </position>
         <orientation>
-          <exact>0.7133</exact>
+          <exact>0.7173</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>88</exact>
+          <exact>99</exact>
         </time>
         <position>
           <point>
-            <x>234.3536</x>
-            <y>78.4052</y>
+            <x>235.5327</x>
+            <y>79.4449</y>
           </point>
         </position>
         <orientation>
-          <exact>0.72</exact>
+          <exact>0.7253</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>89</exact>
-        </time>
-        <position>
-          <point>
-            <x>235.8266</x>
-            <y>79.7058</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>0.7266</exact>
-        </orientation>
-        <velocity>
-          <exact>20.0</exact>
-        </velocity>
-      </state>
-      <state>
-        <time>
-          <exact>90</exact>
+          <exact>100</exact>
         </time>
         <position>
           <point>
@@ -6089,97 +6259,80 @@
           <exact>0.7333</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>91</exact>
+          <exact>101</exact>
         </time>
         <position>
           <point>
-            <x>238.7463</x>
-            <y>82.3363</y>
+            <x>239.0364</x>
+            <y>82.6015</y>
           </point>
         </position>
         <orientation>
-          <exact>0.74</exact>
+          <exact>0.7413</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>92</exact>
+          <exact>102</exact>
         </time>
         <position>
           <point>
-            <x>240.1930</x>
-            <y>83.6661</y>
+            <x>240.7692</x>
+            <y>84.2008</y>
           </point>
         </position>
         <orientation>
-          <exact>0.7466</exact>
+          <exact>0.7493</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>93</exact>
+          <exact>103</exact>
         </time>
         <position>
           <point>
-            <x>241.6307</x>
-            <y>85.0056</y>
+            <x>242.4891</x>
+            <y>85.8138</y>
           </point>
         </position>
         <orientation>
-          <exact>0.7533</exact>
+          <exact>0.7573</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>94</exact>
+          <exact>104</exact>
         </time>
         <position>
           <point>
-            <x>243.0595</x>
-            <y>86.3545</y>
+            <x>244.1961</x>
+            <y>87.4406</y>
           </point>
         </position>
         <orientation>
-          <exact>0.76</exact>
+          <exact>0.7653</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>95</exact>
-        </time>
-        <position>
-          <point>
-            <x>244.4793</x>
-            <y>87.7130</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>0.7666</exact>
-        </orientation>
-        <velocity>
-          <exact>20.0</exact>
-        </velocity>
-      </state>
-      <state>
-        <time>
-          <exact>96</exact>
+          <exact>105</exact>
         </time>
         <position>
           <point>
@@ -6191,97 +6344,80 @@
           <exact>0.7733</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>97</exact>
+          <exact>106</exact>
         </time>
         <position>
           <point>
-            <x>247.2916</x>
-            <y>90.4582</y>
+            <x>247.5708</x>
+            <y>90.7348</y>
           </point>
         </position>
         <orientation>
-          <exact>0.78</exact>
+          <exact>0.7813</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>98</exact>
+          <exact>107</exact>
         </time>
         <position>
           <point>
-            <x>248.6839</x>
-            <y>91.8448</y>
+            <x>249.2382</x>
+            <y>92.4020</y>
           </point>
         </position>
         <orientation>
-          <exact>0.7866</exact>
+          <exact>0.7893</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>99</exact>
+          <exact>108</exact>
         </time>
         <position>
           <point>
-            <x>250.0669</x>
-            <y>93.2406</y>
+            <x>250.8923</x>
+            <y>94.0825</y>
           </point>
         </position>
         <orientation>
-          <exact>0.7933</exact>
+          <exact>0.7973</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>100</exact>
+          <exact>109</exact>
         </time>
         <position>
           <point>
-            <x>251.4407</x>
-            <y>94.6456</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>0.8</exact>
-        </orientation>
-        <velocity>
-          <exact>20.0</exact>
-        </velocity>
-      </state>
-      <state>
-        <time>
-          <exact>101</exact>
-        </time>
-        <position>
-          <point>
-            <x>252.8341</x>
-            <y>96.0804</y>
+            <x>252.5554</x>
+            <y>95.7934</y>
           </point>
         </position>
         <orientation>
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>102</exact>
+          <exact>110</exact>
         </time>
         <position>
           <point>
@@ -6293,97 +6429,80 @@
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>103</exact>
+          <exact>111</exact>
         </time>
         <position>
           <point>
-            <x>255.6209</x>
-            <y>98.9498</y>
+            <x>255.8996</x>
+            <y>99.2367</y>
           </point>
         </position>
         <orientation>
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>104</exact>
+          <exact>112</exact>
         </time>
         <position>
           <point>
-            <x>257.0143</x>
-            <y>100.3845</y>
+            <x>257.5717</x>
+            <y>100.9584</y>
           </point>
         </position>
         <orientation>
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>105</exact>
+          <exact>113</exact>
         </time>
         <position>
           <point>
-            <x>258.4077</x>
-            <y>101.8192</y>
+            <x>259.2438</x>
+            <y>102.6800</y>
           </point>
         </position>
         <orientation>
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>106</exact>
+          <exact>114</exact>
         </time>
         <position>
           <point>
-            <x>259.8011</x>
-            <y>103.2539</y>
+            <x>260.9159</x>
+            <y>104.4017</y>
           </point>
         </position>
         <orientation>
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>107</exact>
-        </time>
-        <position>
-          <point>
-            <x>261.1946</x>
-            <y>104.6886</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>0.8</exact>
-        </orientation>
-        <velocity>
-          <exact>20.0</exact>
-        </velocity>
-      </state>
-      <state>
-        <time>
-          <exact>108</exact>
+          <exact>115</exact>
         </time>
         <position>
           <point>
@@ -6395,97 +6514,80 @@
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>109</exact>
+          <exact>116</exact>
         </time>
         <position>
           <point>
-            <x>263.9814</x>
-            <y>107.5581</y>
+            <x>264.2601</x>
+            <y>107.8450</y>
           </point>
         </position>
         <orientation>
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>110</exact>
+          <exact>117</exact>
         </time>
         <position>
           <point>
-            <x>265.3748</x>
-            <y>108.9928</y>
+            <x>265.9322</x>
+            <y>109.5667</y>
           </point>
         </position>
         <orientation>
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>111</exact>
+          <exact>118</exact>
         </time>
         <position>
           <point>
-            <x>266.7682</x>
-            <y>110.4275</y>
+            <x>267.6043</x>
+            <y>111.2883</y>
           </point>
         </position>
         <orientation>
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>112</exact>
+          <exact>119</exact>
         </time>
         <position>
           <point>
-            <x>268.1616</x>
-            <y>111.8622</y>
+            <x>269.2763</x>
+            <y>113.0100</y>
           </point>
         </position>
         <orientation>
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>113</exact>
-        </time>
-        <position>
-          <point>
-            <x>269.5550</x>
-            <y>113.2969</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>0.8</exact>
-        </orientation>
-        <velocity>
-          <exact>20.0</exact>
-        </velocity>
-      </state>
-      <state>
-        <time>
-          <exact>114</exact>
+          <exact>120</exact>
         </time>
         <position>
           <point>
@@ -6497,97 +6599,80 @@
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>115</exact>
+          <exact>121</exact>
         </time>
         <position>
           <point>
-            <x>272.3419</x>
-            <y>116.1663</y>
+            <x>272.6205</x>
+            <y>116.4533</y>
           </point>
         </position>
         <orientation>
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>116</exact>
+          <exact>122</exact>
         </time>
         <position>
           <point>
-            <x>273.7353</x>
-            <y>117.6010</y>
+            <x>274.2926</x>
+            <y>118.1749</y>
           </point>
         </position>
         <orientation>
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>117</exact>
+          <exact>123</exact>
         </time>
         <position>
           <point>
-            <x>275.1287</x>
-            <y>119.0358</y>
+            <x>275.9647</x>
+            <y>119.8966</y>
           </point>
         </position>
         <orientation>
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>118</exact>
+          <exact>124</exact>
         </time>
         <position>
           <point>
-            <x>276.5221</x>
-            <y>120.4705</y>
+            <x>277.6368</x>
+            <y>121.6182</y>
           </point>
         </position>
         <orientation>
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>119</exact>
-        </time>
-        <position>
-          <point>
-            <x>277.9155</x>
-            <y>121.9052</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>0.8</exact>
-        </orientation>
-        <velocity>
-          <exact>20.0</exact>
-        </velocity>
-      </state>
-      <state>
-        <time>
-          <exact>120</exact>
+          <exact>125</exact>
         </time>
         <position>
           <point>
@@ -6599,97 +6684,80 @@
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
-        </velocity>
-      </state>
-      <state>
-        <time>
-          <exact>121</exact>
-        </time>
-        <position>
-          <point>
-            <x>280.7023</x>
-            <y>124.7746</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>0.8</exact>
-        </orientation>
-        <velocity>
-          <exact>20.0</exact>
-        </velocity>
-      </state>
-      <state>
-        <time>
-          <exact>122</exact>
-        </time>
-        <position>
-          <point>
-            <x>282.0958</x>
-            <y>126.2093</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>0.8</exact>
-        </orientation>
-        <velocity>
-          <exact>20.0</exact>
-        </velocity>
-      </state>
-      <state>
-        <time>
-          <exact>123</exact>
-        </time>
-        <position>
-          <point>
-            <x>283.4892</x>
-            <y>127.6440</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>0.8</exact>
-        </orientation>
-        <velocity>
-          <exact>20.0</exact>
-        </velocity>
-      </state>
-      <state>
-        <time>
-          <exact>124</exact>
-        </time>
-        <position>
-          <point>
-            <x>284.8826</x>
-            <y>129.0787</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>0.8</exact>
-        </orientation>
-        <velocity>
-          <exact>20.0</exact>
-        </velocity>
-      </state>
-      <state>
-        <time>
-          <exact>125</exact>
-        </time>
-        <position>
-          <point>
-            <x>286.2760</x>
-            <y>130.5135</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>0.8</exact>
-        </orientation>
-        <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
           <exact>126</exact>
+        </time>
+        <position>
+          <point>
+            <x>280.9810</x>
+            <y>125.0615</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>0.8</exact>
+        </orientation>
+        <velocity>
+          <exact>24.0</exact>
+        </velocity>
+      </state>
+      <state>
+        <time>
+          <exact>127</exact>
+        </time>
+        <position>
+          <point>
+            <x>282.6531</x>
+            <y>126.7832</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>0.8</exact>
+        </orientation>
+        <velocity>
+          <exact>24.0</exact>
+        </velocity>
+      </state>
+      <state>
+        <time>
+          <exact>128</exact>
+        </time>
+        <position>
+          <point>
+            <x>284.3252</x>
+            <y>128.5049</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>0.8</exact>
+        </orientation>
+        <velocity>
+          <exact>24.0</exact>
+        </velocity>
+      </state>
+      <state>
+        <time>
+          <exact>129</exact>
+        </time>
+        <position>
+          <point>
+            <x>285.9973</x>
+            <y>130.2265</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>0.8</exact>
+        </orientation>
+        <velocity>
+          <exact>24.0</exact>
+        </velocity>
+      </state>
+      <state>
+        <time>
+          <exact>130</exact>
         </time>
         <position>
           <point>
@@ -6701,75 +6769,7 @@
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
-        </velocity>
-      </state>
-      <state>
-        <time>
-          <exact>127</exact>
-        </time>
-        <position>
-          <point>
-            <x>289.0628</x>
-            <y>133.3829</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>0.8</exact>
-        </orientation>
-        <velocity>
-          <exact>20.0</exact>
-        </velocity>
-      </state>
-      <state>
-        <time>
-          <exact>128</exact>
-        </time>
-        <position>
-          <point>
-            <x>290.4562</x>
-            <y>134.8176</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>0.8</exact>
-        </orientation>
-        <velocity>
-          <exact>20.0</exact>
-        </velocity>
-      </state>
-      <state>
-        <time>
-          <exact>129</exact>
-        </time>
-        <position>
-          <point>
-            <x>291.8496</x>
-            <y>136.2523</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>0.8</exact>
-        </orientation>
-        <velocity>
-          <exact>20.0</exact>
-        </velocity>
-      </state>
-      <state>
-        <time>
-          <exact>130</exact>
-        </time>
-        <position>
-          <point>
-            <x>293.2431</x>
-            <y>137.6870</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>0.8</exact>
-        </orientation>
-        <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
@@ -6778,20 +6778,71 @@
         </time>
         <position>
           <point>
-            <x>294.6365</x>
-            <y>139.1217</y>
+            <x>289.3415</x>
+            <y>133.6698</y>
           </point>
         </position>
         <orientation>
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
           <exact>132</exact>
+        </time>
+        <position>
+          <point>
+            <x>291.0136</x>
+            <y>135.3915</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>0.8</exact>
+        </orientation>
+        <velocity>
+          <exact>24.0</exact>
+        </velocity>
+      </state>
+      <state>
+        <time>
+          <exact>133</exact>
+        </time>
+        <position>
+          <point>
+            <x>292.6857</x>
+            <y>137.1131</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>0.8</exact>
+        </orientation>
+        <velocity>
+          <exact>24.0</exact>
+        </velocity>
+      </state>
+      <state>
+        <time>
+          <exact>134</exact>
+        </time>
+        <position>
+          <point>
+            <x>294.3578</x>
+            <y>138.8348</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>0.8</exact>
+        </orientation>
+        <velocity>
+          <exact>24.0</exact>
+        </velocity>
+      </state>
+      <state>
+        <time>
+          <exact>135</exact>
         </time>
         <position>
           <point>
@@ -6803,58 +6854,7 @@
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
-        </velocity>
-      </state>
-      <state>
-        <time>
-          <exact>133</exact>
-        </time>
-        <position>
-          <point>
-            <x>297.4233</x>
-            <y>141.9911</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>0.8</exact>
-        </orientation>
-        <velocity>
-          <exact>20.0</exact>
-        </velocity>
-      </state>
-      <state>
-        <time>
-          <exact>134</exact>
-        </time>
-        <position>
-          <point>
-            <x>298.8167</x>
-            <y>143.4259</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>0.8</exact>
-        </orientation>
-        <velocity>
-          <exact>20.0</exact>
-        </velocity>
-      </state>
-      <state>
-        <time>
-          <exact>135</exact>
-        </time>
-        <position>
-          <point>
-            <x>300.2101</x>
-            <y>144.8606</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>0.8</exact>
-        </orientation>
-        <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
@@ -6863,15 +6863,15 @@
         </time>
         <position>
           <point>
-            <x>301.6035</x>
-            <y>146.2953</y>
+            <x>297.7020</x>
+            <y>142.2781</y>
           </point>
         </position>
         <orientation>
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
@@ -6880,20 +6880,54 @@
         </time>
         <position>
           <point>
-            <x>302.9970</x>
-            <y>147.7300</y>
+            <x>299.3741</x>
+            <y>143.9997</y>
           </point>
         </position>
         <orientation>
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
           <exact>138</exact>
+        </time>
+        <position>
+          <point>
+            <x>301.0462</x>
+            <y>145.7214</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>0.8</exact>
+        </orientation>
+        <velocity>
+          <exact>24.0</exact>
+        </velocity>
+      </state>
+      <state>
+        <time>
+          <exact>139</exact>
+        </time>
+        <position>
+          <point>
+            <x>302.7183</x>
+            <y>147.4431</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>0.8</exact>
+        </orientation>
+        <velocity>
+          <exact>24.0</exact>
+        </velocity>
+      </state>
+      <state>
+        <time>
+          <exact>140</exact>
         </time>
         <position>
           <point>
@@ -6905,41 +6939,7 @@
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
-        </velocity>
-      </state>
-      <state>
-        <time>
-          <exact>139</exact>
-        </time>
-        <position>
-          <point>
-            <x>305.7838</x>
-            <y>150.5994</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>0.8</exact>
-        </orientation>
-        <velocity>
-          <exact>20.0</exact>
-        </velocity>
-      </state>
-      <state>
-        <time>
-          <exact>140</exact>
-        </time>
-        <position>
-          <point>
-            <x>307.1772</x>
-            <y>152.0341</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>0.8</exact>
-        </orientation>
-        <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
@@ -6948,15 +6948,15 @@
         </time>
         <position>
           <point>
-            <x>308.5706</x>
-            <y>153.4688</y>
+            <x>306.0625</x>
+            <y>150.8864</y>
           </point>
         </position>
         <orientation>
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
@@ -6965,15 +6965,15 @@
         </time>
         <position>
           <point>
-            <x>309.9640</x>
-            <y>154.9036</y>
+            <x>307.7346</x>
+            <y>152.6080</y>
           </point>
         </position>
         <orientation>
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
@@ -6982,20 +6982,37 @@
         </time>
         <position>
           <point>
-            <x>311.3574</x>
-            <y>156.3383</y>
+            <x>309.4067</x>
+            <y>154.3297</y>
           </point>
         </position>
         <orientation>
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
           <exact>144</exact>
+        </time>
+        <position>
+          <point>
+            <x>311.0788</x>
+            <y>156.0513</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>0.8</exact>
+        </orientation>
+        <velocity>
+          <exact>24.0</exact>
+        </velocity>
+      </state>
+      <state>
+        <time>
+          <exact>145</exact>
         </time>
         <position>
           <point>
@@ -7007,24 +7024,7 @@
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
-        </velocity>
-      </state>
-      <state>
-        <time>
-          <exact>145</exact>
-        </time>
-        <position>
-          <point>
-            <x>314.1443</x>
-            <y>159.2077</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>0.8</exact>
-        </orientation>
-        <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
@@ -7033,15 +7033,15 @@
         </time>
         <position>
           <point>
-            <x>315.5377</x>
-            <y>160.6424</y>
+            <x>314.4229</x>
+            <y>159.4946</y>
           </point>
         </position>
         <orientation>
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
@@ -7050,15 +7050,15 @@
         </time>
         <position>
           <point>
-            <x>316.9311</x>
-            <y>162.0771</y>
+            <x>316.0950</x>
+            <y>161.2163</y>
           </point>
         </position>
         <orientation>
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
@@ -7067,15 +7067,15 @@
         </time>
         <position>
           <point>
-            <x>318.3245</x>
-            <y>163.5118</y>
+            <x>317.7671</x>
+            <y>162.9379</y>
           </point>
         </position>
         <orientation>
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
@@ -7084,15 +7084,15 @@
         </time>
         <position>
           <point>
-            <x>319.7179</x>
-            <y>164.9465</y>
+            <x>319.4392</x>
+            <y>164.6596</y>
           </point>
         </position>
         <orientation>
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
@@ -7109,7 +7109,7 @@
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
@@ -7118,15 +7118,15 @@
         </time>
         <position>
           <point>
-            <x>322.5047</x>
-            <y>167.8160</y>
+            <x>322.7834</x>
+            <y>168.1029</y>
           </point>
         </position>
         <orientation>
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
@@ -7135,15 +7135,15 @@
         </time>
         <position>
           <point>
-            <x>323.8982</x>
-            <y>169.2507</y>
+            <x>324.4555</x>
+            <y>169.8246</y>
           </point>
         </position>
         <orientation>
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
@@ -7152,15 +7152,15 @@
         </time>
         <position>
           <point>
-            <x>325.2916</x>
-            <y>170.6854</y>
+            <x>326.1276</x>
+            <y>171.5462</y>
           </point>
         </position>
         <orientation>
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
@@ -7169,37 +7169,20 @@
         </time>
         <position>
           <point>
-            <x>326.6850</x>
-            <y>172.1201</y>
+            <x>327.7997</x>
+            <y>173.2679</y>
           </point>
         </position>
         <orientation>
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
           <exact>155</exact>
-        </time>
-        <position>
-          <point>
-            <x>328.0784</x>
-            <y>173.5548</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>0.8</exact>
-        </orientation>
-        <velocity>
-          <exact>20.0</exact>
-        </velocity>
-      </state>
-      <state>
-        <time>
-          <exact>156</exact>
         </time>
         <position>
           <point>
@@ -7211,7 +7194,24 @@
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
+        </velocity>
+      </state>
+      <state>
+        <time>
+          <exact>156</exact>
+        </time>
+        <position>
+          <point>
+            <x>331.1439</x>
+            <y>176.7112</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>0.8</exact>
+        </orientation>
+        <velocity>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
@@ -7220,15 +7220,15 @@
         </time>
         <position>
           <point>
-            <x>330.8652</x>
-            <y>176.4242</y>
+            <x>332.8160</x>
+            <y>178.4328</y>
           </point>
         </position>
         <orientation>
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
@@ -7237,15 +7237,15 @@
         </time>
         <position>
           <point>
-            <x>332.2586</x>
-            <y>177.8590</y>
+            <x>334.4881</x>
+            <y>180.1545</y>
           </point>
         </position>
         <orientation>
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
@@ -7254,54 +7254,20 @@
         </time>
         <position>
           <point>
-            <x>333.6520</x>
-            <y>179.2937</y>
+            <x>336.1602</x>
+            <y>181.8761</y>
           </point>
         </position>
         <orientation>
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
           <exact>160</exact>
-        </time>
-        <position>
-          <point>
-            <x>335.0455</x>
-            <y>180.7284</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>0.8</exact>
-        </orientation>
-        <velocity>
-          <exact>20.0</exact>
-        </velocity>
-      </state>
-      <state>
-        <time>
-          <exact>161</exact>
-        </time>
-        <position>
-          <point>
-            <x>336.4389</x>
-            <y>182.1631</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>0.8</exact>
-        </orientation>
-        <velocity>
-          <exact>20.0</exact>
-        </velocity>
-      </state>
-      <state>
-        <time>
-          <exact>162</exact>
         </time>
         <position>
           <point>
@@ -7313,7 +7279,41 @@
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
+        </velocity>
+      </state>
+      <state>
+        <time>
+          <exact>161</exact>
+        </time>
+        <position>
+          <point>
+            <x>339.5044</x>
+            <y>185.3195</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>0.8</exact>
+        </orientation>
+        <velocity>
+          <exact>24.0</exact>
+        </velocity>
+      </state>
+      <state>
+        <time>
+          <exact>162</exact>
+        </time>
+        <position>
+          <point>
+            <x>341.1765</x>
+            <y>187.0411</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>0.8</exact>
+        </orientation>
+        <velocity>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
@@ -7322,15 +7322,15 @@
         </time>
         <position>
           <point>
-            <x>339.2257</x>
-            <y>185.0325</y>
+            <x>342.8486</x>
+            <y>188.7628</y>
           </point>
         </position>
         <orientation>
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
@@ -7339,71 +7339,20 @@
         </time>
         <position>
           <point>
-            <x>340.6191</x>
-            <y>186.4672</y>
+            <x>344.5207</x>
+            <y>190.4844</y>
           </point>
         </position>
         <orientation>
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
           <exact>165</exact>
-        </time>
-        <position>
-          <point>
-            <x>342.0125</x>
-            <y>187.9019</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>0.8</exact>
-        </orientation>
-        <velocity>
-          <exact>20.0</exact>
-        </velocity>
-      </state>
-      <state>
-        <time>
-          <exact>166</exact>
-        </time>
-        <position>
-          <point>
-            <x>343.4059</x>
-            <y>189.3367</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>0.8</exact>
-        </orientation>
-        <velocity>
-          <exact>20.0</exact>
-        </velocity>
-      </state>
-      <state>
-        <time>
-          <exact>167</exact>
-        </time>
-        <position>
-          <point>
-            <x>344.7994</x>
-            <y>190.7714</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>0.8</exact>
-        </orientation>
-        <velocity>
-          <exact>20.0</exact>
-        </velocity>
-      </state>
-      <state>
-        <time>
-          <exact>168</exact>
         </time>
         <position>
           <point>
@@ -7415,7 +7364,58 @@
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
+        </velocity>
+      </state>
+      <state>
+        <time>
+          <exact>166</exact>
+        </time>
+        <position>
+          <point>
+            <x>347.8649</x>
+            <y>193.9277</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>0.8</exact>
+        </orientation>
+        <velocity>
+          <exact>24.0</exact>
+        </velocity>
+      </state>
+      <state>
+        <time>
+          <exact>167</exact>
+        </time>
+        <position>
+          <point>
+            <x>349.5370</x>
+            <y>195.6494</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>0.8</exact>
+        </orientation>
+        <velocity>
+          <exact>24.0</exact>
+        </velocity>
+      </state>
+      <state>
+        <time>
+          <exact>168</exact>
+        </time>
+        <position>
+          <point>
+            <x>351.2091</x>
+            <y>197.3710</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>0.8</exact>
+        </orientation>
+        <velocity>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
@@ -7424,88 +7424,20 @@
         </time>
         <position>
           <point>
-            <x>347.5862</x>
-            <y>193.6408</y>
+            <x>352.8812</x>
+            <y>199.0927</y>
           </point>
         </position>
         <orientation>
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
           <exact>170</exact>
-        </time>
-        <position>
-          <point>
-            <x>348.9796</x>
-            <y>195.0755</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>0.8</exact>
-        </orientation>
-        <velocity>
-          <exact>20.0</exact>
-        </velocity>
-      </state>
-      <state>
-        <time>
-          <exact>171</exact>
-        </time>
-        <position>
-          <point>
-            <x>350.3730</x>
-            <y>196.5102</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>0.8</exact>
-        </orientation>
-        <velocity>
-          <exact>20.0</exact>
-        </velocity>
-      </state>
-      <state>
-        <time>
-          <exact>172</exact>
-        </time>
-        <position>
-          <point>
-            <x>351.7664</x>
-            <y>197.9449</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>0.8</exact>
-        </orientation>
-        <velocity>
-          <exact>20.0</exact>
-        </velocity>
-      </state>
-      <state>
-        <time>
-          <exact>173</exact>
-        </time>
-        <position>
-          <point>
-            <x>353.1598</x>
-            <y>199.3796</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>0.8</exact>
-        </orientation>
-        <velocity>
-          <exact>20.0</exact>
-        </velocity>
-      </state>
-      <state>
-        <time>
-          <exact>174</exact>
         </time>
         <position>
           <point>
@@ -7517,97 +7449,80 @@
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
+        </velocity>
+      </state>
+      <state>
+        <time>
+          <exact>171</exact>
+        </time>
+        <position>
+          <point>
+            <x>356.2253</x>
+            <y>202.5360</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>0.8</exact>
+        </orientation>
+        <velocity>
+          <exact>24.0</exact>
+        </velocity>
+      </state>
+      <state>
+        <time>
+          <exact>172</exact>
+        </time>
+        <position>
+          <point>
+            <x>357.8974</x>
+            <y>204.2577</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>0.8</exact>
+        </orientation>
+        <velocity>
+          <exact>24.0</exact>
+        </velocity>
+      </state>
+      <state>
+        <time>
+          <exact>173</exact>
+        </time>
+        <position>
+          <point>
+            <x>359.5695</x>
+            <y>205.9793</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>0.8</exact>
+        </orientation>
+        <velocity>
+          <exact>24.0</exact>
+        </velocity>
+      </state>
+      <state>
+        <time>
+          <exact>174</exact>
+        </time>
+        <position>
+          <point>
+            <x>361.2416</x>
+            <y>207.7010</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>0.8</exact>
+        </orientation>
+        <velocity>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
           <exact>175</exact>
-        </time>
-        <position>
-          <point>
-            <x>355.9467</x>
-            <y>202.2491</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>0.8</exact>
-        </orientation>
-        <velocity>
-          <exact>20.0</exact>
-        </velocity>
-      </state>
-      <state>
-        <time>
-          <exact>176</exact>
-        </time>
-        <position>
-          <point>
-            <x>357.3401</x>
-            <y>203.6838</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>0.8</exact>
-        </orientation>
-        <velocity>
-          <exact>20.0</exact>
-        </velocity>
-      </state>
-      <state>
-        <time>
-          <exact>177</exact>
-        </time>
-        <position>
-          <point>
-            <x>358.7335</x>
-            <y>205.1185</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>0.8</exact>
-        </orientation>
-        <velocity>
-          <exact>20.0</exact>
-        </velocity>
-      </state>
-      <state>
-        <time>
-          <exact>178</exact>
-        </time>
-        <position>
-          <point>
-            <x>360.1269</x>
-            <y>206.5532</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>0.8</exact>
-        </orientation>
-        <velocity>
-          <exact>20.0</exact>
-        </velocity>
-      </state>
-      <state>
-        <time>
-          <exact>179</exact>
-        </time>
-        <position>
-          <point>
-            <x>361.5203</x>
-            <y>207.9879</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>0.8</exact>
-        </orientation>
-        <velocity>
-          <exact>20.0</exact>
-        </velocity>
-      </state>
-      <state>
-        <time>
-          <exact>180</exact>
         </time>
         <position>
           <point>
@@ -7619,97 +7534,80 @@
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>181</exact>
+          <exact>176</exact>
         </time>
         <position>
           <point>
-            <x>364.3071</x>
-            <y>210.8573</y>
+            <x>364.5858</x>
+            <y>211.1443</y>
           </point>
         </position>
         <orientation>
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>182</exact>
+          <exact>177</exact>
         </time>
         <position>
           <point>
-            <x>365.7006</x>
-            <y>212.2920</y>
+            <x>366.2579</x>
+            <y>212.8659</y>
           </point>
         </position>
         <orientation>
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>183</exact>
+          <exact>178</exact>
         </time>
         <position>
           <point>
-            <x>367.0940</x>
-            <y>213.7268</y>
+            <x>367.9300</x>
+            <y>214.5876</y>
           </point>
         </position>
         <orientation>
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>184</exact>
+          <exact>179</exact>
         </time>
         <position>
           <point>
-            <x>368.4874</x>
-            <y>215.1615</y>
+            <x>369.6021</x>
+            <y>216.3092</y>
           </point>
         </position>
         <orientation>
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>185</exact>
-        </time>
-        <position>
-          <point>
-            <x>369.8808</x>
-            <y>216.5962</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>0.8</exact>
-        </orientation>
-        <velocity>
-          <exact>20.0</exact>
-        </velocity>
-      </state>
-      <state>
-        <time>
-          <exact>186</exact>
+          <exact>180</exact>
         </time>
         <position>
           <point>
@@ -7721,97 +7619,80 @@
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>187</exact>
+          <exact>181</exact>
         </time>
         <position>
           <point>
-            <x>372.6676</x>
-            <y>219.4656</y>
+            <x>372.9463</x>
+            <y>219.7525</y>
           </point>
         </position>
         <orientation>
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>188</exact>
+          <exact>182</exact>
         </time>
         <position>
           <point>
-            <x>374.0610</x>
-            <y>220.9003</y>
+            <x>374.6184</x>
+            <y>221.4742</y>
           </point>
         </position>
         <orientation>
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>189</exact>
+          <exact>183</exact>
         </time>
         <position>
           <point>
-            <x>375.4545</x>
-            <y>222.3350</y>
+            <x>376.2905</x>
+            <y>223.1959</y>
           </point>
         </position>
         <orientation>
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>190</exact>
+          <exact>184</exact>
         </time>
         <position>
           <point>
-            <x>376.8479</x>
-            <y>223.7697</y>
+            <x>377.9626</x>
+            <y>224.9175</y>
           </point>
         </position>
         <orientation>
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>191</exact>
-        </time>
-        <position>
-          <point>
-            <x>378.2413</x>
-            <y>225.2045</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>0.8</exact>
-        </orientation>
-        <velocity>
-          <exact>20.0</exact>
-        </velocity>
-      </state>
-      <state>
-        <time>
-          <exact>192</exact>
+          <exact>185</exact>
         </time>
         <position>
           <point>
@@ -7823,97 +7704,80 @@
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>193</exact>
+          <exact>186</exact>
         </time>
         <position>
           <point>
-            <x>381.0281</x>
-            <y>228.0739</y>
+            <x>381.3068</x>
+            <y>228.3608</y>
           </point>
         </position>
         <orientation>
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>194</exact>
+          <exact>187</exact>
         </time>
         <position>
           <point>
-            <x>382.4215</x>
-            <y>229.5086</y>
+            <x>382.9789</x>
+            <y>230.0825</y>
           </point>
         </position>
         <orientation>
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>195</exact>
+          <exact>188</exact>
         </time>
         <position>
           <point>
-            <x>383.8149</x>
-            <y>230.9433</y>
+            <x>384.6510</x>
+            <y>231.8041</y>
           </point>
         </position>
         <orientation>
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>196</exact>
+          <exact>189</exact>
         </time>
         <position>
           <point>
-            <x>385.2083</x>
-            <y>232.3780</y>
+            <x>386.3231</x>
+            <y>233.5258</y>
           </point>
         </position>
         <orientation>
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>197</exact>
-        </time>
-        <position>
-          <point>
-            <x>386.6018</x>
-            <y>233.8127</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>0.8</exact>
-        </orientation>
-        <velocity>
-          <exact>20.0</exact>
-        </velocity>
-      </state>
-      <state>
-        <time>
-          <exact>198</exact>
+          <exact>190</exact>
         </time>
         <position>
           <point>
@@ -7925,97 +7789,80 @@
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>199</exact>
+          <exact>191</exact>
         </time>
         <position>
           <point>
-            <x>389.3886</x>
-            <y>236.6822</y>
+            <x>389.6673</x>
+            <y>236.9691</y>
           </point>
         </position>
         <orientation>
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>200</exact>
+          <exact>192</exact>
         </time>
         <position>
           <point>
-            <x>390.7820</x>
-            <y>238.1169</y>
+            <x>391.3394</x>
+            <y>238.6908</y>
           </point>
         </position>
         <orientation>
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>201</exact>
+          <exact>193</exact>
         </time>
         <position>
           <point>
-            <x>392.1754</x>
-            <y>239.5516</y>
+            <x>393.0115</x>
+            <y>240.4124</y>
           </point>
         </position>
         <orientation>
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>202</exact>
+          <exact>194</exact>
         </time>
         <position>
           <point>
-            <x>393.5688</x>
-            <y>240.9863</y>
+            <x>394.6836</x>
+            <y>242.1341</y>
           </point>
         </position>
         <orientation>
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>203</exact>
-        </time>
-        <position>
-          <point>
-            <x>394.9622</x>
-            <y>242.4210</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>0.8</exact>
-        </orientation>
-        <velocity>
-          <exact>20.0</exact>
-        </velocity>
-      </state>
-      <state>
-        <time>
-          <exact>204</exact>
+          <exact>195</exact>
         </time>
         <position>
           <point>
@@ -8027,97 +7874,80 @@
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>205</exact>
+          <exact>196</exact>
         </time>
         <position>
           <point>
-            <x>397.7491</x>
-            <y>245.2904</y>
+            <x>398.0277</x>
+            <y>245.5774</y>
           </point>
         </position>
         <orientation>
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>206</exact>
+          <exact>197</exact>
         </time>
         <position>
           <point>
-            <x>399.1425</x>
-            <y>246.7251</y>
+            <x>399.6998</x>
+            <y>247.2990</y>
           </point>
         </position>
         <orientation>
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>207</exact>
+          <exact>198</exact>
         </time>
         <position>
           <point>
-            <x>400.5359</x>
-            <y>248.1599</y>
+            <x>401.3719</x>
+            <y>249.0207</y>
           </point>
         </position>
         <orientation>
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>208</exact>
+          <exact>199</exact>
         </time>
         <position>
           <point>
-            <x>401.9293</x>
-            <y>249.5946</y>
+            <x>403.0440</x>
+            <y>250.7423</y>
           </point>
         </position>
         <orientation>
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>209</exact>
-        </time>
-        <position>
-          <point>
-            <x>403.3227</x>
-            <y>251.0293</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>0.8</exact>
-        </orientation>
-        <velocity>
-          <exact>20.0</exact>
-        </velocity>
-      </state>
-      <state>
-        <time>
-          <exact>210</exact>
+          <exact>200</exact>
         </time>
         <position>
           <point>
@@ -8129,97 +7959,80 @@
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>211</exact>
+          <exact>201</exact>
         </time>
         <position>
           <point>
-            <x>406.1095</x>
-            <y>253.8987</y>
+            <x>406.3882</x>
+            <y>254.1856</y>
           </point>
         </position>
         <orientation>
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>212</exact>
+          <exact>202</exact>
         </time>
         <position>
           <point>
-            <x>407.5030</x>
-            <y>255.3334</y>
+            <x>408.0603</x>
+            <y>255.9073</y>
           </point>
         </position>
         <orientation>
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>213</exact>
+          <exact>203</exact>
         </time>
         <position>
           <point>
-            <x>408.8964</x>
-            <y>256.7681</y>
+            <x>409.7324</x>
+            <y>257.6290</y>
           </point>
         </position>
         <orientation>
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>214</exact>
+          <exact>204</exact>
         </time>
         <position>
           <point>
-            <x>410.2898</x>
-            <y>258.2028</y>
+            <x>411.4045</x>
+            <y>259.3506</y>
           </point>
         </position>
         <orientation>
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>215</exact>
-        </time>
-        <position>
-          <point>
-            <x>411.6832</x>
-            <y>259.6375</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>0.8</exact>
-        </orientation>
-        <velocity>
-          <exact>20.0</exact>
-        </velocity>
-      </state>
-      <state>
-        <time>
-          <exact>216</exact>
+          <exact>205</exact>
         </time>
         <position>
           <point>
@@ -8231,97 +8044,80 @@
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>217</exact>
+          <exact>206</exact>
         </time>
         <position>
           <point>
-            <x>414.4700</x>
-            <y>262.5070</y>
+            <x>414.7487</x>
+            <y>262.7939</y>
           </point>
         </position>
         <orientation>
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>218</exact>
+          <exact>207</exact>
         </time>
         <position>
           <point>
-            <x>415.8634</x>
-            <y>263.9417</y>
+            <x>416.4208</x>
+            <y>264.5156</y>
           </point>
         </position>
         <orientation>
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>219</exact>
+          <exact>208</exact>
         </time>
         <position>
           <point>
-            <x>417.2569</x>
-            <y>265.3764</y>
+            <x>418.0929</x>
+            <y>266.2372</y>
           </point>
         </position>
         <orientation>
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>220</exact>
+          <exact>209</exact>
         </time>
         <position>
           <point>
-            <x>418.6503</x>
-            <y>266.8111</y>
+            <x>419.7650</x>
+            <y>267.9589</y>
           </point>
         </position>
         <orientation>
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>221</exact>
-        </time>
-        <position>
-          <point>
-            <x>420.0437</x>
-            <y>268.2458</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>0.8</exact>
-        </orientation>
-        <velocity>
-          <exact>20.0</exact>
-        </velocity>
-      </state>
-      <state>
-        <time>
-          <exact>222</exact>
+          <exact>210</exact>
         </time>
         <position>
           <point>
@@ -8333,97 +8129,80 @@
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>223</exact>
+          <exact>211</exact>
         </time>
         <position>
           <point>
-            <x>422.8305</x>
-            <y>271.1152</y>
+            <x>423.1092</x>
+            <y>271.4022</y>
           </point>
         </position>
         <orientation>
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>224</exact>
+          <exact>212</exact>
         </time>
         <position>
           <point>
-            <x>424.2239</x>
-            <y>272.5500</y>
+            <x>424.7813</x>
+            <y>273.1238</y>
           </point>
         </position>
         <orientation>
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>225</exact>
+          <exact>213</exact>
         </time>
         <position>
           <point>
-            <x>425.6173</x>
-            <y>273.9847</y>
+            <x>426.4534</x>
+            <y>274.8455</y>
           </point>
         </position>
         <orientation>
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>226</exact>
+          <exact>214</exact>
         </time>
         <position>
           <point>
-            <x>427.0107</x>
-            <y>275.4194</y>
+            <x>428.1255</x>
+            <y>276.5672</y>
           </point>
         </position>
         <orientation>
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>227</exact>
-        </time>
-        <position>
-          <point>
-            <x>428.4042</x>
-            <y>276.8541</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>0.8</exact>
-        </orientation>
-        <velocity>
-          <exact>20.0</exact>
-        </velocity>
-      </state>
-      <state>
-        <time>
-          <exact>228</exact>
+          <exact>215</exact>
         </time>
         <position>
           <point>
@@ -8435,97 +8214,80 @@
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>229</exact>
+          <exact>216</exact>
         </time>
         <position>
           <point>
-            <x>431.1910</x>
-            <y>279.7235</y>
+            <x>431.4697</x>
+            <y>280.0105</y>
           </point>
         </position>
         <orientation>
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>230</exact>
+          <exact>217</exact>
         </time>
         <position>
           <point>
-            <x>432.5844</x>
-            <y>281.1582</y>
+            <x>433.1418</x>
+            <y>281.7321</y>
           </point>
         </position>
         <orientation>
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>231</exact>
+          <exact>218</exact>
         </time>
         <position>
           <point>
-            <x>433.9778</x>
-            <y>282.5929</y>
+            <x>434.8139</x>
+            <y>283.4538</y>
           </point>
         </position>
         <orientation>
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>232</exact>
+          <exact>219</exact>
         </time>
         <position>
           <point>
-            <x>435.3712</x>
-            <y>284.0277</y>
+            <x>436.4860</x>
+            <y>285.1754</y>
           </point>
         </position>
         <orientation>
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>233</exact>
-        </time>
-        <position>
-          <point>
-            <x>436.7646</x>
-            <y>285.4624</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>0.8</exact>
-        </orientation>
-        <velocity>
-          <exact>20.0</exact>
-        </velocity>
-      </state>
-      <state>
-        <time>
-          <exact>234</exact>
+          <exact>220</exact>
         </time>
         <position>
           <point>
@@ -8537,97 +8299,80 @@
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>235</exact>
+          <exact>221</exact>
         </time>
         <position>
           <point>
-            <x>439.5515</x>
-            <y>288.3318</y>
+            <x>439.8302</x>
+            <y>288.6187</y>
           </point>
         </position>
         <orientation>
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>236</exact>
+          <exact>222</exact>
         </time>
         <position>
           <point>
-            <x>440.9449</x>
-            <y>289.7665</y>
+            <x>441.5022</x>
+            <y>290.3404</y>
           </point>
         </position>
         <orientation>
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>237</exact>
+          <exact>223</exact>
         </time>
         <position>
           <point>
-            <x>442.3383</x>
-            <y>291.2012</y>
+            <x>443.1743</x>
+            <y>292.0620</y>
           </point>
         </position>
         <orientation>
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>238</exact>
+          <exact>224</exact>
         </time>
         <position>
           <point>
-            <x>443.7317</x>
-            <y>292.6359</y>
+            <x>444.8464</x>
+            <y>293.7837</y>
           </point>
         </position>
         <orientation>
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>239</exact>
-        </time>
-        <position>
-          <point>
-            <x>445.1251</x>
-            <y>294.0706</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>0.8</exact>
-        </orientation>
-        <velocity>
-          <exact>20.0</exact>
-        </velocity>
-      </state>
-      <state>
-        <time>
-          <exact>240</exact>
+          <exact>225</exact>
         </time>
         <position>
           <point>
@@ -8639,97 +8384,80 @@
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>241</exact>
+          <exact>226</exact>
         </time>
         <position>
           <point>
-            <x>447.9119</x>
-            <y>296.9401</y>
+            <x>448.1906</x>
+            <y>297.2270</y>
           </point>
         </position>
         <orientation>
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>242</exact>
+          <exact>227</exact>
         </time>
         <position>
           <point>
-            <x>449.3054</x>
-            <y>298.3748</y>
+            <x>449.8627</x>
+            <y>298.9487</y>
           </point>
         </position>
         <orientation>
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>243</exact>
+          <exact>228</exact>
         </time>
         <position>
           <point>
-            <x>450.6988</x>
-            <y>299.8095</y>
+            <x>451.5348</x>
+            <y>300.6703</y>
           </point>
         </position>
         <orientation>
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>244</exact>
+          <exact>229</exact>
         </time>
         <position>
           <point>
-            <x>452.0922</x>
-            <y>301.2442</y>
+            <x>453.2069</x>
+            <y>302.3920</y>
           </point>
         </position>
         <orientation>
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
         <time>
-          <exact>245</exact>
-        </time>
-        <position>
-          <point>
-            <x>453.4856</x>
-            <y>302.6789</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>0.8</exact>
-        </orientation>
-        <velocity>
-          <exact>20.0</exact>
-        </velocity>
-      </state>
-      <state>
-        <time>
-          <exact>246</exact>
+          <exact>230</exact>
         </time>
         <position>
           <point>
@@ -8741,7 +8469,279 @@
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
+        </velocity>
+      </state>
+      <state>
+        <time>
+          <exact>231</exact>
+        </time>
+        <position>
+          <point>
+            <x>456.5511</x>
+            <y>305.8353</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>0.8</exact>
+        </orientation>
+        <velocity>
+          <exact>24.0</exact>
+        </velocity>
+      </state>
+      <state>
+        <time>
+          <exact>232</exact>
+        </time>
+        <position>
+          <point>
+            <x>458.2232</x>
+            <y>307.5569</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>0.8</exact>
+        </orientation>
+        <velocity>
+          <exact>24.0</exact>
+        </velocity>
+      </state>
+      <state>
+        <time>
+          <exact>233</exact>
+        </time>
+        <position>
+          <point>
+            <x>459.8953</x>
+            <y>309.2786</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>0.8</exact>
+        </orientation>
+        <velocity>
+          <exact>24.0</exact>
+        </velocity>
+      </state>
+      <state>
+        <time>
+          <exact>234</exact>
+        </time>
+        <position>
+          <point>
+            <x>461.5674</x>
+            <y>311.0002</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>0.8</exact>
+        </orientation>
+        <velocity>
+          <exact>24.0</exact>
+        </velocity>
+      </state>
+      <state>
+        <time>
+          <exact>235</exact>
+        </time>
+        <position>
+          <point>
+            <x>463.2395</x>
+            <y>312.7219</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>0.8</exact>
+        </orientation>
+        <velocity>
+          <exact>24.0</exact>
+        </velocity>
+      </state>
+      <state>
+        <time>
+          <exact>236</exact>
+        </time>
+        <position>
+          <point>
+            <x>464.9116</x>
+            <y>314.4436</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>0.8</exact>
+        </orientation>
+        <velocity>
+          <exact>24.0</exact>
+        </velocity>
+      </state>
+      <state>
+        <time>
+          <exact>237</exact>
+        </time>
+        <position>
+          <point>
+            <x>466.5837</x>
+            <y>316.1652</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>0.8</exact>
+        </orientation>
+        <velocity>
+          <exact>24.0</exact>
+        </velocity>
+      </state>
+      <state>
+        <time>
+          <exact>238</exact>
+        </time>
+        <position>
+          <point>
+            <x>468.2558</x>
+            <y>317.8869</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>0.8</exact>
+        </orientation>
+        <velocity>
+          <exact>24.0</exact>
+        </velocity>
+      </state>
+      <state>
+        <time>
+          <exact>239</exact>
+        </time>
+        <position>
+          <point>
+            <x>469.9279</x>
+            <y>319.6085</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>0.8</exact>
+        </orientation>
+        <velocity>
+          <exact>24.0</exact>
+        </velocity>
+      </state>
+      <state>
+        <time>
+          <exact>240</exact>
+        </time>
+        <position>
+          <point>
+            <x>471.6000</x>
+            <y>321.3302</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>0.8</exact>
+        </orientation>
+        <velocity>
+          <exact>24.0</exact>
+        </velocity>
+      </state>
+      <state>
+        <time>
+          <exact>241</exact>
+        </time>
+        <position>
+          <point>
+            <x>473.2721</x>
+            <y>323.0518</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>0.8</exact>
+        </orientation>
+        <velocity>
+          <exact>24.0</exact>
+        </velocity>
+      </state>
+      <state>
+        <time>
+          <exact>242</exact>
+        </time>
+        <position>
+          <point>
+            <x>474.9442</x>
+            <y>324.7735</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>0.8</exact>
+        </orientation>
+        <velocity>
+          <exact>24.0</exact>
+        </velocity>
+      </state>
+      <state>
+        <time>
+          <exact>243</exact>
+        </time>
+        <position>
+          <point>
+            <x>476.6163</x>
+            <y>326.4951</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>0.8</exact>
+        </orientation>
+        <velocity>
+          <exact>24.0</exact>
+        </velocity>
+      </state>
+      <state>
+        <time>
+          <exact>244</exact>
+        </time>
+        <position>
+          <point>
+            <x>478.2884</x>
+            <y>328.2168</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>0.8</exact>
+        </orientation>
+        <velocity>
+          <exact>24.0</exact>
+        </velocity>
+      </state>
+      <state>
+        <time>
+          <exact>245</exact>
+        </time>
+        <position>
+          <point>
+            <x>479.9605</x>
+            <y>329.9384</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>0.8</exact>
+        </orientation>
+        <velocity>
+          <exact>24.0</exact>
+        </velocity>
+      </state>
+      <state>
+        <time>
+          <exact>246</exact>
+        </time>
+        <position>
+          <point>
+            <x>481.6326</x>
+            <y>331.6601</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>0.8</exact>
+        </orientation>
+        <velocity>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
@@ -8750,15 +8750,15 @@
         </time>
         <position>
           <point>
-            <x>456.2724</x>
-            <y>305.5483</y>
+            <x>483.3047</x>
+            <y>333.3818</y>
           </point>
         </position>
         <orientation>
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
@@ -8767,15 +8767,15 @@
         </time>
         <position>
           <point>
-            <x>457.6658</x>
-            <y>306.9831</y>
+            <x>484.9767</x>
+            <y>335.1034</y>
           </point>
         </position>
         <orientation>
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
@@ -8784,15 +8784,15 @@
         </time>
         <position>
           <point>
-            <x>459.0593</x>
-            <y>308.4178</y>
+            <x>486.6488</x>
+            <y>336.8251</y>
           </point>
         </position>
         <orientation>
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
       <state>
@@ -8801,15 +8801,15 @@
         </time>
         <position>
           <point>
-            <x>460.4527</x>
-            <y>309.8525</y>
+            <x>488.3209</x>
+            <y>338.5467</y>
           </point>
         </position>
         <orientation>
           <exact>0.8</exact>
         </orientation>
         <velocity>
-          <exact>20.0</exact>
+          <exact>24.0</exact>
         </velocity>
       </state>
     </trajectory>
