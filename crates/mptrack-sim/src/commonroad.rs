@@ -76,6 +76,10 @@ pub const LANE_WIDTH_TOL: f64 = 0.25;
 /// CommonRoad maps share the vertex exactly, up to the files' 4 decimals.
 pub const JOIN_TOL: f64 = 0.01;
 
+/// Largest `|time step|` accepted: a billion steps (over three years at 0.1 s), so that
+/// differences and sums of time steps never overflow.
+pub const MAX_TIME_STEP_INDEX: i64 = 1_000_000_000;
+
 /// Smallest `timeStepSize` accepted (s).
 pub const MIN_TIME_STEP: f64 = 1e-3;
 
@@ -345,8 +349,14 @@ fn number(n: Node) -> Result<f64> {
 
 fn integer(n: Node) -> Result<i64> {
     let t = text(n);
-    t.parse::<i64>()
-        .map_err(|_| error(n, format!("`{t}` is not an integer")))
+    match t.parse::<i64>() {
+        Ok(v) if (-MAX_TIME_STEP_INDEX..=MAX_TIME_STEP_INDEX).contains(&v) => Ok(v),
+        Ok(v) => Err(error(
+            n,
+            format!("time step {v} is beyond the largest accepted, {MAX_TIME_STEP_INDEX}"),
+        )),
+        Err(_) => Err(error(n, format!("`{t}` is not an integer"))),
+    }
 }
 
 fn coordinate(n: Node) -> Result<f64> {
@@ -2129,6 +2139,13 @@ mod tests {
             "<orientation><intervalStart>0</intervalStart><intervalEnd>0.1</intervalEnd></orientation><velocity><exact>20</exact>",
         ));
         assert_eq!(e.element, "orientation");
+        // A time step that would overflow the arithmetic on it.
+        let e = err(&ok.replace(
+            "<time><exact>0</exact></time>",
+            "<time><exact>-9223372036854775808</exact></time>",
+        ));
+        assert_eq!(e.element, "exact");
+        assert!(e.message.contains("beyond the largest"), "{e}");
         // No planning problem.
         let text = ok[..ok.find("<planningProblem").unwrap()].to_string() + "</commonRoad>";
         assert!(err(&text).message.contains("no <planningProblem>"));
