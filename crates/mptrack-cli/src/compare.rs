@@ -280,6 +280,7 @@ pub fn run(ls: &LoadedScenario, o: &CompareOptions) -> Result<()> {
             compare: true,
             reference: o.reference.clone(),
             mcap: false,
+            commonroad: Default::default(),
         },
     )?;
     io::ensure_dir(&o.out)?;

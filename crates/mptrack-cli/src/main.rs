@@ -3,6 +3,7 @@
 //! With no arguments it runs the built-in default; see `mptrack --help`.
 
 mod bench;
+mod commonroad;
 mod compare;
 mod io;
 mod mcap_log;
@@ -199,6 +200,12 @@ enum Command {
         /// Also write the run as DIR/run.mcap for Foxglove (docs/foxglove.md).
         #[arg(long)]
         mcap: bool,
+        /// Vehicle model of solution.xml (CommonRoad scenarios, docs/commonroad.md).
+        #[arg(long, value_enum, default_value = "ks")]
+        commonroad_model: commonroad::ModelArg,
+        /// CommonRoad vehicle type: 1 Ford Escort, 2 BMW 320i, 3 VW Vanagon.
+        #[arg(long, default_value_t = 2)]
+        commonroad_vehicle: u8,
     },
     /// Every scheme (the paper's three and the baselines) on the same scenario, plant and
     /// seed: one table in compare.csv, compare.json and compare.md.
@@ -287,6 +294,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         reference: None,
         compare: false,
         mcap: false,
+        commonroad_model: commonroad::ModelArg::Ks,
+        commonroad_vehicle: 2,
     });
     match command {
         Command::Optimize {
@@ -338,7 +347,11 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             reference,
             compare,
             mcap,
+            commonroad_model,
+            commonroad_vehicle,
         } => {
+            let commonroad =
+                commonroad::CommonRoadOptions::new(commonroad_model, commonroad_vehicle)?;
             let ls = io::scenario_or(scenario.as_deref(), Scenario::evasive_lane_change)?;
             run::run(
                 &ls,
@@ -349,6 +362,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                     compare,
                     reference,
                     mcap,
+                    commonroad,
                 },
             )
         }

@@ -31,6 +31,7 @@ fn short_run() -> (Scenario, ClosedLoopSettings, SimResult) {
         scenario,
         base: ".".into(),
         origin: "test".into(),
+        commonroad: None,
     };
     let o = RunOptions {
         out: "unused".into(),
@@ -39,6 +40,7 @@ fn short_run() -> (Scenario, ClosedLoopSettings, SimResult) {
         compare: false,
         reference: None,
         mcap: true,
+        commonroad: Default::default(),
     };
     let p = prepare(&ls, &o).expect("prepare");
     let (_, res) = simulate(&p, "test", false).expect("simulate");
