@@ -829,8 +829,10 @@ impl FeedbackFeedforward {
     /// Curvature of the path at each nominal state (path frame).
     fn update_nominal_curvature(&mut self) {
         if let Some(p) = &self.path {
+            // The nominal states are in station order: each search starts at the last one.
+            let mut hint = 0;
             for (k, x) in self.kappa_nom.iter_mut().zip(self.x_nom.iter()) {
-                *k = p.curvature(x[idx::S]);
+                *k = p.curvature_from(x[idx::S], &mut hint);
             }
         }
     }

@@ -221,6 +221,22 @@ impl Path {
         (i, u)
     }
 
+    /// [`Path::locate`] searched from the interval `hint` (the previous look-up's interval):
+    /// the largest `i <= n - 2` with `sigma_i <= sigma` (0 if none), as `locate` gives, found
+    /// by a walk that is short when consecutive queries are close in station.
+    fn locate_from(&self, sigma: f64, hint: usize) -> (usize, f64) {
+        let n = self.sigma.len();
+        let mut i = hint.min(n - 2);
+        while i > 0 && !(self.sigma[i] <= sigma) {
+            i -= 1;
+        }
+        while i + 2 < n && self.sigma[i + 1] <= sigma {
+            i += 1;
+        }
+        let u = (sigma - self.sigma[i]) / (self.sigma[i + 1] - self.sigma[i]);
+        (i, u)
+    }
+
     /// Chord point, heading and curvature at fraction `u` of interval `i`; before the first
     /// and after the last sample the end tangent is extended straight (zero curvature).
     fn frame_at(&self, i: usize, u: f64) -> ([f64; 2], f64, f64) {
@@ -253,6 +269,19 @@ impl Path {
     /// beyond the ends).
     pub fn curvature(&self, sigma: f64) -> (f64, f64) {
         let (i, u) = self.locate(sigma);
+        self.curvature_in(i, u)
+    }
+
+    /// [`Path::curvature`] searched from the interval `hint` and leaving there the interval
+    /// found: for queries in station order (the nominal states) each search is a step or
+    /// two. The result is the same as `curvature(sigma)` for any `hint` (start with 0).
+    pub fn curvature_from(&self, sigma: f64, hint: &mut usize) -> (f64, f64) {
+        let (i, u) = self.locate_from(sigma, *hint);
+        *hint = i;
+        self.curvature_in(i, u)
+    }
+
+    fn curvature_in(&self, i: usize, u: f64) -> (f64, f64) {
         if !(0.0..=1.0).contains(&u) {
             return (0.0, 0.0);
         }
@@ -453,6 +482,86 @@ mod tests {
             let rad = q[0].hypot(q[1] - 100.0);
             assert!((rad - 100.0).abs() < CIRCLE_POS_TOL, "{rad}");
             assert!((psi - k / 100.0).abs() < 1e-4, "{psi}");
+        }
+    }
+
+    /// The hinted search is only a different walk to the same interval: its answer must be
+    /// bit-identical to the unhinted one for any hint, on queries in station order (as the
+    /// nominal states are), out of order, beyond both ends, on sample stations and NaN.
+    #[test]
+    fn hinted_curvature_is_the_unhinted_one() {
+        use rand::{RngExt, SeedableRng};
+        use rand_chacha::ChaCha8Rng;
+        let r = Reference::from_segments(
+            [0.0, 0.0, 0.0],
+            &[
+                Segment {
+                    duration: 3.0,
+                    speed: 15.0,
+                    steer: 0.0,
+                },
+                Segment {
+                    duration: 4.0,
+                    speed: 15.0,
+                    steer: 0.05,
+                },
+                Segment {
+                    duration: 4.0,
+                    speed: 15.0,
+                    steer: -0.03,
+                },
+            ],
+            0.1,
+            2.8,
+        )
+        .unwrap();
+        let p = Path::from_reference(&r).unwrap();
+        let len = p.length();
+        let mut rng = ChaCha8Rng::seed_from_u64(10);
+        let same = |a: (f64, f64), b: (f64, f64)| {
+            a.0.to_bits() == b.0.to_bits() && a.1.to_bits() == b.1.to_bits()
+        };
+        // Monotone runs from a random start, with a carried hint.
+        for _ in 0..200 {
+            let mut s = rng.random_range(-20.0..len);
+            let step = rng.random_range(0.0..3.0);
+            let mut hint = 0;
+            for _ in 0..251 {
+                let got = p.curvature_from(s, &mut hint);
+                assert!(same(got, p.curvature(s)), "sigma {s}");
+                s += step;
+            }
+        }
+        // Random order with a carried hint, and random hints (beyond the end too).
+        let mut hint = 0;
+        for _ in 0..20_000 {
+            let s = rng.random_range(-30.0..len + 30.0);
+            assert!(
+                same(p.curvature_from(s, &mut hint), p.curvature(s)),
+                "sigma {s}"
+            );
+            let mut h = rng.random_range(0..p.len() + 5);
+            assert!(
+                same(p.curvature_from(s, &mut h), p.curvature(s)),
+                "sigma {s}"
+            );
+        }
+        // Exactly on the samples, the ends, and NaN.
+        for (k, &s) in p.sigma.iter().enumerate() {
+            for h0 in [0, k.saturating_sub(1), k, k + 1, p.len()] {
+                let mut h = h0;
+                assert!(
+                    same(p.curvature_from(s, &mut h), p.curvature(s)),
+                    "sample {k}"
+                );
+            }
+        }
+        for s in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+            for h0 in [0, p.len() / 2, p.len()] {
+                let mut h = h0;
+                let (a, b) = (p.curvature_from(s, &mut h), p.curvature(s));
+                assert!(same(a, b) || (a.0.is_nan() && b.0.is_nan()), "sigma {s}");
+            }
         }
     }
 
