@@ -130,7 +130,8 @@ impl VehicleModel for FrenetModel {
         let ds_dd = sigma_dot * g * k;
         let ds_dth = -v * st * g;
         let ds_dv = ct * g;
-        let cd = delta.cos();
+        // tan(delta) = sin(delta) / cos(delta) from one sincos: within 2 ulp of `tan`.
+        let (sd, cd) = delta.sin_cos();
         let mut a = StateMatrix::zeros();
         a[(idx::S, idx::S)] = ds_dsigma;
         a[(idx::S, idx::Y)] = ds_dd;
@@ -142,7 +143,7 @@ impl VehicleModel for FrenetModel {
         a[(idx::THETA, idx::Y)] = -k * ds_dd;
         a[(idx::THETA, idx::THETA)] = -k * ds_dth;
         a[(idx::THETA, idx::DELTA)] = v / (p.wheelbase * cd * cd);
-        a[(idx::THETA, idx::V)] = delta.tan() / p.wheelbase - k * ds_dv;
+        a[(idx::THETA, idx::V)] = sd / cd / p.wheelbase - k * ds_dv;
         a[(idx::DELTA, idx::DELTA)] = -p.steer_lag;
         a[(idx::V, idx::ALPHA)] = 1.0;
         a[(idx::ALPHA, idx::ALPHA)] = -p.accel_lag;
