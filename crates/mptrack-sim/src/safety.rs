@@ -14,6 +14,11 @@ use serde::Serialize;
 use crate::road::{Actor, HostParams, Road, RoadParams, distance, time_headway};
 use mptrack::model::State;
 
+/// Margin on the circumcircle bound of a footprint distance \[m\] (absolute, and relative
+/// to the centres' distance): the bound and the exact distance each carry a few dozen
+/// roundings of coordinates (relative 2^-52 each, ~1e-14 m at 100 m), far below it.
+const BOUND_MARGIN: f64 = 1e-9;
+
 /// Safety metrics (`"safety"` in `metrics.json`).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct SafetyMetrics {
@@ -41,8 +46,19 @@ pub fn evaluate<'a>(
     let road = &Road::from_validated(road);
     for (t, x) in samples {
         let fp = host.footprint(x);
+        let r_host = fp.circumradius();
         for (j, a) in actors.iter().enumerate() {
-            min_d[j] = min_d[j].min(distance(&fp, &a.footprint_at(&road.line, t)));
+            let fa = a.footprint_at(&road.line, t);
+            // The footprints lie in their circumscribed circles, so their distance is at
+            // least the centres' distance minus both radii: when that bound (less a margin
+            // far above its rounding) already exceeds the minimum so far, the exact distance
+            // cannot lower it, and the minimum is the same bit for bit without it.
+            let c = (fp.center.0 - fa.center.0).hypot(fp.center.1 - fa.center.1);
+            let bound = c - r_host - fa.circumradius();
+            if bound - (BOUND_MARGIN + BOUND_MARGIN * c) > min_d[j] {
+                continue;
+            }
+            min_d[j] = min_d[j].min(distance(&fp, &fa));
         }
         let h = time_headway(x, host, actors, t, road);
         h_all = h_all.min(h);
