@@ -226,11 +226,13 @@ impl Path {
     /// by a walk that is short when consecutive queries are close in station.
     fn locate_from(&self, sigma: f64, hint: usize) -> (usize, f64) {
         let n = self.sigma.len();
+        // The predicate of `locate`'s partition point (false for a NaN `sigma`).
+        let at_or_before = |s: f64| s <= sigma;
         let mut i = hint.min(n - 2);
-        while i > 0 && !(self.sigma[i] <= sigma) {
+        while i > 0 && !at_or_before(self.sigma[i]) {
             i -= 1;
         }
-        while i + 2 < n && self.sigma[i + 1] <= sigma {
+        while i + 2 < n && at_or_before(self.sigma[i + 1]) {
             i += 1;
         }
         let u = (sigma - self.sigma[i]) / (self.sigma[i + 1] - self.sigma[i]);
