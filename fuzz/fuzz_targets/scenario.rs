@@ -4,60 +4,19 @@
 //!
 //! Two modes. An input that does not start with a NUL byte is the TOML text itself (the
 //! seed corpus is `scenarios/*.toml`). An input that starts with NUL is a structure-aware
-//! edit list read by `arbitrary`: one of the shipped scenarios (or every default key),
-//! then up to 8 edits that replace, remove or insert a key with an extreme, mistyped or
-//! mis-sized value; the edited table is written back as TOML.
+//! edit list read by `arbitrary` (`fuzz_props::edited_scenario`): one of the shipped
+//! scenarios (or every key of a full one), then up to 8 edits that replace, remove or
+//! insert a key with an extreme, mistyped or mis-sized value.
 #![no_main]
 
 use arbitrary::{Arbitrary, Result, Unstructured};
 use libfuzzer_sys::fuzz_target;
-use mptrack_sim::scenario::Scenario;
-use toml::{Table, Value};
+use toml::Value;
 
 #[path = "../../crates/mptrack-sim/tests/fuzz_props/mod.rs"]
 mod props;
 
-/// Floats that sit on the edges of the checks.
-const EDGE_FLOATS: [f64; 18] = [
-    0.0,
-    -0.0,
-    1.0,
-    -1.0,
-    0.5,
-    1e-300,
-    1e-9,
-    1e-4,
-    1e6,
-    1e9,
-    1e18,
-    1e308,
-    -1e308,
-    f64::MAX,
-    f64::MIN_POSITIVE,
-    f64::NAN,
-    f64::INFINITY,
-    f64::NEG_INFINITY,
-];
-
-/// Strings that are the names of the scenario's enums (and one that is none).
-const NAMES: [&str; 16] = [
-    "full",
-    "feedforward",
-    "feedback",
-    "pure_pursuit",
-    "stanley",
-    "lateral_mpc",
-    "nominal",
-    "measured",
-    "kalman",
-    "none",
-    "path",
-    "world",
-    "own",
-    "clarabel",
-    "single_track",
-    "?",
-];
+use props::{EDGE_FLOATS, EDGE_INTS, Edit, NAMES, NewValue};
 
 fn float(u: &mut Unstructured) -> Result<f64> {
     Ok(match u.int_in_range(0u8..=3)? {
@@ -67,129 +26,54 @@ fn float(u: &mut Unstructured) -> Result<f64> {
     })
 }
 
-fn value(u: &mut Unstructured, old: Option<&Value>, depth: u8) -> Result<Value> {
-    Ok(match u.int_in_range(0u8..=9)? {
+fn value(u: &mut Unstructured, depth: u8) -> Result<Value> {
+    Ok(match u.int_in_range(0u8..=5)? {
         0 | 1 => Value::Float(float(u)?),
-        2 => Value::Integer(*u.choose(&[0i64, 1, -1, 2, 3, 50, 400, 401, 2000, 1 << 40, i64::MAX])?),
+        2 => Value::Integer(*u.choose(&EDGE_INTS)?),
         3 => Value::Boolean(bool::arbitrary(u)?),
         4 => Value::String(u.choose(&NAMES)?.to_string()),
-        5 if depth < 2 => {
+        _ if depth < 2 => {
             let k = u.int_in_range(0usize..=8)?;
             let mut a = Vec::with_capacity(k);
             for _ in 0..k {
-                a.push(value(u, None, depth + 1)?);
+                a.push(value(u, depth + 1)?);
             }
             Value::Array(a)
         }
-        // The old value scaled, or an array of the old value's length plus or minus one.
-        6 | 7 => match old {
-            Some(Value::Float(x)) => Value::Float(x * float(u)?),
-            Some(Value::Integer(i)) => Value::Integer(i.saturating_mul(u.int_in_range(-3i64..=1000)?)),
-            Some(Value::Array(a)) => {
-                let mut a = a.clone();
-                match u.int_in_range(0u8..=2)? {
-                    0 => {
-                        a.pop();
-                    }
-                    1 => a.push(Value::Float(float(u)?)),
-                    _ => {
-                        if !a.is_empty() {
-                            let i = u.choose_index(a.len())?;
-                            let v = value(u, Some(&a[i]), depth + 1)?;
-                            a[i] = v;
-                        }
-                    }
-                }
-                Value::Array(a)
-            }
-            _ => Value::Float(float(u)?),
-        },
         _ => Value::Float(float(u)?),
     })
 }
 
-/// `(section path, key)` of every leaf of `t` (one level of nested tables, and the
-/// tables of arrays such as `[[actors]]` by index).
-fn leaves(t: &Table) -> Vec<(Vec<String>, String)> {
-    let mut out = Vec::new();
-    fn walk(t: &Table, path: &mut Vec<String>, out: &mut Vec<(Vec<String>, String)>) {
-        for (k, v) in t {
-            match v {
-                Value::Table(s) if path.len() < 3 => {
-                    path.push(k.clone());
-                    walk(s, path, out);
-                    path.pop();
-                }
-                _ => out.push((path.clone(), k.clone())),
-            }
-        }
-    }
-    walk(t, &mut Vec::new(), &mut out);
-    out
+fn new_value(u: &mut Unstructured) -> Result<NewValue> {
+    Ok(match u.int_in_range(0u8..=7)? {
+        0..=2 => NewValue::Value(value(u, 0)?),
+        3 | 4 => NewValue::ScaleOld(float(u)?),
+        5 => NewValue::ArrayPop,
+        6 => NewValue::ArrayPush(float(u)?),
+        _ => NewValue::Default,
+    })
 }
 
-fn table_at<'a>(t: &'a mut Table, path: &[String]) -> Option<&'a mut Table> {
-    let mut cur = t;
-    for p in path {
-        cur = cur.entry(p.clone()).or_insert_with(|| Value::Table(Table::new())).as_table_mut()?;
+fn edits(u: &mut Unstructured) -> Result<(usize, Vec<Edit>)> {
+    let seed = u.int_in_range(0..=props::SEED_SCENARIOS.len())?;
+    let k = u.int_in_range(1u8..=8)?;
+    let mut out = Vec::with_capacity(k as usize);
+    for _ in 0..k {
+        let key = u.int_in_range(0usize..=10_000)?;
+        out.push(match u.int_in_range(0u8..=5)? {
+            0..=2 => Edit::Replace(key, new_value(u)?),
+            3 => Edit::Remove(key),
+            _ => Edit::Insert(key, new_value(u)?),
+        });
     }
-    Some(cur)
-}
-
-fn edited(u: &mut Unstructured) -> Result<String> {
-    let all = toml::to_string(&Scenario::evasive_lane_change()).expect("serialisable");
-    let all: Table = all.parse().expect("own output");
-    let mut pick = u.int_in_range(0..=props::SEED_SCENARIOS.len())?;
-    let mut t: Table = if pick == props::SEED_SCENARIOS.len() {
-        all.clone()
-    } else {
-        props::SEED_SCENARIOS[pick].parse().expect("shipped scenario")
-    };
-    let keys = leaves(&all);
-    let edits = u.int_in_range(1u8..=8)?;
-    for _ in 0..edits {
-        let here = leaves(&t);
-        match u.int_in_range(0u8..=5)? {
-            // Replace an existing key's value.
-            0..=2 if !here.is_empty() => {
-                let (path, key) = u.choose(&here)?.clone();
-                if let Some(s) = table_at(&mut t, &path) {
-                    let old = s.get(&key).cloned();
-                    let v = value(u, old.as_ref(), 0)?;
-                    s.insert(key, v);
-                }
-            }
-            // Remove one.
-            3 if !here.is_empty() => {
-                let (path, key) = u.choose(&here)?.clone();
-                if let Some(s) = table_at(&mut t, &path) {
-                    s.remove(&key);
-                }
-            }
-            // Insert a key that exists somewhere in a full scenario.
-            _ => {
-                let (path, key) = u.choose(&keys)?.clone();
-                let old = table_at(&mut all.clone(), &path).and_then(|s| s.get(&key).cloned());
-                let v = if u.ratio(1u8, 4u8)? {
-                    old.unwrap_or(Value::Float(0.0))
-                } else {
-                    value(u, old.as_ref(), 0)?
-                };
-                if let Some(s) = table_at(&mut t, &path) {
-                    s.insert(key, v);
-                }
-            }
-        }
-        pick = pick.wrapping_add(1);
-    }
-    Ok(toml::to_string(&t).unwrap_or_default())
+    Ok((seed, out))
 }
 
 fuzz_target!(|data: &[u8]| {
     if let Some((&0, rest)) = data.split_first() {
         let mut u = Unstructured::new(rest);
-        if let Ok(text) = edited(&mut u) {
-            props::check_scenario_text(&text);
+        if let Ok((seed, e)) = edits(&mut u) {
+            props::check_scenario_text(&props::edited_scenario(seed, &e));
         }
     } else if let Ok(text) = std::str::from_utf8(data) {
         props::check_scenario_text(text);

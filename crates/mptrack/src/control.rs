@@ -619,10 +619,26 @@ impl FeedbackFeedforward {
         u_prev.resize(m, Input::zeros());
         let delay = [params.steer_delay, params.accel_delay];
         let in_flight = (delay[0].max(delay[1]) / dt_fb).ceil() as usize + 2;
+        for (k, u) in previous_inputs.iter().enumerate() {
+            if !u.iter().all(|v| v.is_finite()) {
+                return Err(SettingsError::new(
+                    format!("initial.previous_inputs[{k}]"),
+                    "must be finite",
+                )
+                .into());
+            }
+        }
+        // What a step that cannot be computed holds before the first command: `u(t-1)`
+        // clipped into the command's box, so that a held command is within the limits too
+        // (found by fuzzing: an out-of-box `u(t-1)` was held as it was).
         let initial = previous_inputs
             .first()
             .copied()
             .unwrap_or_else(Input::zeros);
+        let held = Input::new(
+            initial[0].clamp(u_min[0], u_max[0]),
+            initial[1].clamp(u_min[1], u_max[1]),
+        );
         Ok(Self {
             settings,
             world: reference,
@@ -660,7 +676,7 @@ impl FeedbackFeedforward {
             last_error: None,
             last_t: None,
             last_output: ControlOutput {
-                u_cmd: initial,
+                u_cmd: held,
                 ..Default::default()
             },
             clock: wall_clock(),
@@ -1077,7 +1093,10 @@ impl FeedbackFeedforward {
         self.hint = hint;
         let (solve, lqr_time, reset, status) = if replan_now {
             // Every instant passed is consumed, so dropped ticks do not queue replans.
-            self.plans = ((t - t_first) / self.dt_opt + SCHEDULE_SLACK).floor() as u64 + 1;
+            // (Saturating: a time ~1e300 s after the first must not overflow the count;
+            // found by fuzzing.)
+            self.plans =
+                (((t - t_first) / self.dt_opt + SCHEDULE_SLACK).floor() as u64).saturating_add(1);
             self.replan(t, &x_est, &x_loc)
         } else {
             (None, None, false, StepStatus::Tracking)

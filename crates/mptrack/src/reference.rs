@@ -238,10 +238,11 @@ impl Reference {
     }
 
     /// The state at time `t`, linearly interpolated; clamped to the first and last rows
-    /// outside the covered interval.
+    /// outside the covered interval. A NaN `t` gives the first row (it is not after the
+    /// start; found by fuzzing, where it underflowed the interval index).
     pub fn sample(&self, t: f64) -> State {
         let n = self.t.len();
-        if t <= self.t[0] {
+        if t <= self.t[0] || t.is_nan() {
             return self.x[0];
         }
         if t >= self.t[n - 1] {

@@ -24,9 +24,7 @@
 //!    previous command held, or a computed step).
 #![allow(dead_code)] // each includer uses a part
 
-use mptrack::control::{
-    Controller, ControllerConfig, FeedbackFeedforward, Scheme, StepStatus,
-};
+use mptrack::control::{Controller, ControllerConfig, FeedbackFeedforward, Scheme, StepStatus};
 use mptrack::model::{Input, NU, NX, State};
 use mptrack::qp::clarabel::{ClarabelSolver, GAP_TOL};
 use mptrack::qp::gi::{GiSettings, GoldfarbIdnani};
@@ -107,6 +105,180 @@ pub fn check_scenario_text(text: &str) {
         }
     }
 }
+
+/// What an [`Edit`] writes.
+#[derive(Debug, Clone, PartialEq)]
+pub enum NewValue {
+    /// This value.
+    Value(toml::Value),
+    /// The old number times this factor (a float for any other old value).
+    ScaleOld(f64),
+    /// The old array without its last entry.
+    ArrayPop,
+    /// The old array with this number appended (one entry too many).
+    ArrayPush(f64),
+    /// The key's value in a full scenario (a valid value).
+    Default,
+}
+
+/// One structure-aware edit of a scenario table.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Edit {
+    /// Replace the value of the `k`-th key present (modulo their count).
+    Replace(usize, NewValue),
+    /// Remove the `k`-th key present.
+    Remove(usize),
+    /// Insert the `k`-th key of a full scenario (every section and key
+    /// `toml::to_string(Scenario::evasive_lane_change())` writes).
+    Insert(usize, NewValue),
+}
+
+/// `(section path, key)` of every leaf of `t` (nested tables followed).
+fn leaves(t: &toml::Table) -> Vec<(Vec<String>, String)> {
+    fn walk(t: &toml::Table, path: &mut Vec<String>, out: &mut Vec<(Vec<String>, String)>) {
+        for (k, v) in t {
+            match v {
+                toml::Value::Table(s) if path.len() < 3 => {
+                    path.push(k.clone());
+                    walk(s, path, out);
+                    path.pop();
+                }
+                _ => out.push((path.clone(), k.clone())),
+            }
+        }
+    }
+    let mut out = Vec::new();
+    walk(t, &mut Vec::new(), &mut out);
+    out
+}
+
+fn table_at<'a>(t: &'a mut toml::Table, path: &[String]) -> Option<&'a mut toml::Table> {
+    let mut cur = t;
+    for p in path {
+        cur = cur
+            .entry(p.clone())
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()))
+            .as_table_mut()?;
+    }
+    Some(cur)
+}
+
+fn new_value(
+    v: &NewValue,
+    old: Option<&toml::Value>,
+    default: Option<&toml::Value>,
+) -> toml::Value {
+    use toml::Value as V;
+    match (v, old) {
+        (NewValue::Value(v), _) => v.clone(),
+        (NewValue::ScaleOld(f), Some(V::Float(x))) => V::Float(x * f),
+        (NewValue::ScaleOld(f), Some(V::Integer(i))) => {
+            V::Integer(i.saturating_mul(f.clamp(-1e6, 1e6) as i64))
+        }
+        (NewValue::ScaleOld(f), _) => V::Float(*f),
+        (NewValue::ArrayPop, Some(V::Array(a))) => {
+            V::Array(a[..a.len().saturating_sub(1)].to_vec())
+        }
+        (NewValue::ArrayPush(x), Some(V::Array(a))) => {
+            let mut a = a.clone();
+            a.push(V::Float(*x));
+            V::Array(a)
+        }
+        (NewValue::ArrayPush(x), _) => V::Float(*x),
+        (NewValue::ArrayPop | NewValue::Default, _) => default.cloned().unwrap_or(V::Float(0.0)),
+    }
+}
+
+/// The TOML text of shipped scenario `seed` (modulo [`SEED_SCENARIOS`]`.len() + 1`; the
+/// last is the full evasive lane change with every key written) after `edits`.
+pub fn edited_scenario(seed: usize, edits: &[Edit]) -> String {
+    let full: toml::Table = toml::to_string(&Scenario::evasive_lane_change())
+        .expect("serialisable")
+        .parse()
+        .expect("own output");
+    let k = seed % (SEED_SCENARIOS.len() + 1);
+    let mut t: toml::Table = match SEED_SCENARIOS.get(k) {
+        Some(text) => text.parse().expect("shipped scenario"),
+        None => full.clone(),
+    };
+    let all_keys = leaves(&full);
+    let default_of = |path: &[String], key: &str| {
+        let mut f = full.clone();
+        table_at(&mut f, path).and_then(|s| s.get(key).cloned())
+    };
+    for e in edits {
+        let here = leaves(&t);
+        match e {
+            Edit::Replace(i, v) | Edit::Insert(i, v) => {
+                let keys = if matches!(e, Edit::Replace(..)) && !here.is_empty() {
+                    &here
+                } else {
+                    &all_keys
+                };
+                let (path, key) = keys[i % keys.len()].clone();
+                let default = default_of(&path, &key);
+                if let Some(s) = table_at(&mut t, &path) {
+                    let old = s.get(&key).cloned();
+                    s.insert(key, new_value(v, old.as_ref(), default.as_ref()));
+                }
+            }
+            Edit::Remove(i) => {
+                if !here.is_empty() {
+                    let (path, key) = here[i % here.len()].clone();
+                    if let Some(s) = table_at(&mut t, &path) {
+                        s.remove(&key);
+                    }
+                }
+            }
+        }
+    }
+    toml::to_string(&t).unwrap_or_default()
+}
+
+/// Floats on the edges of the checks (edit values of both fuzzers).
+pub const EDGE_FLOATS: [f64; 18] = [
+    0.0,
+    -0.0,
+    1.0,
+    -1.0,
+    0.5,
+    1e-300,
+    1e-9,
+    1e-4,
+    1e6,
+    1e9,
+    1e18,
+    1e308,
+    -1e308,
+    f64::MAX,
+    f64::MIN_POSITIVE,
+    f64::NAN,
+    f64::INFINITY,
+    f64::NEG_INFINITY,
+];
+
+/// Integers on the edges of the checks (horizon caps, sizes).
+pub const EDGE_INTS: [i64; 11] = [0, 1, -1, 2, 3, 50, 400, 401, 2000, 1 << 40, i64::MAX];
+
+/// Names of the scenario's enum values (and one that is none).
+pub const NAMES: [&str; 16] = [
+    "full",
+    "feedforward",
+    "feedback",
+    "pure_pursuit",
+    "stanley",
+    "lateral_mpc",
+    "nominal",
+    "measured",
+    "kalman",
+    "none",
+    "path",
+    "world",
+    "own",
+    "clarabel",
+    "single_track",
+    "?",
+];
 
 // ---------------------------------------------------------------------------------------
 // 2. Reference CSV
@@ -368,7 +540,10 @@ impl QpSpec {
                 }
                 RowKind::Zero => {}
             }
-            if !matches!(spec.kind, RowKind::Duplicate { .. } | RowKind::Inconsistent { .. }) {
+            if !matches!(
+                spec.kind,
+                RowKind::Duplicate { .. } | RowKind::Inconsistent { .. }
+            ) {
                 for v in row.iter_mut() {
                     *v *= scale;
                 }
@@ -377,7 +552,12 @@ impl QpSpec {
                 qp.a[(r, j)] = row[j];
             }
             let ax: f64 = (0..n).map(|j| row[j] * xf[j]).sum();
-            let norm = row.iter().map(|v| v * v).sum::<f64>().sqrt().max(f64::MIN_POSITIVE);
+            let norm = row
+                .iter()
+                .map(|v| v * v)
+                .sum::<f64>()
+                .sqrt()
+                .max(f64::MIN_POSITIVE);
             let (mut lo, mut hi, mut inf) = place(spec.side, ax, norm);
             if let Some((k, c, gap)) = beyond {
                 // The interval of c a_k' x beyond c times row k's own.
@@ -419,9 +599,9 @@ pub fn condition_number(p: &DMatrix<f64>) -> f64 {
         return f64::INFINITY;
     }
     let ev = p.clone().symmetric_eigenvalues();
-    let (lo, hi) = ev
-        .iter()
-        .fold((f64::INFINITY, 0.0f64), |(lo, hi), &e| (lo.min(e), hi.max(e.abs())));
+    let (lo, hi) = ev.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), &e| {
+        (lo.min(e), hi.max(e.abs()))
+    });
     if lo <= 0.0 { f64::INFINITY } else { hi / lo }
 }
 
@@ -452,7 +632,10 @@ pub fn check_qp(spec: &QpSpec) -> QpOutcome {
             "own Solved with KKT residual {kkt:?} > {:e}",
             gi_kkt_tol()
         );
-        assert!(own.x().iter().all(|v| v.is_finite()), "own Solved with non-finite x");
+        assert!(
+            own.x().iter().all(|v| v.is_finite()),
+            "own Solved with non-finite x"
+        );
         assert!(
             (io.objective - qp.objective(own.x())).abs() <= 1e-9 * (1.0 + io.objective.abs()),
             "own objective {} but 1/2 x'Px + q'x = {}",
@@ -461,13 +644,20 @@ pub fn check_qp(spec: &QpSpec) -> QpOutcome {
         );
     }
     if ic.status == SolveStatus::Solved {
-        assert!(cl.x().iter().all(|v| v.is_finite()), "clarabel Solved with non-finite x");
+        assert!(
+            cl.x().iter().all(|v| v.is_finite()),
+            "clarabel Solved with non-finite x"
+        );
     }
     let compared = spec.well_scaled() && condition_number(&qp.p) <= MAX_COND;
     if compared {
         for (name, st) in [("own", io.status), ("clarabel", ic.status)] {
             if built.infeasible {
-                assert_ne!(st, SolveStatus::Solved, "{name}: Solved on an infeasible problem");
+                assert_ne!(
+                    st,
+                    SolveStatus::Solved,
+                    "{name}: Solved on an infeasible problem"
+                );
             } else {
                 assert_ne!(
                     st,
@@ -559,7 +749,12 @@ fn controller_reference() -> Reference {
     };
     Reference::from_segments(
         [0.0, 0.0, 0.0],
-        &[seg(2.0, 0.0), seg(1.0, 0.01), seg(1.0, -0.01), seg(2.0, 0.0)],
+        &[
+            seg(2.0, 0.0),
+            seg(1.0, 0.01),
+            seg(1.0, -0.01),
+            seg(2.0, 0.0),
+        ],
         0.1,
         2.7,
     )
@@ -650,7 +845,10 @@ pub fn check_controller(case: &ControllerCase) {
         }
         // A rejected step holds the previous command.
         if let Some(u) = last_cmd {
-            assert_eq!(out.u_cmd, u, "step {k}: a rejected step changed the command");
+            assert_eq!(
+                out.u_cmd, u,
+                "step {k}: a rejected step changed the command"
+            );
         }
     }
 }
