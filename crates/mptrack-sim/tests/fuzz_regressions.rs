@@ -1,0 +1,117 @@
+//! Every finding of the fuzz targets (`fuzz/`, docs/reliability.md "Fuzzing") as a
+//! regression test. Inputs of the byte-level targets (scenario text, reference CSV) are
+//! files under `tests/data/fuzz/<target>/`, replayed through the target's property; the
+//! structured inputs (QPs, controller step sequences) are spelled out here as the cases
+//! the fuzzer's decoder produced.
+
+mod fuzz_props;
+
+use std::path::Path;
+
+use fuzz_props::{ControllerCase, Measure, TimeStep};
+use mptrack::control::{Controller, ControllerConfig, FeedbackFeedforward, StepStatus};
+use mptrack::model::{Input, State};
+use mptrack_sim::reference_csv::from_csv_str;
+
+/// The files of `tests/data/fuzz/<target>/`, sorted.
+fn inputs(target: &str) -> Vec<(String, Vec<u8>)> {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/fuzz").join(target);
+    let mut out: Vec<(String, Vec<u8>)> = std::fs::read_dir(&dir)
+        .unwrap_or_else(|e| panic!("{}: {e}", dir.display()))
+        .map(|e| {
+            let p = e.expect("entry").path();
+            let name = p.file_name().expect("file").to_string_lossy().into_owned();
+            (name, std::fs::read(&p).expect("readable"))
+        })
+        .collect();
+    out.sort();
+    out
+}
+
+/// Every stored reference-CSV input passes the target's property.
+#[test]
+fn reference_csv_inputs_pass() {
+    let all = inputs("reference_csv");
+    assert!(!all.is_empty());
+    for (name, bytes) in all {
+        let text = std::str::from_utf8(&bytes).unwrap_or_else(|_| panic!("{name}: not UTF-8"));
+        fuzz_props::check_reference_csv(text, &[f64::NAN]);
+    }
+}
+
+/// Every stored scenario input passes the target's property (a named error or a run
+/// with finite, in-limit values).
+#[test]
+fn scenario_inputs_pass() {
+    for (name, bytes) in inputs("scenario") {
+        let text = std::str::from_utf8(&bytes).unwrap_or_else(|_| panic!("{name}: not UTF-8"));
+        fuzz_props::check_scenario_text(text);
+    }
+}
+
+/// Finding 1 (reference_csv): `Reference::sample(NaN)` underflowed the interval index
+/// (`partition_point` of a NaN is 0). Fixed: a NaN time gives the first row, as
+/// documented on `Reference::sample`.
+#[test]
+fn reference_sample_at_nan_is_the_first_row() {
+    let text = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/fuzz/reference_csv/nan_query.csv"),
+    )
+    .expect("readable");
+    let r = from_csv_str(&text).expect("valid CSV");
+    assert_eq!(r.sample(f64::NAN), r.states()[0]);
+}
+
+/// Finding 2 (controller_step, shrunk by proptest): a step at `t = f64::MAX` after one at
+/// `t = 0` overflowed the count of optimizer instants passed (`as u64` saturates, `+ 1`
+/// overflowed). Fixed with a saturating add: the step replans and the command is finite
+/// and in limits.
+#[test]
+fn controller_step_far_in_the_future_does_not_overflow() {
+    fuzz_props::check_controller(&ControllerCase {
+        horizon: 1,
+        scheme: 0,
+        path_frame: false,
+        delay: [0.0, 0.0],
+        previous_input: [0.0, 0.0],
+        t_start: 0.0,
+        steps: vec![
+            (TimeStep::Forward(1), Measure::Exact),
+            (TimeStep::Raw(f64::MAX), Measure::Exact),
+        ],
+    });
+}
+
+/// Finding 3 (controller_step): a first step that cannot be computed (a NaN measurement)
+/// held `u(t-1)` as given, outside the input box. Fixed: the held command before the
+/// first computed one is `u(t-1)` clipped into the box; a non-finite `u(t-1)` is a named
+/// error.
+#[test]
+fn rejected_first_step_holds_a_command_within_the_limits() {
+    fuzz_props::check_controller(&ControllerCase {
+        horizon: 3,
+        scheme: 0,
+        path_frame: true,
+        delay: [0.0, 0.0],
+        previous_input: [-0.87, 0.0],
+        t_start: 1e9,
+        steps: vec![(TimeStep::Forward(3), Measure::Raw([f64::NAN; 6]))],
+    });
+    let config = ControllerConfig::default();
+    let mut moving = State::zeros();
+    moving[mptrack::model::idx::S] = 2000.0;
+    moving[mptrack::model::idx::V] = 20.0;
+    let mut start = moving;
+    start[mptrack::model::idx::S] = 0.0;
+    let reference = mptrack::reference::Reference::new(vec![0.0, 100.0], vec![start, moving])
+        .expect("reference");
+    let mut c = FeedbackFeedforward::new(&config, reference.clone(), &[Input::new(-0.87, 9.0)])
+        .expect("controller");
+    let out = c.step(0.0, &State::from([f64::NAN; 6]));
+    assert_eq!(out.status, StepStatus::MeasurementRejected);
+    let (lo, hi) = fuzz_props::controller_limits();
+    assert_eq!(out.u_cmd, Input::new(lo[0], hi[1]));
+    let e = FeedbackFeedforward::new(&config, reference, &[Input::new(f64::NAN, 0.0)])
+        .expect_err("NaN u(t-1)");
+    assert!(e.to_string().contains("initial.previous_inputs[0]"), "{e}");
+}
