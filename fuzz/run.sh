@@ -9,6 +9,11 @@ target=${1:?usage: fuzz/run.sh TARGET [RUNS] [MAX_TOTAL_TIME_S]}
 runs=${2:-1000000}
 max_time=${3:-7200}
 cd "$(dirname "$0")"
+# cargo-fuzz, pinned (its lock file too): installed on first use on a fresh machine.
+CARGO_FUZZ_VERSION=0.13.1
+if [[ "$(cargo fuzz --version 2>/dev/null)" != "cargo-fuzz $CARGO_FUZZ_VERSION" ]]; then
+    cargo install cargo-fuzz --version "$CARGO_FUZZ_VERSION" --locked
+fi
 mkdir -p logs "corpus/$target"
 # The seed corpus: the shipped scenarios and reference CSVs.
 case "$target" in

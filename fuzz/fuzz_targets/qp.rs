@@ -22,56 +22,79 @@ fn unit(u: &mut Unstructured) -> Result<f64> {
     })
 }
 
-/// A margin or gap >= 0: 0, or `10^e` with e in [-12, 1].
+/// `10^e` with e in [lo, 1] on a grid of 0.01.
+fn pow10(u: &mut Unstructured, lo: i32) -> Result<f64> {
+    Ok(10f64.powf(u.int_in_range(lo * 100..=100)? as f64 / 100.0))
+}
+
+/// A margin >= 0: 0, or `10^e` with e in [-12, 1].
 fn margin(u: &mut Unstructured) -> Result<f64> {
     Ok(match u.int_in_range(0u8..=5)? {
         0 => 0.0,
-        _ => 10f64.powf(u.int_in_range(-1200i32..=100)? as f64 / 100.0),
+        _ => pow10(u, -12)?,
     })
 }
 
-fn side(u: &mut Unstructured) -> Result<Side> {
-    Ok(match u.int_in_range(0u8..=9)? {
-        0 | 1 => Side::Free,
-        2 => Side::Lower(margin(u)?),
-        3 => Side::Upper(margin(u)?),
-        4..=6 => Side::Both(margin(u)?, margin(u)?),
-        7 | 8 => Side::Equality,
-        _ => Side::Crossed(margin(u)?.max(1e-12)),
+/// The ranges of one problem: a tame problem keeps every scale, gap and near-dependence
+/// inside what `QpSpec::well_scaled` accepts (so that the comparisons apply when
+/// `cond(P)` allows); the others span scale factors 1e-8..1e8, gaps down to 1e-12 and
+/// rows dependent to 1e-14.
+struct Ranges {
+    exp: i8,
+    mu: i8,
+    gap: i32,
+    factor: i32,
+    eps: i8,
+}
+
+fn side(u: &mut Unstructured, r: &Ranges) -> Result<Side> {
+    // Crossed sides are rare (1 in 60), so that many problems stay feasible.
+    Ok(match u.int_in_range(0u8..=59)? {
+        0..=11 => Side::Free,
+        12..=17 => Side::Lower(margin(u)?),
+        18..=23 => Side::Upper(margin(u)?),
+        24..=41 => Side::Both(margin(u)?, margin(u)?),
+        42..=58 => Side::Equality,
+        _ => Side::Crossed(pow10(u, r.gap)?),
     })
-}
-
-fn exp(u: &mut Unstructured, lo: i8, hi: i8) -> Result<i8> {
-    // Mostly 0, so that well-scaled problems (compared) are common.
-    if u.ratio(1u8, 2u8)? {
-        return Ok(0);
-    }
-    u.int_in_range(lo..=hi)
-}
-
-fn factor(u: &mut Unstructured) -> Result<f64> {
-    Ok(10f64.powf(u.int_in_range(-300i32..=300)? as f64 / 100.0))
 }
 
 fn spec(u: &mut Unstructured) -> Result<QpSpec> {
+    let r = if u.ratio(1u8, 2u8)? {
+        Ranges {
+            exp: 1,
+            mu: -2,
+            gap: -3,
+            factor: 2,
+            eps: -3,
+        }
+    } else {
+        Ranges {
+            exp: 8,
+            mu: -8,
+            gap: -12,
+            factor: 3,
+            eps: -14,
+        }
+    };
     let n = u.int_in_range(1..=QP_MAX_N)?;
     let m = u.int_in_range(0..=QP_MAX_M)?;
     let mut g = Vec::with_capacity(n * n);
     for _ in 0..n * n {
         g.push(unit(u)?);
     }
-    let mu_exp = u.int_in_range(-8i8..=2)?;
+    let mu_exp = u.int_in_range(r.mu..=2)?;
     let mut d_exp = Vec::with_capacity(n);
     let mut q_raw = Vec::with_capacity(n);
     let mut xs = Vec::with_capacity(n);
     let mut bounds = Vec::with_capacity(n);
     for _ in 0..n {
-        d_exp.push(exp(u, -8, 8)?);
+        d_exp.push(u.int_in_range(-r.exp..=r.exp)?);
         q_raw.push(unit(u)?);
         xs.push(unit(u)?);
-        bounds.push(side(u)?);
+        bounds.push(side(u, &r)?);
     }
-    let q_exp = exp(u, -8, 8)?;
+    let q_exp = u.int_in_range(-r.exp..=r.exp)?;
     let mut a = Vec::with_capacity(m * n);
     for _ in 0..m * n {
         a.push(unit(u)?);
@@ -79,27 +102,25 @@ fn spec(u: &mut Unstructured) -> Result<QpSpec> {
     let mut rows = Vec::with_capacity(m);
     for _ in 0..m {
         let of = u.int_in_range(0usize..=QP_MAX_M)?;
-        let kind = match u.int_in_range(0u8..=9)? {
-            0..=4 => RowKind::Fresh,
-            5 => RowKind::Duplicate {
+        let factor = 10f64.powf(u.int_in_range(-r.factor * 100..=r.factor * 100)? as f64 / 100.0);
+        let kind = match u.int_in_range(0u8..=19)? {
+            0..=9 => RowKind::Fresh,
+            10..=12 => RowKind::Duplicate { of, factor },
+            13 => RowKind::Inconsistent {
                 of,
-                factor: factor(u)?,
+                factor,
+                gap: pow10(u, r.gap)?,
             },
-            6 => RowKind::Inconsistent {
+            14..=17 => RowKind::NearDependent {
                 of,
-                factor: factor(u)?,
-                gap: margin(u)?.max(1e-12),
-            },
-            7 | 8 => RowKind::NearDependent {
-                of,
-                eps_exp: u.int_in_range(-14i8..=-1)?,
+                eps_exp: u.int_in_range(r.eps..=-1)?,
             },
             _ => RowKind::Zero,
         };
         rows.push(RowSpec {
             kind,
-            scale_exp: exp(u, -8, 8)?,
-            side: side(u)?,
+            scale_exp: u.int_in_range(-r.exp..=r.exp)?,
+            side: side(u, &r)?,
         });
     }
     Ok(QpSpec {

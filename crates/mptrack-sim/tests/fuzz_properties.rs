@@ -135,51 +135,64 @@ fn csv_text() -> impl Strategy<Value = String> {
         })
 }
 
-fn side() -> impl Strategy<Value = Side> {
-    let margin = prop_oneof![Just(0.0), (-12.0..1.0f64).prop_map(|e| 10f64.powf(e))];
-    let gap = (-12.0..1.0f64).prop_map(|e| 10f64.powf(e));
+/// Exponents of margins and gaps: `10^e`, e in `lo..1`.
+fn pow10(lo: f64) -> impl Strategy<Value = f64> {
+    (lo..1.0f64).prop_map(|e| 10f64.powf(e))
+}
+
+/// Sides; a tame problem's crossed sides are crossed by at least `GAP_MIN`.
+fn side(tame: bool) -> impl Strategy<Value = Side> {
+    let lo = if tame { -3.0 } else { -12.0 };
+    let margin = prop_oneof![Just(0.0), pow10(-12.0)];
     prop_oneof![
-        2 => Just(Side::Free),
-        1 => margin.clone().prop_map(Side::Lower),
-        1 => margin.clone().prop_map(Side::Upper),
-        3 => (margin.clone(), margin).prop_map(|(a, b)| Side::Both(a, b)),
-        2 => Just(Side::Equality),
-        1 => gap.prop_map(Side::Crossed),
+        12 => Just(Side::Free),
+        6 => margin.clone().prop_map(Side::Lower),
+        6 => margin.clone().prop_map(Side::Upper),
+        18 => (margin.clone(), margin).prop_map(|(a, b)| Side::Both(a, b)),
+        17 => Just(Side::Equality),
+        // Rare (1 in 60 sides), so that many problems stay feasible.
+        1 => pow10(lo).prop_map(Side::Crossed),
     ]
 }
 
-/// A scale exponent: 0 half of the time (so that well-posed, compared problems are
-/// common), else in `lo..=hi`.
-fn exp(lo: i8, hi: i8) -> impl Strategy<Value = i8> {
-    prop_oneof![Just(0i8), lo..=hi]
-}
-
-fn row_kind() -> impl Strategy<Value = RowKind> {
-    let factor = (-3.0..3.0f64).prop_map(|e| 10f64.powf(e));
+fn row_kind(tame: bool) -> impl Strategy<Value = RowKind> {
+    let (f, gap, eps) = if tame {
+        (2.0, -3.0, -3i8)
+    } else {
+        (3.0, -12.0, -14i8)
+    };
+    let factor = (-f..f).prop_map(|e| 10f64.powf(e));
     let of = 0usize..=QP_MAX_M;
     prop_oneof![
-        5 => Just(RowKind::Fresh),
-        1 => (of.clone(), factor.clone()).prop_map(|(of, factor)| RowKind::Duplicate { of, factor }),
-        1 => (of.clone(), factor, (-12.0..1.0f64).prop_map(|e| 10f64.powf(e)))
+        10 => Just(RowKind::Fresh),
+        3 => (of.clone(), factor.clone()).prop_map(|(of, factor)| RowKind::Duplicate { of, factor }),
+        // Rare, as crossed sides are.
+        1 => (of.clone(), factor, pow10(gap))
             .prop_map(|(of, factor, gap)| RowKind::Inconsistent { of, factor, gap }),
-        2 => (of, -14i8..=-1).prop_map(|(of, eps_exp)| RowKind::NearDependent { of, eps_exp }),
-        1 => Just(RowKind::Zero),
+        4 => (of, eps..=-1).prop_map(|(of, eps_exp)| RowKind::NearDependent { of, eps_exp }),
+        2 => Just(RowKind::Zero),
     ]
 }
 
+/// Half of the problems are tame (every scale, gap and near-dependence inside what
+/// `QpSpec::well_scaled` accepts, so that the comparisons apply when `cond(P)` allows),
+/// half span the whole range: scale factors 1e-8..1e8, gaps down to 1e-12, rows
+/// dependent to 1e-14.
 fn qp_spec() -> impl Strategy<Value = QpSpec> {
-    (1usize..=QP_MAX_N, 0usize..=QP_MAX_M).prop_flat_map(|(n, m)| {
+    (1usize..=QP_MAX_N, 0usize..=QP_MAX_M, any::<bool>()).prop_flat_map(|(n, m, tame)| {
+        let e = if tame { 1i8 } else { 8 };
+        let mu = if tame { -2i8 } else { -8 };
         (
             vec(-1.0..=1.0f64, n * n),
-            -8i8..=2,
-            vec(exp(-8, 8), n),
+            mu..=2,
+            vec(-e..=e, n),
             vec(-1.0..=1.0f64, n),
-            exp(-8, 8),
+            -e..=e,
             vec(-1.0..=1.0f64, n),
-            vec(side(), n),
+            vec(side(tame), n),
             vec(-1.0..=1.0f64, m * n),
             vec(
-                (row_kind(), exp(-8, 8), side()).prop_map(|(kind, scale_exp, side)| RowSpec {
+                (row_kind(tame), -e..=e, side(tame)).prop_map(|(kind, scale_exp, side)| RowSpec {
                     kind,
                     scale_exp,
                     side,
@@ -313,4 +326,31 @@ proptest! {
     fn controller_steps_stay_finite_in_limits_and_report_rejections(case in controller_case()) {
         fuzz_props::check_controller(&case);
     }
+}
+
+/// The QP property is not vacuous: among the generated problems, the well-posed ones that
+/// are compared include problems both solvers solve and problems both find infeasible.
+#[test]
+fn qp_comparisons_cover_solved_and_infeasible_problems() {
+    use mptrack::qp::SolveStatus;
+    use proptest::strategy::ValueTree;
+    let mut runner = proptest::test_runner::TestRunner::new(config(0));
+    let (mut compared, mut both_solved, mut both_infeasible) = (0, 0, 0);
+    const PROBLEMS: usize = 120;
+    for _ in 0..PROBLEMS {
+        let spec = qp_spec().new_tree(&mut runner).expect("tree").current();
+        let o = fuzz_props::check_qp(&spec);
+        if o.compared {
+            compared += 1;
+            both_solved +=
+                (o.own == SolveStatus::Solved && o.clarabel == SolveStatus::Solved) as usize;
+            both_infeasible += (o.own == SolveStatus::Infeasible
+                && o.clarabel == SolveStatus::Infeasible) as usize;
+        }
+    }
+    eprintln!(
+        "{compared} of {PROBLEMS} compared: {both_solved} solved, {both_infeasible} infeasible by both"
+    );
+    assert!(compared >= PROBLEMS / 10, "{compared} compared");
+    assert!(both_solved > 0 && both_infeasible > 0);
 }

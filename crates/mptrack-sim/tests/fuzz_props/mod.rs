@@ -480,6 +480,34 @@ impl QpSpec {
             })
     }
 
+    /// Sides that pass through the feasible point `x_f` (margin 0 or an equality), not
+    /// counting exact duplicates (scaled copies of another row) and zero rows. More than
+    /// `n` of them over-determine `x_f`: the problem is then feasible only up to the
+    /// rounding of the computed vertex (~ cond(active normals) eps), and a solver with a
+    /// tighter feasibility tolerance may rightly call it infeasible. Such problems are not
+    /// compared.
+    pub fn tight_sides(&self) -> usize {
+        let tight = |s: &Side| match *s {
+            Side::Lower(a) | Side::Upper(a) => usize::from(a == 0.0),
+            Side::Both(a, b) => usize::from(a == 0.0) + usize::from(b == 0.0),
+            Side::Equality => 1,
+            Side::Free | Side::Crossed(_) => 0,
+        };
+        let bounds: usize = self.bounds.iter().map(tight).sum();
+        let rows: usize = self
+            .rows
+            .iter()
+            .enumerate()
+            .filter(|(r, row)| match row.kind {
+                RowKind::Fresh => true,
+                RowKind::NearDependent { .. } => *r > 0,
+                _ => false,
+            })
+            .map(|(_, row)| tight(&row.side))
+            .sum();
+        bounds + rows
+    }
+
     /// The problem.
     pub fn build(&self) -> BuiltQp {
         let n = self.n;
@@ -552,12 +580,11 @@ impl QpSpec {
                 qp.a[(r, j)] = row[j];
             }
             let ax: f64 = (0..n).map(|j| row[j] * xf[j]).sum();
-            let norm = row
-                .iter()
-                .map(|v| v * v)
-                .sum::<f64>()
-                .sqrt()
-                .max(f64::MIN_POSITIVE);
+            // A zero row's sides are placed on the scale 1 (its value is 0 at any x).
+            let norm = match row.iter().map(|v| v * v).sum::<f64>().sqrt() {
+                0.0 => 1.0,
+                nrm => nrm,
+            };
             let (mut lo, mut hi, mut inf) = place(spec.side, ax, norm);
             if let Some((k, c, gap)) = beyond {
                 // The interval of c a_k' x beyond c times row k's own.
@@ -649,7 +676,8 @@ pub fn check_qp(spec: &QpSpec) -> QpOutcome {
             "clarabel Solved with non-finite x"
         );
     }
-    let compared = spec.well_scaled() && condition_number(&qp.p) <= MAX_COND;
+    let compared =
+        spec.well_scaled() && spec.tight_sides() <= n && condition_number(&qp.p) <= MAX_COND;
     if compared {
         for (name, st) in [("own", io.status), ("clarabel", ic.status)] {
             if built.infeasible {
