@@ -151,6 +151,13 @@ pub const MAX_ROWS: usize = 1_000_000;
 /// Largest number of samples per grid.
 pub const MAX_GRID_SAMPLES: usize = 10_000;
 
+/// Largest planner work accepted: candidates (an upper bound from the grids) times
+/// reference rows times `1 + actors`. The shipped double lane change needs about 1.5e6
+/// (2.3 s in a release build); 5e6 keeps a plan below ~10 s. Found while bounding the work
+/// of the scenario fuzz target (issue 9): grids within `MAX_GRID_SAMPLES` each multiplied
+/// to ~1e12 candidates (an endless plan, and its candidate list exhausted memory).
+pub const MAX_PLANNER_WORK: f64 = 5e6;
+
 /// A uniform grid `min, min + step, ..., <= max` of times (s).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -366,6 +373,29 @@ impl PlannerParams {
         non_negative("planner.w_accel", self.w_accel)?;
         non_negative("planner.w_jerk", self.w_jerk)?;
         non_negative("planner.w_completion", self.w_completion)
+    }
+
+    /// Checks the plan's work against [`MAX_PLANNER_WORK`] for `actors` actors (after
+    /// [`PlannerParams::validate`]).
+    pub fn check_work(&self, actors: usize) -> Result<(), SettingsError> {
+        let mut candidates = self.change_start.count() as f64 * self.change_duration.count() as f64;
+        if self.return_to_lane {
+            candidates *= self.return_hold.count() as f64;
+        }
+        let work = (1.0 + candidates) * (self.steps() as f64 + 1.0) * (1.0 + actors as f64);
+        if work > MAX_PLANNER_WORK {
+            return Err(SettingsError::new(
+                "planner.change_start.step",
+                format!(
+                    "{:.0} candidates x {} rows x (1 + {actors} actors) = {work:.2e} exceeds \
+                     {MAX_PLANNER_WORK:e}: coarsen the grids (change_start, change_duration, \
+                     return_hold), shorten planner.horizon or remove actors",
+                    1.0 + candidates,
+                    self.steps() + 1
+                ),
+            ));
+        }
+        Ok(())
     }
 
     /// Number of steps `N = ceil(horizon / dt)`.
@@ -1062,6 +1092,7 @@ pub fn plan(
     host.validate()?;
     validate_actors(actors)?;
     params.validate()?;
+    params.check_work(actors.len())?;
     let x0 = host.initial_state();
     if !road.contains(&host.footprint(&x0)) {
         return Err(SettingsError::new(

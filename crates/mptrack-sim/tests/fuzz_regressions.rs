@@ -117,3 +117,25 @@ fn rejected_first_step_holds_a_command_within_the_limits() {
         .expect_err("NaN u(t-1)");
     assert!(e.to_string().contains("initial.previous_inputs[0]"), "{e}");
 }
+
+/// Finding 4 (scenario, while bounding the target's work): planner grids within their
+/// per-grid cap multiplied to ~1e12 candidates, an endless plan whose candidate list
+/// exhausted memory. Fixed: `planner::MAX_PLANNER_WORK` bounds candidates x rows x
+/// (1 + actors), a named error; the shipped scenarios stay below it.
+#[test]
+fn planner_grids_that_multiply_beyond_the_work_cap_are_a_named_error() {
+    let text = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/fuzz/scenario/planner_work.toml"),
+    )
+    .expect("readable");
+    let sc = mptrack_sim::scenario::Scenario::from_toml_str(&text).expect("valid fields");
+    let e = sc.plan().expect("planned").expect_err("over the cap");
+    assert!(e.to_string().contains("planner.change_start.step"), "{e}");
+    assert!(e.to_string().contains("exceeds"), "{e}");
+    for text in fuzz_props::SEED_SCENARIOS {
+        let sc = mptrack_sim::scenario::Scenario::from_toml_str(text).expect("shipped");
+        sc.planner
+            .check_work(sc.actors.len())
+            .expect("shipped scenarios within the cap");
+    }
+}

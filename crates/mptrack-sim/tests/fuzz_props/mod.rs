@@ -44,6 +44,11 @@ use nalgebra::DMatrix;
 /// a few feedback steps all run while one execution stays at a few milliseconds.
 pub const SCENARIO_RUN: f64 = 0.12;
 
+/// Samples per planner grid in the scenario property (the first ones are kept): one lane
+/// change candidate besides keeping the lane (two with `return_to_lane`), ~1 ms of planning
+/// per candidate on a 21 s plan.
+pub const PLANNER_GRID_SAMPLES: usize = 1;
+
 /// A reference CSV standing in for any `reference.csv` a fuzzed scenario names (the
 /// property is about the scenario, and the target reads no files).
 pub const STAND_IN_CSV: &str = include_str!("../../../../scenarios/lane_change_25mps.csv");
@@ -71,10 +76,28 @@ pub fn check_scenario_text(text: &str) {
             Some(Ok(r)) => r,
             _ => return,
         },
-        None => match sc.plan() {
-            Some(Ok(plan)) => plan.reference,
-            _ => return,
-        },
+        None => {
+            // The planner's work is checked on the grids as parsed (the cap is a named
+            // error); the plan itself then runs on grids cut to their first
+            // PLANNER_GRID_SAMPLES samples, so that one execution stays at milliseconds
+            // (a shipped planned scenario takes 0.3-2.3 s on its full grids).
+            if sc.planner.validate().is_err() || sc.planner.check_work(sc.actors.len()).is_err() {
+                return;
+            }
+            for g in [
+                &mut sc.planner.change_start,
+                &mut sc.planner.change_duration,
+                &mut sc.planner.return_hold,
+            ] {
+                if g.count() > PLANNER_GRID_SAMPLES {
+                    g.max = g.min + (PLANNER_GRID_SAMPLES - 1) as f64 * g.step;
+                }
+            }
+            match sc.plan() {
+                Some(Ok(plan)) => plan.reference,
+                _ => return,
+            }
+        }
     };
     let settings = sc.closed_loop_settings();
     let Ok(mut cl) = ClosedLoop::new(&settings, &reference) else {
