@@ -139,3 +139,19 @@ fn planner_grids_that_multiply_beyond_the_work_cap_are_a_named_error() {
             .expect("shipped scenarios within the cap");
     }
 }
+
+/// Finding 5 (scenario, edit mode): `plant.drag_coefficient = 1e100` (validated only as
+/// non-negative) made the plant's RK4 integration unstable: NaN in the log from t = 0,
+/// written with exit 0. Fixed: the drag per unit mass, the lags and the plant's
+/// accelerations are capped (`plant::MAX_DRAG_PER_MASS`, `MAX_LAG`, `MAX_PLANT_ACCEL`),
+/// each a named error.
+#[test]
+fn plant_drag_that_destabilises_the_integration_is_a_named_error() {
+    let text = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/fuzz/scenario/drag_1e100.toml"),
+    )
+    .expect("readable");
+    let e = mptrack_sim::scenario::Scenario::from_toml_str(&text).expect_err("capped");
+    assert!(e.to_string().contains("plant.drag_coefficient"), "{e}");
+    fuzz_props::check_scenario_text(&text);
+}

@@ -87,6 +87,22 @@ pub const GRAVITY: f64 = 9.80665;
 /// and small enough that the noisy measurements stay finite.
 pub const MAX_NOISE_STD: f64 = 100.0;
 
+/// Largest drag per unit mass `0.5 rho C_d A / m` \[1/m\]. The drag term's stiffness is
+/// `2 k v`; at `v = 150 m/s` (the cap of an initial speed) and the largest integration step
+/// (1e-3 s) `2 k v dt = 1.5`, inside RK4's stability interval (2.78). The default sedan has
+/// 2.4e-4. Found by fuzzing: `drag_coefficient = 1e100` made the plant state NaN.
+pub const MAX_DRAG_PER_MASS: f64 = 5.0;
+
+/// Largest `plant.steer_lag`, `plant.accel_lag` \[1/s\]: `lambda dt <= 1` at the largest
+/// integration step, inside RK4's stability interval (same finding).
+pub const MAX_LAG: f64 = 1000.0;
+
+/// Largest `plant.max_traction_accel`, `plant.max_brake_decel` \[m/s^2\] and rolling
+/// deceleration `C_rr g` (same finding): ten times the optimizer's cap on `|alpha_in|`, so
+/// that a limit can be set out of the way; with the drag cap, speeds and the drag's
+/// stiffness stay bounded over the longest run.
+pub const MAX_PLANT_ACCEL: f64 = 1000.0;
+
 /// Smallest allowed internal integration step \[s\]: one second of simulation then takes
 /// 100 000 RK4 steps.
 pub const MIN_INTEGRATION_DT: f64 = 1e-5;
@@ -234,6 +250,37 @@ impl PlantParams {
         positive("plant.max_traction_accel", self.max_traction_accel)?;
         positive("plant.max_brake_decel", self.max_brake_decel)?;
         positive("plant.power_min_speed", self.power_min_speed)?;
+        for (field, lag) in [
+            ("plant.steer_lag", self.steer_lag),
+            ("plant.accel_lag", self.accel_lag),
+        ] {
+            mptrack::error::in_range(field, lag, 0.0, MAX_LAG)?;
+        }
+        for (field, a) in [
+            ("plant.max_traction_accel", self.max_traction_accel),
+            ("plant.max_brake_decel", self.max_brake_decel),
+            (
+                "plant.rolling_resistance",
+                self.rolling_resistance * GRAVITY,
+            ),
+        ] {
+            if a > MAX_PLANT_ACCEL {
+                return Err(SettingsError::new(
+                    field,
+                    format!("gives {a} m/s^2, more than {MAX_PLANT_ACCEL} m/s^2"),
+                ));
+            }
+        }
+        let k = 0.5 * self.air_density * self.drag_coefficient * self.frontal_area / self.mass;
+        if k > MAX_DRAG_PER_MASS {
+            return Err(SettingsError::new(
+                "plant.drag_coefficient",
+                format!(
+                    "0.5 air_density drag_coefficient frontal_area / mass = {k} 1/m exceeds \
+                     {MAX_DRAG_PER_MASS} 1/m (the drag would make the integration unstable)"
+                ),
+            ));
+        }
         positive("plant.integration_dt", self.integration_dt)?;
         mptrack::error::in_range(
             "plant.integration_dt",
