@@ -23,6 +23,7 @@
 //!    the status the documented one (`TimeWentBackwards`, `MeasurementRejected` with the
 //!    previous command held, or a computed step).
 #![allow(dead_code)] // each includer uses a part
+#![allow(clippy::needless_range_loop)] // index loops over matching arrays, as in the library
 
 use mptrack::control::{Controller, ControllerConfig, FeedbackFeedforward, Scheme, StepStatus};
 use mptrack::model::{Input, NU, NX, State};
