@@ -27,15 +27,16 @@ fn pow10(u: &mut Unstructured, lo: i32) -> Result<f64> {
     Ok(10f64.powf(u.int_in_range(lo * 100..=100)? as f64 / 100.0))
 }
 
-/// A margin >= 0: 0, or `10^e` with e in [-12, 1].
-fn margin(u: &mut Unstructured) -> Result<f64> {
+/// A margin >= 0: 0, or `10^e` with e in [lo, 1].
+fn margin(u: &mut Unstructured, lo: i32) -> Result<f64> {
     Ok(match u.int_in_range(0u8..=5)? {
         0 => 0.0,
-        _ => pow10(u, -12)?,
+        _ => pow10(u, lo)?,
     })
 }
 
-/// The ranges of one problem: a tame problem keeps every scale, gap and near-dependence
+/// The ranges of one problem: a tame problem keeps every scale, margin, gap and
+/// near-dependence
 /// inside what `QpSpec::well_scaled` accepts (so that the comparisons apply when
 /// `cond(P)` allows); the others span scale factors 1e-8..1e8, gaps down to 1e-12 and
 /// rows dependent to 1e-14.
@@ -51,9 +52,9 @@ fn side(u: &mut Unstructured, r: &Ranges) -> Result<Side> {
     // Crossed sides are rare (1 in 60), so that many problems stay feasible.
     Ok(match u.int_in_range(0u8..=59)? {
         0..=11 => Side::Free,
-        12..=17 => Side::Lower(margin(u)?),
-        18..=23 => Side::Upper(margin(u)?),
-        24..=41 => Side::Both(margin(u)?, margin(u)?),
+        12..=17 => Side::Lower(margin(u, r.gap)?),
+        18..=23 => Side::Upper(margin(u, r.gap)?),
+        24..=41 => Side::Both(margin(u, r.gap)?, margin(u, r.gap)?),
         42..=58 => Side::Equality,
         _ => Side::Crossed(pow10(u, r.gap)?),
     })
@@ -137,9 +138,19 @@ fn spec(u: &mut Unstructured) -> Result<QpSpec> {
     })
 }
 
+/// With `FUZZ_PRINT_QP` set, each spec is printed on stderr first (to turn an artifact into
+/// a regression test).
+fn print_specs() -> bool {
+    static PRINT: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    *PRINT.get_or_init(|| std::env::var_os("FUZZ_PRINT_QP").is_some())
+}
+
 fuzz_target!(|data: &[u8]| {
     let mut u = Unstructured::new(data);
     if let Ok(s) = spec(&mut u) {
+        if print_specs() {
+            eprintln!("{s:?}");
+        }
         props::check_qp(&s);
     }
 });

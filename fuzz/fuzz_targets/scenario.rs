@@ -69,11 +69,22 @@ fn edits(u: &mut Unstructured) -> Result<(usize, Vec<Edit>)> {
     Ok((seed, out))
 }
 
+/// With `FUZZ_PRINT_SCENARIO` set, each TOML text is printed on stderr first (to turn an
+/// artifact of the edit mode into a readable scenario file).
+fn print_texts() -> bool {
+    static PRINT: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    *PRINT.get_or_init(|| std::env::var_os("FUZZ_PRINT_SCENARIO").is_some())
+}
+
 fuzz_target!(|data: &[u8]| {
     if let Some((&0, rest)) = data.split_first() {
         let mut u = Unstructured::new(rest);
         if let Ok((seed, e)) = edits(&mut u) {
-            props::check_scenario_text(&props::edited_scenario(seed, &e));
+            let text = props::edited_scenario(seed, &e);
+            if print_texts() {
+                eprintln!("----- scenario -----\n{text}----- end -----");
+            }
+            props::check_scenario_text(&text);
         }
     } else if let Ok(text) = std::str::from_utf8(data) {
         props::check_scenario_text(text);

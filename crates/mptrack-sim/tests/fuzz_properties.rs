@@ -140,10 +140,10 @@ fn pow10(lo: f64) -> impl Strategy<Value = f64> {
     (lo..1.0f64).prop_map(|e| 10f64.powf(e))
 }
 
-/// Sides; a tame problem's crossed sides are crossed by at least `GAP_MIN`.
+/// Sides; a tame problem's margins are 0 or at least `GAP_MIN`, and so are its gaps.
 fn side(tame: bool) -> impl Strategy<Value = Side> {
     let lo = if tame { -3.0 } else { -12.0 };
-    let margin = prop_oneof![Just(0.0), pow10(-12.0)];
+    let margin = prop_oneof![Just(0.0), pow10(lo)];
     prop_oneof![
         12 => Just(Side::Free),
         6 => margin.clone().prop_map(Side::Lower),

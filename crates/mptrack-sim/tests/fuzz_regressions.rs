@@ -155,3 +155,105 @@ fn plant_drag_that_destabilises_the_integration_is_a_named_error() {
     assert!(e.to_string().contains("plant.drag_coefficient"), "{e}");
     fuzz_props::check_scenario_text(&text);
 }
+
+/// Finding 6 (qp): a tame problem with cond(P) = 3e4 where a near-equality row (interval
+/// 3e-12 wide) duplicates a near-dependent row whose lower side is 5e-10 from the feasible
+/// point: our solver reports `Infeasible` (a multiplier past `dual_limit`: "numerically
+/// inconsistent", its documented behaviour), Clarabel solves it. Not a solver bug but a
+/// property too strict: sides a hair away from the feasible point (margins in 1e-12..1e-3)
+/// now make a problem not well-posed (`QpSpec::well_scaled`), and this one is checked for
+/// the remaining properties only.
+#[test]
+fn qp_near_active_duplicate_rows_are_not_compared() {
+    use fuzz_props::RowKind::*;
+    use fuzz_props::Side::*;
+    use fuzz_props::{QpSpec, RowSpec};
+    let spec = QpSpec {
+        n: 4,
+        g: vec![
+            -1.0, 1.0, 0.0, 0.0, 0.0, -1.0, 1.0, 0.0, 0.0, -1.0, -1.0, -1.0, -1.0, 0.0, -1.0, 1.0,
+        ],
+        mu_exp: -2,
+        d_exp: vec![-1, -1, 1, 1],
+        q_raw: vec![0.9921875, 0.9921875, -1.0, 0.0],
+        q_exp: 1,
+        xs: vec![0.9921875, 0.9921875, -1.0, -1.0],
+        bounds: vec![Lower(7.079457843841373e-8), Free, Free, Free],
+        a: vec![
+            0.890625,
+            0.0,
+            0.991790771484375,
+            -1.0,
+            -1.0,
+            -1.0,
+            -1.0,
+            -1.0,
+            -1.0,
+            0.0,
+            -0.2071533203125,
+            0.0,
+            -1.0,
+            -1.0,
+            -1.0,
+            0.890625,
+            0.0,
+            0.9921875,
+            0.9921875,
+            0.9921875,
+            -1.0,
+            -1.0,
+            -1.0,
+            -1.0,
+            -1.0,
+            -1.0,
+            0.0,
+            -1.0,
+        ],
+        rows: vec![
+            RowSpec {
+                kind: Fresh,
+                scale_exp: 1,
+                side: Free,
+            },
+            RowSpec {
+                kind: NearDependent { of: 2, eps_exp: -2 },
+                scale_exp: -1,
+                side: Lower(5.888436553555884e-10),
+            },
+            RowSpec {
+                kind: NearDependent {
+                    of: 15,
+                    eps_exp: -3,
+                },
+                scale_exp: -1,
+                side: Free,
+            },
+            RowSpec {
+                kind: NearDependent { of: 7, eps_exp: -3 },
+                scale_exp: -1,
+                side: Equality,
+            },
+            RowSpec {
+                kind: Fresh,
+                scale_exp: 0,
+                side: Equality,
+            },
+            RowSpec {
+                kind: Duplicate {
+                    of: 11,
+                    factor: 0.3467368504525316,
+                },
+                scale_exp: 0,
+                side: Both(1e-12, 0.0),
+            },
+            RowSpec {
+                kind: Fresh,
+                scale_exp: -1,
+                side: Free,
+            },
+        ],
+    };
+    assert!(!spec.well_scaled());
+    let o = fuzz_props::check_qp(&spec);
+    assert!(!o.compared);
+}

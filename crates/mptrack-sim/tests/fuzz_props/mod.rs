@@ -477,14 +477,22 @@ impl QpSpec {
         self.rows.len()
     }
 
-    /// Whether every scale factor is moderate and no row is nearly dependent on another
-    /// beyond `1e-3` (the part of the space where both solvers promise their tolerances).
+    /// Whether every scale factor is moderate, every margin is 0 or at least [`GAP_MIN`],
+    /// and no row is nearly dependent on another beyond `1e-3` (the part of the space where
+    /// both solvers promise their tolerances).
     /// The Hessian's conditioning is checked on the built problem ([`check_qp`]).
     pub fn well_scaled(&self) -> bool {
         let ok = |e: i8| e.abs() <= WELL_SCALED_EXP;
+        // A side exactly through x_f (margin 0) or clearly away from it; a side a hair
+        // away (1e-12..1e-3) is nearly active, and with a near-parallel neighbour its
+        // multiplier can pass our solver's `dual_limit`, which then reports the
+        // constraints as numerically inconsistent, as documented (`GiSettings`).
+        let clear = |a: f64| a == 0.0 || a >= GAP_MIN;
         let margins_ok = |s: &Side| match *s {
             Side::Crossed(g) => g >= GAP_MIN,
-            _ => true,
+            Side::Lower(a) | Side::Upper(a) => clear(a),
+            Side::Both(a, b) => clear(a) && clear(b),
+            Side::Free | Side::Equality => true,
         };
         self.d_exp.iter().all(|&e| ok(e))
             && ok(self.q_exp)
@@ -504,12 +512,14 @@ impl QpSpec {
             })
     }
 
-    /// Sides that pass through the feasible point `x_f` (margin 0 or an equality), not
-    /// counting exact duplicates (scaled copies of another row) and zero rows. More than
-    /// `n` of them over-determine `x_f`: the problem is then feasible only up to the
-    /// rounding of the computed vertex (~ cond(active normals) eps), and a solver with a
-    /// tighter feasibility tolerance may rightly call it infeasible. Such problems are not
-    /// compared.
+    /// Sides that pass through the feasible point `x_f` (margin 0 or an equality), zero
+    /// rows not counted. More than `n` of them over-determine `x_f`: the problem is then
+    /// feasible only up to the rounding of the computed vertex (~ cond(active normals)
+    /// eps), and a solver with a tighter feasibility tolerance may call it infeasible. That
+    /// includes a vertex with a tight exact duplicate: our solver treats every side beyond
+    /// `n` active ones as dependent and, when rounding leaves it violated by more than
+    /// `feas_tol` and no dual step exists, reports `Infeasible` (found by this property,
+    /// not fixed: docs/reliability.md). Such problems are not compared.
     pub fn tight_sides(&self) -> usize {
         let tight = |s: &Side| match *s {
             Side::Lower(a) | Side::Upper(a) => usize::from(a == 0.0),
@@ -524,7 +534,7 @@ impl QpSpec {
             .enumerate()
             .filter(|(r, row)| match row.kind {
                 RowKind::Fresh => true,
-                RowKind::NearDependent { .. } => *r > 0,
+                RowKind::NearDependent { .. } | RowKind::Duplicate { .. } => *r > 0,
                 _ => false,
             })
             .map(|(_, row)| tight(&row.side))
