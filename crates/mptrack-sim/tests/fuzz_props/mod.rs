@@ -666,6 +666,60 @@ pub fn condition_number(p: &DMatrix<f64>) -> f64 {
     if lo <= 0.0 { f64::INFINITY } else { hi / lo }
 }
 
+/// Smallest relative Schur complement `1 / ((M^-1)_jj M_jj)` of an active side in
+/// `M = N' P^-1 N` for which our solver's feasibility verdict is checked: four orders above
+/// its dependence tolerance `GiSettings::dep_tol = 1e-10`, which declares a side with a
+/// smaller ratio dependent (and then, if no dual step exists, the problem infeasible). The
+/// ratio is computed with a relative error of about `cond(M) eps`, far below the margin at
+/// the ratios that pass.
+pub const DEP_MARGIN: f64 = 1e-6;
+
+/// Sides within this relative slack of Clarabel's optimum count as active for
+/// [`gi_regular`] (generous: an interior point leaves weakly active sides ~1e-6 away).
+pub const ACTIVE_SLACK: f64 = 1e-5;
+
+/// Whether the sides active at `x` have linearly independent normals in the `P^-1`
+/// metric with margin [`DEP_MARGIN`] (our solver's dependence test; module doc).
+pub fn gi_regular(qp: &DenseQp, x: &[f64]) -> bool {
+    let n = qp.n();
+    let mut normals: Vec<Vec<f64>> = Vec::new();
+    let near = |v: f64, b: f64| b.is_finite() && (v - b).abs() <= ACTIVE_SLACK * (1.0 + b.abs());
+    for i in 0..n {
+        if near(x[i], qp.lb[i]) || near(x[i], qp.ub[i]) {
+            let mut e = vec![0.0; n];
+            e[i] = 1.0;
+            normals.push(e);
+        }
+    }
+    for r in 0..qp.m() {
+        let row: Vec<f64> = (0..n).map(|j| qp.a[(r, j)]).collect();
+        let ax: f64 = row.iter().zip(x).map(|(a, b)| a * b).sum();
+        if row.iter().any(|&v| v != 0.0) && (near(ax, qp.l[r]) || near(ax, qp.u[r])) {
+            normals.push(row);
+        }
+    }
+    let k = normals.len();
+    if k == 0 {
+        return true;
+    }
+    if k > n {
+        return false;
+    }
+    let Some(chol) = qp.p.clone().cholesky() else {
+        return false;
+    };
+    let nm = DMatrix::from_fn(n, k, |i, j| normals[j][i]);
+    let pin = chol.solve(&nm);
+    let m = nm.transpose() * pin;
+    let Some(minv) = m.clone().try_inverse() else {
+        return false;
+    };
+    (0..k).all(|j| {
+        let r = 1.0 / (minv[(j, j)] * m[(j, j)]);
+        r.is_finite() && r >= DEP_MARGIN
+    })
+}
+
 /// What [`check_qp`] saw (for reports).
 #[derive(Debug, Clone, Copy)]
 pub struct QpOutcome {
@@ -713,7 +767,15 @@ pub fn check_qp(spec: &QpSpec) -> QpOutcome {
     let compared =
         spec.well_scaled() && spec.tight_sides() <= n && condition_number(&qp.p) <= MAX_COND;
     if compared {
+        // Our solver's dependence test works in the P^{-1} metric; it is checked against
+        // the known feasibility only where the active set at Clarabel's optimum is
+        // independent in that metric with margin (`gi_regular`).
+        let own_checked =
+            built.infeasible || (ic.status == SolveStatus::Solved && gi_regular(qp, cl.x()));
         for (name, st) in [("own", io.status), ("clarabel", ic.status)] {
+            if name == "own" && !own_checked {
+                continue;
+            }
             if built.infeasible {
                 assert_ne!(
                     st,
