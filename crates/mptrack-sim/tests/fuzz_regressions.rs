@@ -295,3 +295,17 @@ fn qp_rows_dependent_in_the_solvers_metric_are_not_held_against_it() {
     assert!(!fuzz_props::gi_regular(&built.qp, cl.x()));
     fuzz_props::check_qp(&spec);
 }
+
+/// Finding 8 (scenario, edit mode): `plant.mass = 1e308` overflowed the traction force
+/// `m a_trac` (NaN in the log from t = 0, exit 0). Fixed: `plant::MAX_MASS = 1e6 kg`, a
+/// named error.
+#[test]
+fn plant_mass_that_overflows_the_forces_is_a_named_error() {
+    let text = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/fuzz/scenario/mass_1e308.toml"),
+    )
+    .expect("readable");
+    let e = mptrack_sim::scenario::Scenario::from_toml_str(&text).expect_err("capped");
+    assert!(e.to_string().contains("plant.mass"), "{e}");
+    fuzz_props::check_scenario_text(&text);
+}

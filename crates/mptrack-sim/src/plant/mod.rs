@@ -93,6 +93,10 @@ pub const MAX_NOISE_STD: f64 = 100.0;
 /// 2.4e-4. Found by fuzzing: `drag_coefficient = 1e100` made the plant state NaN.
 pub const MAX_DRAG_PER_MASS: f64 = 5.0;
 
+/// Largest `plant.mass` \[kg\] (a heavy truck has 4e4): found by fuzzing, a mass of
+/// 1e308 overflowed the traction force `m a_trac` and made the plant state NaN.
+pub const MAX_MASS: f64 = 1e6;
+
 /// Largest `plant.steer_lag`, `plant.accel_lag` \[1/s\]: `lambda dt <= 1` at the largest
 /// integration step, inside RK4's stability interval (same finding).
 pub const MAX_LAG: f64 = 1000.0;
@@ -242,6 +246,7 @@ impl PlantParams {
         }
         positive("plant.accel_lag", self.accel_lag)?;
         positive("plant.mass", self.mass)?;
+        mptrack::error::in_range("plant.mass", self.mass, 0.0, MAX_MASS)?;
         non_negative("plant.drag_coefficient", self.drag_coefficient)?;
         non_negative("plant.frontal_area", self.frontal_area)?;
         non_negative("plant.air_density", self.air_density)?;
