@@ -309,3 +309,30 @@ fn plant_mass_that_overflows_the_forces_is_a_named_error() {
     assert!(e.to_string().contains("plant.mass"), "{e}");
     fuzz_props::check_scenario_text(&text);
 }
+
+/// Finding 9 (a probe of the scenario property over the single-track parameters, after
+/// findings 5 and 8): `plant.single_track.cg_height = 1e300` overflowed the axle loads and
+/// `friction = 1e300` made the tyres infinitely stiff (NaN in the log). Fixed:
+/// `plant::MAX_CG_HEIGHT = 10 m`, and the stiffest tyre mode at `blend_speed_low` times
+/// `integration_dt` is at most `plant::MAX_STIFFNESS_STEP = 2` (RK4 is stable to 2.78),
+/// which bounds friction, the tyres' `b`, the yaw inertia and the blend speed together.
+#[test]
+fn single_track_parameters_that_destabilise_the_plant_are_named_errors() {
+    for (file, field) in [
+        (
+            "single_track_cg_height.toml",
+            "plant.single_track.cg_height",
+        ),
+        ("single_track_friction.toml", "plant.single_track"),
+    ] {
+        let text = std::fs::read_to_string(
+            Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join("tests/data/fuzz/scenario")
+                .join(file),
+        )
+        .expect("readable");
+        let e = mptrack_sim::scenario::Scenario::from_toml_str(&text).expect_err("capped");
+        assert!(e.to_string().contains(field), "{file}: {e}");
+        fuzz_props::check_scenario_text(&text);
+    }
+}

@@ -97,6 +97,14 @@ pub const MAX_DRAG_PER_MASS: f64 = 5.0;
 /// 1e308 overflowed the traction force `m a_trac` and made the plant state NaN.
 pub const MAX_MASS: f64 = 1e6;
 
+/// Largest stiffest-mode rate times the integration step of the single-track model
+/// (`PlantParams::validate`); the defaults give about 0.2.
+pub const MAX_STIFFNESS_STEP: f64 = 2.0;
+
+/// Largest `plant.single_track.cg_height` \[m\] (found by fuzzing: 1e300 made the loads
+/// overflow).
+pub const MAX_CG_HEIGHT: f64 = 10.0;
+
 /// Largest `plant.steer_lag`, `plant.accel_lag` \[1/s\]: `lambda dt <= 1` at the largest
 /// integration step, inside RK4's stability interval (same finding).
 pub const MAX_LAG: f64 = 1000.0;
@@ -315,7 +323,36 @@ impl PlantParams {
             }
         }
         self.single_track.validate(self.wheelbase)?;
+        self.check_tyre_stiffness()?;
         self.noise.validate()
+    }
+
+    /// The single-track model's stiffest modes at `blend_speed_low` (static loads, the
+    /// linear tyre): lateral `(C_f + C_r) / (m v)` and yaw `(C_f l_f^2 + C_r l_r^2) /
+    /// (I_z v)` with `C_i = B_i C_i mu F_zi`, times `integration_dt`, at most
+    /// [`MAX_STIFFNESS_STEP`] (RK4 is stable to 2.78 on a real mode). Found by fuzzing:
+    /// `friction = 1e300` made the plant state NaN.
+    fn check_tyre_stiffness(&self) -> Result<(), SettingsError> {
+        let st = &self.single_track;
+        let (l, lf) = (self.wheelbase, st.cg_to_front_axle);
+        let lr = l - lf;
+        let c_f = st.front_tyre.b * st.front_tyre.c * st.friction * self.mass * GRAVITY * lr / l;
+        let c_r = st.rear_tyre.b * st.rear_tyre.c * st.friction * self.mass * GRAVITY * lf / l;
+        let v = st.blend_speed_low;
+        let lateral = (c_f + c_r) / (self.mass * v);
+        let yaw = (c_f * lf * lf + c_r * lr * lr) / (st.yaw_inertia * v);
+        let h = lateral.max(yaw) * self.integration_dt;
+        if h.is_nan() || h > MAX_STIFFNESS_STEP {
+            return Err(SettingsError::new(
+                "plant.single_track",
+                format!(
+                    "the tyres' stiffest mode at blend_speed_low times integration_dt is {h:e}, \
+                     more than {MAX_STIFFNESS_STEP} (the integration would be unstable): \
+                     lower friction or the tyres' b, raise yaw_inertia or blend_speed_low"
+                ),
+            ));
+        }
+        Ok(())
     }
 
     /// Aerodynamic drag `F_aero(v) = 1/2 rho C_d A v^2` \[N\] for `v >= 0`.

@@ -156,6 +156,12 @@ impl SingleTrackParams {
         }
         positive("plant.single_track.yaw_inertia", self.yaw_inertia)?;
         non_negative("plant.single_track.cg_height", self.cg_height)?;
+        mptrack::error::in_range(
+            "plant.single_track.cg_height",
+            self.cg_height,
+            0.0,
+            super::MAX_CG_HEIGHT,
+        )?;
         positive("plant.single_track.friction", self.friction)?;
         self.front_tyre.validate("plant.single_track.front_tyre")?;
         self.rear_tyre.validate("plant.single_track.rear_tyre")?;
