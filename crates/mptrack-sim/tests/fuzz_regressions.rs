@@ -336,3 +336,24 @@ fn single_track_parameters_that_destabilise_the_plant_are_named_errors() {
         fuzz_props::check_scenario_text(&text);
     }
 }
+
+/// Finding 10 (scenario, edit mode): a segment duration of ~1e300 s overflowed the row
+/// count of `Reference::from_segments` (`as usize` saturates, `+ 1` panicked; the capacity
+/// would have exhausted memory). Fixed: the row count is checked against
+/// `reference::MAX_ROWS` before anything is allocated, a named error.
+#[test]
+fn segment_references_beyond_the_row_cap_are_a_named_error() {
+    let text = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("tests/data/fuzz/scenario/segment_duration_1e300.toml"),
+    )
+    .expect("readable");
+    let sc = mptrack_sim::scenario::Scenario::from_toml_str(&text).expect("valid fields");
+    let e = sc
+        .segment_reference()
+        .expect("segments")
+        .expect_err("capped");
+    assert!(e.to_string().contains("reference.segments"), "{e}");
+    assert!(e.to_string().contains("rows"), "{e}");
+    fuzz_props::check_scenario_text(&text);
+}

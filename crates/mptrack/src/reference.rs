@@ -191,7 +191,16 @@ impl Reference {
             }
         }
         let total: f64 = segments.iter().map(|s| s.duration).sum();
-        let n = (total / dt + 1e-6).floor() as usize;
+        // Checked before allocating (found by fuzzing: durations of ~1e300 s overflowed the
+        // row count and would have exhausted memory).
+        let rows = (total / dt + 1e-6).floor() + 1.0;
+        if rows.is_nan() || rows > MAX_ROWS as f64 {
+            return Err(Error::Reference(format!(
+                "reference.segments last {total} s in all: {rows:.0} rows at dt = {dt} s, \
+                 more than {MAX_ROWS}"
+            )));
+        }
+        let n = rows as usize - 1;
         // Pose at the start of each segment.
         let mut starts = Vec::with_capacity(segments.len());
         let mut pose = start;
