@@ -87,6 +87,34 @@ pub const GRAVITY: f64 = 9.80665;
 /// and small enough that the noisy measurements stay finite.
 pub const MAX_NOISE_STD: f64 = 100.0;
 
+/// Largest drag per unit mass `0.5 rho C_d A / m` \[1/m\]. The drag term's stiffness is
+/// `2 k v`; at `v = 150 m/s` (the cap of an initial speed) and the largest integration step
+/// (1e-3 s) `2 k v dt = 1.5`, inside RK4's stability interval (2.78). The default sedan has
+/// 2.4e-4. Found by fuzzing: `drag_coefficient = 1e100` made the plant state NaN.
+pub const MAX_DRAG_PER_MASS: f64 = 5.0;
+
+/// Largest `plant.mass` \[kg\] (a heavy truck has 4e4): found by fuzzing, a mass of
+/// 1e308 overflowed the traction force `m a_trac` and made the plant state NaN.
+pub const MAX_MASS: f64 = 1e6;
+
+/// Largest stiffest-mode rate times the integration step of the single-track model
+/// (`PlantParams::validate`); the defaults give about 0.2.
+pub const MAX_STIFFNESS_STEP: f64 = 2.0;
+
+/// Largest `plant.single_track.cg_height` \[m\] (found by fuzzing: 1e300 made the loads
+/// overflow).
+pub const MAX_CG_HEIGHT: f64 = 10.0;
+
+/// Largest `plant.steer_lag`, `plant.accel_lag` \[1/s\]: `lambda dt <= 1` at the largest
+/// integration step, inside RK4's stability interval (same finding).
+pub const MAX_LAG: f64 = 1000.0;
+
+/// Largest `plant.max_traction_accel`, `plant.max_brake_decel` \[m/s^2\] and rolling
+/// deceleration `C_rr g` (same finding): ten times the optimizer's cap on `|alpha_in|`, so
+/// that a limit can be set out of the way; with the drag cap, speeds and the drag's
+/// stiffness stay bounded over the longest run.
+pub const MAX_PLANT_ACCEL: f64 = 1000.0;
+
 /// Smallest allowed internal integration step \[s\]: one second of simulation then takes
 /// 100 000 RK4 steps.
 pub const MIN_INTEGRATION_DT: f64 = 1e-5;
@@ -226,6 +254,7 @@ impl PlantParams {
         }
         positive("plant.accel_lag", self.accel_lag)?;
         positive("plant.mass", self.mass)?;
+        mptrack::error::in_range("plant.mass", self.mass, 0.0, MAX_MASS)?;
         non_negative("plant.drag_coefficient", self.drag_coefficient)?;
         non_negative("plant.frontal_area", self.frontal_area)?;
         non_negative("plant.air_density", self.air_density)?;
@@ -234,6 +263,37 @@ impl PlantParams {
         positive("plant.max_traction_accel", self.max_traction_accel)?;
         positive("plant.max_brake_decel", self.max_brake_decel)?;
         positive("plant.power_min_speed", self.power_min_speed)?;
+        for (field, lag) in [
+            ("plant.steer_lag", self.steer_lag),
+            ("plant.accel_lag", self.accel_lag),
+        ] {
+            mptrack::error::in_range(field, lag, 0.0, MAX_LAG)?;
+        }
+        for (field, a) in [
+            ("plant.max_traction_accel", self.max_traction_accel),
+            ("plant.max_brake_decel", self.max_brake_decel),
+            (
+                "plant.rolling_resistance",
+                self.rolling_resistance * GRAVITY,
+            ),
+        ] {
+            if a > MAX_PLANT_ACCEL {
+                return Err(SettingsError::new(
+                    field,
+                    format!("gives {a} m/s^2, more than {MAX_PLANT_ACCEL} m/s^2"),
+                ));
+            }
+        }
+        let k = 0.5 * self.air_density * self.drag_coefficient * self.frontal_area / self.mass;
+        if k > MAX_DRAG_PER_MASS {
+            return Err(SettingsError::new(
+                "plant.drag_coefficient",
+                format!(
+                    "0.5 air_density drag_coefficient frontal_area / mass = {k} 1/m exceeds \
+                     {MAX_DRAG_PER_MASS} 1/m (the drag would make the integration unstable)"
+                ),
+            ));
+        }
         positive("plant.integration_dt", self.integration_dt)?;
         mptrack::error::in_range(
             "plant.integration_dt",
@@ -263,7 +323,36 @@ impl PlantParams {
             }
         }
         self.single_track.validate(self.wheelbase)?;
+        self.check_tyre_stiffness()?;
         self.noise.validate()
+    }
+
+    /// The single-track model's stiffest modes at `blend_speed_low` (static loads, the
+    /// linear tyre): lateral `(C_f + C_r) / (m v)` and yaw `(C_f l_f^2 + C_r l_r^2) /
+    /// (I_z v)` with `C_i = B_i C_i mu F_zi`, times `integration_dt`, at most
+    /// [`MAX_STIFFNESS_STEP`] (RK4 is stable to 2.78 on a real mode). Found by fuzzing:
+    /// `friction = 1e300` made the plant state NaN.
+    fn check_tyre_stiffness(&self) -> Result<(), SettingsError> {
+        let st = &self.single_track;
+        let (l, lf) = (self.wheelbase, st.cg_to_front_axle);
+        let lr = l - lf;
+        let c_f = st.front_tyre.b * st.front_tyre.c * st.friction * self.mass * GRAVITY * lr / l;
+        let c_r = st.rear_tyre.b * st.rear_tyre.c * st.friction * self.mass * GRAVITY * lf / l;
+        let v = st.blend_speed_low;
+        let lateral = (c_f + c_r) / (self.mass * v);
+        let yaw = (c_f * lf * lf + c_r * lr * lr) / (st.yaw_inertia * v);
+        let h = lateral.max(yaw) * self.integration_dt;
+        if h.is_nan() || h > MAX_STIFFNESS_STEP {
+            return Err(SettingsError::new(
+                "plant.single_track",
+                format!(
+                    "the tyres' stiffest mode at blend_speed_low times integration_dt is {h:e}, \
+                     more than {MAX_STIFFNESS_STEP} (the integration would be unstable): \
+                     lower friction or the tyres' b, raise yaw_inertia or blend_speed_low"
+                ),
+            ));
+        }
+        Ok(())
     }
 
     /// Aerodynamic drag `F_aero(v) = 1/2 rho C_d A v^2` \[N\] for `v >= 0`.
