@@ -55,7 +55,7 @@
 //! AVX-512 register), the right factor's entries are broadcast, `A'` is gathered from `A`
 //! by rows, `S^{-1}` is an explicit 2×2 inverse and `G' K` a rank-2 update: about 1100
 //! multiply-adds of which 180 are whole-column (8-lane) operations. On x86-64 the pass
-//! runs an AVX-512 kernel with fused multiply-add ([`riccati_step_avx512`]) or the portable
+//! runs an AVX-512 kernel with fused multiply-add (`riccati_step_avx512`) or the portable
 //! kernel compiled for AVX2 and FMA, chosen at run time; elsewhere the portable kernel
 //! without FMA. They differ in rounding only; tests check each against a plain dense
 //! recursion.
