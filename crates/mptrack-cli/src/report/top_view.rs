@@ -5,7 +5,7 @@ use std::fmt::Write as _;
 
 use anyhow::bail;
 use mptrack::model::{State, idx};
-use mptrack_sim::road::{Footprint, actor_footprint, host_footprint};
+use mptrack_sim::road::{Footprint, ReferenceLine, actor_footprint, host_footprint};
 
 use super::format::{esc, fmt_fixed};
 use super::scene::{
@@ -155,6 +155,46 @@ fn simplify(p: &[(f64, f64)], tol: f64) -> Vec<(f64, f64)> {
         .filter(|(_, k)| *k)
         .map(|(q, _)| *q)
         .collect()
+}
+
+/// The actors' footprints at the snapshot times `snaps` (a parked actor once), then the
+/// host's on top, each faded by `fade(k)` with the snapshot's index; `attrs` is added to
+/// every polygon.
+fn footprints(
+    h: &mut String,
+    tv: &TopView,
+    line: &ReferenceLine,
+    snaps: &[f64],
+    fade: &dyn Fn(usize) -> f64,
+    px: &dyn Fn(f64, f64) -> (f64, f64),
+    attrs: &str,
+) -> anyhow::Result<()> {
+    let shape = |h: &mut String, fp: &Footprint, paint: (&str, &str), op: f64| {
+        writeln!(
+            h,
+            "<polygon points=\"{}\" fill=\"{}\" fill-opacity=\"{}\" stroke=\"{}\" \
+             stroke-opacity=\"{}\"{attrs}/>",
+            polygon(fp, px),
+            paint.0,
+            fmt_fixed(0.75 * op, 2),
+            paint.1,
+            fmt_fixed(op, 2)
+        )
+    };
+    for (i, a) in tv.actors.iter().enumerate() {
+        let Paint { fill, stroke, .. } = actor_paint(i);
+        let times: &[f64] = if is_parked(a) { &snaps[..1] } else { snaps };
+        for (j, &t) in times.iter().enumerate() {
+            let op = if is_parked(a) { 1.0 } else { fade(j) };
+            shape(h, &actor_footprint(line, a, t), (fill, stroke), op)?;
+        }
+    }
+    for (j, &t) in snaps.iter().enumerate() {
+        let x = state_at(&tv.t, &tv.actual, t);
+        let paint = (HOST_PAINT.fill, HOST_PAINT.stroke);
+        shape(h, &host_footprint(&tv.host, &x), paint, fade(j))?;
+    }
+    Ok(())
 }
 
 /// The planned states inside the run's time span (the plan may reach further).
@@ -314,35 +354,7 @@ pub(super) fn static_top_view(h: &mut String, tv: &TopView) -> anyhow::Result<()
         // Footprints, clipped to the strip: actors, then the host on top.
         writeln!(h, "<g clip-path=\"url(#{clip})\" stroke-width=\"1.2\">")?;
         let to_px = |s: f64, y: f64| (m.x(s), m.y(y));
-        for (i, a) in tv.actors.iter().enumerate() {
-            let Paint { fill, stroke, .. } = actor_paint(i);
-            let times: &[f64] = if is_parked(a) { &snaps[..1] } else { &snaps };
-            for (j, &t) in times.iter().enumerate() {
-                let op = if is_parked(a) { 1.0 } else { fade(j) };
-                writeln!(
-                    h,
-                    "<polygon points=\"{}\" fill=\"{fill}\" fill-opacity=\"{}\" stroke=\"{stroke}\" \
-                     stroke-opacity=\"{}\"/>",
-                    polygon(&actor_footprint(&line, a, t), to_px),
-                    fmt_fixed(0.75 * op, 2),
-                    fmt_fixed(op, 2)
-                )?;
-            }
-        }
-        for (j, &t) in snaps.iter().enumerate() {
-            let x = state_at(&tv.t, &tv.actual, t);
-            let op = fade(j);
-            writeln!(
-                h,
-                "<polygon points=\"{}\" fill=\"{}\" fill-opacity=\"{}\" stroke=\"{}\" \
-                 stroke-opacity=\"{}\"/>",
-                polygon(&host_footprint(&tv.host, &x), to_px),
-                HOST_PAINT.fill,
-                fmt_fixed(0.75 * op, 2),
-                HOST_PAINT.stroke,
-                fmt_fixed(op, 2)
-            )?;
-        }
+        footprints(h, tv, &line, &snaps, &fade, &to_px, "")?;
         // Paths on top: planned, nominal, actual.
         for (xs, (_, color, dash), width) in [
             (&planned, PATH_PLANNED, 1.6),
@@ -687,35 +699,7 @@ pub(super) fn world_view(h: &mut String, tv: &TopView) -> anyhow::Result<()> {
             1.0
         }
     };
-    for (i, a) in tv.actors.iter().enumerate() {
-        let Paint { fill, stroke, .. } = actor_paint(i);
-        let times: &[f64] = if is_parked(a) { &snaps[..1] } else { &snaps };
-        for (j, &t) in times.iter().enumerate() {
-            let op = if is_parked(a) { 1.0 } else { fade(j) };
-            writeln!(
-                h,
-                "<polygon points=\"{}\" fill=\"{fill}\" fill-opacity=\"{}\" stroke=\"{stroke}\" \
-                 stroke-opacity=\"{}\" stroke-width=\"1\"/>",
-                polygon(&actor_footprint(&line, a, t), px),
-                fmt_fixed(0.75 * op, 2),
-                fmt_fixed(op, 2)
-            )?;
-        }
-    }
-    for (j, &t) in snaps.iter().enumerate() {
-        let x = state_at(&tv.t, &tv.actual, t);
-        let op = fade(j);
-        writeln!(
-            h,
-            "<polygon points=\"{}\" fill=\"{}\" fill-opacity=\"{}\" stroke=\"{}\" \
-             stroke-opacity=\"{}\" stroke-width=\"1\"/>",
-            polygon(&host_footprint(&tv.host, &x), px),
-            HOST_PAINT.fill,
-            fmt_fixed(0.75 * op, 2),
-            HOST_PAINT.stroke,
-            fmt_fixed(op, 2)
-        )?;
-    }
+    footprints(h, tv, &line, &snaps, &fade, &px, " stroke-width=\"1\"")?;
     for (xs, (_, color, dash), width) in [
         (&planned, PATH_PLANNED, 1.6),
         (&tv.nominal, PATH_NOMINAL, 2.0),
