@@ -357,3 +357,24 @@ fn segment_references_beyond_the_row_cap_are_a_named_error() {
     assert!(e.to_string().contains("rows"), "{e}");
     fuzz_props::check_scenario_text(&text);
 }
+
+/// Finding 11 (scenario, edit mode, on the merged curved-road code after 587 977
+/// executions): a segment at 1.4e238 m/s gave an infinite reference acceleration (`-inf`
+/// in the log's alpha column at t = 0). Fixed: `reference::MAX_SEGMENT_SPEED = 150 m/s`,
+/// an error naming `reference.segments`.
+#[test]
+fn segment_speeds_beyond_the_cap_are_a_named_error() {
+    let text = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("tests/data/fuzz/scenario/segment_speed_1e238.toml"),
+    )
+    .expect("readable");
+    let sc = mptrack_sim::scenario::Scenario::from_toml_str(&text).expect("valid fields");
+    let e = sc
+        .segment_reference()
+        .expect("segments")
+        .expect_err("capped");
+    assert!(e.to_string().contains("reference.segments[0]"), "{e}");
+    assert!(e.to_string().contains("150 m/s"), "{e}");
+    fuzz_props::check_scenario_text(&text);
+}

@@ -21,6 +21,10 @@ pub const MAX_EXTENSION_ROWS: usize = 1_000_000;
 /// Most rows of a reference (100 MB of states).
 pub const MAX_ROWS: usize = 2_000_000;
 
+/// Largest `|speed|` of a reference segment [m/s] (540 km/h, the road's cap). Found by
+/// fuzzing: a segment at 1e238 m/s gave an infinite reference acceleration and a NaN log.
+pub const MAX_SEGMENT_SPEED: f64 = 150.0;
+
 /// A reference trajectory.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Reference {
@@ -180,11 +184,12 @@ impl Reference {
             let ok = sg.duration.is_finite()
                 && sg.duration > 0.0
                 && sg.speed.is_finite()
+                && sg.speed.abs() <= MAX_SEGMENT_SPEED
                 && sg.steer.is_finite()
                 && sg.steer.abs() < std::f64::consts::FRAC_PI_2;
             if !ok {
                 return Err(Error::reference(format!(
-                    "reference.segments[{i}]: duration must be > 0, speed finite, |steer| < pi/2 (got {sg:?})"
+                    "reference.segments[{i}]: duration must be > 0, |speed| <= {MAX_SEGMENT_SPEED} m/s, |steer| < pi/2 (got {sg:?})"
                 )));
             }
         }
