@@ -343,9 +343,19 @@ fn single_track_parameters_that_destabilise_the_plant_are_named_errors() {
 /// `reference::MAX_ROWS` before anything is allocated, a named error.
 #[test]
 fn segment_references_beyond_the_row_cap_are_a_named_error() {
+    segment_reference_is_refused(
+        "segment_duration_1e300.toml",
+        &["reference.segments", "rows"],
+    );
+}
+
+/// The scenario `tests/data/fuzz/scenario/FILE` parses, its segment reference is refused
+/// with a message holding every one of `needles`, and the fuzz property holds on it.
+fn segment_reference_is_refused(file: &str, needles: &[&str]) {
     let text = std::fs::read_to_string(
         Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("tests/data/fuzz/scenario/segment_duration_1e300.toml"),
+            .join("tests/data/fuzz/scenario")
+            .join(file),
     )
     .expect("readable");
     let sc = mptrack_sim::scenario::Scenario::from_toml_str(&text).expect("valid fields");
@@ -353,8 +363,9 @@ fn segment_references_beyond_the_row_cap_are_a_named_error() {
         .segment_reference()
         .expect("segments")
         .expect_err("capped");
-    assert!(e.to_string().contains("reference.segments"), "{e}");
-    assert!(e.to_string().contains("rows"), "{e}");
+    for needle in needles {
+        assert!(e.to_string().contains(needle), "{e}");
+    }
     fuzz_props::check_scenario_text(&text);
 }
 
@@ -364,17 +375,8 @@ fn segment_references_beyond_the_row_cap_are_a_named_error() {
 /// an error naming `reference.segments`.
 #[test]
 fn segment_speeds_beyond_the_cap_are_a_named_error() {
-    let text = std::fs::read_to_string(
-        Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("tests/data/fuzz/scenario/segment_speed_1e238.toml"),
-    )
-    .expect("readable");
-    let sc = mptrack_sim::scenario::Scenario::from_toml_str(&text).expect("valid fields");
-    let e = sc
-        .segment_reference()
-        .expect("segments")
-        .expect_err("capped");
-    assert!(e.to_string().contains("reference.segments[0]"), "{e}");
-    assert!(e.to_string().contains("150 m/s"), "{e}");
-    fuzz_props::check_scenario_text(&text);
+    segment_reference_is_refused(
+        "segment_speed_1e238.toml",
+        &["reference.segments[0]", "150 m/s"],
+    );
 }
