@@ -19,6 +19,7 @@ pub mod clarabel;
 pub mod condense;
 pub mod gi;
 mod kernels;
+pub mod riccati;
 
 use std::time::Duration;
 
