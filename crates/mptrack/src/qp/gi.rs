@@ -353,6 +353,46 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
     (((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7]))) + tail
 }
 
+/// The dense Cholesky factor `P = L L'` with the two triangular solves of the solver, for
+/// callers that need `P^{-1} b` outside a solve (benchmarks, `qp::riccati` comparisons).
+///
+/// # Memory
+/// [`DenseCholesky::new`] allocates; `factor` and `solve_in_place` allocate nothing.
+#[derive(Debug, Clone, Default)]
+pub struct DenseCholesky {
+    /// `L` (lower triangle), n×n.
+    l: DMatrix<f64>,
+    /// `1 / L[i, i]`, n.
+    inv_diag: Vec<f64>,
+}
+
+impl DenseCholesky {
+    /// Storage for an n×n factor.
+    pub fn new(n: usize) -> Self {
+        Self {
+            l: DMatrix::zeros(n, n),
+            inv_diag: vec![0.0; n],
+        }
+    }
+
+    /// Factorises `p` (n×n, lower triangle read) with the solver's pivot tolerance.
+    pub fn factor(&mut self, p: &DMatrix<f64>) -> Result<(), NotPositiveDefinite> {
+        self.l.copy_from(p);
+        cholesky_in_place(&mut self.l, CHOL_REL_TOL)?;
+        for (i, d) in self.inv_diag.iter_mut().enumerate() {
+            *d = 1.0 / self.l[(i, i)];
+        }
+        Ok(())
+    }
+
+    /// `b <- P^{-1} b` for `b` zero before index `start` (a unit vector `e_start`, say):
+    /// the forward solve skips those rows.
+    pub fn solve_in_place(&self, b: &mut [f64], start: usize) {
+        forward_solve(&self.l, &self.inv_diag, b, start);
+        backward_solve(&self.l, &self.inv_diag, b);
+    }
+}
+
 impl GoldfarbIdnani {
     /// A solver for `n` variables and `m` rows with default settings.
     pub fn new(n: usize, m: usize) -> Self {
