@@ -158,11 +158,12 @@ pub const SCALING_HORIZONS: [usize; 4] = [25, 50, 100, 200];
 pub const SCALING_ORDERS: [usize; 4] = [0, 1, 2, 3];
 
 /// Cold build+solve of the paper test with horizon `N` and `M` difference weights
-/// `[1, 1]` (the paper's `R_1`), our solver: median over `solves` calls \[us\]. The
+/// `[1, 1]` (the paper's `R_1`), backend `kind`: median over `solves` calls \[us\]. The
 /// reference is held at its end speed and heading past its last sample.
-fn measure_scaling(horizon: usize, order: usize, solves: usize) -> Result<f64> {
+fn measure_scaling(kind: SolverKind, horizon: usize, order: usize, solves: usize) -> Result<f64> {
     let sc = Scenario::paper_trajectory_optimization();
     let mut settings = sc.optimizer.clone();
+    settings.solver = kind;
     settings.horizon = horizon;
     settings.difference_weights = vec![[1.0, 1.0]; order];
     let reference = sc.segment_reference().expect("paper test has segments")?;
@@ -196,7 +197,9 @@ fn measure_scaling(horizon: usize, order: usize, solves: usize) -> Result<f64> {
 pub fn run(solves: usize, as_json: bool) -> Result<()> {
     let solves = solves.max(1);
     let mut cases = Vec::new();
-    for kind in [SolverKind::Own, SolverKind::Clarabel] {
+    // `riccati` last: `ratio_to_other` of own and clarabel stays the ratio between them,
+    // and riccati's is its ratio to own.
+    for kind in [SolverKind::Own, SolverKind::Clarabel, SolverKind::Riccati] {
         for warm in [false, true] {
             if !as_json {
                 let start = if warm { "warm" } else { "cold" };
@@ -218,7 +221,9 @@ pub fn run(solves: usize, as_json: bool) -> Result<()> {
         for &order in &SCALING_ORDERS {
             // Fewer calls for the long horizons: the factorisation grows as N^3.
             let calls = (solves * 2500 / (horizon * horizon)).clamp(5, solves);
-            scaling.push((horizon, order, measure_scaling(horizon, order, calls)?));
+            let own = measure_scaling(SolverKind::Own, horizon, order, calls)?;
+            let ric = measure_scaling(SolverKind::Riccati, horizon, order, calls)?;
+            scaling.push((horizon, order, own, ric));
         }
     }
     let other = |c: &Case| {
@@ -242,8 +247,8 @@ pub fn run(solves: usize, as_json: bool) -> Result<()> {
             "tvlqr_pass": tvlqr,
             "control_step": {"feedback_only": step_plain, "with_optimization": step_replan},
             "closed_loop": closed_loop,
-            "scaling": scaling.iter().map(|&(h, o, t)| json!({"horizon": h, "order": o,
-                "median_us": t})).collect::<Vec<_>>(),
+            "scaling": scaling.iter().map(|&(h, o, t, r)| json!({"horizon": h, "order": o,
+                "median_us": t, "riccati_median_us": r})).collect::<Vec<_>>(),
         });
         println!("{}", serde_json::to_string_pretty(&doc)?);
         return Ok(());
@@ -263,7 +268,10 @@ pub fn run(solves: usize, as_json: bool) -> Result<()> {
             other(c)
         );
     }
-    println!("(Clarabel has no warm start: its 'warm' rows repeat the cold solve.)");
+    println!(
+        "(Clarabel has no warm start: its 'warm' rows repeat the cold solve; riccati's ratio \
+         is to own.)"
+    );
     let f = |v: &serde_json::Value, k: &str| v[k].as_f64().unwrap_or(f64::NAN);
     println!();
     println!(
@@ -309,19 +317,21 @@ pub fn run(solves: usize, as_json: bool) -> Result<()> {
         f(&closed_loop, "qp_p99_us"),
         f(&closed_loop, "lqr_median_us")
     );
-    println!();
-    println!("scaling: cold build+solve median [us] of the paper test, our solver");
-    print!("{:<8}", "N \\ M");
-    for o in SCALING_ORDERS {
-        print!(" {o:>10}");
-    }
-    println!();
-    for h in SCALING_HORIZONS {
-        print!("{h:<8}");
-        for &(_, _, t) in scaling.iter().filter(|c| c.0 == h) {
-            print!(" {t:>10.1}");
+    for (title, riccati) in [("our solver (own)", false), ("riccati", true)] {
+        println!();
+        println!("scaling: cold build+solve median [us] of the paper test, {title}");
+        print!("{:<8}", "N \\ M");
+        for o in SCALING_ORDERS {
+            print!(" {o:>10}");
         }
         println!();
+        for h in SCALING_HORIZONS {
+            print!("{h:<8}");
+            for &(_, _, t, r) in scaling.iter().filter(|c| c.0 == h) {
+                print!(" {:>10.1}", if riccati { r } else { t });
+            }
+            println!();
+        }
     }
     Ok(())
 }

@@ -142,6 +142,8 @@ enum SolverArg {
     Own,
     /// Clarabel's interior-point solver.
     Clarabel,
+    /// Our dual active-set solver on the Riccati factorisation of the stages (P not formed).
+    Riccati,
 }
 
 impl From<SolverArg> for SolverKind {
@@ -149,6 +151,7 @@ impl From<SolverArg> for SolverKind {
         match s {
             SolverArg::Own => SolverKind::Own,
             SolverArg::Clarabel => SolverKind::Clarabel,
+            SolverArg::Riccati => SolverKind::Riccati,
         }
     }
 }

@@ -56,6 +56,10 @@ pub fn run(ls: &LoadedScenario, o: &OptimizeOptions) -> Result<()> {
     let info = opt.solve(reference, t0, &x0, &u_prev)?;
     let build_solve = start.elapsed();
     io::ensure_dir(&o.out)?;
+    // `riccati` does not form P while solving: form it for the dump.
+    if o.dump_qp {
+        opt.form_hessian();
+    }
     let qp = opt.qp();
     let x = opt.solution();
     let summary = json!({

@@ -121,6 +121,72 @@ fn scenario_file_equals_builtin_and_clarabel_agrees() {
     assert!(diff / scale < 1e-6, "{diff}");
 }
 
+/// `optimizer.solver = "riccati"` in a scenario file (and `--solver riccati`): the same
+/// U* as our dense solver to the solver-invariance tolerance, and `--dump-qp` writes the
+/// same dense P although the backend never formed it while solving.
+#[test]
+fn riccati_backend_from_toml_and_cli_agrees_and_dumps_p() {
+    let dir = tempfile::tempdir().unwrap();
+    let scen = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../scenarios/paper_trajectory_optimization.toml");
+    let text = fs::read_to_string(&scen).unwrap();
+    let line = text
+        .lines()
+        .find(|l| l.starts_with("solver = "))
+        .expect("the paper scenario names its solver");
+    let riccati = text.replace(line, "solver = \"riccati\"");
+    let path = dir.path().join("riccati.toml");
+    fs::write(&path, riccati).unwrap();
+    let a = mptrack(&["optimize", "--out", "own", "--dump-qp"], dir.path());
+    let b = mptrack(
+        &[
+            "optimize",
+            path.to_str().unwrap(),
+            "--out",
+            "toml",
+            "--dump-qp",
+        ],
+        dir.path(),
+    );
+    let c = mptrack(
+        &["optimize", "--out", "cli", "--solver", "riccati"],
+        dir.path(),
+    );
+    for o in [&a, &b, &c] {
+        assert!(o.status.success(), "{}", stderr(o));
+    }
+    let json = |f: &str| -> serde_json::Value {
+        serde_json::from_str(&fs::read_to_string(dir.path().join(f)).unwrap()).unwrap()
+    };
+    assert_eq!(json("toml/summary.json")["solver"], "riccati");
+    assert_eq!(json("cli/summary.json")["solver"], "riccati");
+    // The dense P is formed by the same condensing code for the dump: identical.
+    assert_eq!(json("own/qp.json")["P"], json("toml/qp.json")["P"]);
+    let read = |d: &str| -> Vec<f64> {
+        fs::read_to_string(dir.path().join(d).join("feedforward.csv"))
+            .unwrap()
+            .lines()
+            .skip(1)
+            .flat_map(|l| {
+                l.split(',')
+                    .skip(1)
+                    .map(|v| v.parse::<f64>().unwrap())
+                    .collect::<Vec<_>>()
+            })
+            .collect()
+    };
+    let own = read("own");
+    let scale = 1.0 + own.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    for d in ["toml", "cli"] {
+        // The solver-invariance tolerance: 1e-6 relative in U*.
+        let diff = read(d)
+            .iter()
+            .zip(&own)
+            .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()));
+        assert!(diff / scale < 1e-6, "{d}: {diff}");
+    }
+}
+
 #[test]
 fn model_check_writes_51_rows_of_three_trajectories() {
     let dir = tempfile::tempdir().unwrap();

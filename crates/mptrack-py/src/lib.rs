@@ -46,7 +46,7 @@ fn solver_kind(solver: Option<&str>) -> PyResult<Option<SolverKind>> {
         .map(Some)
         .map_err(|_| {
             value_error(format!(
-                "solver: must be \"own\" or \"clarabel\", got {name:?}"
+                "solver: must be \"own\", \"clarabel\" or \"riccati\", got {name:?}"
             ))
         })
 }

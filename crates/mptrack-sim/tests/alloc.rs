@@ -112,15 +112,15 @@ fn paper(edit: impl FnOnce(&mut OptimizerSettings)) -> (Scenario, Reference, Sta
 }
 
 /// A named change to the paper's optimizer settings.
-type Variant = (&'static str, Box<dyn Fn(&mut OptimizerSettings)>);
+type Variant = (String, Box<dyn Fn(&mut OptimizerSettings)>);
 
 /// The settings variants checked: they exercise bounds only, state rows, rate rows, the
 /// affine Jacobian stages and a higher difference order.
 fn variants() -> Vec<Variant> {
     vec![
-        ("paper", Box::new(|_: &mut OptimizerSettings| {})),
+        ("paper".into(), Box::new(|_: &mut OptimizerSettings| {})),
         (
-            "y <= 3",
+            "y <= 3".into(),
             Box::new(|s: &mut OptimizerSettings| {
                 let mut g = [0.0; NX];
                 g[idx::Y] = 1.0;
@@ -133,21 +133,52 @@ fn variants() -> Vec<Variant> {
             }),
         ),
         (
-            "rate limits",
+            "rate limits".into(),
             Box::new(|s: &mut OptimizerSettings| {
                 s.steer_rate_limits = Some([-0.2, 0.2]);
                 s.accel_rate_limits = Some([-3.0, 3.0]);
             }),
         ),
         (
-            "jacobian",
+            "jacobian".into(),
             Box::new(|s: &mut OptimizerSettings| s.linearization = Linearization::Jacobian),
         ),
         (
-            "M = 3",
+            "M = 3".into(),
             Box::new(|s: &mut OptimizerSettings| s.difference_weights = vec![[1.0, 1.0]; 3]),
         ),
     ]
+}
+
+/// [`variants`] on the Riccati backend (`optimizer.solver = "riccati"`), plus a soft row
+/// (the slack block after U).
+fn optimizer_variants() -> Vec<Variant> {
+    let mut out = variants();
+    for (name, edit) in variants() {
+        let riccati: Variant = (
+            format!("riccati, {name}"),
+            Box::new(move |s: &mut OptimizerSettings| {
+                edit(s);
+                s.solver = SolverKind::Riccati;
+            }),
+        );
+        out.push(riccati);
+    }
+    out.push((
+        "riccati, soft y <= 3".into(),
+        Box::new(|s: &mut OptimizerSettings| {
+            let mut g = [0.0; NX];
+            g[idx::Y] = 1.0;
+            s.state_constraints = vec![StateConstraint {
+                g,
+                h: 3.0,
+                soft: true,
+                weight: None,
+            }];
+            s.solver = SolverKind::Riccati;
+        }),
+    ));
+    out
 }
 
 /// The counter itself: a zero from the tests below means something only if it sees
@@ -205,7 +236,7 @@ fn goldfarb_idnani_solve_allocates_nothing() {
 
 #[test]
 fn optimizer_build_and_steady_state_solves_allocate_nothing() {
-    for (name, edit) in variants() {
+    for (name, edit) in optimizer_variants() {
         let (sc, reference, x0, u_prev) = paper(edit);
         let mut opt = TrajectoryOptimizer::new(sc.optimizer.clone(), sc.vehicle).unwrap();
         let (n_build, r) = allocations(|| opt.build(&reference, 0.0, &x0, &u_prev));
@@ -244,7 +275,7 @@ fn optimizer_build_and_steady_state_solves_allocate_nothing() {
 #[test]
 fn optimizer_first_solve_allocates_nothing() {
     let mut counts = Vec::new();
-    for (name, edit) in variants() {
+    for (name, edit) in optimizer_variants() {
         let (sc, reference, x0, u_prev) = paper(edit);
         let mut opt = TrajectoryOptimizer::new(sc.optimizer.clone(), sc.vehicle).unwrap();
         let (n, r) = allocations(|| opt.solve(&reference, 0.0, &x0, &u_prev));
@@ -280,8 +311,19 @@ fn clarabel_allocations_are_reported() {
 /// setup, over the whole evasive lane change.
 #[test]
 fn control_step_allocates_nothing() {
+    control_step_allocates_nothing_with(SolverKind::Own);
+}
+
+/// [`control_step_allocates_nothing`] with the Riccati backend in the optimizer.
+#[test]
+fn control_step_allocates_nothing_with_riccati() {
+    control_step_allocates_nothing_with(SolverKind::Riccati);
+}
+
+fn control_step_allocates_nothing_with(solver: SolverKind) {
     use mptrack::control::Controller;
-    let sc = Scenario::evasive_lane_change();
+    let mut sc = Scenario::evasive_lane_change();
+    sc.optimizer.solver = solver;
     let plan = sc.plan().unwrap().unwrap();
     let mut cl =
         mptrack_sim::sim::ClosedLoop::new(&sc.closed_loop_settings(), &plan.reference).unwrap();

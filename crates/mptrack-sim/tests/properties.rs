@@ -729,6 +729,28 @@ fn check_paper_variant(v: Variant) -> PaperReport {
     let dj = (own.objective() - cl.objective()).abs() / (1.0 + cl.objective().abs());
     assert!(dx <= AGREE_TOL, "{v:?}: U* disagreement {dx:e}");
     assert!(dj <= AGREE_TOL, "{v:?}: J disagreement {dj:e}");
+    // The Riccati backend (same active-set method, structured Hessian), cold and warm.
+    let mut ric = optimizer(&ps, SolverKind::Riccati);
+    for start in ["cold", "warm"] {
+        let ir = ric.solve(&ps.reference, 0.0, &ps.x0, &ps.u_prev).unwrap();
+        assert_eq!(ir.status, SolveStatus::Solved, "{v:?} riccati {start}");
+        assert!(
+            ir.kkt.max() <= KKT_TOL,
+            "{v:?} riccati {start}: {:?}",
+            ir.kkt
+        );
+        let dr = rel_diff(ric.solution(), &u_own);
+        let dc = rel_diff(ric.solution(), &u_cl);
+        assert!(
+            dr <= AGREE_TOL && dc <= AGREE_TOL,
+            "{v:?} riccati {start}: {dr:e} {dc:e}"
+        );
+        let dj = (ric.objective() - own.objective()).abs() / (1.0 + own.objective().abs());
+        assert!(
+            dj <= AGREE_TOL,
+            "{v:?} riccati {start}: J disagreement {dj:e}"
+        );
+    }
 
     // J reported by the optimizer equals eq. 8 evaluated on its own nominal.
     let s = own.settings().clone();
@@ -1042,6 +1064,122 @@ proptest! {
         let x = State::new(s + 1.0, y - 1.0, 0.0, 0.01, v + 1.0, alpha);
         prop_assert!((paper.step(&x, &u) - jac.step(&x, &u)).amax()
             <= ARITH_TOL * (1.0 + x.amax()));
+    }
+}
+
+/// A trajectory optimization around the paper test: another initial state, weights,
+/// difference order, horizon, rate limits and a lateral row (hard or soft).
+#[derive(Debug, Clone)]
+struct TrajectoryCase {
+    dy: f64,
+    dtheta: f64,
+    dv: f64,
+    q_scale: f64,
+    r0: [f64; NU],
+    order: usize,
+    horizon: usize,
+    rate: bool,
+    lateral: Option<(f64, bool)>,
+}
+
+fn trajectory_case() -> impl Strategy<Value = TrajectoryCase> {
+    (
+        (-1.0..1.0f64, -0.05..0.05f64, -2.0..2.0f64),
+        (0.1..10.0f64, 0.01..1.0f64, 0.01..1.0f64),
+        (0usize..=3, 2usize..=50, any::<bool>()),
+        proptest::option::of((2.0..4.0f64, any::<bool>())),
+    )
+        .prop_map(
+            |((dy, dtheta, dv), (q_scale, r0a, r0b), (order, horizon, rate), lateral)| {
+                TrajectoryCase {
+                    dy,
+                    dtheta,
+                    dv,
+                    q_scale,
+                    r0: [r0a, r0b],
+                    order,
+                    horizon,
+                    rate,
+                    lateral,
+                }
+            },
+        )
+}
+
+/// [`config`] with a quarter of the cases: each case is three optimizations of up to 100
+/// variables (one of them Clarabel's).
+fn trajectory_config() -> ProptestConfig {
+    let mut c = config();
+    if std::env::var_os("PROPTEST_CASES").is_none() {
+        c.cases = CASES / 4;
+    }
+    c
+}
+
+fn trajectory_setup(c: &TrajectoryCase) -> PaperSetup {
+    let mut ps = paper_setup(Variant::Paper);
+    let o = &mut ps.scenario.optimizer;
+    o.state_weight = o.state_weight.map(|w| w * c.q_scale);
+    o.input_weight = c.r0;
+    o.difference_weights = vec![[1.0, 1.0]; c.order];
+    o.horizon = c.horizon;
+    if c.rate {
+        o.steer_rate_limits = Some([-0.2, 0.2]);
+        o.accel_rate_limits = Some([-20.0, 20.0]);
+    }
+    if let Some((h, soft)) = c.lateral {
+        let mut g = [0.0; NX];
+        g[idx::Y] = 1.0;
+        o.state_constraints = vec![StateConstraint {
+            g,
+            h,
+            soft,
+            weight: None,
+        }];
+    }
+    ps.x0[idx::Y] += c.dy;
+    ps.x0[idx::THETA] += c.dtheta;
+    ps.x0[idx::V] += c.dv;
+    ps
+}
+
+proptest! {
+    #![proptest_config(trajectory_config())]
+
+    /// The Riccati backend (the active-set method on the structured Hessian) meets the KKT
+    /// conditions and agrees with our dense solver and with Clarabel on trajectory
+    /// optimizations, cold and warm, with hard and soft rows.
+    #[test]
+    fn riccati_backend_agrees_with_own_and_clarabel(c in trajectory_case()) {
+        let ps = trajectory_setup(&c);
+        let mut own = optimizer(&ps, SolverKind::Own);
+        let mut cl = optimizer(&ps, SolverKind::Clarabel);
+        let mut ric = optimizer(&ps, SolverKind::Riccati);
+        let io = own.solve(&ps.reference, 0.0, &ps.x0, &ps.u_prev).unwrap();
+        let ic = cl.solve(&ps.reference, 0.0, &ps.x0, &ps.u_prev).unwrap();
+        for start in ["cold", "warm"] {
+            let ir = ric.solve(&ps.reference, 0.0, &ps.x0, &ps.u_prev).unwrap();
+            prop_assert_eq!(ir.status, io.status, "{} {:?}", start, c);
+            if io.status != SolveStatus::Solved {
+                continue;
+            }
+            prop_assert!(ir.kkt.max() <= KKT_TOL, "{} {:?}: {:?}", start, c, ir.kkt);
+            let dr = rel_diff(ric.solution(), own.solution());
+            prop_assert!(dr <= AGREE_TOL, "{} {:?}: vs own {:e}", start, c, dr);
+            let dj = (ric.objective() - own.objective()).abs() / (1.0 + own.objective().abs());
+            prop_assert!(dj <= AGREE_TOL, "{} {:?}: J vs own {:e}", start, c, dj);
+            // Clarabel misses weakly active sides by up to ~1e-5 (see AGREE_TOL and
+            // `regression_clarabel_inaccurate_with_weakly_active_bound`), for both of our
+            // backends alike: the Riccati one must be as close to it as the dense one.
+            if ic.status == SolveStatus::Solved {
+                let dc = rel_diff(ric.solution(), cl.solution());
+                let d_own = rel_diff(own.solution(), cl.solution());
+                prop_assert!(
+                    dc <= AGREE_TOL.max(d_own + AGREE_TOL),
+                    "{} {:?}: vs clarabel {:e} (own vs clarabel {:e})", start, c, dc, d_own
+                );
+            }
+        }
     }
 }
 

@@ -19,9 +19,15 @@
 //! (Proposition 1) gives the feedforward `U_ff*` and the nominal trajectory
 //! `tau = A_bar x(t) + B_bar U_ff*`.
 //!
+//! With `solver = "riccati"` the condensing skips the Hessian `P = 2H`: the stages are
+//! factorised instead ([`crate::qp::riccati`]) and the same active-set method runs on that
+//! factorisation. `P` is then formed only on demand ([`TrajectoryOptimizer::form_hessian`],
+//! which [`TrajectoryOptimizer::check_strict_convexity`] calls; read
+//! [`TrajectoryOptimizer::qp`]`().p` only after it).
+//!
 //! # Memory
 //! [`TrajectoryOptimizer::new`] allocates; [`TrajectoryOptimizer::solve`] allocates nothing
-//! with our solver (Clarabel allocates inside its own solve).
+//! with our solvers (Clarabel allocates inside its own solve).
 
 use nalgebra::SVector;
 use serde::{Deserialize, Serialize};
@@ -35,7 +41,8 @@ use crate::model::{
 };
 use crate::path::Path;
 use crate::qp::condense::{CondenseSpec, Condenser, StateRow};
-use crate::qp::gi::check_positive_definite;
+use crate::qp::gi::{GiSettings, GoldfarbIdnani, check_positive_definite};
+use crate::qp::riccati::RiccatiHessian;
 use crate::qp::{ActiveSet, DenseQp, QpSolver, SolveInfo, SolveStatus, SolverKind};
 use crate::reference::Reference;
 
@@ -123,7 +130,8 @@ pub struct OptimizerSettings {
     pub soft_weight: f64,
     /// Quadratic weight of the slacks, keeping the QP strictly convex. Default 1.0.
     pub soft_quadratic: f64,
-    /// QP backend, `"own"` or `"clarabel"`. Default `"own"`.
+    /// QP backend, `"own"`, `"clarabel"` or `"riccati"` (our active-set method on the
+    /// Riccati factorisation of the stages, `P` not formed). Default `"own"`.
     pub solver: SolverKind,
 }
 
@@ -357,10 +365,62 @@ impl WorkingFrame {
 /// The QP with slacks on the soft state rows (see [`StateConstraint::soft`]):
 /// `[U; S]`, `S = [s_r(1..N)]` per soft row `r`, `min 1/2 [U;S]' diag(P, 2 rho I) [U;S] +
 /// q'U + w'S` subject to the hard QP's rows with `- s` added to the soft ones, `S >= 0`.
+/// A QP backend: any [`QpSolver`] on the dense QP, or ours on the Riccati factorisation
+/// of the stages (which the optimizer factorises before each solve).
+enum Backend {
+    Dense(Box<dyn QpSolver>),
+    Riccati(Box<GoldfarbIdnani<RiccatiHessian<NX, NU>>>),
+}
+
+impl Backend {
+    /// `kind` for `n` variables (`NU N` and `tail` slacks of Hessian `tail_diag`) and `m`
+    /// rows.
+    fn new(
+        kind: SolverKind,
+        spec: &CondenseSpec<NX, NU>,
+        tail: usize,
+        tail_diag: f64,
+        m: usize,
+    ) -> Self {
+        match kind {
+            SolverKind::Riccati => {
+                let h = RiccatiHessian::with_tail(spec, tail, tail_diag);
+                Backend::Riccati(Box::new(GoldfarbIdnani::with_hessian(
+                    h,
+                    m,
+                    GiSettings::default(),
+                )))
+            }
+            _ => Backend::Dense(kind.build(spec.n() + tail, m)),
+        }
+    }
+
+    fn get(&self) -> &dyn QpSolver {
+        match self {
+            Backend::Dense(s) => s.as_ref(),
+            Backend::Riccati(s) => s.as_ref(),
+        }
+    }
+
+    fn get_mut(&mut self) -> &mut dyn QpSolver {
+        match self {
+            Backend::Dense(s) => s.as_mut(),
+            Backend::Riccati(s) => s.as_mut(),
+        }
+    }
+
+    fn riccati_mut(&mut self) -> Option<&mut RiccatiHessian<NX, NU>> {
+        match self {
+            Backend::Dense(_) => None,
+            Backend::Riccati(s) => Some(s.hessian_mut()),
+        }
+    }
+}
+
 struct SoftLayer {
     /// The augmented problem, `n + S` variables.
     qp: DenseQp,
-    solver: Box<dyn QpSolver>,
+    solver: Backend,
     /// `(row of the hard QP, its slack's index in [U; S])`.
     rows: Vec<(usize, usize)>,
 }
@@ -371,7 +431,14 @@ pub struct TrajectoryOptimizer {
     model: KinematicModel,
     condenser: Condenser<NX, NU>,
     qp: DenseQp,
-    solver: Box<dyn QpSolver>,
+    solver: Backend,
+    /// Whether `qp.p` holds the Hessian of the last build (always, except with `riccati`
+    /// before [`TrajectoryOptimizer::form_hessian`]).
+    hessian_formed: bool,
+    /// `1/2 U'P U + q'U` of the last solve with `riccati` (from the structured product),
+    /// and the scratch `P [U; S]` for it, n + S.
+    riccati_objective: f64,
+    px: Vec<f64>,
     /// The slack layer when some state rows are soft.
     soft: Option<SoftLayer>,
     /// Stage matrices `A(t+k)`, `B(t+k)`, affine terms `c(t+k)`, `k = 0..N-1`.
@@ -395,7 +462,7 @@ impl std::fmt::Debug for TrajectoryOptimizer {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("TrajectoryOptimizer")
             .field("settings", &self.settings)
-            .field("solver", &self.solver.name())
+            .field("solver", &self.solver.get().name())
             .finish_non_exhaustive()
     }
 }
@@ -445,9 +512,13 @@ impl TrajectoryOptimizer {
                 })
                 .collect(),
         };
-        let condenser = Condenser::new(spec);
+        let riccati = settings.solver == SolverKind::Riccati;
+        let mut condenser = Condenser::new(spec);
+        condenser.set_form_hessian(!riccati);
         let qp = condenser.new_qp();
-        let solver = settings.solver.build(qp.n(), qp.m());
+        let soft_count = settings.soft_rows().len() * nn;
+        // With soft rows only the slack layer is solved: the hard backend stays unfactored.
+        let solver = Backend::new(settings.solver, condenser.spec(), 0, 1.0, qp.m());
         let soft = {
             let soft_rows = settings.soft_rows();
             if soft_rows.is_empty() {
@@ -473,7 +544,13 @@ impl TrajectoryOptimizer {
                         aug.lb[slack] = 0.0;
                     }
                 }
-                let solver = settings.solver.build(total, qp.m());
+                let solver = Backend::new(
+                    settings.solver,
+                    condenser.spec(),
+                    soft_count,
+                    2.0 * settings.soft_quadratic,
+                    qp.m(),
+                );
                 Some(SoftLayer {
                     qp: aug,
                     solver,
@@ -500,6 +577,9 @@ impl TrajectoryOptimizer {
             },
             last_t: None,
             last_info: SolveInfo::default(),
+            hessian_formed: !riccati,
+            riccati_objective: 0.0,
+            px: vec![0.0; qp.n() + soft_count],
             settings,
             condenser,
             qp,
@@ -520,7 +600,7 @@ impl TrajectoryOptimizer {
 
     /// Name of the QP backend.
     pub fn solver_name(&self) -> &'static str {
-        self.solver.name()
+        self.solver.get().name()
     }
 
     /// Forgets the warm start.
@@ -592,6 +672,16 @@ impl TrajectoryOptimizer {
             u_prev,
             &mut self.qp,
         );
+        self.hessian_formed = self.condenser.forms_hessian();
+        // `riccati`: factorise the stages for the backend that will solve (a failure is
+        // reported by its solve as `NumericalError`, like a failed dense Cholesky).
+        let backend = match self.soft.as_mut() {
+            Some(soft) => &mut soft.solver,
+            None => &mut self.solver,
+        };
+        if let Some(h) = backend.riccati_mut() {
+            let _ = h.factor(&self.a, &self.b);
+        }
         self.nominal[0] = *x0;
         Ok(())
     }
@@ -626,7 +716,9 @@ impl TrajectoryOptimizer {
         if let Some(soft) = self.soft.as_mut() {
             // The hard QP, plus the slacks (cold: the slack layer has no warm start).
             let n = self.qp.n();
-            soft.qp.p.view_mut((0, 0), (n, n)).copy_from(&self.qp.p);
+            if self.hessian_formed {
+                soft.qp.p.view_mut((0, 0), (n, n)).copy_from(&self.qp.p);
+            }
             soft.qp.q.rows_mut(0, n).copy_from(&self.qp.q);
             soft.qp.lb.rows_mut(0, n).copy_from(&self.qp.lb);
             soft.qp.ub.rows_mut(0, n).copy_from(&self.qp.ub);
@@ -639,9 +731,12 @@ impl TrajectoryOptimizer {
             for &(row, slack) in &soft.rows {
                 soft.qp.a[(row, slack)] = -1.0;
             }
-            let info = soft.solver.solve(&soft.qp, None);
+            let info = soft.solver.get_mut().solve(&soft.qp, None);
             self.last_info = info;
-            let x = &soft.solver.x()[..n];
+            if let Backend::Riccati(s) = &mut soft.solver {
+                self.riccati_objective = riccati_objective(s, &self.qp, &mut self.px);
+            }
+            let x = &soft.solver.get().x()[..n];
             for k in 0..self.settings.horizon {
                 self.feedforward[k] = Input::new(x[NU * k], x[NU * k + 1]);
             }
@@ -661,15 +756,18 @@ impl TrajectoryOptimizer {
             self.last_t = None;
             return Ok(info);
         }
-        let info = self.solver.solve(&self.qp, warm);
+        let info = self.solver.get_mut().solve(&self.qp, warm);
         self.last_info = info;
-        let x = self.solver.x();
+        if let Backend::Riccati(s) = &mut self.solver {
+            self.riccati_objective = riccati_objective(s, &self.qp, &mut self.px);
+        }
+        let x = self.solver.get().x();
         for k in 0..self.settings.horizon {
             self.feedforward[k] = Input::new(x[NU * k], x[NU * k + 1]);
         }
         Condenser::<NX, NU>::simulate(&self.a, &self.b, &self.c, x0, x, &mut self.nominal);
         if info.status == SolveStatus::Solved {
-            self.solver.active_set(&mut self.warm);
+            self.solver.get().active_set(&mut self.warm);
             self.last_t = Some(t);
         } else {
             self.last_t = None;
@@ -705,7 +803,7 @@ impl TrajectoryOptimizer {
         match &self.soft {
             None => 0.0,
             Some(s) => {
-                let x = s.solver.x();
+                let x = s.solver.get().x();
                 s.rows.iter().map(|&(_, j)| x[j]).fold(0.0, f64::max)
             }
         }
@@ -742,9 +840,27 @@ impl TrajectoryOptimizer {
         }
     }
 
+    /// Forms the dense Hessian `P` of the last build in [`TrajectoryOptimizer::qp`] if the
+    /// backend did not (`riccati`: `O(N^2)`, allocates nothing); a no-op otherwise.
+    pub fn form_hessian(&mut self) {
+        if !self.hessian_formed {
+            self.condenser
+                .hessian_into(&self.a, &self.b, &mut self.qp.p);
+            self.hessian_formed = true;
+        }
+    }
+
+    /// Whether [`TrajectoryOptimizer::qp`]`().p` is the Hessian of the last build (see
+    /// [`TrajectoryOptimizer::form_hessian`]).
+    pub fn hessian_formed(&self) -> bool {
+        self.hessian_formed
+    }
+
     /// Checks that the Hessian of the last built QP is positive definite (strict
-    /// convexity, Proposition 1). The error names the weights to change.
-    pub fn check_strict_convexity(&self) -> Result<(), Error> {
+    /// convexity, Proposition 1), on the dense `P` (formed first with `riccati`). The
+    /// error names the weights to change.
+    pub fn check_strict_convexity(&mut self) -> Result<(), Error> {
+        self.form_hessian();
         check_positive_definite(&self.qp.p).map_err(|e| {
             let nu = e.pivot % NU;
             let k = e.pivot / NU;
@@ -772,7 +888,9 @@ impl TrajectoryOptimizer {
         })
     }
 
-    /// The QP of the last build (`P = 2H`, `q = 2F`).
+    /// The QP of the last build (`P = 2H`, `q = 2F`). With `solver = "riccati"`, `p` is the
+    /// Hessian only after [`TrajectoryOptimizer::form_hessian`] (see
+    /// [`TrajectoryOptimizer::hessian_formed`]); the other fields always are the QP's.
     pub fn qp(&self) -> &DenseQp {
         &self.qp
     }
@@ -780,14 +898,19 @@ impl TrajectoryOptimizer {
     /// The primal solution `U` of the last solve, stage-major.
     pub fn solution(&self) -> &[f64] {
         match &self.soft {
-            Some(s) => &s.solver.x()[..self.qp.n()],
-            None => self.solver.x(),
+            Some(s) => &s.solver.get().x()[..self.qp.n()],
+            None => self.solver.get().x(),
         }
     }
 
     /// The cost `J` of eq. 8 at the last solution (`U'HU + 2F'U + Y`).
     pub fn objective(&self) -> f64 {
-        self.qp.objective(self.solution()) + self.condenser.constant()
+        let qp_objective = if self.hessian_formed {
+            self.qp.objective(self.solution())
+        } else {
+            self.riccati_objective
+        };
+        qp_objective + self.condenser.constant()
     }
 
     /// The reference window `tau_hat` of the last build, N+1 states.
@@ -814,8 +937,8 @@ impl TrajectoryOptimizer {
     pub fn multipliers(&self) -> (&[f64], &[f64]) {
         match &self.soft {
             // The bounds of `[U; S]` (slack bounds last) and the rows.
-            Some(s) => (s.solver.y_bounds(), s.solver.y_rows()),
-            None => (self.solver.y_bounds(), self.solver.y_rows()),
+            Some(s) => (s.solver.get().y_bounds(), s.solver.get().y_rows()),
+            None => (self.solver.get().y_bounds(), self.solver.get().y_rows()),
         }
     }
 
@@ -823,4 +946,16 @@ impl TrajectoryOptimizer {
     pub fn stages(&self) -> (&[StateMatrix], &[InputMatrix], &[State]) {
         (&self.a, &self.b, &self.c)
     }
+}
+
+/// `1/2 U'P U + q'U` of the hard QP `qp` at the solution `U` (the first n entries) of the
+/// Riccati backend `s`, with its structured product into `px` (n + S). Allocates nothing.
+fn riccati_objective(
+    s: &mut GoldfarbIdnani<RiccatiHessian<NX, NU>>,
+    qp: &DenseQp,
+    px: &mut [f64],
+) -> f64 {
+    let (x, h) = s.solution_and_hessian_mut();
+    h.mul(x, px);
+    (0..qp.n()).map(|i| x[i] * (0.5 * px[i] + qp.q[i])).sum()
 }

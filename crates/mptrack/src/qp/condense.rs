@@ -33,6 +33,10 @@
 //!
 //! The QP handed to a solver is `min 1/2 U' P U + q' U` with `P = 2H`, `q = 2F`.
 //!
+//! With [`Condenser::set_form_hessian`]`(false)` the Hessian is left to a structured
+//! factorisation of the stages (`super::riccati`) and formed only on demand
+//! ([`Condenser::hessian_into`]).
+//!
 //! # Memory
 //! [`Condenser::new`] allocates everything; [`Condenser::condense`] allocates nothing.
 
@@ -127,6 +131,9 @@ pub struct Condenser<const NX: usize, const NU: usize> {
     t_next: Vec<f64>,
     /// One column of `H_ij` over all `i`, n.
     h_col: Vec<f64>,
+    /// Whether [`Condenser::condense`] writes `P` (default); off when a structured
+    /// factorisation of the stages replaces it (`qp::riccati`).
+    form_hessian: bool,
 }
 
 impl<const NX: usize, const NU: usize> Condenser<NX, NU> {
@@ -174,9 +181,21 @@ impl<const NX: usize, const NU: usize> Condenser<NX, NU> {
             t_cols: vec![0.0; NX * n],
             t_next: vec![0.0; NX * n],
             h_col: vec![0.0; n],
+            form_hessian: true,
             constant: 0.0,
             spec,
         }
+    }
+
+    /// Whether [`Condenser::condense`] forms `P` (`true`, the default) or leaves `qp.p`
+    /// untouched (`false`: then [`Condenser::hessian_into`] forms it on demand).
+    pub fn set_form_hessian(&mut self, on: bool) {
+        self.form_hessian = on;
+    }
+
+    /// See [`Condenser::set_form_hessian`].
+    pub fn forms_hessian(&self) -> bool {
+        self.form_hessian
     }
 
     /// The fixed data.
@@ -237,7 +256,6 @@ impl<const NX: usize, const NU: usize> Condenser<NX, NU> {
     ) {
         let nn = self.spec.horizon;
         assert!(a.len() >= nn && b.len() >= nn && c.len() >= nn && tau_hat.len() > nn);
-        let q = SMatrix::<f64, NX, NX>::from_diagonal(&self.spec.q);
         // Free response and the constant part of the tracking cost.
         self.x_free[0] = *x0;
         for k in 0..nn {
@@ -248,39 +266,8 @@ impl<const NX: usize, const NU: usize> Condenser<NX, NU> {
             let e = self.x_free[k] - tau_hat[k];
             y += e.dot(&self.spec.q.component_mul(&e));
         }
-        // Cost-to-go P_k.
-        self.p[nn] = q;
-        for k in (0..nn).rev() {
-            let pa = self.p[k + 1] * a[k];
-            self.p[k] = q + a[k].transpose() * pa;
-        }
-        // Sparsity patterns of the stages: vehicle models give A_k, B_k with few nonzeros
-        // (eq. 3: 13 of 36 and 2 of 12), and the row recursion below is the hot loop.
-        for k in 0..nn {
-            self.a_nz[k].clear();
-            self.b_nz[k].clear();
-            for cc in 0..NX {
-                for r in 0..NX {
-                    let v = a[k][(r, cc)];
-                    if v != 0.0 {
-                        self.a_nz[k].push((r, cc, v));
-                    }
-                }
-                for r in 0..NU {
-                    let v = b[k][(cc, r)];
-                    if v != 0.0 {
-                        self.b_nz[k].push((cc, r, v));
-                    }
-                }
-            }
-        }
-        // Hessian P = 2H = 2 B_bar' Q B_bar + 2 h_const (h_const is stored doubled): the
-        // tracking part is written into every entry, then the band of h_const is added
-        // (`x + h = h + x` in floating point, so this equals `h_const + tracking`).
-        self.hessian_tracking_part(b, qp.p.as_mut_slice());
-        let pd = qp.p.as_mut_slice();
-        for &(at, v) in &self.h_const_nz {
-            pd[at] += v;
+        if self.form_hessian {
+            self.hessian_into(a, b, &mut qp.p);
         }
         // Gradient of the tracking part: g_k = Q e_k + A_k' g_{k+1}, F_j = B_j' g_{j+1}.
         let mut g = self.spec.q.component_mul(&(self.x_free[nn] - tau_hat[nn]));
@@ -349,6 +336,57 @@ impl<const NX: usize, const NU: usize> Condenser<NX, NU> {
                 qp.u[row] = sr.h - sr.g.dot(&self.x_free[k]);
                 row += 1;
             }
+        }
+    }
+
+    /// Writes `P = 2H` of the stages `(a, b)` (N each) into `p` (n×n): what
+    /// [`Condenser::condense`] does when it forms the Hessian.
+    ///
+    /// # Memory
+    /// Allocates nothing.
+    pub fn hessian_into(
+        &mut self,
+        a: &[SMatrix<f64, NX, NX>],
+        b: &[SMatrix<f64, NX, NU>],
+        p: &mut DMatrix<f64>,
+    ) {
+        let nn = self.spec.horizon;
+        assert!(a.len() >= nn && b.len() >= nn);
+        assert!(p.nrows() == self.spec.n() && p.ncols() == self.spec.n());
+        let q = SMatrix::<f64, NX, NX>::from_diagonal(&self.spec.q);
+        // Cost-to-go P_k.
+        self.p[nn] = q;
+        for k in (0..nn).rev() {
+            let pa = self.p[k + 1] * a[k];
+            self.p[k] = q + a[k].transpose() * pa;
+        }
+        // Sparsity patterns of the stages: vehicle models give A_k, B_k with few nonzeros
+        // (eq. 3: 13 of 36 and 2 of 12), and the row recursion below is the hot loop.
+        for k in 0..nn {
+            self.a_nz[k].clear();
+            self.b_nz[k].clear();
+            for cc in 0..NX {
+                for r in 0..NX {
+                    let v = a[k][(r, cc)];
+                    if v != 0.0 {
+                        self.a_nz[k].push((r, cc, v));
+                    }
+                }
+                for r in 0..NU {
+                    let v = b[k][(cc, r)];
+                    if v != 0.0 {
+                        self.b_nz[k].push((cc, r, v));
+                    }
+                }
+            }
+        }
+        // Hessian P = 2H = 2 B_bar' Q B_bar + 2 h_const (h_const is stored doubled): the
+        // tracking part is written into every entry, then the band of h_const is added
+        // (`x + h = h + x` in floating point, so this equals `h_const + tracking`).
+        self.hessian_tracking_part(b, p.as_mut_slice());
+        let pd = p.as_mut_slice();
+        for &(at, v) in &self.h_const_nz {
+            pd[at] += v;
         }
     }
 
@@ -813,6 +851,29 @@ mod tests {
                     .all(|(x, y)| x.to_bits() == y.to_bits());
             assert!(same, "N = {nn}");
         }
+    }
+
+    #[test]
+    fn hessian_on_demand_equals_the_condensed_one() {
+        let mut seed = 23;
+        let (spec, a, b, c, x0, tau, up) = random_case(&mut seed, 9, 2);
+        let mut cd = Condenser::new(spec.clone());
+        let mut full = cd.new_qp();
+        cd.condense(&a, &b, &c, &x0, &tau, &up, &mut full);
+        let mut lazy_cd = Condenser::new(spec);
+        lazy_cd.set_form_hessian(false);
+        assert!(!lazy_cd.forms_hessian());
+        let mut lazy = lazy_cd.new_qp();
+        lazy_cd.condense(&a, &b, &c, &x0, &tau, &up, &mut lazy);
+        // Everything but P is the same; P is untouched (still the zeros of new_qp).
+        assert!(lazy.p.iter().all(|v| *v == 0.0));
+        assert_eq!(
+            (&lazy.q, &lazy.a, &lazy.l, &lazy.u),
+            (&full.q, &full.a, &full.l, &full.u)
+        );
+        assert_eq!(lazy_cd.constant(), cd.constant());
+        lazy_cd.hessian_into(&a, &b, &mut lazy.p);
+        assert_eq!(lazy, full, "the same operations: bitwise the same P");
     }
 
     #[test]

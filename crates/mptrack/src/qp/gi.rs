@@ -33,6 +33,10 @@
 //! and this method finds it in finitely many steps. Infeasibility is detected when no step
 //! can restore a violated side (`t = inf`).
 //!
+//! The method touches `P` only through `P^{-1} b` and `P x` ([`HessianOperator`]): the
+//! default [`DenseCholesky`] factorises the dense `qp.p`; `super::riccati::RiccatiHessian`
+//! is the structured factorisation of the condensed Hessian (no `qp.p` needed).
+//!
 //! # Memory
 //! [`GoldfarbIdnani::new`] allocates all work storage; [`QpSolver::solve`] allocates nothing.
 
@@ -113,16 +117,15 @@ pub fn check_positive_definite(p: &DMatrix<f64>) -> Result<(), NotPositiveDefini
 /// Relative pivot tolerance used by the solver's factorisation.
 const CHOL_REL_TOL: f64 = 1e-13;
 
-/// Our dense QP solver. See the module documentation.
+/// Our dense QP solver. See the module documentation. `H` is the Hessian operator: the
+/// dense Cholesky factor of `qp.p` by default.
 #[derive(Debug, Clone)]
-pub struct GoldfarbIdnani {
+pub struct GoldfarbIdnani<H = DenseCholesky> {
     settings: GiSettings,
     n: usize,
     m: usize,
-    /// `L`, Cholesky factor of `P` (lower triangle), n×n.
-    l: DMatrix<f64>,
-    /// `1 / L[i, i]`, n.
-    inv_diag: Vec<f64>,
+    /// `P^{-1}` and `P x`: the Cholesky factor `L` of `P` by default.
+    hess: H,
     /// `W = P^{-1} N_A`, active columns only, n×n storage.
     w: DMatrix<f64>,
     /// `S = N_A' P^{-1} N_A`, q×q used, n×n storage.
@@ -393,6 +396,50 @@ impl DenseCholesky {
     }
 }
 
+/// The Hessian `P` as the method uses it: `P^{-1} b` and `P x` (range-space form).
+pub trait HessianOperator {
+    /// Short name of the backend that uses it (`own`, `riccati`).
+    fn name(&self) -> &'static str;
+    /// Number of variables `n`.
+    fn n(&self) -> usize;
+    /// Readies `P^{-1}` for a solve of `qp`: [`DenseCholesky`] factorises `qp.p`; an
+    /// operator factorised before the solve only reports whether that succeeded.
+    fn prepare(&mut self, qp: &DenseQp) -> Result<(), NotPositiveDefinite>;
+    /// `b <- P^{-1} b` for `b` zero before index `start` (n). Only after a successful
+    /// [`HessianOperator::prepare`].
+    fn solve_in_place(&mut self, b: &mut [f64], start: usize);
+    /// `out = P x` (n each).
+    fn mul(&mut self, qp: &DenseQp, x: &[f64], out: &mut [f64]);
+    /// `max_i |P_ii|`.
+    fn max_diag(&self, qp: &DenseQp) -> f64;
+}
+
+impl HessianOperator for DenseCholesky {
+    fn name(&self) -> &'static str {
+        "own"
+    }
+
+    fn n(&self) -> usize {
+        self.inv_diag.len()
+    }
+
+    fn prepare(&mut self, qp: &DenseQp) -> Result<(), NotPositiveDefinite> {
+        self.factor(&qp.p)
+    }
+
+    fn solve_in_place(&mut self, b: &mut [f64], start: usize) {
+        DenseCholesky::solve_in_place(self, b, start)
+    }
+
+    fn mul(&mut self, qp: &DenseQp, x: &[f64], out: &mut [f64]) {
+        super::mat_vec(qp.p.as_slice(), qp.n(), x, out)
+    }
+
+    fn max_diag(&self, qp: &DenseQp) -> f64 {
+        (0..qp.n()).fold(0.0f64, |a, i| a.max(qp.p[(i, i)].abs()))
+    }
+}
+
 impl GoldfarbIdnani {
     /// A solver for `n` variables and `m` rows with default settings.
     pub fn new(n: usize, m: usize) -> Self {
@@ -401,12 +448,19 @@ impl GoldfarbIdnani {
 
     /// A solver with the given settings.
     pub fn with_settings(n: usize, m: usize, settings: GiSettings) -> Self {
+        Self::with_hessian(DenseCholesky::new(n), m, settings)
+    }
+}
+
+impl<H: HessianOperator> GoldfarbIdnani<H> {
+    /// A solver on the Hessian operator `hess` (its `n` variables) and `m` rows.
+    pub fn with_hessian(hess: H, m: usize, settings: GiSettings) -> Self {
+        let n = hess.n();
         Self {
             settings,
             n,
             m,
-            l: DMatrix::zeros(n, n),
-            inv_diag: vec![0.0; n],
+            hess,
             w: DMatrix::zeros(n, n),
             s: DMatrix::zeros(n, n),
             ls: DMatrix::zeros(n, n),
@@ -428,6 +482,22 @@ impl GoldfarbIdnani {
             res_n: DVector::zeros(n),
             res_m: DVector::zeros(m),
         }
+    }
+
+    /// The Hessian operator.
+    pub fn hessian(&self) -> &H {
+        &self.hess
+    }
+
+    /// The Hessian operator, to factorise it before a solve (`riccati`).
+    pub fn hessian_mut(&mut self) -> &mut H {
+        &mut self.hess
+    }
+
+    /// The primal solution of the last solve (n) and the Hessian operator, together (for
+    /// a product `P x` at the solution).
+    pub fn solution_and_hessian_mut(&mut self) -> (&[f64], &mut H) {
+        (self.x.as_slice(), &mut self.hess)
     }
 
     /// Number of active sides at the last solution.
@@ -478,8 +548,7 @@ impl GoldfarbIdnani {
             }
             0
         };
-        forward_solve(&self.l, &self.inv_diag, wp, start);
-        backward_solve(&self.l, &self.inv_diag, wp);
+        self.hess.solve_in_place(wp, start);
     }
 
     /// `v = N_A' w_p` into `rv[0..q]`.
@@ -690,16 +759,11 @@ impl GoldfarbIdnani {
 
     /// Factorises `P` and computes the unconstrained minimum `x0 = -P^{-1} q`.
     fn factor(&mut self, qp: &DenseQp) -> Result<(), NotPositiveDefinite> {
-        self.l.copy_from(&qp.p);
-        cholesky_in_place(&mut self.l, CHOL_REL_TOL)?;
+        self.hess.prepare(qp)?;
         for (x, q) in self.x0.iter_mut().zip(qp.q.iter()) {
             *x = -q;
         }
-        for (i, d) in self.inv_diag.iter_mut().enumerate() {
-            *d = 1.0 / self.l[(i, i)];
-        }
-        forward_solve(&self.l, &self.inv_diag, self.x0.as_mut_slice(), 0);
-        backward_solve(&self.l, &self.inv_diag, self.x0.as_mut_slice());
+        self.hess.solve_in_place(self.x0.as_mut_slice(), 0);
         Ok(())
     }
 
@@ -725,7 +789,9 @@ impl GoldfarbIdnani {
                 self.y_rows[c - n] = y;
             }
         }
-        let (kkt, objective) = qp.kkt_residual_into(
+        self.hess
+            .mul(qp, self.x.as_slice(), self.res_n.as_mut_slice());
+        let (kkt, objective) = qp.kkt_residual_px_into(
             self.x.as_slice(),
             self.y_bounds.as_slice(),
             self.y_rows.as_slice(),
@@ -789,9 +855,9 @@ impl GoldfarbIdnani {
     }
 }
 
-impl QpSolver for GoldfarbIdnani {
+impl<H: HessianOperator + Send> QpSolver for GoldfarbIdnani<H> {
     fn name(&self) -> &'static str {
-        "own"
+        self.hess.name()
     }
 
     fn solve(&mut self, qp: &DenseQp, warm: Option<&ActiveSet>) -> SolveInfo {
@@ -816,7 +882,7 @@ impl QpSolver for GoldfarbIdnani {
             self.row_inv_norm[r] = if nrm > 0.0 { 1.0 / nrm } else { 0.0 };
         }
         let max_iter = self.settings.max_iterations.unwrap_or(10 * (n + m) + 100);
-        let max_diag = (0..n).fold(0.0f64, |a, i| a.max(qp.p[(i, i)].abs()));
+        let max_diag = self.hess.max_diag(qp);
         let dual_cap = self.settings.dual_limit * (1.0 + qp.q.amax() + max_diag);
         let mut iters = 0;
         self.x.copy_from(&self.x0);

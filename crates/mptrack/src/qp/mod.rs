@@ -12,7 +12,9 @@
 //!
 //! Backends implement [`QpSolver`]: [`gi::GoldfarbIdnani`] (ours, allocation-free after
 //! setup) and, with the cargo feature `clarabel`, `clarabel::ClarabelSolver` (the
-//! independent reference backend).
+//! independent reference backend). `GoldfarbIdnani<riccati::RiccatiHessian>` is the same
+//! active-set method on the structured factorisation of the condensed Hessian, which the
+//! trajectory optimizer factors from its stages (`optimizer.solver = "riccati"`).
 
 #[cfg(feature = "clarabel")]
 pub mod clarabel;
@@ -130,10 +132,24 @@ impl DenseQp {
         work_n: &mut [f64],
         work_m: &mut [f64],
     ) -> (KktResidual, f64) {
+        // work_n = P x
+        mat_vec(self.p.as_slice(), self.n(), x, work_n);
+        self.kkt_residual_px_into(x, y_bounds, y_rows, work_n, work_m)
+    }
+
+    /// [`DenseQp::kkt_residual_into`] with the product `P x` given in `work_n` on entry
+    /// (from a Hessian operator that does not form `P`: `gi::HessianOperator`); `self.p`
+    /// is not read.
+    pub fn kkt_residual_px_into(
+        &self,
+        x: &[f64],
+        y_bounds: &[f64],
+        y_rows: &[f64],
+        work_n: &mut [f64],
+        work_m: &mut [f64],
+    ) -> (KktResidual, f64) {
         let n = self.n();
         let m = self.m();
-        // work_n = P x
-        mat_vec(self.p.as_slice(), n, x, work_n);
         let px_max = work_n.iter().fold(0.0f64, |a, b| a.max(b.abs()));
         let mut objective = 0.0;
         for i in 0..n {
@@ -302,7 +318,7 @@ pub struct ActiveSet {
 /// # Memory
 /// Implementations document whether `solve` allocates; ours does not after `new`.
 pub trait QpSolver: Send {
-    /// A short name (`own`, `clarabel`).
+    /// A short name (`own`, `clarabel`, `riccati`).
     fn name(&self) -> &'static str;
     /// Solves `qp`. `warm` is an optional active-set guess; a solver may ignore it.
     /// The problem's dimensions must equal the ones the solver was created for.
@@ -327,23 +343,29 @@ pub enum SolverKind {
     /// Clarabel's interior-point method (`clarabel::ClarabelSolver`; needs the cargo
     /// feature `clarabel`, see [`SolverKind::available`]).
     Clarabel,
+    /// Our dual active-set solver on the Riccati factorisation of the condensed Hessian
+    /// ([`riccati::RiccatiHessian`]): `P` is not formed. Only the trajectory optimizer,
+    /// which has the stages, builds it; on a bare [`DenseQp`] ([`SolverKind::build`]) it is
+    /// the dense [`SolverKind::Own`].
+    Riccati,
 }
 
 impl SolverKind {
     /// Whether this build has the backend (Clarabel needs the feature `clarabel`).
     pub fn available(self) -> bool {
         match self {
-            SolverKind::Own => true,
+            SolverKind::Own | SolverKind::Riccati => true,
             SolverKind::Clarabel => cfg!(feature = "clarabel"),
         }
     }
 
     /// A solver of this kind for problems with `n` variables and `m` rows. A backend this
     /// build lacks ([`SolverKind::available`], checked by `OptimizerSettings::validate`)
-    /// gives our solver.
+    /// gives our solver, and so does `Riccati`, which needs the stages of a trajectory
+    /// optimization (the optimizer builds it itself).
     pub fn build(self, n: usize, m: usize) -> Box<dyn QpSolver> {
         match self {
-            SolverKind::Own => Box::new(gi::GoldfarbIdnani::new(n, m)),
+            SolverKind::Own | SolverKind::Riccati => Box::new(gi::GoldfarbIdnani::new(n, m)),
             #[cfg(feature = "clarabel")]
             SolverKind::Clarabel => Box::new(clarabel::ClarabelSolver::new(n, m)),
             #[cfg(not(feature = "clarabel"))]
@@ -356,6 +378,7 @@ impl SolverKind {
         match self {
             SolverKind::Own => "own",
             SolverKind::Clarabel => "clarabel",
+            SolverKind::Riccati => "riccati",
         }
     }
 }

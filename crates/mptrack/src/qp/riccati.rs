@@ -47,6 +47,16 @@
 //! `lambda_k = Q x_k + A_k' lambda_{k+1}` backward, `(P U)_k = 2 B_k' lambda_{k+1} +
 //! 2 sum_{a,b} W_ab u_{k+a-b}` (over the lags that stay inside the horizon).
 //!
+//! # Slack block
+//! [`RiccatiHessian::with_tail`] appends `T` variables with the Hessian `d I` after `U`
+//! (the slacks of soft state rows, `d = 2 rho`): `P = blockdiag(P_U, d I)`.
+//!
+//! # Diagonal
+//! `factor` also computes `max_i P_ii` (the scale of the active-set method's dual guard)
+//! from the Lyapunov cost-to-go `Pl_N = Q`, `Pl_k = Q + A_k' Pl_{k+1} A_k`:
+//! `P_(u_k, u_k) = 2 (B_k' Pl_{k+1} B_k + sum_{a <= min(M, N-1-k)} W_aa)`. Both `A'P A`
+//! products run over the nonzeros of `A_k` (eq. 3: 13 of 36).
+//!
 //! Cost per stage: factor `O((NX + NU M)^2 NU + NX^3)`, solve and product `O(NX^2 +
 //! NU (NX + NU M))`: all `O(N)`, against the `O(N^2)` Hessian, `O(N^3)` Cholesky and `O(N^2)`
 //! solves and products of the dense path.
@@ -79,6 +89,15 @@ pub struct RiccatiHessian<const NX: usize, const NU: usize> {
     w: Vec<SVector<f64, NU>>,
     /// `A_k`, `k = 0..N-1` (copies of the last `factor` call).
     a: Vec<SMatrix<f64, NX, NX>>,
+    /// Nonzeros `(row, col, value)` of `A_k`, capacity NX² each.
+    a_nz: Vec<Vec<(usize, usize, f64)>>,
+    /// Number `T` and Hessian `d` of the trailing diagonal block.
+    tail: usize,
+    tail_diag: f64,
+    /// `max_i P_ii` of the last `factor`.
+    max_diag: f64,
+    /// The failing pivot of the last `factor`, if it failed.
+    failure: Option<NotPositiveDefinite>,
     /// `B_k`, `k = 0..N-1`.
     b: Vec<SMatrix<f64, NX, NU>>,
     /// `L_k`, lower Cholesky factor of `Rbar_k` with `1 / L_k[i, i]` on the diagonal, N.
@@ -100,6 +119,27 @@ pub struct RiccatiHessian<const NX: usize, const NU: usize> {
     ps: Vec<SVector<f64, NU>>,
     /// `x_k` of the product, NX, N+1.
     xs: Vec<SVector<f64, NX>>,
+}
+
+/// `A' P A` for symmetric `P`, over the nonzeros `nz` of `A`: `X = P A` by columns
+/// (`X_:c += v P_:r`), then `A'P A = X'A` by columns (`(X'A)_:c += v (X')_:r`).
+#[inline(always)]
+fn sandwich<const NX: usize>(
+    p: &SMatrix<f64, NX, NX>,
+    nz: &[(usize, usize, f64)],
+) -> SMatrix<f64, NX, NX> {
+    let mut x = SMatrix::<f64, NX, NX>::zeros();
+    for &(r, c, v) in nz {
+        let src = p.column(r).into_owned();
+        x.column_mut(c).axpy(v, &src, 1.0);
+    }
+    let xt = x.transpose();
+    let mut y = SMatrix::<f64, NX, NX>::zeros();
+    for &(r, c, v) in nz {
+        let src = xt.column(r).into_owned();
+        y.column_mut(c).axpy(v, &src, 1.0);
+    }
+    y
 }
 
 /// Binomial coefficients with alternating sign, `(-1)^l C(i, l)`, `l = 0..=i`.
@@ -169,6 +209,16 @@ impl<const NX: usize, const NU: usize> RiccatiHessian<NX, NU> {
     /// Allocates the workspace for the Hessian of `spec` (`q`, `r0`, `r_diff`, `horizon`;
     /// bounds and rows are not used).
     pub fn new(spec: &CondenseSpec<NX, NU>) -> Self {
+        Self::with_tail(spec, 0, 1.0)
+    }
+
+    /// [`RiccatiHessian::new`] with `tail` more variables after `U` whose Hessian is
+    /// `tail_diag I` (module doc; `tail_diag > 0`).
+    pub fn with_tail(spec: &CondenseSpec<NX, NU>, tail: usize, tail_diag: f64) -> Self {
+        assert!(
+            tail == 0 || tail_diag > 0.0,
+            "the slack Hessian must be positive"
+        );
         let nn = spec.horizon;
         let m = spec.order();
         let mut w = vec![SVector::<f64, NU>::zeros(); (m + 1) * (m + 1)];
@@ -187,6 +237,11 @@ impl<const NX: usize, const NU: usize> RiccatiHessian<NX, NU> {
             q: spec.q,
             w,
             a: vec![SMatrix::zeros(); nn],
+            a_nz: (0..nn).map(|_| Vec::with_capacity(NX * NX)).collect(),
+            tail,
+            tail_diag,
+            max_diag: 0.0,
+            failure: None,
             b: vec![SMatrix::zeros(); nn],
             l: vec![SMatrix::zeros(); nn],
             sx: vec![SMatrix::zeros(); nn],
@@ -202,9 +257,30 @@ impl<const NX: usize, const NU: usize> RiccatiHessian<NX, NU> {
         }
     }
 
-    /// Number of variables `n = NU N`.
+    /// Number of variables `n = NU N + T` (`T` trailing slack variables).
     pub fn n(&self) -> usize {
-        NU * self.horizon
+        NU * self.horizon + self.tail
+    }
+
+    /// `max_i P_ii` of the last [`RiccatiHessian::factor`] (module doc).
+    pub fn max_diag(&self) -> f64 {
+        self.max_diag
+    }
+
+    /// Forms the dense `P` (n×n, column-major into `out`) column by column with
+    /// [`RiccatiHessian::mul`], for the callers that need it (`O(N^2)`; a check, not the
+    /// hot path).
+    pub fn dense_into(&mut self, out: &mut nalgebra::DMatrix<f64>) {
+        let n = self.n();
+        assert!(out.nrows() == n && out.ncols() == n);
+        let mut e = vec![0.0; n];
+        let mut col = vec![0.0; n];
+        for j in 0..n {
+            e[j] = 1.0;
+            self.mul(&e, &mut col);
+            out.column_mut(j).copy_from_slice(&col);
+            e[j] = 0.0;
+        }
     }
 
     /// Difference order `M`.
@@ -239,6 +315,50 @@ impl<const NX: usize, const NU: usize> RiccatiHessian<NX, NU> {
         self.a.copy_from_slice(&a[..nn]);
         self.b.copy_from_slice(&b[..nn]);
         self.factored = false;
+        for k in 0..nn {
+            let nz = &mut self.a_nz[k];
+            nz.clear();
+            for c in 0..NX {
+                for r in 0..NX {
+                    let v = a[k][(r, c)];
+                    if v != 0.0 {
+                        nz.push((r, c, v));
+                    }
+                }
+            }
+        }
+        self.max_diag = if self.tail > 0 { self.tail_diag } else { 0.0 };
+        self.diagonal();
+        let res = self.recursion();
+        self.failure = res.err();
+        self.factored = res.is_ok();
+        res
+    }
+
+    /// `max_i P_ii` over `U` into `self.max_diag` (module doc).
+    fn diagonal(&mut self) {
+        let nn = self.horizon;
+        let m1 = self.order + 1;
+        let qd = SMatrix::<f64, NX, NX>::from_diagonal(&self.q);
+        let mut pl = qd;
+        for k in (0..nn).rev() {
+            let bpb = self.b[k].tr_mul(&(pl * self.b[k]));
+            for i in 0..NU {
+                let mut d = bpb[(i, i)];
+                for la in 0..m1.min(nn - k) {
+                    d += self.w[la * m1 + la][i];
+                }
+                self.max_diag = self.max_diag.max((2.0 * d).abs());
+            }
+            if k > 0 {
+                pl = qd + sandwich(&pl, &self.a_nz[k]);
+            }
+        }
+    }
+
+    /// The backward Riccati recursion over the stored stages (module doc).
+    fn recursion(&mut self) -> Result<(), NotPositiveDefinite> {
+        let nn = self.horizon;
         let m = self.order;
         let m1 = m + 1;
         let qd = SMatrix::<f64, NX, NX>::from_diagonal(&self.q);
@@ -298,8 +418,7 @@ impl<const NX: usize, const NU: usize> RiccatiHessian<NX, NU> {
                 break;
             }
             // P_k = G_zz - Shat' Shat, z = [x; y_1..y_M]; Q applies at k >= 1.
-            let pa = self.pxx * ak;
-            let gxx = qd + ak.tr_mul(&pa);
+            let gxx = qd + sandwich(&self.pxx, &self.a_nz[k]);
             let pxx = gxx - sx.tr_mul(&sx);
             self.pxx = (pxx + pxx.transpose()) * 0.5;
             for j in 0..m {
@@ -317,7 +436,6 @@ impl<const NX: usize, const NU: usize> RiccatiHessian<NX, NU> {
                 }
             }
         }
-        self.factored = true;
         Ok(())
     }
 
@@ -333,7 +451,11 @@ impl<const NX: usize, const NU: usize> RiccatiHessian<NX, NU> {
         assert!(self.factored, "solve_in_place needs a successful factor");
         let nn = self.horizon;
         let m = self.order;
-        assert_eq!(b.len(), NU * nn);
+        assert_eq!(b.len(), self.n());
+        let (b, bt) = b.split_at_mut(NU * nn);
+        for v in bt.iter_mut() {
+            *v /= self.tail_diag;
+        }
         let Some(last) = b.iter().rposition(|v| *v != 0.0) else {
             return;
         };
@@ -394,7 +516,12 @@ impl<const NX: usize, const NU: usize> RiccatiHessian<NX, NU> {
     pub fn mul(&mut self, x: &[f64], out: &mut [f64]) {
         let nn = self.horizon;
         let m1 = self.order + 1;
-        assert!(x.len() == NU * nn && out.len() == NU * nn);
+        assert!(x.len() == self.n() && out.len() == self.n());
+        let (x, xt) = x.split_at(NU * nn);
+        let (out, ot) = out.split_at_mut(NU * nn);
+        for (o, v) in ot.iter_mut().zip(xt) {
+            *o = self.tail_diag * v;
+        }
         let u = |k: usize| SVector::<f64, NU>::from_column_slice(&x[NU * k..NU * k + NU]);
         self.xs[0] = SVector::zeros();
         for k in 0..nn {
@@ -421,6 +548,42 @@ impl<const NX: usize, const NU: usize> RiccatiHessian<NX, NU> {
                 }
             }
         }
+    }
+}
+
+impl<const NX: usize, const NU: usize> super::gi::HessianOperator for RiccatiHessian<NX, NU> {
+    fn name(&self) -> &'static str {
+        "riccati"
+    }
+
+    fn n(&self) -> usize {
+        RiccatiHessian::n(self)
+    }
+
+    /// The factorisation is made before the solve ([`RiccatiHessian::factor`]); `qp.p` is
+    /// not read.
+    fn prepare(&mut self, qp: &super::DenseQp) -> Result<(), NotPositiveDefinite> {
+        assert_eq!(qp.n(), RiccatiHessian::n(self), "dimensions of the QP");
+        match self.failure {
+            Some(e) => Err(e),
+            None if self.factored => Ok(()),
+            None => Err(NotPositiveDefinite {
+                pivot: 0,
+                value: f64::NAN,
+            }),
+        }
+    }
+
+    fn solve_in_place(&mut self, b: &mut [f64], _start: usize) {
+        RiccatiHessian::solve_in_place(self, b)
+    }
+
+    fn mul(&mut self, _qp: &super::DenseQp, x: &[f64], out: &mut [f64]) {
+        RiccatiHessian::mul(self, x, out)
+    }
+
+    fn max_diag(&self, _qp: &super::DenseQp) -> f64 {
+        self.max_diag
     }
 }
 
@@ -570,6 +733,18 @@ mod tests {
         let err = (DVector::from_column_slice(&got) - &want).amax();
         let tol = MUL_SAFETY * (n + NX * sp.horizon) as f64 * eps * pn * x.amax();
         assert!(err <= tol, "{what}: mul error {err:e} > {tol:e}");
+        // The diagonal scale and the dense form, to the same accuracy as the product.
+        let pmax = (0..n).fold(0.0f64, |m, i| m.max(p[(i, i)].abs()));
+        let derr = (rh.max_diag() - pmax).abs();
+        assert!(
+            derr <= tol / x.amax(),
+            "{what}: max_diag {} vs {pmax}",
+            rh.max_diag()
+        );
+        let mut formed = DMatrix::zeros(n, n);
+        rh.dense_into(&mut formed);
+        let ferr = (&formed - &p).amax();
+        assert!(ferr <= tol / x.amax(), "{what}: dense_into error {ferr:e}");
         // Solve: residual and distance to the dense Cholesky solution.
         let mut l = p.clone();
         cholesky_in_place(&mut l, 1e-13).unwrap();
@@ -647,6 +822,94 @@ mod tests {
         // With R0 > 0 the same stages are fine.
         let sp = spec(nn, [1.0; NX], [0.1; NU], &[]);
         assert!(RiccatiHessian::new(&sp).factor(&a, &b).is_ok());
+    }
+
+    #[test]
+    fn trailing_diagonal_block_is_appended() {
+        let nn = 7;
+        let (a, b) = paper_stages(nn);
+        let sp = paper_spec(nn, 1);
+        let (tail, d) = (3, 0.7);
+        let mut plain = RiccatiHessian::new(&sp);
+        let mut aug = RiccatiHessian::with_tail(&sp, tail, d);
+        plain.factor(&a, &b).unwrap();
+        aug.factor(&a, &b).unwrap();
+        let n = sp.n();
+        assert_eq!(aug.n(), n + tail);
+        let mut seed = 9;
+        let x: Vec<f64> = (0..n + tail).map(|_| lcg(&mut seed)).collect();
+        let (mut o1, mut o2) = (vec![0.0; n], vec![0.0; n + tail]);
+        plain.mul(&x[..n], &mut o1);
+        aug.mul(&x, &mut o2);
+        // The same operations on the U part; the tail is one product each.
+        assert_eq!(&o2[..n], &o1[..]);
+        for i in 0..tail {
+            assert_eq!(o2[n + i], d * x[n + i]);
+        }
+        let mut z1 = x[..n].to_vec();
+        let mut z2 = x.clone();
+        plain.solve_in_place(&mut z1);
+        aug.solve_in_place(&mut z2);
+        assert_eq!(&z2[..n], &z1[..]);
+        for i in 0..tail {
+            assert_eq!(z2[n + i], x[n + i] / d);
+        }
+        assert!(aug.max_diag() >= d && aug.max_diag() == plain.max_diag().max(d));
+    }
+
+    /// The active-set method on the structured operator equals it on the dense Cholesky
+    /// factor (same iterations on the same QP; the two factorisations round differently,
+    /// so the solutions agree to `cond(P) n eps`, not bitwise), and a failed factorisation
+    /// is a `NumericalError` status like a failed dense Cholesky.
+    #[test]
+    fn goldfarb_idnani_on_the_operator_equals_the_dense_solver() {
+        use crate::qp::gi::{GiSettings, GoldfarbIdnani};
+        use crate::qp::{QpSolver, SolveStatus};
+        let nn = 50;
+        let (a, b) = paper_stages(nn);
+        for order in 0..=3 {
+            let sp = paper_spec(nn, order);
+            let mut cd = Condenser::new(sp.clone());
+            let mut qp = cd.new_qp();
+            let c = vec![SVector::zeros(); nn];
+            let mut seed = 31;
+            let tau: Vec<SVector<f64, NX>> = (0..=nn)
+                .map(|k| SVector::from_fn(|i, _| (k as f64) * 0.3 * (i as f64) + lcg(&mut seed)))
+                .collect();
+            cd.condense(&a, &b, &c, &SVector::zeros(), &tau, &[], &mut qp);
+            let mut dense = GoldfarbIdnani::new(qp.n(), qp.m());
+            let id = dense.solve(&qp, None);
+            let mut rh = RiccatiHessian::new(&sp);
+            rh.factor(&a, &b).unwrap();
+            let mut ric = GoldfarbIdnani::with_hessian(rh, qp.m(), GiSettings::default());
+            let ir = ric.solve(&qp, None);
+            assert_eq!(ir.status, SolveStatus::Solved, "M = {order}");
+            assert_eq!(id.status, SolveStatus::Solved, "M = {order}");
+            assert_eq!(ir.iterations, id.iterations, "M = {order}");
+            assert!(
+                ric.n_active() > 0,
+                "M = {order}: some bounds must be active"
+            );
+            let eig = qp.p.clone().symmetric_eigen().eigenvalues;
+            let tol = SOLVE_SAFETY * qp.n() as f64 * f64::EPSILON * eig.max() / eig.min();
+            let scale = 1.0 + dense.x().iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            let d = ric
+                .x()
+                .iter()
+                .zip(dense.x())
+                .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()));
+            assert!(d / scale <= tol, "M = {order}: {d:e} > {tol:e}");
+            assert_eq!(ric.name(), "riccati");
+        }
+        // R0 = 0, M = 0, B_3 = 0: the factorisation fails; the solve reports it.
+        let mut b0 = b.clone();
+        b0[3] = SMatrix::zeros();
+        let sp = spec(nn, [1.0; NX], [0.0; NU], &[]);
+        let mut rh = RiccatiHessian::new(&sp);
+        assert!(rh.factor(&a, &b0).is_err());
+        let qp = Condenser::new(sp).new_qp();
+        let mut ric = GoldfarbIdnani::with_hessian(rh, qp.m(), GiSettings::default());
+        assert_eq!(ric.solve(&qp, None).status, SolveStatus::NumericalError);
     }
 
     #[test]
