@@ -258,42 +258,150 @@ fn qp_near_active_duplicate_rows_are_not_compared() {
     assert!(!o.compared);
 }
 
-/// Finding 7 (qp, its proptest): n = 2, one fixed bound and one row through the feasible
-/// point, cond(P) = 4.8e5. Our solver reports `Infeasible` (Clarabel solves it): in the
-/// P^-1 metric of its dependence test the row is nearly parallel to the active bound, so
-/// `dep_tol` declares it dependent, and without a dual step the problem infeasible. Not
-/// fixed in the solver (docs/reliability.md): the property now checks our verdict only
-/// where the active set is independent in that metric with margin (`gi_regular`).
-#[test]
-fn qp_rows_dependent_in_the_solvers_metric_are_not_held_against_it() {
+/// Finding 7 (qp, its proptest) and the two cases its fix met when the property checked
+/// our verdict at a Schur margin of 1e-10 instead of 1e-6 (`fuzz_props::DEP_MARGIN`): feasible
+/// problems whose active rows are nearly parallel to an active bound in the `P^-1` metric
+/// only (a badly conditioned `P`, or a fixed variable that carries a large component of the
+/// rows). The flat dependence threshold `1e-10 n_p' P^-1 n_p` called the side dependent,
+/// and with no dual step the problem `Infeasible`. Fixed in `qp/gi.rs`: a side is
+/// dependent only when its Schur complement is within its rounding bound and it is in the
+/// span of the active normals in the original space; the polish takes one step of
+/// iterative refinement when its KKT residual misses `kkt_tol`.
+fn finding_7_cases() -> Vec<(&'static str, fuzz_props::QpSpec)> {
     use fuzz_props::RowKind::*;
     use fuzz_props::Side::*;
     use fuzz_props::{QpSpec, RowSpec};
-    use mptrack::qp::QpSolver;
-    let spec = QpSpec {
-        n: 2,
-        g: vec![0.0, 0.0, -0.9735549560500181, 0.0],
-        mu_exp: -2,
-        d_exp: vec![1, -1],
-        q_raw: vec![0.0, 0.0],
-        q_exp: 0,
-        xs: vec![-0.9995045455050512, 0.0],
-        bounds: vec![Free, Equality],
-        a: vec![0.10065678282583958, 0.3141398202508342],
-        rows: vec![RowSpec {
-            kind: Fresh,
-            scale_exp: 0,
-            side: Both(1.0, 0.0),
-        }],
+    let near_dependent_pair = |scale_exp| {
+        vec![
+            RowSpec {
+                kind: Fresh,
+                scale_exp,
+                side: Equality,
+            },
+            RowSpec {
+                kind: NearDependent { of: 0, eps_exp: -3 },
+                scale_exp: 0,
+                side: Equality,
+            },
+        ]
     };
-    let built = spec.build();
-    let mut cl = mptrack::qp::clarabel::ClarabelSolver::new(built.qp.n(), built.qp.m());
-    assert_eq!(
-        cl.solve(&built.qp, None).status,
-        mptrack::qp::SolveStatus::Solved
-    );
-    assert!(!fuzz_props::gi_regular(&built.qp, cl.x()));
-    fuzz_props::check_qp(&spec);
+    vec![
+        (
+            "n = 2, cond(P) = 4.8e5, a row through the fixed bound's point",
+            QpSpec {
+                n: 2,
+                g: vec![0.0, 0.0, -0.9735549560500181, 0.0],
+                mu_exp: -2,
+                d_exp: vec![1, -1],
+                q_raw: vec![0.0, 0.0],
+                q_exp: 0,
+                xs: vec![-0.9995045455050512, 0.0],
+                bounds: vec![Free, Equality],
+                a: vec![0.10065678282583958, 0.3141398202508342],
+                rows: vec![RowSpec {
+                    kind: Fresh,
+                    scale_exp: 0,
+                    side: Both(1.0, 0.0),
+                }],
+            },
+        ),
+        (
+            "n = 4, diagonal P, two nearly parallel equality rows through a fixed variable",
+            QpSpec {
+                n: 4,
+                g: vec![0.0; 16],
+                mu_exp: 0,
+                d_exp: vec![0, 0, -1, 0],
+                q_raw: vec![0.0; 4],
+                q_exp: 0,
+                xs: vec![0.0, 0.0, 0.0, -0.8667593499622067],
+                bounds: vec![Free, Both(0.0, 1.0), Equality, Free],
+                a: vec![
+                    -0.10006276357690942,
+                    0.0,
+                    0.3830926112969208,
+                    0.0,
+                    0.0,
+                    0.0,
+                    0.0,
+                    -0.034923156365953424,
+                ],
+                rows: near_dependent_pair(1),
+            },
+        ),
+        (
+            "n = 4, dense P, the same pair at a vertex (regular at margin 1e-10)",
+            QpSpec {
+                n: 4,
+                g: vec![
+                    0.0,
+                    -0.7995221103368921,
+                    0.14883689385670507,
+                    -0.7164949296126711,
+                    0.41462595100629646,
+                    0.4433709445865815,
+                    -0.573681288243195,
+                    0.7001410206234039,
+                    0.6747364942612778,
+                    -0.08287390911471161,
+                    0.42948652050925495,
+                    0.0,
+                    0.0,
+                    0.6824736056440148,
+                    0.0871499173823277,
+                    0.0,
+                ],
+                mu_exp: -2,
+                d_exp: vec![1, -1, 1, 0],
+                q_raw: vec![-0.17977030178471173, 0.0, 0.0, 0.0],
+                q_exp: 0,
+                xs: vec![0.8993658128511015, 0.0, 0.0, 0.0],
+                bounds: vec![Free, Both(0.0, 1.0), Free, Equality],
+                a: vec![
+                    -0.6929409941909492,
+                    0.375272649156769,
+                    0.8650852382139876,
+                    0.06924792223552703,
+                    0.2207682092473513,
+                    0.4122507306199938,
+                    -0.030038539627686652,
+                    -0.8922180873298157,
+                ],
+                rows: near_dependent_pair(1),
+            },
+        ),
+    ]
+}
+
+/// Each case is feasible (Clarabel solves it): our solver must not call it `Infeasible`.
+/// The first is well determined in the original space (its multipliers follow from
+/// stationarity in x_1 alone), and our solver now solves it to `kkt_tol` with the
+/// objective of Clarabel; the two with nearly parallel rows (multipliers ~1e4 that cancel)
+/// are beyond what the range-space linear algebra resolves to 1e-9, and end in
+/// `NumericalError`, a status the controller handles.
+#[test]
+fn qp_rows_dependent_in_the_solvers_metric_only_are_not_infeasible() {
+    use mptrack::qp::{QpSolver, SolveStatus};
+    for (i, (what, spec)) in finding_7_cases().into_iter().enumerate() {
+        let built = spec.build();
+        let qp = &built.qp;
+        let mut cl = mptrack::qp::clarabel::ClarabelSolver::new(qp.n(), qp.m());
+        assert_eq!(cl.solve(qp, None).status, SolveStatus::Solved, "{what}");
+        let mut own = mptrack::qp::gi::GoldfarbIdnani::new(qp.n(), qp.m());
+        let info = own.solve(qp, None);
+        assert_ne!(info.status, SolveStatus::Infeasible, "{what}");
+        if i == 0 {
+            assert_eq!(info.status, SolveStatus::Solved, "{what}");
+            let ours = qp.objective(own.x());
+            let theirs = qp.objective(cl.x());
+            let d = (ours - theirs).abs() / (1.0 + theirs.abs());
+            assert!(
+                d <= fuzz_props::OBJ_TOL,
+                "{what}: objectives differ by {d:e}"
+            );
+        }
+        fuzz_props::check_qp(&spec);
+    }
 }
 
 /// Finding 8 (scenario, edit mode): `plant.mass = 1e308` overflowed the traction force

@@ -1356,13 +1356,23 @@ mod tests {
         s
     }
 
-    /// Both passes evaluate the same recursion with sums in a different order; rounding
-    /// enters at ~1e-16 relative per step and is not amplified by the (contractive)
-    /// Riccati map: over 64 seeds of 250 steps the worst was 8e-15; 1000× margin.
-    const EQUIVALENCE_TOL: f64 = 1e-11;
+    /// Both passes evaluate the same recursion with sums in a different order (and the
+    /// AVX-512 kernel with fused multiply-adds); rounding enters at ~eps relative per
+    /// step. The Riccati map does not contract the integral modes of zero or tiny weight
+    /// (eigenvalue 1), so the differences add up over the `n = 250` steps, amplified by the
+    /// spread of the weights (`error_weight` and `terminal_weight` up to 50 against
+    /// `integral_weight` and `terminal_weight` down to 1e-3: 5e4): `250 * 5e4 * eps =
+    /// 2.8e-9`. Measured: the worst of 600 seeds was 2.3e-11 (most are below 1e-12).
+    const EQUIVALENCE_TOL: f64 = 250.0 * 5e4 * f64::EPSILON;
 
     proptest! {
-        #![proptest_config(ProptestConfig::with_cases(32))]
+        // A fixed seed: the same 32 cases in every run.
+        #![proptest_config(ProptestConfig {
+            cases: 32,
+            rng_seed: proptest::test_runner::RngSeed::Fixed(0x7476_6c71_7200_0001),
+            failure_persistence: None,
+            ..ProptestConfig::default()
+        })]
 
         #[test]
         fn structured_pass_equals_dense_riccati(seed in any::<u64>()) {

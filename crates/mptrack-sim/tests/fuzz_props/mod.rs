@@ -667,12 +667,14 @@ pub fn condition_number(p: &DMatrix<f64>) -> f64 {
 }
 
 /// Smallest relative Schur complement `1 / ((M^-1)_jj M_jj)` of an active side in
-/// `M = N' P^-1 N` for which our solver's feasibility verdict is checked: four orders above
-/// its dependence tolerance `GiSettings::dep_tol = 1e-10`, which declares a side with a
-/// smaller ratio dependent (and then, if no dual step exists, the problem infeasible). The
-/// ratio is computed with a relative error of about `cond(M) eps`, far below the margin at
-/// the ratios that pass.
-pub const DEP_MARGIN: f64 = 1e-6;
+/// `M = N' P^-1 N` for which our solver's feasibility verdict is checked. Our solver calls a
+/// side dependent when its Schur complement is within `dep_tol (q + 1) eps` times the
+/// magnitudes it is computed from (`GiSettings::dep_tol = 100`), about `3 dep_tol (q + 1)
+/// eps <= 1.5e-12` of `n_p' P^-1 n_p` here (q <= n <= 20 active sides): the margin is two
+/// orders above that, and the ratio is computed with a relative error of about
+/// `cond(M) eps`, below the margin at the ratios that pass. (Before fuzz finding 7 was
+/// fixed the solver's threshold was a flat 1e-10 of `n_p' P^-1 n_p`, and this margin 1e-6.)
+pub const DEP_MARGIN: f64 = 1e-10;
 
 /// Sides within this relative slack of Clarabel's optimum count as active for
 /// [`gi_regular`] (generous: an interior point leaves weakly active sides ~1e-6 away).

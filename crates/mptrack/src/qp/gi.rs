@@ -49,9 +49,14 @@ pub struct GiSettings {
     /// Default 1e-12: two orders above the rounding of `n'x` for the sizes used here.
     pub feas_tol: f64,
     /// A side is linearly dependent on the active set when its Schur complement
-    /// `n_p' z <= dep_tol n_p' P^{-1} n_p`. Default 1e-10: the Schur complement is a
-    /// difference of two terms of size `n_p' P^{-1} n_p` computed with a relative error of
-    /// about `cond(S) eps`, so smaller values only measure rounding.
+    /// `n_p' z = n_p' P^{-1} n_p - v' S^{-1} v` (`v = N_A' P^{-1} n_p`, `r = S^{-1} v`) is at
+    /// most `dep_tol` times its rounding bound `(q + 1) eps (n_p' P^{-1} n_p + |r|'|v| +
+    /// |r|'|S||r|)`. For a side that is a combination `n_p = N_A a` of the active normals the
+    /// computed complement is `a'v - a'S S^{-1} v` (the errors of `P^{-1} n_p` cancel, as
+    /// `S` is formed from the same solves), so it is within that bound; a side whose
+    /// complement is above it is independent in the data as given, however small the
+    /// complement is relative to `n_p' P^{-1} n_p` (a badly conditioned `P` makes it tiny:
+    /// fuzz finding 7). Default 100.
     pub dep_tol: f64,
     /// Largest number of add/drop steps. Default `10 (n + m) + 100`.
     pub max_iterations: Option<usize>,
@@ -68,13 +73,18 @@ impl Default for GiSettings {
     fn default() -> Self {
         Self {
             feas_tol: 1e-12,
-            dep_tol: 1e-10,
+            dep_tol: 100.0,
             max_iterations: None,
             kkt_tol: 1e-9,
             dual_limit: 1e10,
         }
     }
 }
+
+/// Relative residual below which a side counts as a combination of the active normals
+/// ([`GoldfarbIdnani`]'s span test): `sqrt(eps)`, the accuracy of the combination's
+/// coefficients `r = S^{-1} v` when `S` has a condition number up to `1 / sqrt(eps)`.
+const SPAN_TOL: f64 = 1.5e-8;
 
 /// Factorisation failure of `P` at the given pivot.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -484,9 +494,63 @@ impl GoldfarbIdnani {
         }
     }
 
+    /// The rounding bound of the Schur complement of the side `p` about to be added, times
+    /// `dep_tol` (see [`GiSettings::dep_tol`]), with `v = N_A' w_p` in `self.tmp` and
+    /// `r = S^{-1} v` in `self.rv`.
+    fn dependence_floor(&self, spp: f64) -> f64 {
+        let q = self.active.len();
+        let mut bound = spp.abs();
+        for i in 0..q {
+            let ri = self.rv[i].abs();
+            let mut sr = 0.0;
+            for j in 0..q {
+                sr += self.s[(i, j)].abs() * self.rv[j].abs();
+            }
+            bound += ri * (self.tmp[i].abs() + sr);
+        }
+        self.settings.dep_tol * f64::EPSILON * (q + 1) as f64 * bound
+    }
+
+    /// Whether side `(c, sd)` is in the span of the active normals in the original space:
+    /// `|n_p - N_A r|_inf <= SPAN_TOL (|n_p|_inf + sum_i |r_i| |n_i|_inf)` with the dual
+    /// direction `r = S^{-1} N_A' P^{-1} n_p` in `self.rv` (for `n_p = N_A a`, `r = a`).
+    /// Unlike the Schur complement this does not depend on the conditioning of `P`: a side
+    /// nearly parallel to the active set in the `P^{-1}` metric only (fuzz finding 7) is
+    /// independent here.
+    fn in_active_span(&mut self, qp: &DenseQp, c: usize, sd: i8) -> bool {
+        let n = self.n;
+        let sign = |sd: i8| if sd > 0 { -1.0 } else { 1.0 };
+        let res = self.res_n.as_mut_slice();
+        res.fill(0.0);
+        let mut scale = 0.0;
+        let add = |res: &mut [f64], c: usize, coef: f64| -> f64 {
+            if c < n {
+                res[c] += coef;
+                coef.abs()
+            } else {
+                let mut big = 0.0f64;
+                for (j, rj) in res.iter_mut().enumerate() {
+                    let a = qp.a[(c - n, j)];
+                    *rj += coef * a;
+                    big = big.max(a.abs());
+                }
+                coef.abs() * big
+            }
+        };
+        scale += add(res, c, sign(sd));
+        for i in 0..self.active.len() {
+            let coef = -self.rv[i] * sign(self.side[i]);
+            scale += add(res, self.active[i], coef);
+        }
+        let resid = res.iter().fold(0.0f64, |a, b| a.max(b.abs()));
+        resid <= SPAN_TOL * scale
+    }
+
     /// Appends side `(c, sd)` with `w_p` in `self.wp` and `v = N_A'w_p` in `self.tmp`.
-    /// Returns false (and changes nothing) if it is dependent on the active set.
-    fn add_constraint(&mut self, qp: &DenseQp, c: usize, sd: i8, mult: f64) -> bool {
+    /// Returns false (and changes nothing) if its Schur complement `d = s_pp - v'S^{-1}v`
+    /// is not above `floor` (0 when the caller has decided that the side is independent;
+    /// then only a `d` that has no square root is refused).
+    fn add_constraint(&mut self, qp: &DenseQp, c: usize, sd: i8, mult: f64, floor: f64) -> bool {
         let n = self.n;
         let q = self.active.len();
         if q >= n {
@@ -505,7 +569,7 @@ impl GoldfarbIdnani {
             ll += li * li;
         }
         let d = spp - ll;
-        if d.is_nan() || d <= self.settings.dep_tol * spp.abs() {
+        if d.is_nan() || d <= floor {
             return false;
         }
         self.ls[(q, q)] = d.sqrt();
@@ -583,6 +647,55 @@ impl GoldfarbIdnani {
         self.x.copy_from(&self.x0);
         for k in 0..q {
             self.u[k] = self.rv[k];
+            let col = &self.w.as_slice()[k * n..k * n + n];
+            for (xi, wi) in self.x.iter_mut().zip(col) {
+                *xi += self.rv[k] * wi;
+            }
+        }
+    }
+
+    /// One step of iterative refinement of the equality-constrained optimum on the active
+    /// set, for the residuals `r_d = P x + q - N_A u` and `r_p = b_A - N_A' x`: the
+    /// correction solves the same KKT system, `S du = r_p + N_A' P^{-1} r_d`,
+    /// `dx = W du - P^{-1} r_d`. The range-space solve loses about `|S| |u| eps` in
+    /// `N_A' x` when `S` is badly conditioned although the KKT system is not (a `P` with a
+    /// wide spread of eigenvalues); the residuals are formed from the data, so one step
+    /// recovers what the rounding of `S u` lost (fuzz finding 7).
+    fn refine_on_active_set(&mut self, qp: &DenseQp) {
+        let n = self.n;
+        let q = self.active.len();
+        let w = self.tmp.as_mut_slice();
+        super::mat_vec(qp.p.as_slice(), n, self.x.as_slice(), w);
+        for (wi, qi) in w.iter_mut().zip(qp.q.iter()) {
+            *wi += qi;
+        }
+        // r_d: subtract N_A u, side by side (bounds are unit normals).
+        for k in 0..q {
+            let (c, sd) = (self.active[k], self.side[k]);
+            let uk = self.u[k];
+            let sign = if sd > 0 { -1.0 } else { 1.0 };
+            if c < n {
+                w[c] -= sign * uk;
+            } else {
+                let r = c - n;
+                for (j, wj) in w.iter_mut().enumerate() {
+                    *wj -= sign * qp.a[(r, j)] * uk;
+                }
+            }
+        }
+        forward_solve(&self.l, &self.inv_diag, w, 0);
+        backward_solve(&self.l, &self.inv_diag, w);
+        for k in 0..q {
+            let (c, sd) = (self.active[k], self.side[k]);
+            self.rv[k] = self.rhs(qp, c, sd) - self.normal_dot(qp, c, sd, self.x.as_slice())
+                + self.normal_dot(qp, c, sd, self.tmp.as_slice());
+        }
+        self.schur_solve();
+        for i in 0..n {
+            self.x[i] -= self.tmp[i];
+        }
+        for k in 0..q {
+            self.u[k] += self.rv[k];
             let col = &self.w.as_slice()[k * n..k * n + n];
             for (xi, wi) in self.x.iter_mut().zip(col) {
                 *xi += self.rv[k] * wi;
@@ -714,7 +827,14 @@ impl GoldfarbIdnani {
         for ui in self.u.iter_mut() {
             *ui = ui.max(0.0);
         }
-        let polished = self.finish(qp, SolveStatus::Solved, iters, t0);
+        let mut polished = self.finish(qp, SolveStatus::Solved, iters, t0);
+        if polished.kkt.max() > self.settings.kkt_tol {
+            self.refine_on_active_set(qp);
+            for ui in self.u.iter_mut() {
+                *ui = ui.max(0.0);
+            }
+            polished = self.finish(qp, SolveStatus::Solved, iters, t0);
+        }
         let mut info = polished;
         if polished.kkt.max() > self.settings.kkt_tol {
             std::mem::swap(&mut self.x, &mut self.x_iter);
@@ -799,7 +919,10 @@ impl QpSolver for GoldfarbIdnani {
                 self.active_dots(qp);
                 let q = self.active.len();
                 self.tmp.rows_mut(0, q).copy_from(&self.rv.rows(0, q));
-                self.add_constraint(qp, c, sd, 0.0);
+                self.schur_solve();
+                let spp = self.normal_dot(qp, c, sd, self.wp.as_slice());
+                let floor = self.dependence_floor(spp);
+                self.add_constraint(qp, c, sd, 0.0, floor);
             }
             loop {
                 self.solve_on_active_set(qp);
@@ -855,7 +978,13 @@ impl QpSolver for GoldfarbIdnani {
                 let zn = self.normal_dot(qp, p, sd, self.z.as_slice());
                 // With n sides active (a vertex) every further side is dependent in exact
                 // arithmetic, whatever the rounded Schur complement says.
-                let dependent = q >= n || zn.is_nan() || zn <= self.settings.dep_tol * spp.abs();
+                // A side is dependent when its Schur complement is within rounding and it
+                // is in the span of the active normals; a complement within rounding of
+                // a side outside that span (a badly conditioned metric) still gives a step.
+                let dependent = q >= n
+                    || zn.is_nan()
+                    || zn <= 0.0
+                    || (zn <= self.dependence_floor(spp) && self.in_active_span(qp, p, sd));
                 let s_p = self.normal_dot(qp, p, sd, self.x.as_slice()) - bp;
                 let t2 = if dependent { f64::INFINITY } else { -s_p / zn };
                 let t = t1.min(t2);
@@ -877,7 +1006,7 @@ impl QpSolver for GoldfarbIdnani {
                     return self.finish(qp, SolveStatus::Infeasible, iters, t0);
                 }
                 if t2 <= t1 {
-                    if !self.add_constraint(qp, p, sd, u_plus) {
+                    if !self.add_constraint(qp, p, sd, u_plus, 0.0) {
                         return self.finish(qp, SolveStatus::NumericalError, iters, t0);
                     }
                     break;

@@ -194,7 +194,7 @@ impl DenseQp {
 
 /// `out = M x` for the column-major n×n `m` (column axpys, vectorised where the CPU has
 /// AVX2; the same operations either way).
-fn mat_vec(m: &[f64], n: usize, x: &[f64], out: &mut [f64]) {
+pub(crate) fn mat_vec(m: &[f64], n: usize, x: &[f64], out: &mut [f64]) {
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
         // SAFETY: AVX2 was detected just above.
