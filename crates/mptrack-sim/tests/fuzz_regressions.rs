@@ -488,3 +488,21 @@ fn segment_speeds_beyond_the_cap_are_a_named_error() {
         &["reference.segments[0]", "150 m/s"],
     );
 }
+
+/// Finding 12 (scenario, edit mode, 531 771 executions into the run on the merged code): a
+/// 150-stage horizon with 80 m/s² acceleration noise took 12 s in one unit (the limit is
+/// 10 s): its QPs (300 variables) need ~430 active-set steps, and every drop refactored the
+/// Schur factor in `O(q^3)` (190 ms per solve). Fixed: drops downdate the factor by Givens
+/// rotations in `O(q^2)` (52 ms; `qp::gi` test `dropping_sides_downdates_the_schur_factor`
+/// checks the factor). Here: the property holds on the input, and the run's solves succeed.
+#[test]
+fn long_horizons_with_many_active_set_changes_stay_sound() {
+    let text = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("tests/data/fuzz/scenario/horizon_150_many_drops.toml"),
+    )
+    .expect("readable");
+    let sc = mptrack_sim::scenario::Scenario::from_toml_str(&text).expect("valid");
+    assert_eq!(sc.optimizer.horizon, 150);
+    fuzz_props::check_scenario_text(&text);
+}

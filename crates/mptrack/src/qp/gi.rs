@@ -24,7 +24,7 @@
 //! `O(n^2)` Givens work on a dense `n×n` matrix per change, which dominates when few sides
 //! are active, as in trajectory optimization. Adding a side appends a row to the factor
 //! of `S` (`l = L_S^{-1} v`, `l_pp^2 = n_p'z`, which also detects dependence); dropping one
-//! refactors `S` (`O(q^3)`). A warm start adds a guessed active set, solves the
+//! downdates that factor by Givens rotations (`O(q^2)`). A warm start adds a guessed active set, solves the
 //! equality-constrained problem in closed form (`u = S^{-1}(b_A - N_A' x0)`,
 //! `x = x0 + W u`) and drops guesses with negative multipliers until the invariant holds.
 //! The final point is polished the same way on the optimal active set.
@@ -586,7 +586,13 @@ impl GoldfarbIdnani {
         true
     }
 
-    /// Drops the active side at position `k` and refactors `S`.
+    /// Drops the active side at position `k`: removes column k of `W`, row and column k of
+    /// `S`, and downdates the factor `L_S` in `O(q (q - k))`. Deleting row k of `L_S`
+    /// leaves `M` with `M M' = S` less row and column k, triangular but for one entry
+    /// above the diagonal in each row from k on; Givens rotations of neighbouring columns
+    /// (orthogonal, so `M G G' M' = M M'`) remove those entries one by one. Refactoring `S`
+    /// instead costs `O(q^3)` per drop, which made long horizons with many active bounds
+    /// cost seconds per solve (fuzz finding 12).
     fn drop_constraint(&mut self, k: usize) {
         let n = self.n;
         let q = self.active.len();
@@ -607,31 +613,26 @@ impl GoldfarbIdnani {
                 self.s[(row, col)] = self.s[(row, col + 1)];
             }
         }
-        self.refactor_schur();
-    }
-
-    /// Cholesky of the leading q×q block of `S` into `L_S`. Returns false on failure.
-    fn refactor_schur(&mut self) -> bool {
-        let q = self.active.len();
-        for j in 0..q {
-            let mut d = self.s[(j, j)];
-            for k in 0..j {
-                d -= self.ls[(j, k)] * self.ls[(j, k)];
-            }
-            if d.is_nan() || d <= 0.0 {
-                return false;
-            }
-            let dj = d.sqrt();
-            self.ls[(j, j)] = dj;
-            for i in j + 1..q {
-                let mut s = self.s[(i, j)];
-                for k in 0..j {
-                    s -= self.ls[(i, k)] * self.ls[(j, k)];
-                }
-                self.ls[(i, j)] = s / dj;
+        // L_S without row k: rows k..q-2 take rows k+1..q-1 (columns 0..=i+1).
+        for i in k..q - 1 {
+            for j in 0..=i + 1 {
+                self.ls[(i, j)] = self.ls[(i + 1, j)];
             }
         }
-        true
+        // Rotate columns (j, j+1) to zero the entry (j, j+1), j = k..q-2.
+        for j in k..q - 1 {
+            let a = self.ls[(j, j)];
+            let b = self.ls[(j, j + 1)];
+            let r = a.hypot(b);
+            let (c, sn) = (a / r, b / r);
+            self.ls[(j, j)] = r;
+            self.ls[(j, j + 1)] = 0.0;
+            for i in j + 1..q - 1 {
+                let (x, y) = (self.ls[(i, j)], self.ls[(i, j + 1)]);
+                self.ls[(i, j)] = c * x + sn * y;
+                self.ls[(i, j + 1)] = c * y - sn * x;
+            }
+        }
     }
 
     /// Equality-constrained optimum on the active set:
@@ -1059,6 +1060,58 @@ mod tests {
             .wrapping_mul(6364136223846793005)
             .wrapping_add(1442695040888963407);
         ((*seed >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+    }
+
+    /// Products of `q <= 12` terms of entries below 10 in magnitude, accumulated over a
+    /// few dozen orthogonal rotations: rounding stays below `1e3 q eps |S|`.
+    const DOWNDATE_TOL: f64 = 1e3 * 12.0 * f64::EPSILON;
+
+    #[test]
+    fn dropping_sides_downdates_the_schur_factor() {
+        // Random SPD P (n = 12), rows active on both sides of random normals: after every
+        // add and every drop (first, middle, last), L_S L_S' = S over the active set, and
+        // the factor equals the Cholesky factor of S recomputed from scratch.
+        let (n, m) = (12, 12);
+        let mut seed = 7u64;
+        let g = DMatrix::from_fn(n, n, |_, _| lcg(&mut seed));
+        let mut qp = DenseQp::zeros(n, m);
+        qp.p = &g * g.transpose() + DMatrix::identity(n, n);
+        for r in 0..m {
+            for j in 0..n {
+                qp.a[(r, j)] = lcg(&mut seed);
+            }
+        }
+        let mut gi = GoldfarbIdnani::new(n, m);
+        gi.factor(&qp).unwrap();
+        let check = |gi: &GoldfarbIdnani| {
+            let q = gi.active.len();
+            let l = DMatrix::from_fn(q, q, |i, j| if i >= j { gi.ls[(i, j)] } else { 0.0 });
+            let s = DMatrix::from_fn(q, q, |i, j| gi.s[(i, j)]);
+            let scale = s.amax().max(1.0);
+            let err = (&l * l.transpose() - &s).amax() / scale;
+            assert!(err <= DOWNDATE_TOL, "L L' - S: {err:e} at q = {q}");
+            if q > 0 {
+                let fresh = s.clone().cholesky().expect("S is SPD").l();
+                let err = (&l - fresh).amax() / scale.sqrt();
+                assert!(err <= DOWNDATE_TOL, "L vs fresh factor: {err:e} at q = {q}");
+            }
+        };
+        for r in 0..m - 2 {
+            gi.compute_wp(&qp, n + r, if r % 2 == 0 { 1 } else { -1 });
+            gi.active_dots(&qp);
+            let q = gi.active.len();
+            gi.tmp.rows_mut(0, q).copy_from(&gi.rv.rows(0, q));
+            gi.schur_solve();
+            assert!(gi.add_constraint(&qp, n + r, if r % 2 == 0 { 1 } else { -1 }, 0.0, 0.0));
+            check(&gi);
+        }
+        for k in [0, 4, 6, 2, 0] {
+            gi.drop_constraint(k);
+            check(&gi);
+        }
+        let last = gi.active.len() - 1;
+        gi.drop_constraint(last);
+        check(&gi);
     }
 
     #[test]
