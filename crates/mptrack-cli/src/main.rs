@@ -200,12 +200,14 @@ enum Command {
         /// Also write the run as DIR/run.mcap for Foxglove (docs/foxglove.md).
         #[arg(long)]
         mcap: bool,
-        /// Vehicle model of solution.xml (CommonRoad scenarios, docs/commonroad.md).
-        #[arg(long, value_enum, default_value = "ks")]
-        commonroad_model: commonroad::ModelArg,
-        /// CommonRoad vehicle type: 1 Ford Escort, 2 BMW 320i, 3 VW Vanagon.
-        #[arg(long, default_value_t = 2)]
-        commonroad_vehicle: u8,
+        /// Vehicle model of solution.xml, CommonRoad XML scenarios only (docs/commonroad.md).
+        /// [default: ks]
+        #[arg(long, value_enum)]
+        commonroad_model: Option<commonroad::ModelArg>,
+        /// CommonRoad vehicle type, CommonRoad XML scenarios only: 1 Ford Escort, 2 BMW 320i,
+        /// 3 VW Vanagon. [default: 2]
+        #[arg(long)]
+        commonroad_vehicle: Option<u8>,
     },
     /// Every scheme (the paper's three and the baselines) on the same scenario, plant and
     /// seed: one table in compare.csv, compare.json and compare.md.
@@ -294,8 +296,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         reference: None,
         compare: false,
         mcap: false,
-        commonroad_model: commonroad::ModelArg::Ks,
-        commonroad_vehicle: 2,
+        commonroad_model: None,
+        commonroad_vehicle: None,
     });
     match command {
         Command::Optimize {
@@ -350,9 +352,23 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             commonroad_model,
             commonroad_vehicle,
         } => {
-            let commonroad =
-                commonroad::CommonRoadOptions::new(commonroad_model, commonroad_vehicle)?;
             let ls = io::scenario_or(scenario.as_deref(), Scenario::evasive_lane_change)?;
+            if ls.commonroad.is_none() {
+                let given = [
+                    ("--commonroad-model", commonroad_model.is_some()),
+                    ("--commonroad-vehicle", commonroad_vehicle.is_some()),
+                ];
+                if let Some((flag, _)) = given.iter().find(|(_, g)| *g) {
+                    anyhow::bail!(
+                        "{flag} applies to CommonRoad XML scenarios only ({} is not one)",
+                        ls.origin
+                    );
+                }
+            }
+            let commonroad = commonroad::CommonRoadOptions::new(
+                commonroad_model.unwrap_or(commonroad::ModelArg::Ks),
+                commonroad_vehicle.unwrap_or(2),
+            )?;
             run::run(
                 &ls,
                 &run::RunOptions {

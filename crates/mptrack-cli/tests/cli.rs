@@ -474,6 +474,18 @@ fn a_commonroad_run_writes_a_solution_on_the_time_grid() {
         d,
     );
     expect_error(&o, &["--commonroad-vehicle 9"]);
+    // The CommonRoad flags with a TOML scenario (or the built-in one) are a usage error,
+    // not silently ignored.
+    let o = mptrack(&["run", "--out", "toml", "--commonroad-model", "st"], d);
+    expect_error(
+        &o,
+        &[
+            "--commonroad-model",
+            "CommonRoad XML scenarios only",
+            "built-in",
+        ],
+    );
+    assert!(!d.join("toml").exists());
 }
 
 #[test]
