@@ -24,7 +24,7 @@
 //! `O(n^2)` Givens work on a dense `n×n` matrix per change, which dominates when few sides
 //! are active, as in trajectory optimization. Adding a side appends a row to the factor
 //! of `S` (`l = L_S^{-1} v`, `l_pp^2 = n_p'z`, which also detects dependence); dropping one
-//! refactors `S` (`O(q^3)`). A warm start adds a guessed active set, solves the
+//! downdates that factor by Givens rotations (`O(q^2)`). A warm start adds a guessed active set, solves the
 //! equality-constrained problem in closed form (`u = S^{-1}(b_A - N_A' x0)`,
 //! `x = x0 + W u`) and drops guesses with negative multipliers until the invariant holds.
 //! The final point is polished the same way on the optimal active set.
@@ -53,9 +53,14 @@ pub struct GiSettings {
     /// Default 1e-12: two orders above the rounding of `n'x` for the sizes used here.
     pub feas_tol: f64,
     /// A side is linearly dependent on the active set when its Schur complement
-    /// `n_p' z <= dep_tol n_p' P^{-1} n_p`. Default 1e-10: the Schur complement is a
-    /// difference of two terms of size `n_p' P^{-1} n_p` computed with a relative error of
-    /// about `cond(S) eps`, so smaller values only measure rounding.
+    /// `n_p' z = n_p' P^{-1} n_p - v' S^{-1} v` (`v = N_A' P^{-1} n_p`, `r = S^{-1} v`) is at
+    /// most `dep_tol` times its rounding bound `(q + 1) eps (n_p' P^{-1} n_p + |r|'|v| +
+    /// |r|'|S||r|)`. For a side that is a combination `n_p = N_A a` of the active normals the
+    /// computed complement is `a'v - a'S S^{-1} v` (the errors of `P^{-1} n_p` cancel, as
+    /// `S` is formed from the same solves), so it is within that bound; a side whose
+    /// complement is above it is independent in the data as given, however small the
+    /// complement is relative to `n_p' P^{-1} n_p` (a badly conditioned `P` makes it tiny:
+    /// fuzz finding 7). Default 100.
     pub dep_tol: f64,
     /// Largest number of add/drop steps. Default `10 (n + m) + 100`.
     pub max_iterations: Option<usize>,
@@ -72,13 +77,18 @@ impl Default for GiSettings {
     fn default() -> Self {
         Self {
             feas_tol: 1e-12,
-            dep_tol: 1e-10,
+            dep_tol: 100.0,
             max_iterations: None,
             kkt_tol: 1e-9,
             dual_limit: 1e10,
         }
     }
 }
+
+/// Relative residual below which a side counts as a combination of the active normals
+/// ([`GoldfarbIdnani`]'s span test): `sqrt(eps)`, the accuracy of the combination's
+/// coefficients `r = S^{-1} v` when `S` has a condition number up to `1 / sqrt(eps)`.
+const SPAN_TOL: f64 = 1.5e-8;
 
 /// Factorisation failure of `P` at the given pivot.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -593,9 +603,63 @@ impl<H: HessianOperator> GoldfarbIdnani<H> {
         }
     }
 
+    /// The rounding bound of the Schur complement of the side `p` about to be added, times
+    /// `dep_tol` (see [`GiSettings::dep_tol`]), with `v = N_A' w_p` in `self.tmp` and
+    /// `r = S^{-1} v` in `self.rv`.
+    fn dependence_floor(&self, spp: f64) -> f64 {
+        let q = self.active.len();
+        let mut bound = spp.abs();
+        for i in 0..q {
+            let ri = self.rv[i].abs();
+            let mut sr = 0.0;
+            for j in 0..q {
+                sr += self.s[(i, j)].abs() * self.rv[j].abs();
+            }
+            bound += ri * (self.tmp[i].abs() + sr);
+        }
+        self.settings.dep_tol * f64::EPSILON * (q + 1) as f64 * bound
+    }
+
+    /// Whether side `(c, sd)` is in the span of the active normals in the original space:
+    /// `|n_p - N_A r|_inf <= SPAN_TOL (|n_p|_inf + sum_i |r_i| |n_i|_inf)` with the dual
+    /// direction `r = S^{-1} N_A' P^{-1} n_p` in `self.rv` (for `n_p = N_A a`, `r = a`).
+    /// Unlike the Schur complement this does not depend on the conditioning of `P`: a side
+    /// nearly parallel to the active set in the `P^{-1}` metric only (fuzz finding 7) is
+    /// independent here.
+    fn in_active_span(&mut self, qp: &DenseQp, c: usize, sd: i8) -> bool {
+        let n = self.n;
+        let sign = |sd: i8| if sd > 0 { -1.0 } else { 1.0 };
+        let res = self.res_n.as_mut_slice();
+        res.fill(0.0);
+        let mut scale = 0.0;
+        let add = |res: &mut [f64], c: usize, coef: f64| -> f64 {
+            if c < n {
+                res[c] += coef;
+                coef.abs()
+            } else {
+                let mut big = 0.0f64;
+                for (j, rj) in res.iter_mut().enumerate() {
+                    let a = qp.a[(c - n, j)];
+                    *rj += coef * a;
+                    big = big.max(a.abs());
+                }
+                coef.abs() * big
+            }
+        };
+        scale += add(res, c, sign(sd));
+        for i in 0..self.active.len() {
+            let coef = -self.rv[i] * sign(self.side[i]);
+            scale += add(res, self.active[i], coef);
+        }
+        let resid = res.iter().fold(0.0f64, |a, b| a.max(b.abs()));
+        resid <= SPAN_TOL * scale
+    }
+
     /// Appends side `(c, sd)` with `w_p` in `self.wp` and `v = N_A'w_p` in `self.tmp`.
-    /// Returns false (and changes nothing) if it is dependent on the active set.
-    fn add_constraint(&mut self, qp: &DenseQp, c: usize, sd: i8, mult: f64) -> bool {
+    /// Returns false (and changes nothing) if its Schur complement `d = s_pp - v'S^{-1}v`
+    /// is not above `floor` (0 when the caller has decided that the side is independent;
+    /// then only a `d` that has no square root is refused).
+    fn add_constraint(&mut self, qp: &DenseQp, c: usize, sd: i8, mult: f64, floor: f64) -> bool {
         let n = self.n;
         let q = self.active.len();
         if q >= n {
@@ -614,7 +678,7 @@ impl<H: HessianOperator> GoldfarbIdnani<H> {
             ll += li * li;
         }
         let d = spp - ll;
-        if d.is_nan() || d <= self.settings.dep_tol * spp.abs() {
+        if d.is_nan() || d <= floor {
             return false;
         }
         self.ls[(q, q)] = d.sqrt();
@@ -631,7 +695,13 @@ impl<H: HessianOperator> GoldfarbIdnani<H> {
         true
     }
 
-    /// Drops the active side at position `k` and refactors `S`.
+    /// Drops the active side at position `k`: removes column k of `W`, row and column k of
+    /// `S`, and downdates the factor `L_S` in `O(q (q - k))`. Deleting row k of `L_S`
+    /// leaves `M` with `M M' = S` less row and column k, triangular but for one entry
+    /// above the diagonal in each row from k on; Givens rotations of neighbouring columns
+    /// (orthogonal, so `M G G' M' = M M'`) remove those entries one by one. Refactoring `S`
+    /// instead costs `O(q^3)` per drop, which made long horizons with many active bounds
+    /// cost seconds per solve (fuzz finding 12).
     fn drop_constraint(&mut self, k: usize) {
         let n = self.n;
         let q = self.active.len();
@@ -652,31 +722,26 @@ impl<H: HessianOperator> GoldfarbIdnani<H> {
                 self.s[(row, col)] = self.s[(row, col + 1)];
             }
         }
-        self.refactor_schur();
-    }
-
-    /// Cholesky of the leading q×q block of `S` into `L_S`. Returns false on failure.
-    fn refactor_schur(&mut self) -> bool {
-        let q = self.active.len();
-        for j in 0..q {
-            let mut d = self.s[(j, j)];
-            for k in 0..j {
-                d -= self.ls[(j, k)] * self.ls[(j, k)];
-            }
-            if d.is_nan() || d <= 0.0 {
-                return false;
-            }
-            let dj = d.sqrt();
-            self.ls[(j, j)] = dj;
-            for i in j + 1..q {
-                let mut s = self.s[(i, j)];
-                for k in 0..j {
-                    s -= self.ls[(i, k)] * self.ls[(j, k)];
-                }
-                self.ls[(i, j)] = s / dj;
+        // L_S without row k: rows k..q-2 take rows k+1..q-1 (columns 0..=i+1).
+        for i in k..q - 1 {
+            for j in 0..=i + 1 {
+                self.ls[(i, j)] = self.ls[(i + 1, j)];
             }
         }
-        true
+        // Rotate columns (j, j+1) to zero the entry (j, j+1), j = k..q-2.
+        for j in k..q - 1 {
+            let a = self.ls[(j, j)];
+            let b = self.ls[(j, j + 1)];
+            let r = a.hypot(b);
+            let (c, sn) = (a / r, b / r);
+            self.ls[(j, j)] = r;
+            self.ls[(j, j + 1)] = 0.0;
+            for i in j + 1..q - 1 {
+                let (x, y) = (self.ls[(i, j)], self.ls[(i, j + 1)]);
+                self.ls[(i, j)] = c * x + sn * y;
+                self.ls[(i, j + 1)] = c * y - sn * x;
+            }
+        }
     }
 
     /// Equality-constrained optimum on the active set:
@@ -692,6 +757,54 @@ impl<H: HessianOperator> GoldfarbIdnani<H> {
         self.x.copy_from(&self.x0);
         for k in 0..q {
             self.u[k] = self.rv[k];
+            let col = &self.w.as_slice()[k * n..k * n + n];
+            for (xi, wi) in self.x.iter_mut().zip(col) {
+                *xi += self.rv[k] * wi;
+            }
+        }
+    }
+
+    /// One step of iterative refinement of the equality-constrained optimum on the active
+    /// set, for the residuals `r_d = P x + q - N_A u` and `r_p = b_A - N_A' x`: the
+    /// correction solves the same KKT system, `S du = r_p + N_A' P^{-1} r_d`,
+    /// `dx = W du - P^{-1} r_d`. The range-space solve loses about `|S| |u| eps` in
+    /// `N_A' x` when `S` is badly conditioned although the KKT system is not (a `P` with a
+    /// wide spread of eigenvalues); the residuals are formed from the data, so one step
+    /// recovers what the rounding of `S u` lost (fuzz finding 7).
+    fn refine_on_active_set(&mut self, qp: &DenseQp) {
+        let n = self.n;
+        let q = self.active.len();
+        let w = self.tmp.as_mut_slice();
+        self.hess.mul(qp, self.x.as_slice(), w);
+        for (wi, qi) in w.iter_mut().zip(qp.q.iter()) {
+            *wi += qi;
+        }
+        // r_d: subtract N_A u, side by side (bounds are unit normals).
+        for k in 0..q {
+            let (c, sd) = (self.active[k], self.side[k]);
+            let uk = self.u[k];
+            let sign = if sd > 0 { -1.0 } else { 1.0 };
+            if c < n {
+                w[c] -= sign * uk;
+            } else {
+                let r = c - n;
+                for (j, wj) in w.iter_mut().enumerate() {
+                    *wj -= sign * qp.a[(r, j)] * uk;
+                }
+            }
+        }
+        self.hess.solve_in_place(w, 0);
+        for k in 0..q {
+            let (c, sd) = (self.active[k], self.side[k]);
+            self.rv[k] = self.rhs(qp, c, sd) - self.normal_dot(qp, c, sd, self.x.as_slice())
+                + self.normal_dot(qp, c, sd, self.tmp.as_slice());
+        }
+        self.schur_solve();
+        for i in 0..n {
+            self.x[i] -= self.tmp[i];
+        }
+        for k in 0..q {
+            self.u[k] += self.rv[k];
             let col = &self.w.as_slice()[k * n..k * n + n];
             for (xi, wi) in self.x.iter_mut().zip(col) {
                 *xi += self.rv[k] * wi;
@@ -820,7 +933,14 @@ impl<H: HessianOperator> GoldfarbIdnani<H> {
         for ui in self.u.iter_mut() {
             *ui = ui.max(0.0);
         }
-        let polished = self.finish(qp, SolveStatus::Solved, iters, t0);
+        let mut polished = self.finish(qp, SolveStatus::Solved, iters, t0);
+        if polished.kkt.max() > self.settings.kkt_tol {
+            self.refine_on_active_set(qp);
+            for ui in self.u.iter_mut() {
+                *ui = ui.max(0.0);
+            }
+            polished = self.finish(qp, SolveStatus::Solved, iters, t0);
+        }
         let mut info = polished;
         if polished.kkt.max() > self.settings.kkt_tol {
             std::mem::swap(&mut self.x, &mut self.x_iter);
@@ -905,7 +1025,10 @@ impl<H: HessianOperator + Send> QpSolver for GoldfarbIdnani<H> {
                 self.active_dots(qp);
                 let q = self.active.len();
                 self.tmp.rows_mut(0, q).copy_from(&self.rv.rows(0, q));
-                self.add_constraint(qp, c, sd, 0.0);
+                self.schur_solve();
+                let spp = self.normal_dot(qp, c, sd, self.wp.as_slice());
+                let floor = self.dependence_floor(spp);
+                self.add_constraint(qp, c, sd, 0.0, floor);
             }
             loop {
                 self.solve_on_active_set(qp);
@@ -961,7 +1084,13 @@ impl<H: HessianOperator + Send> QpSolver for GoldfarbIdnani<H> {
                 let zn = self.normal_dot(qp, p, sd, self.z.as_slice());
                 // With n sides active (a vertex) every further side is dependent in exact
                 // arithmetic, whatever the rounded Schur complement says.
-                let dependent = q >= n || zn.is_nan() || zn <= self.settings.dep_tol * spp.abs();
+                // A side is dependent when its Schur complement is within rounding and it
+                // is in the span of the active normals; a complement within rounding of
+                // a side outside that span (a badly conditioned metric) still gives a step.
+                let dependent = q >= n
+                    || zn.is_nan()
+                    || zn <= 0.0
+                    || (zn <= self.dependence_floor(spp) && self.in_active_span(qp, p, sd));
                 let s_p = self.normal_dot(qp, p, sd, self.x.as_slice()) - bp;
                 let t2 = if dependent { f64::INFINITY } else { -s_p / zn };
                 let t = t1.min(t2);
@@ -983,7 +1112,7 @@ impl<H: HessianOperator + Send> QpSolver for GoldfarbIdnani<H> {
                     return self.finish(qp, SolveStatus::Infeasible, iters, t0);
                 }
                 if t2 <= t1 {
-                    if !self.add_constraint(qp, p, sd, u_plus) {
+                    if !self.add_constraint(qp, p, sd, u_plus, 0.0) {
                         return self.finish(qp, SolveStatus::NumericalError, iters, t0);
                     }
                     break;
@@ -1036,6 +1165,58 @@ mod tests {
             .wrapping_mul(6364136223846793005)
             .wrapping_add(1442695040888963407);
         ((*seed >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+    }
+
+    /// Products of `q <= 12` terms of entries below 10 in magnitude, accumulated over a
+    /// few dozen orthogonal rotations: rounding stays below `1e3 q eps |S|`.
+    const DOWNDATE_TOL: f64 = 1e3 * 12.0 * f64::EPSILON;
+
+    #[test]
+    fn dropping_sides_downdates_the_schur_factor() {
+        // Random SPD P (n = 12), rows active on both sides of random normals: after every
+        // add and every drop (first, middle, last), L_S L_S' = S over the active set, and
+        // the factor equals the Cholesky factor of S recomputed from scratch.
+        let (n, m) = (12, 12);
+        let mut seed = 7u64;
+        let g = DMatrix::from_fn(n, n, |_, _| lcg(&mut seed));
+        let mut qp = DenseQp::zeros(n, m);
+        qp.p = &g * g.transpose() + DMatrix::identity(n, n);
+        for r in 0..m {
+            for j in 0..n {
+                qp.a[(r, j)] = lcg(&mut seed);
+            }
+        }
+        let mut gi = GoldfarbIdnani::new(n, m);
+        gi.factor(&qp).unwrap();
+        let check = |gi: &GoldfarbIdnani| {
+            let q = gi.active.len();
+            let l = DMatrix::from_fn(q, q, |i, j| if i >= j { gi.ls[(i, j)] } else { 0.0 });
+            let s = DMatrix::from_fn(q, q, |i, j| gi.s[(i, j)]);
+            let scale = s.amax().max(1.0);
+            let err = (&l * l.transpose() - &s).amax() / scale;
+            assert!(err <= DOWNDATE_TOL, "L L' - S: {err:e} at q = {q}");
+            if q > 0 {
+                let fresh = s.clone().cholesky().expect("S is SPD").l();
+                let err = (&l - fresh).amax() / scale.sqrt();
+                assert!(err <= DOWNDATE_TOL, "L vs fresh factor: {err:e} at q = {q}");
+            }
+        };
+        for r in 0..m - 2 {
+            gi.compute_wp(&qp, n + r, if r % 2 == 0 { 1 } else { -1 });
+            gi.active_dots(&qp);
+            let q = gi.active.len();
+            gi.tmp.rows_mut(0, q).copy_from(&gi.rv.rows(0, q));
+            gi.schur_solve();
+            assert!(gi.add_constraint(&qp, n + r, if r % 2 == 0 { 1 } else { -1 }, 0.0, 0.0));
+            check(&gi);
+        }
+        for k in [0, 4, 6, 2, 0] {
+            gi.drop_constraint(k);
+            check(&gi);
+        }
+        let last = gi.active.len() - 1;
+        gi.drop_constraint(last);
+        check(&gi);
     }
 
     #[test]
