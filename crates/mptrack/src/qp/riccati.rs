@@ -63,7 +63,7 @@
 //!
 //! # Memory
 //! [`RiccatiHessian::new`] allocates everything; `factor`, `solve_in_place` and `mul`
-//! allocate nothing.
+//! allocate nothing (`dense_into`, a check, does).
 
 use nalgebra::{SMatrix, SVector};
 
@@ -268,8 +268,11 @@ impl<const NX: usize, const NU: usize> RiccatiHessian<NX, NU> {
     }
 
     /// Forms the dense `P` (n×n, column-major into `out`) column by column with
-    /// [`RiccatiHessian::mul`], for the callers that need it (`O(N^2)`; a check, not the
-    /// hot path).
+    /// [`RiccatiHessian::mul`]: `O(N^2)`, for checks (the optimizer forms `P` on demand with
+    /// `Condenser::hessian_into` instead).
+    ///
+    /// # Memory
+    /// Allocates two n-vectors.
     pub fn dense_into(&mut self, out: &mut nalgebra::DMatrix<f64>) {
         let n = self.n();
         assert!(out.nrows() == n && out.ncols() == n);
