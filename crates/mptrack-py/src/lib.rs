@@ -406,7 +406,8 @@ impl Solution {
 /// `ref`: the reference as in `Controller.set_reference`; `x0`: `x(t0)`; `config`: as in
 /// `Controller` (the `[vehicle]` and `[optimizer]` sections are used); `previous_inputs`:
 /// `u(t-1), ...` as `(M, 2)` rows (default zeros); `t0`: start of the window [s] (`None`:
-/// the reference's first time); `solver`: `"own"` or `"clarabel"` (`None`: the config's).
+/// the reference's first time); `solver`: `"own"`, `"clarabel"` or `"riccati"` (`None`:
+/// the config's).
 /// The GIL is released while it runs. A QP that does not solve is a `status`, not an
 /// exception; bad input (a reference that does not cover `[t0, t0 + N dt]`) is a
 /// `ValueError`.
@@ -549,8 +550,8 @@ fn run_settings(
 /// Runs a closed loop like `mptrack run` (without writing files).
 ///
 /// `scenario`: the path of a scenario TOML file, or `None` for the built-in evasive lane
-/// change; `seed`: the noise seed (`None`: the scenario's); `solver`: `"own"` or
-/// `"clarabel"` (`None`: the scenario's). Returns `(log, metrics)`: `log` maps each
+/// change; `seed`: the noise seed (`None`: the scenario's); `solver`: `"own"`,
+/// `"clarabel"` or `"riccati"` (`None`: the scenario's). Returns `(log, metrics)`: `log` maps each
 /// column of `log.csv` to a float64 array (one value per feedback step), `metrics` equals
 /// `metrics.json` (timings aside). The GIL is released while it runs.
 #[pyfunction]

@@ -382,6 +382,38 @@ fn own_and_clarabel_backends_give_the_same_log() {
     assert!(worst < BACKEND_LOG_TOL, "logs differ by {worst}");
 }
 
+/// The Riccati backend (the same active-set method on the structured factorisation)
+/// through every replan of the closed-loop scenario files (the default path frame):
+/// the same log as the dense one to [`BACKEND_LOG_TOL`], and no failed solve.
+#[test]
+fn own_and_riccati_backends_give_the_same_log() {
+    use mptrack::qp::SolverKind;
+    for file in [
+        "lane_change.toml",
+        "evasive_lane_change.toml",
+        "double_lane_change.toml",
+        "curve_r100.toml",
+        "curve_lane_change_r300.toml",
+        "slow_lead_lane_change.toml",
+        "iso3888_1_60kmh.toml",
+    ] {
+        let sc = load(file);
+        let own = run(&sc);
+        let mut rc = sc.clone();
+        rc.optimizer.solver = SolverKind::Riccati;
+        let riccati = run(&rc);
+        assert_eq!(riccati.metrics.qp.failures, 0, "{file}");
+        assert_eq!(own.log.len(), riccati.log.len(), "{file}");
+        let mut worst = 0.0f64;
+        for (a, b) in own.log.iter().zip(&riccati.log) {
+            worst = worst
+                .max((a.plant - b.plant).amax())
+                .max((a.u_cmd - b.u_cmd).amax());
+        }
+        assert!(worst < BACKEND_LOG_TOL, "{file}: logs differ by {worst}");
+    }
+}
+
 /// Lateral offset of the plant from the target lane centre at the end of the curved lane
 /// change: the tracking errors of the run are centimetres (its lateral maximum is bounded by
 /// `LAT_MAX_TARGET`).
