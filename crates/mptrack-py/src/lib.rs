@@ -406,13 +406,13 @@ impl Solution {
 /// `ref`: the reference as in `Controller.set_reference`; `x0`: `x(t0)`; `config`: as in
 /// `Controller` (the `[vehicle]` and `[optimizer]` sections are used); `previous_inputs`:
 /// `u(t-1), ...` as `(M, 2)` rows (default zeros); `t0`: start of the window [s] (`None`:
-/// the reference's first time); `solver`: `"own"`, `"clarabel"` or `"riccati"` (`None`:
+/// the reference's first time); `solver`: `"riccati"` (default), `"own"` or `"clarabel"` (`None`:
 /// the config's).
 /// The GIL is released while it runs. A QP that does not solve is a `status`, not an
 /// exception; bad input (a reference that does not cover `[t0, t0 + N dt]`) is a
 /// `ValueError`.
 #[pyfunction]
-#[pyo3(signature = (r#ref, x0, config=None, previous_inputs=None, t0=Some(0.0), solver=Some("own")))]
+#[pyo3(signature = (r#ref, x0, config=None, previous_inputs=None, t0=Some(0.0), solver=Some("riccati")))]
 fn optimize(
     py: Python<'_>,
     r#ref: &Bound<'_, PyAny>,
@@ -550,12 +550,12 @@ fn run_settings(
 /// Runs a closed loop like `mptrack run` (without writing files).
 ///
 /// `scenario`: the path of a scenario TOML file, or `None` for the built-in evasive lane
-/// change; `seed`: the noise seed (`None`: the scenario's); `solver`: `"own"`,
-/// `"clarabel"` or `"riccati"` (`None`: the scenario's). Returns `(log, metrics)`: `log` maps each
+/// change; `seed`: the noise seed (`None`: the scenario's); `solver`: `"riccati"` (default), `"own"`
+/// or `"clarabel"` (`None`: the scenario's). Returns `(log, metrics)`: `log` maps each
 /// column of `log.csv` to a float64 array (one value per feedback step), `metrics` equals
 /// `metrics.json` (timings aside). The GIL is released while it runs.
 #[pyfunction]
-#[pyo3(signature = (scenario=None, seed=Some(1), solver=Some("own")))]
+#[pyo3(signature = (scenario=None, seed=Some(1), solver=Some("riccati")))]
 fn run<'py>(
     py: Python<'py>,
     scenario: Option<&Bound<'py, PyAny>>,

@@ -24,7 +24,10 @@ fn main() -> Result<(), mptrack::Error> {
     let sc = Scenario::paper_trajectory_optimization();
     let reference = sc.segment_reference().expect("segments")?;
     let x0 = sc.initial_state(&reference, 0.0);
-    let mut opt = TrajectoryOptimizer::new(sc.optimizer.clone(), sc.vehicle)?;
+    // The dense path's parts (its build forms P, which the riccati default does not).
+    let mut settings = sc.optimizer.clone();
+    settings.solver = mptrack::qp::SolverKind::Own;
+    let mut opt = TrajectoryOptimizer::new(settings, sc.vehicle)?;
     let up = sc.previous_inputs();
     opt.build(&reference, 0.0, &x0, &up)?;
     let qp = opt.qp().clone();

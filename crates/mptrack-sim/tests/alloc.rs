@@ -198,6 +198,8 @@ fn goldfarb_idnani_solve_allocates_nothing() {
         let (sc, reference, x0, u_prev) = paper(edit);
         let mut opt = TrajectoryOptimizer::new(sc.optimizer.clone(), sc.vehicle).unwrap();
         opt.build(&reference, 0.0, &x0, &u_prev).unwrap();
+        // The dense solver needs P, which the default (riccati) backend does not form.
+        opt.form_hessian();
         let qp = opt.qp().clone();
         // Setup: the solver and the warm-start guesses.
         let mut gi = GoldfarbIdnani::new(qp.n(), qp.m());

@@ -131,7 +131,7 @@ pub struct OptimizerSettings {
     /// Quadratic weight of the slacks, keeping the QP strictly convex. Default 1.0.
     pub soft_quadratic: f64,
     /// QP backend, `"own"`, `"clarabel"` or `"riccati"` (our active-set method on the
-    /// Riccati factorisation of the stages, `P` not formed). Default `"own"`.
+    /// Riccati factorisation of the stages, `P` not formed). Default `"riccati"`.
     pub solver: SolverKind,
 }
 
@@ -154,7 +154,7 @@ impl Default for OptimizerSettings {
             soft_constraints: false,
             soft_weight: 1e4,
             soft_quadratic: 1.0,
-            solver: SolverKind::Own,
+            solver: SolverKind::Riccati,
         }
     }
 }

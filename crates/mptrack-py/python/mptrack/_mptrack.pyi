@@ -125,14 +125,14 @@ def optimize(
     config: _Config = None,
     previous_inputs: Optional[_Real] = None,
     t0: Optional[float] = 0.0,
-    solver: Optional[str] = "own",
+    solver: Optional[str] = "riccati",
 ) -> Solution:
     """One trajectory optimization (Sec. III.A) in world coordinates; releases the GIL."""
 
 def run(
     scenario: Union[None, str, "os.PathLike[str]"] = None,
     seed: Optional[int] = 1,
-    solver: Optional[str] = "own",
+    solver: Optional[str] = "riccati",
 ) -> Tuple[Dict[str, _F64], Dict[str, Any]]:
     """A closed loop like ``mptrack run``: ``(log, metrics)``; releases the GIL."""
 

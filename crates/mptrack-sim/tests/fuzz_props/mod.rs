@@ -285,7 +285,7 @@ pub const EDGE_FLOATS: [f64; 18] = [
 pub const EDGE_INTS: [i64; 11] = [0, 1, -1, 2, 3, 50, 400, 401, 2000, 1 << 40, i64::MAX];
 
 /// Names of the scenario's enum values (and one that is none).
-pub const NAMES: [&str; 16] = [
+pub const NAMES: [&str; 17] = [
     "full",
     "feedforward",
     "feedback",
@@ -300,6 +300,7 @@ pub const NAMES: [&str; 16] = [
     "world",
     "own",
     "clarabel",
+    "riccati",
     "single_track",
     "?",
 ];

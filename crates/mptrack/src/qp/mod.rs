@@ -338,8 +338,7 @@ pub trait QpSolver: Send {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum SolverKind {
-    /// Our dual active-set solver ([`gi::GoldfarbIdnani`]).
-    #[default]
+    /// Our dual active-set solver ([`gi::GoldfarbIdnani`]) on the dense condensed QP.
     Own,
     /// Clarabel's interior-point method (`clarabel::ClarabelSolver`; needs the cargo
     /// feature `clarabel`, see [`SolverKind::available`]).
@@ -347,7 +346,9 @@ pub enum SolverKind {
     /// Our dual active-set solver on the Riccati factorisation of the condensed Hessian
     /// ([`riccati::RiccatiHessian`]): `P` is not formed. Only the trajectory optimizer,
     /// which has the stages, builds it; on a bare [`DenseQp`] ([`SolverKind::build`]) it is
-    /// the dense [`SolverKind::Own`].
+    /// the dense [`SolverKind::Own`]. The default: the same answers as `Own` (to rounding),
+    /// about half its time at N = 50 and O(N) instead of O(N^3) (docs/performance.md).
+    #[default]
     Riccati,
 }
 
