@@ -420,8 +420,9 @@ pub trait HessianOperator {
     fn solve_in_place(&mut self, b: &mut [f64], start: usize);
     /// `out = P x` (n each).
     fn mul(&mut self, qp: &DenseQp, x: &[f64], out: &mut [f64]);
-    /// `max_i |P_ii|`.
-    fn max_diag(&self, qp: &DenseQp) -> f64;
+    /// `max_i |P_ii|` (asked for only when a multiplier grows large: an operator may
+    /// compute it on demand).
+    fn max_diag(&mut self, qp: &DenseQp) -> f64;
 }
 
 impl HessianOperator for DenseCholesky {
@@ -445,7 +446,7 @@ impl HessianOperator for DenseCholesky {
         super::mat_vec(qp.p.as_slice(), qp.n(), x, out)
     }
 
-    fn max_diag(&self, qp: &DenseQp) -> f64 {
+    fn max_diag(&mut self, qp: &DenseQp) -> f64 {
         (0..qp.n()).fold(0.0f64, |a, i| a.max(qp.p[(i, i)].abs()))
     }
 }
@@ -1002,8 +1003,10 @@ impl<H: HessianOperator + Send> QpSolver for GoldfarbIdnani<H> {
             self.row_inv_norm[r] = if nrm > 0.0 { 1.0 / nrm } else { 0.0 };
         }
         let max_iter = self.settings.max_iterations.unwrap_or(10 * (n + m) + 100);
-        let max_diag = self.hess.max_diag(qp);
-        let dual_cap = self.settings.dual_limit * (1.0 + qp.q.amax() + max_diag);
+        // The dual guard `dual_limit (1 + |q|_inf + max_i P_ii)` is at least `cap_floor`;
+        // `max_i P_ii` is asked for only when a multiplier passes that floor.
+        let cap_floor = self.settings.dual_limit * (1.0 + qp.q.amax());
+        let mut dual_cap: Option<f64> = None;
         let mut iters = 0;
         self.x.copy_from(&self.x0);
         // Warm start: add the guessed sides, then drop those with negative multipliers.
@@ -1107,7 +1110,12 @@ impl<H: HessianOperator + Send> QpSolver for GoldfarbIdnani<H> {
                 }
                 u_plus += t;
                 let u_max = self.u.iter().fold(u_plus, |m, &v| m.max(v));
-                if u_max > dual_cap {
+                let beyond_cap = u_max > cap_floor
+                    && u_max
+                        > *dual_cap.get_or_insert_with(|| {
+                            self.settings.dual_limit * (1.0 + qp.q.amax() + self.hess.max_diag(qp))
+                        });
+                if beyond_cap {
                     // The dual ascent direction is (numerically) a ray: infeasible.
                     return self.finish(qp, SolveStatus::Infeasible, iters, t0);
                 }

@@ -94,8 +94,9 @@ pub struct RiccatiHessian<const NX: usize, const NU: usize> {
     /// Number `T` and Hessian `d` of the trailing diagonal block.
     tail: usize,
     tail_diag: f64,
-    /// `max_i P_ii` of the last `factor`.
-    max_diag: f64,
+    /// `max_i P_ii` of the last `factor`, once computed (`None` until asked for: only the
+    /// solver's dual guard needs it, and only when a multiplier grows large).
+    max_diag: Option<f64>,
     /// The failing pivot of the last `factor`, if it failed.
     failure: Option<NotPositiveDefinite>,
     /// `B_k`, `k = 0..N-1`.
@@ -240,7 +241,7 @@ impl<const NX: usize, const NU: usize> RiccatiHessian<NX, NU> {
             a_nz: (0..nn).map(|_| Vec::with_capacity(NX * NX)).collect(),
             tail,
             tail_diag,
-            max_diag: 0.0,
+            max_diag: None,
             failure: None,
             b: vec![SMatrix::zeros(); nn],
             l: vec![SMatrix::zeros(); nn],
@@ -262,9 +263,21 @@ impl<const NX: usize, const NU: usize> RiccatiHessian<NX, NU> {
         NU * self.horizon + self.tail
     }
 
-    /// `max_i P_ii` of the last [`RiccatiHessian::factor`] (module doc).
-    pub fn max_diag(&self) -> f64 {
-        self.max_diag
+    /// `max_i P_ii` of the last [`RiccatiHessian::factor`] (module doc), computed on the
+    /// first call after it (a backward pass over the stages, about a third of the
+    /// factorisation's time) and kept.
+    ///
+    /// # Memory
+    /// Allocates nothing.
+    pub fn max_diag(&mut self) -> f64 {
+        match self.max_diag {
+            Some(d) => d,
+            None => {
+                let d = self.diagonal();
+                self.max_diag = Some(d);
+                d
+            }
+        }
     }
 
     /// Forms the dense `P` (n×n, column-major into `out`) column by column with
@@ -330,16 +343,16 @@ impl<const NX: usize, const NU: usize> RiccatiHessian<NX, NU> {
                 }
             }
         }
-        self.max_diag = if self.tail > 0 { self.tail_diag } else { 0.0 };
-        self.diagonal();
+        self.max_diag = None;
         let res = self.recursion();
         self.failure = res.err();
         self.factored = res.is_ok();
         res
     }
 
-    /// `max_i P_ii` over `U` into `self.max_diag` (module doc).
-    fn diagonal(&mut self) {
+    /// `max_i P_ii` over `U` and the trailing block (module doc).
+    fn diagonal(&self) -> f64 {
+        let mut max_diag: f64 = if self.tail > 0 { self.tail_diag } else { 0.0 };
         let nn = self.horizon;
         let m1 = self.order + 1;
         let qd = SMatrix::<f64, NX, NX>::from_diagonal(&self.q);
@@ -351,12 +364,13 @@ impl<const NX: usize, const NU: usize> RiccatiHessian<NX, NU> {
                 for la in 0..m1.min(nn - k) {
                     d += self.w[la * m1 + la][i];
                 }
-                self.max_diag = self.max_diag.max((2.0 * d).abs());
+                max_diag = max_diag.max((2.0 * d).abs());
             }
             if k > 0 {
                 pl = qd + sandwich(&pl, &self.a_nz[k]);
             }
         }
+        max_diag
     }
 
     /// The backward Riccati recursion over the stored stages (module doc).
@@ -585,8 +599,8 @@ impl<const NX: usize, const NU: usize> super::gi::HessianOperator for RiccatiHes
         RiccatiHessian::mul(self, x, out)
     }
 
-    fn max_diag(&self, _qp: &super::DenseQp) -> f64 {
-        self.max_diag
+    fn max_diag(&mut self, _qp: &super::DenseQp) -> f64 {
+        RiccatiHessian::max_diag(self)
     }
 }
 
