@@ -26,6 +26,33 @@ fn edge<E: std::fmt::Display>(field: &str, ok: Result<(), E>, bad: Result<(), E>
 const BEYOND: f64 = 1.001;
 
 #[test]
+fn model_lag_step_cap() {
+    // lambda optimizer.dt <= MAX_LAG_STEP: at the edge the optimizer is built, beyond it
+    // the error names the lag.
+    let build = |steer: f64, accel: f64| {
+        let s = OptimizerSettings::default();
+        let p = KinematicParams {
+            steer_lag: steer,
+            accel_lag: accel,
+            ..KinematicParams::default()
+        };
+        optimizer::TrajectoryOptimizer::new(s, p).map(|_| ())
+    };
+    let dt = OptimizerSettings::default().dt;
+    let edge_lag = optimizer::MAX_LAG_STEP / dt;
+    edge(
+        "vehicle.steer_lag",
+        build(edge_lag, 2.5),
+        build(edge_lag * BEYOND, 2.5),
+    );
+    edge(
+        "vehicle.accel_lag",
+        build(4.0, edge_lag),
+        build(4.0, edge_lag * BEYOND),
+    );
+}
+
+#[test]
 fn optimizer_caps() {
     let with = |f: &dyn Fn(&mut OptimizerSettings)| {
         let mut s = OptimizerSettings::default();

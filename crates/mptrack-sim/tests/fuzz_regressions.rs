@@ -506,3 +506,32 @@ fn long_horizons_with_many_active_set_changes_stay_sound() {
     assert_eq!(sc.optimizer.horizon, 150);
     fuzz_props::check_scenario_text(&text);
 }
+
+/// Finding 13 (scenario, edit mode, after 2 316 executions on the code with the `riccati`
+/// default): the paper test with `vehicle.accel_lag = 6.3e6 1/s` (an Euler step
+/// `lambda dt = 6.3e5` in eq. 3: the predicted actuator diverges) gave a NaN nominal from
+/// t = 0.1 s, exit 0. Two faults: the Riccati factorisation accepted an infinite pivot, and
+/// a NaN KKT residual passed the solver's `residual > kkt_tol` test (`f64::max` drops NaN)
+/// as `Solved`. Fixed: pivots must be finite, `KktResidual::max` is NaN if any part is,
+/// `Solved` needs a residual within the tolerance and a finite iterate; and
+/// `lambda optimizer.dt <= optimizer::MAX_LAG_STEP = 2`, an error naming the lag.
+#[test]
+fn a_model_lag_beyond_its_euler_step_is_a_named_error() {
+    let text = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("tests/data/fuzz/scenario/model_accel_lag_6e6.toml"),
+    )
+    .expect("readable");
+    let sc = mptrack_sim::scenario::Scenario::from_toml_str(&text).expect("valid fields");
+    let e = mptrack::optimizer::TrajectoryOptimizer::new(sc.optimizer.clone(), sc.vehicle)
+        .expect_err("lag step capped");
+    assert!(e.to_string().contains("vehicle.accel_lag"), "{e}");
+    fuzz_props::check_scenario_text(&text);
+    // The NaN guard itself: a residual with a NaN part is NaN, never within a tolerance.
+    let kkt = mptrack::qp::KktResidual {
+        primal: f64::NAN,
+        dual: 0.0,
+        complementarity: 0.0,
+    };
+    assert!(kkt.max().is_nan());
+}

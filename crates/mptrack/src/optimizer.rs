@@ -51,6 +51,12 @@ use crate::reference::Reference;
 /// 50 take 70 us), far beyond a 0.1 s control step, and `--dump-qp` writes ~40 MB.
 pub const MAX_HORIZON: usize = 400;
 
+/// Largest Euler step of an actuator lag, `lambda optimizer.dt` (eq. 3 discretises
+/// `d/dt delta = lambda_1 (delta_in - delta)` as `delta + dt lambda_1 (delta_in - delta)`,
+/// whose factor `1 - lambda dt` leaves the unit circle beyond 2: the predicted actuator
+/// then diverges and the condensed QP overflows; fuzz finding 13 had `accel_lag = 6.3e6`).
+pub const MAX_LAG_STEP: f64 = 2.0;
+
 /// Largest `|delta_in|` bound \[rad\] (a road wheel turns less than 90 degrees).
 pub const MAX_STEER_LIMIT: f64 = std::f64::consts::FRAC_PI_2;
 /// Largest `|alpha_in|` bound [m/s^2] (10 g).
@@ -472,6 +478,22 @@ impl TrajectoryOptimizer {
     pub fn new(settings: OptimizerSettings, params: KinematicParams) -> Result<Self, Error> {
         settings.validate()?;
         params.validate()?;
+        for (field, lambda) in [
+            ("vehicle.steer_lag", params.steer_lag),
+            ("vehicle.accel_lag", params.accel_lag),
+        ] {
+            if lambda * settings.dt > MAX_LAG_STEP {
+                return Err(SettingsError::new(
+                    field,
+                    format!(
+                        "times optimizer.dt = {} s must be at most {MAX_LAG_STEP} (the Euler \
+                         step of the lag in eq. 3 diverges beyond it), got {lambda}",
+                        settings.dt
+                    ),
+                )
+                .into());
+            }
+        }
         let nn = settings.horizon;
         let dt = settings.dt;
         let du = if settings.steer_rate_limits.is_some() || settings.accel_rate_limits.is_some() {

@@ -90,6 +90,12 @@ impl Default for GiSettings {
 /// coefficients `r = S^{-1} v` when `S` has a condition number up to `1 / sqrt(eps)`.
 const SPAN_TOL: f64 = 1.5e-8;
 
+/// Whether a residual meets its tolerance; false for NaN (fuzz finding 13: a NaN residual
+/// passed `residual > tol` as a success).
+fn within(residual: f64, tol: f64) -> bool {
+    residual <= tol
+}
+
 /// Factorisation failure of `P` at the given pivot.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct NotPositiveDefinite {
@@ -935,7 +941,7 @@ impl<H: HessianOperator> GoldfarbIdnani<H> {
             *ui = ui.max(0.0);
         }
         let mut polished = self.finish(qp, SolveStatus::Solved, iters, t0);
-        if polished.kkt.max() > self.settings.kkt_tol {
+        if !within(polished.kkt.max(), self.settings.kkt_tol) {
             self.refine_on_active_set(qp);
             for ui in self.u.iter_mut() {
                 *ui = ui.max(0.0);
@@ -943,11 +949,11 @@ impl<H: HessianOperator> GoldfarbIdnani<H> {
             polished = self.finish(qp, SolveStatus::Solved, iters, t0);
         }
         let mut info = polished;
-        if polished.kkt.max() > self.settings.kkt_tol {
+        if !within(polished.kkt.max(), self.settings.kkt_tol) {
             std::mem::swap(&mut self.x, &mut self.x_iter);
             std::mem::swap(&mut self.u, &mut self.u_iter);
             let iterated = self.finish(qp, SolveStatus::Solved, iters, t0);
-            if iterated.kkt.max() < polished.kkt.max() {
+            if iterated.kkt.max() < polished.kkt.max() || polished.kkt.max().is_nan() {
                 info = iterated;
             } else {
                 std::mem::swap(&mut self.x, &mut self.x_iter);
@@ -955,7 +961,8 @@ impl<H: HessianOperator> GoldfarbIdnani<H> {
                 info = self.finish(qp, SolveStatus::Solved, iters, t0);
             }
         }
-        if info.kkt.max() > self.settings.kkt_tol {
+        // NaN-safe: a non-finite residual or iterate is never `Solved`.
+        if !within(info.kkt.max(), self.settings.kkt_tol) || !self.x.iter().all(|v| v.is_finite()) {
             info.status = SolveStatus::NumericalError;
         }
         info

@@ -254,9 +254,14 @@ pub struct KktResidual {
 }
 
 impl KktResidual {
-    /// The largest part.
+    /// The largest part; NaN if any part is NaN (`f64::max` would drop it, and a NaN
+    /// residual must never pass a tolerance test: fuzz finding 13).
     pub fn max(&self) -> f64 {
-        self.primal.max(self.dual).max(self.complementarity)
+        let parts = [self.primal, self.dual, self.complementarity];
+        if parts.iter().any(|v| v.is_nan()) {
+            return f64::NAN;
+        }
+        parts.iter().fold(0.0f64, |a, &b| a.max(b))
     }
 }
 

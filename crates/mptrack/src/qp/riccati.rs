@@ -164,7 +164,7 @@ fn chol_inv_diag<const NU: usize>(
         for k in 0..j {
             d -= l[(j, k)] * l[(j, k)];
         }
-        if d.is_nan() || d <= PIVOT_REL_TOL * m[(j, j)].abs() {
+        if !d.is_finite() || d <= PIVOT_REL_TOL * m[(j, j)].abs() {
             return Err((j, d));
         }
         let ljj = d.sqrt();
