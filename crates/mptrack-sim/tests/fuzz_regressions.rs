@@ -535,3 +535,27 @@ fn a_model_lag_beyond_its_euler_step_is_a_named_error() {
     };
     assert!(kkt.max().is_nan());
 }
+
+/// Finding 14 (scenario, edit mode, after 412 461 executions on the code of finding 13's
+/// fix): the paper test at `optimizer.horizon = 400` (the cap then) starting at a heading
+/// of 50 rad in the world frame saturates every input: ~970 active-set steps at `O(n q)`
+/// each with n = 800, 1.2 s per solve with either backend, 14 s in one fuzz unit. Fixed:
+/// `optimizer::MAX_HORIZON = 200` (0.1 s per solve on the same case), an error naming the
+/// field; at 200 the same scenario runs and the property holds.
+#[test]
+fn horizons_beyond_the_cap_are_a_named_error() {
+    let text = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("tests/data/fuzz/scenario/horizon_400_saturated.toml"),
+    )
+    .expect("readable");
+    let e = mptrack_sim::scenario::Scenario::from_toml_str(&text).expect_err("capped");
+    assert!(e.to_string().contains("optimizer.horizon"), "{e}");
+    fuzz_props::check_scenario_text(&text);
+    let at_cap = text.replace(
+        "horizon = 400",
+        &format!("horizon = {}", mptrack::optimizer::MAX_HORIZON),
+    );
+    assert!(mptrack_sim::scenario::Scenario::from_toml_str(&at_cap).is_ok());
+    fuzz_props::check_scenario_text(&at_cap);
+}

@@ -46,10 +46,12 @@ use crate::qp::riccati::RiccatiHessian;
 use crate::qp::{ActiveSet, DenseQp, QpSolver, SolveInfo, SolveStatus, SolverKind};
 use crate::reference::Reference;
 
-/// Largest optimizer horizon `N` \[steps\]: the condensed QP has `2N` variables and its
-/// factorisation costs `O(N^3)`; at 400 steps a solve takes tens of milliseconds (the paper's
-/// 50 take 70 us), far beyond a 0.1 s control step, and `--dump-qp` writes ~40 MB.
-pub const MAX_HORIZON: usize = 400;
+/// Largest optimizer horizon `N` \[steps\] (20 s at the paper's 0.1 s; the paper uses 50).
+/// The QP has `n = 2N` variables, and a dual active-set solve whose optimum saturates most
+/// inputs takes about one step per active bound at `O(n q)` each, `O(n^3)` in all,
+/// whatever the factorisation: measured on a saturated case (fuzz finding 14), 461 steps
+/// and 0.1 s per solve at 200, 973 steps and 1.2 s at 400 (the cap was 400).
+pub const MAX_HORIZON: usize = 200;
 
 /// Largest Euler step of an actuator lag, `lambda optimizer.dt` (eq. 3 discretises
 /// `d/dt delta = lambda_1 (delta_in - delta)` as `delta + dt lambda_1 (delta_in - delta)`,

@@ -282,7 +282,7 @@ pub const EDGE_FLOATS: [f64; 18] = [
 ];
 
 /// Integers on the edges of the checks (horizon caps, sizes).
-pub const EDGE_INTS: [i64; 11] = [0, 1, -1, 2, 3, 50, 400, 401, 2000, 1 << 40, i64::MAX];
+pub const EDGE_INTS: [i64; 12] = [0, 1, -1, 2, 3, 50, 200, 201, 400, 2000, 1 << 40, i64::MAX];
 
 /// Names of the scenario's enum values (and one that is none).
 pub const NAMES: [&str; 17] = [
