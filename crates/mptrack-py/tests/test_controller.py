@@ -290,8 +290,9 @@ def test_gil_is_released_while_running():
 
     assert probe(lambda: mptrack.run()) > 0
     ref = mptrack.load_scenario(SCENARIOS / "paper_trajectory_optimization.toml")["reference"]
-    big = {"optimizer": {"frame": "world", "horizon": 400, "dt": 0.025}}
-    assert probe(lambda: mptrack.optimize(ref, [0, 0, 0, 0, 20, 0], config=big)) > 0
+    # The largest horizon (optimizer::MAX_HORIZON) on the dense backend: O(N^3), ~1 ms.
+    big = {"optimizer": {"frame": "world", "horizon": 200, "dt": 0.025}}
+    assert probe(lambda: mptrack.optimize(ref, [0, 0, 0, 0, 20, 0], config=big, solver="own")) > 0
 
 
 def test_plant_steps_and_measures():
