@@ -117,6 +117,11 @@ fn feedback_and_filter_caps() {
         filt(estimate::MAX_STD),
         filt(estimate::MAX_STD * BEYOND),
     );
+    edge(
+        "filter.delta_measurement_std",
+        filt(estimate::MIN_MEASUREMENT_STD),
+        filt(estimate::MIN_MEASUREMENT_STD / BEYOND),
+    );
 }
 
 #[test]

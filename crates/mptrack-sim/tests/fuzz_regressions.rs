@@ -559,3 +559,23 @@ fn horizons_beyond_the_cap_are_a_named_error() {
     assert!(mptrack_sim::scenario::Scenario::from_toml_str(&at_cap).is_ok());
     fuzz_props::check_scenario_text(&at_cap);
 }
+
+/// Finding 15 (scenario, edit mode, after 579 908 executions on the code of finding 14's
+/// fix): `filter.alpha_measurement_std = 8.7e-322` (subnormal: its square is 0) with
+/// `alpha_process_std = 2.2e-308` made the Kalman gain 0/0 (NaN in `est_alpha` from
+/// t = 0.02 s, exit 0). Fixed: measurement standard deviations are at least
+/// `estimate::MIN_MEASUREMENT_STD = 1e-9`, an error naming the field.
+#[test]
+fn measurement_noise_below_its_floor_is_a_named_error() {
+    let text = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("tests/data/fuzz/scenario/filter_std_subnormal.toml"),
+    )
+    .expect("readable");
+    let e = mptrack_sim::scenario::Scenario::from_toml_str(&text).expect_err("capped");
+    assert!(
+        e.to_string().contains("filter.alpha_measurement_std"),
+        "{e}"
+    );
+    fuzz_props::check_scenario_text(&text);
+}

@@ -110,6 +110,15 @@ impl FilterParams {
         non_negative("filter.alpha_process_std", self.alpha_process_std)?;
         positive("filter.delta_measurement_std", self.delta_measurement_std)?;
         positive("filter.alpha_measurement_std", self.alpha_measurement_std)?;
+        // The measurement variance is the Kalman gain's denominator when the prior variance
+        // vanishes: it must not underflow (fuzz finding 15: 8.7e-322 squared to 0, and a
+        // zero process noise made the gain 0/0).
+        for (field, v) in [
+            ("filter.delta_measurement_std", self.delta_measurement_std),
+            ("filter.alpha_measurement_std", self.alpha_measurement_std),
+        ] {
+            crate::error::in_range(field, v, MIN_MEASUREMENT_STD, MAX_STD)?;
+        }
         // Standard deviations beyond this make the filter's variances overflow to inf.
         for (field, v) in [
             ("filter.delta_process_std", self.delta_process_std),
@@ -319,6 +328,10 @@ impl Filter {
 /// Largest standard deviation of the filter's noise models (rad or m/s^2): far above any
 /// actuator's range, and small enough that the variances stay finite.
 pub const MAX_STD: f64 = 100.0;
+
+/// Smallest standard deviation of a measurement noise model (rad or m/s^2): far below any
+/// sensor's, and its square (1e-18) far from underflow.
+pub const MIN_MEASUREMENT_STD: f64 = 1e-9;
 
 #[cfg(test)]
 mod tests {
