@@ -45,6 +45,14 @@ use nalgebra::DMatrix;
 /// a few feedback steps all run while one execution stays at a few milliseconds.
 pub const SCENARIO_RUN: f64 = 0.12;
 
+/// Longest optimizer horizon in the scenario property \[steps\] (valid scenarios above it
+/// are run at it). A solve whose optimum saturates most inputs costs `O(N^3)` in the
+/// active-set method: at the cap `optimizer::MAX_HORIZON = 200` about 0.25 s in a release
+/// build, and ten times that in the fuzz build (cargo-fuzz keeps debug assertions on), so
+/// two such solves under load passed libFuzzer's 10 s limit (finding 16). The work of
+/// horizons up to the cap is bounded by the cap itself (docs/reliability.md, "caps").
+pub const SCENARIO_HORIZON: usize = 100;
+
 /// Samples per planner grid in the scenario property (the first ones are kept): one lane
 /// change candidate besides keeping the lane (two with `return_to_lane`), ~1 ms of planning
 /// per candidate on a 21 s plan.
@@ -71,6 +79,7 @@ pub fn check_scenario_text(text: &str) {
         return;
     };
     sc.simulation.duration = sc.simulation.duration.min(SCENARIO_RUN);
+    sc.optimizer.horizon = sc.optimizer.horizon.min(SCENARIO_HORIZON);
     let reference = match sc.reference_source() {
         Some(ReferenceSource::Csv(_)) => from_csv_str(STAND_IN_CSV).expect("stand-in CSV"),
         Some(ReferenceSource::Segments(..)) => match sc.segment_reference() {
