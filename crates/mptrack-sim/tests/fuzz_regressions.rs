@@ -31,6 +31,25 @@ fn inputs(target: &str) -> Vec<(String, Vec<u8>)> {
 }
 
 /// Every stored reference-CSV input passes the target's property.
+/// The text of `tests/data/fuzz/scenario/FILE`.
+fn fuzz_scenario(file: &str) -> String {
+    std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("tests/data/fuzz/scenario")
+            .join(file),
+    )
+    .expect("readable")
+}
+
+/// The scenario input `file` is refused at parsing with an error naming `field`, and the
+/// fuzz property holds on it.
+fn scenario_is_refused(file: &str, field: &str) {
+    let text = fuzz_scenario(file);
+    let e = mptrack_sim::scenario::Scenario::from_toml_str(&text).expect_err("capped");
+    assert!(e.to_string().contains(field), "{file}: {e}");
+    fuzz_props::check_scenario_text(&text);
+}
+
 #[test]
 fn reference_csv_inputs_pass() {
     let all = inputs("reference_csv");
@@ -147,13 +166,7 @@ fn planner_grids_that_multiply_beyond_the_work_cap_are_a_named_error() {
 /// each a named error.
 #[test]
 fn plant_drag_that_destabilises_the_integration_is_a_named_error() {
-    let text = std::fs::read_to_string(
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/fuzz/scenario/drag_1e100.toml"),
-    )
-    .expect("readable");
-    let e = mptrack_sim::scenario::Scenario::from_toml_str(&text).expect_err("capped");
-    assert!(e.to_string().contains("plant.drag_coefficient"), "{e}");
-    fuzz_props::check_scenario_text(&text);
+    scenario_is_refused("drag_1e100.toml", "plant.drag_coefficient");
 }
 
 /// Finding 6 (qp): a tame problem with cond(P) = 3e4 where a near-equality row (interval
@@ -409,13 +422,7 @@ fn qp_rows_dependent_in_the_solvers_metric_only_are_not_infeasible() {
 /// named error.
 #[test]
 fn plant_mass_that_overflows_the_forces_is_a_named_error() {
-    let text = std::fs::read_to_string(
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/fuzz/scenario/mass_1e308.toml"),
-    )
-    .expect("readable");
-    let e = mptrack_sim::scenario::Scenario::from_toml_str(&text).expect_err("capped");
-    assert!(e.to_string().contains("plant.mass"), "{e}");
-    fuzz_props::check_scenario_text(&text);
+    scenario_is_refused("mass_1e308.toml", "plant.mass");
 }
 
 /// Finding 9 (a probe of the scenario property over the single-track parameters, after
@@ -426,23 +433,11 @@ fn plant_mass_that_overflows_the_forces_is_a_named_error() {
 /// which bounds friction, the tyres' `b`, the yaw inertia and the blend speed together.
 #[test]
 fn single_track_parameters_that_destabilise_the_plant_are_named_errors() {
-    for (file, field) in [
-        (
-            "single_track_cg_height.toml",
-            "plant.single_track.cg_height",
-        ),
-        ("single_track_friction.toml", "plant.single_track"),
-    ] {
-        let text = std::fs::read_to_string(
-            Path::new(env!("CARGO_MANIFEST_DIR"))
-                .join("tests/data/fuzz/scenario")
-                .join(file),
-        )
-        .expect("readable");
-        let e = mptrack_sim::scenario::Scenario::from_toml_str(&text).expect_err("capped");
-        assert!(e.to_string().contains(field), "{file}: {e}");
-        fuzz_props::check_scenario_text(&text);
-    }
+    scenario_is_refused(
+        "single_track_cg_height.toml",
+        "plant.single_track.cg_height",
+    );
+    scenario_is_refused("single_track_friction.toml", "plant.single_track");
 }
 
 /// Finding 10 (scenario, edit mode): a segment duration of ~1e300 s overflowed the row
@@ -460,12 +455,7 @@ fn segment_references_beyond_the_row_cap_are_a_named_error() {
 /// The scenario `tests/data/fuzz/scenario/FILE` parses, its segment reference is refused
 /// with a message holding every one of `needles`, and the fuzz property holds on it.
 fn segment_reference_is_refused(file: &str, needles: &[&str]) {
-    let text = std::fs::read_to_string(
-        Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("tests/data/fuzz/scenario")
-            .join(file),
-    )
-    .expect("readable");
+    let text = fuzz_scenario(file);
     let sc = mptrack_sim::scenario::Scenario::from_toml_str(&text).expect("valid fields");
     let e = sc
         .segment_reference()
@@ -497,11 +487,7 @@ fn segment_speeds_beyond_the_cap_are_a_named_error() {
 /// checks the factor). Here: the property holds on the input, and the run's solves succeed.
 #[test]
 fn long_horizons_with_many_active_set_changes_stay_sound() {
-    let text = std::fs::read_to_string(
-        Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("tests/data/fuzz/scenario/horizon_150_many_drops.toml"),
-    )
-    .expect("readable");
+    let text = fuzz_scenario("horizon_150_many_drops.toml");
     let sc = mptrack_sim::scenario::Scenario::from_toml_str(&text).expect("valid");
     assert_eq!(sc.optimizer.horizon, 150);
     fuzz_props::check_scenario_text(&text);
@@ -517,11 +503,7 @@ fn long_horizons_with_many_active_set_changes_stay_sound() {
 /// `lambda optimizer.dt <= optimizer::MAX_LAG_STEP = 2`, an error naming the lag.
 #[test]
 fn a_model_lag_beyond_its_euler_step_is_a_named_error() {
-    let text = std::fs::read_to_string(
-        Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("tests/data/fuzz/scenario/model_accel_lag_6e6.toml"),
-    )
-    .expect("readable");
+    let text = fuzz_scenario("model_accel_lag_6e6.toml");
     let sc = mptrack_sim::scenario::Scenario::from_toml_str(&text).expect("valid fields");
     let e = mptrack::optimizer::TrajectoryOptimizer::new(sc.optimizer.clone(), sc.vehicle)
         .expect_err("lag step capped");
@@ -544,14 +526,8 @@ fn a_model_lag_beyond_its_euler_step_is_a_named_error() {
 /// field; at 200 the same scenario runs and the property holds.
 #[test]
 fn horizons_beyond_the_cap_are_a_named_error() {
-    let text = std::fs::read_to_string(
-        Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("tests/data/fuzz/scenario/horizon_400_saturated.toml"),
-    )
-    .expect("readable");
-    let e = mptrack_sim::scenario::Scenario::from_toml_str(&text).expect_err("capped");
-    assert!(e.to_string().contains("optimizer.horizon"), "{e}");
-    fuzz_props::check_scenario_text(&text);
+    scenario_is_refused("horizon_400_saturated.toml", "optimizer.horizon");
+    let text = fuzz_scenario("horizon_400_saturated.toml");
     let at_cap = text.replace(
         "horizon = 400",
         &format!("horizon = {}", mptrack::optimizer::MAX_HORIZON),
@@ -567,15 +543,5 @@ fn horizons_beyond_the_cap_are_a_named_error() {
 /// `estimate::MIN_MEASUREMENT_STD = 1e-9`, an error naming the field.
 #[test]
 fn measurement_noise_below_its_floor_is_a_named_error() {
-    let text = std::fs::read_to_string(
-        Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("tests/data/fuzz/scenario/filter_std_subnormal.toml"),
-    )
-    .expect("readable");
-    let e = mptrack_sim::scenario::Scenario::from_toml_str(&text).expect_err("capped");
-    assert!(
-        e.to_string().contains("filter.alpha_measurement_std"),
-        "{e}"
-    );
-    fuzz_props::check_scenario_text(&text);
+    scenario_is_refused("filter_std_subnormal.toml", "filter.alpha_measurement_std");
 }
