@@ -28,6 +28,21 @@ fn csv_header_and_rows(path: &Path) -> (Vec<String>, usize) {
     (header, lines.count())
 }
 
+/// Every value of `DIR/feedforward.csv` but the time column, row by row.
+fn feedforward(dir: &std::path::Path) -> Vec<f64> {
+    fs::read_to_string(dir.join("feedforward.csv"))
+        .unwrap()
+        .lines()
+        .skip(1)
+        .flat_map(|l| {
+            l.split(',')
+                .skip(1)
+                .map(|v| v.parse::<f64>().unwrap())
+                .collect::<Vec<_>>()
+        })
+        .collect()
+}
+
 /// Expects failure with exit code 1, no panic, and every needle in stderr.
 fn expect_error(o: &Output, needles: &[&str]) {
     let err = stderr(o);
@@ -98,19 +113,7 @@ fn scenario_file_equals_builtin_and_clarabel_agrees() {
         stderr(&a),
         stderr(&b)
     );
-    let read = |d: &str| -> Vec<f64> {
-        fs::read_to_string(dir.path().join(d).join("feedforward.csv"))
-            .unwrap()
-            .lines()
-            .skip(1)
-            .flat_map(|l| {
-                l.split(',')
-                    .skip(1)
-                    .map(|v| v.parse::<f64>().unwrap())
-                    .collect::<Vec<_>>()
-            })
-            .collect()
-    };
+    let read = |d: &str| feedforward(&dir.path().join(d));
     let (ua, ub) = (read("a"), read("b"));
     let scale = 1.0 + ub.iter().fold(0.0f64, |m, v| m.max(v.abs()));
     // The solver-invariance tolerance: 1e-6 relative in U*.
@@ -162,19 +165,7 @@ fn riccati_backend_from_toml_and_cli_agrees_and_dumps_p() {
     assert_eq!(json("cli/summary.json")["solver"], "riccati");
     // The dense P is formed by the same condensing code for the dump: identical.
     assert_eq!(json("own/qp.json")["P"], json("toml/qp.json")["P"]);
-    let read = |d: &str| -> Vec<f64> {
-        fs::read_to_string(dir.path().join(d).join("feedforward.csv"))
-            .unwrap()
-            .lines()
-            .skip(1)
-            .flat_map(|l| {
-                l.split(',')
-                    .skip(1)
-                    .map(|v| v.parse::<f64>().unwrap())
-                    .collect::<Vec<_>>()
-            })
-            .collect()
-    };
+    let read = |d: &str| feedforward(&dir.path().join(d));
     let own = read("own");
     let scale = 1.0 + own.iter().fold(0.0f64, |m, v| m.max(v.abs()));
     for d in ["toml", "cli"] {
