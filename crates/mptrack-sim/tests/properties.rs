@@ -538,6 +538,7 @@ fn condense_case() -> impl Strategy<Value = CondenseCase> {
                                         h,
                                     })
                                     .collect(),
+                                mixed_rows: Vec::new(),
                             },
                             window,
                             x0,

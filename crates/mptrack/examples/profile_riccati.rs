@@ -78,6 +78,7 @@ fn spec(nn: usize, order: usize) -> CondenseSpec<NX, NU> {
         u_max: SVector::from_element(1.0),
         du: None,
         state_rows: Vec::new(),
+        mixed_rows: Vec::new(),
     }
 }
 

@@ -170,6 +170,10 @@ pub struct ControllerSettings {
     pub headroom: [f64; NU],
     /// `"conditional"` or `"none"` (the paper). Default `"conditional"`.
     pub anti_windup: AntiWindup,
+    /// Steering-rate headroom left to the feedback \[rad/s\]: the optimizer plans the lag's
+    /// rate within `vehicle.max_steer_rate` less this (no effect when the rate is `inf`).
+    /// Default 0.1 (docs/robustness.md).
+    pub steer_rate_headroom: f64,
     /// Deadline of one trajectory optimization (build + solve) \[us\]: a solve that takes
     /// longer counts as failed and the previous nominal stays in force
     /// ([`StepStatus::DeadlineMissed`]). Default none.
@@ -186,6 +190,7 @@ impl Default for ControllerSettings {
             reset_speed: 1.0,
             headroom: [0.01, 0.25],
             anti_windup: AntiWindup::Conditional,
+            steer_rate_headroom: 0.1,
             solve_deadline_us: None,
         }
     }
@@ -199,6 +204,7 @@ impl ControllerSettings {
         crate::error::positive("controller.reset_speed", self.reset_speed)?;
         crate::error::non_negative("controller.headroom[0]", self.headroom[0])?;
         crate::error::non_negative("controller.headroom[1]", self.headroom[1])?;
+        crate::error::non_negative("controller.steer_rate_headroom", self.steer_rate_headroom)?;
         if let Some(d) = self.solve_deadline_us {
             crate::error::positive("controller.solve_deadline_us", d)?;
         }
@@ -455,6 +461,9 @@ pub struct FeedbackFeedforward {
     filter: Filter,
     /// Eq. 2 for the dead-time prediction.
     model: KinematicModel,
+    /// `vehicle.max_steer_rate / lambda_1` \[rad\]: the command stays within this of the
+    /// predicted steering angle (`inf` without a rate limit).
+    steer_step: f64,
     /// `[steer_delay, accel_delay]` \[s\].
     delay: [f64; NU],
     history: CommandHistory,
@@ -612,7 +621,22 @@ impl FeedbackFeedforward {
         let (local, path) = working_reference(opt_settings.frame, &reference)?;
         let horizon = lqr_settings.horizon_steps(opt_settings.horizon_time());
         let n_opt = opt_settings.horizon;
-        let optimizer = TrajectoryOptimizer::new(opt_settings, params)?;
+        // The plan keeps the steering rate within the car's less the headroom.
+        let mut plan_params = params;
+        if params.max_steer_rate.is_finite() {
+            plan_params.max_steer_rate = params.max_steer_rate - settings.steer_rate_headroom;
+            if plan_params.max_steer_rate <= 0.0 {
+                return Err(SettingsError::new(
+                    "controller.steer_rate_headroom",
+                    format!(
+                        "{} rad/s leaves nothing of vehicle.max_steer_rate = {} rad/s to the plan",
+                        settings.steer_rate_headroom, params.max_steer_rate
+                    ),
+                )
+                .into());
+            }
+        }
+        let optimizer = TrajectoryOptimizer::new(opt_settings, plan_params)?;
         let lqr = Tvlqr::new(lqr_settings, lqr_settings.design_params(&params), horizon)?;
         let filter = Filter::new(filter_params, params.steer_lag, params.accel_lag, dt_fb)?;
         let mut u_prev: Vec<Input> = previous_inputs.iter().copied().take(m).collect();
@@ -649,6 +673,7 @@ impl FeedbackFeedforward {
             lqr,
             filter,
             model: KinematicModel::new(params),
+            steer_step: params.max_steer_rate / params.steer_lag,
             delay,
             history: CommandHistory::new(in_flight, initial),
             dt_fb,
@@ -1137,10 +1162,22 @@ impl FeedbackFeedforward {
         let mut u_cmd = Input::zeros();
         let mut saturated = false;
         let mut excess = Input::zeros();
+        // The rate limit as a moving box on the steering command: the lag's rate
+        // lambda_1 (delta_in - delta) from the steering angle predicted for when the command
+        // acts stays within vehicle.max_steer_rate, so the actuator does what the model says
+        // and the integrator sees the limit as a saturation.
+        let (mut lo, mut hi) = (self.u_min, self.u_max);
+        let delta_then = x_pred[0][idx::DELTA];
+        if self.steer_step.is_finite() && delta_then.is_finite() {
+            let (a, b) = (delta_then - self.steer_step, delta_then + self.steer_step);
+            // Inside the box; a steering angle beyond the box moves back at the full rate.
+            lo[0] = a.max(self.u_min[0]).min(self.u_max[0]);
+            hi[0] = b.min(self.u_max[0]).max(self.u_min[0]);
+        }
         for i in 0..NU {
             let v = if raw[i].is_finite() { raw[i] } else { u_ff[i] };
             let v = if v.is_finite() { v } else { 0.0 };
-            u_cmd[i] = v.clamp(self.u_min[i], self.u_max[i]);
+            u_cmd[i] = v.clamp(lo[i], hi[i]);
             saturated |= u_cmd[i] != raw[i];
             excess[i] = v - u_cmd[i];
         }

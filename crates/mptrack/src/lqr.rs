@@ -147,6 +147,21 @@ pub struct LqrSettings {
     /// paper's design oscillate at the steering limit on the single-track plant), and loses
     /// little when it is faster. Default `[0.7, 1.0]`; `[1, 1]` is the paper.
     pub design_lag_factor: [f64; NU],
+    /// `w`, weight of the steering rate of the error model's lag, `lambda_1 (u_fb,1 -
+    /// x~_delta)`, in the stage cost: `+ w (lambda_1 (u_fb,1 - x~_delta))^2` \[s²/rad²\]
+    /// (module doc, "Steering rate"). A TVLQR that pays for the rate asks less of a
+    /// rate-limited steering and does not overshoot when the rate saturates; a steady
+    /// steering correction costs nothing extra. Default 0 (the paper).
+    pub steer_rate_weight: f64,
+    /// Path frame only: design the TVLQR without the progress gain of a lateral offset,
+    /// `d sigma' / d d = v kappa cos(theta_e) / (1 - kappa d)^2` (module doc, "Progress and
+    /// offset"). With it, a car behind its nominal in a curve is steered to the inside to
+    /// catch up along the path: a steady lateral offset bought with longitudinal progress
+    /// (measured on the kinematic plant: 10 cm on the R = 100 m curve, docs/robustness.md).
+    /// On the single-track plant the coupled design tracks the ISO 3888-1 lane change and the
+    /// decoupled one loses it, so the default is false (the exact Jacobian); true is for cars
+    /// close to the kinematic model.
+    pub decouple_progress: bool,
 }
 
 impl Default for LqrSettings {
@@ -160,6 +175,8 @@ impl Default for LqrSettings {
             terminal_weight: None,
             integrate: [true; NX],
             design_lag_factor: [0.7, 1.0],
+            steer_rate_weight: 0.0,
+            decouple_progress: false,
         }
     }
 }
@@ -197,6 +214,8 @@ impl LqrSettings {
                 positive(format!("feedback.terminal_weight[{i}]"), *w)?;
             }
         }
+        non_negative("feedback.steer_rate_weight", self.steer_rate_weight)?;
+        crate::error::in_range("feedback.steer_rate_weight", self.steer_rate_weight, 0.0, 1e6)?;
         for (i, f) in self.design_lag_factor.iter().enumerate() {
             positive(format!("feedback.design_lag_factor[{i}]"), *f)?;
             if *f > 1.0 {
@@ -418,8 +437,13 @@ struct Fixed {
     /// `diag Qbar` over `x~` and over `v~`, as blocks.
     q_x: Block,
     q_v: Block,
-    /// `diag Rbar`.
+    /// `diag Rbar`, with the steering-rate weight folded in (`R_1 + rho`).
     r: Input,
+    /// `c = rho / (R_1 + rho)`, `rho = w lambda_1^2`: the steering-rate cost's change of
+    /// variables `u_fb,1 = v_1 + c x~_delta` (module doc); 0 without it.
+    rate_c: f64,
+    /// `lambda_1 dt c`, added to `A_fb(k)[delta, delta]` by the change of variables.
+    rate_a: f64,
 }
 
 /// The TVLQR with integral action and its workspace (module doc).
@@ -466,8 +490,16 @@ impl Tvlqr {
         params.validate()?;
         horizon_in_range(horizon_steps)?;
         let b = paper_b(&params, settings.dt);
-        let q = settings.q_bar_diagonal();
+        let mut q = settings.q_bar_diagonal();
         let c = State::from_fn(|i, _| if settings.integrate[i] { 1.0 } else { 0.0 });
+        // The steering-rate cost w (lambda_1 (u_1 - x~_delta))^2 is the cross term
+        // N = -rho e_delta e_1' with rho = w lambda_1^2; u_1 = v_1 + c x~_delta removes it.
+        let lambda = params.steer_lag;
+        let rho = settings.steer_rate_weight * lambda * lambda;
+        let mut r = Input::from_column_slice(&settings.input_weight);
+        let rate_c = rho / (r[0] + rho);
+        q[crate::model::idx::DELTA] += rho * (1.0 - rate_c);
+        r[0] += rho;
         let fixed = Fixed {
             b: [
                 padded(&b.column(0).into_owned()),
@@ -476,7 +508,9 @@ impl Tvlqr {
             c: padded(&c),
             q_x: diagonal(&q.as_slice()[..NX]),
             q_v: diagonal(&q.as_slice()[NX..]),
-            r: Input::from_column_slice(&settings.input_weight),
+            r,
+            rate_c,
+            rate_a: lambda * settings.dt * rate_c,
         };
         Ok(Self {
             settings: settings.clone(),
@@ -687,11 +721,18 @@ impl Tvlqr {
                     m.jacobian_x(&x_nom[k], &u_ff[k])
                 }
             };
-            let a = StateMatrix::identity() + jx * dt;
+            let mut a = StateMatrix::identity() + jx * dt;
+            if curvature.is_some() && self.settings.decouple_progress {
+                a[(crate::model::idx::S, crate::model::idx::Y)] = 0.0;
+            }
+            let delta = crate::model::idx::DELTA;
+            a[(delta, delta)] += self.fixed.rate_a;
             let gain = &mut self.gains_work[k];
             if !step(ws, &self.fixed, &a, gain) {
                 return Err(k);
             }
+            // Back from v_1 to u_1 = v_1 + c x~_delta.
+            gain[(0, delta)] -= self.fixed.rate_c;
         }
         Ok(())
     }

@@ -40,7 +40,7 @@ use crate::model::{
     Input, InputMatrix, KinematicModel, KinematicParams, NU, NX, State, StateMatrix, idx,
 };
 use crate::path::Path;
-use crate::qp::condense::{CondenseSpec, Condenser, StateRow};
+use crate::qp::condense::{CondenseSpec, Condenser, MixedRow, StateRow};
 use crate::qp::gi::{GiSettings, GoldfarbIdnani, check_positive_definite};
 use crate::qp::riccati::RiccatiHessian;
 use crate::qp::{ActiveSet, DenseQp, QpSolver, SolveInfo, SolveStatus, SolverKind};
@@ -370,6 +370,25 @@ impl WorkingFrame {
     }
 }
 
+/// The steering-rate rows of the plan: `|lambda_1 (delta_in(t+k) - delta(t+k))| <= r`,
+/// `k = 0..N-1`, with `r = vehicle.max_steer_rate` (none when it is `inf`).
+///
+/// Under a zero-order hold of `delta_in` the lag `delta' = lambda_1 (delta_in - delta)` moves
+/// fastest at the start of each step and then slows, so the row bounds the rate over the whole
+/// step; in eq. 3's Euler step it is exactly `(delta(t+k+1) - delta(t+k)) / dt`.
+fn steer_rate_rows(params: &KinematicParams) -> Vec<MixedRow<NX, NU>> {
+    let r = params.max_steer_rate;
+    if !r.is_finite() {
+        return Vec::new();
+    }
+    let lambda = params.steer_lag;
+    let mut g = SVector::<f64, NX>::zeros();
+    g[idx::DELTA] = -lambda;
+    let mut e = SVector::<f64, NU>::zeros();
+    e[idx::DELTA_IN] = lambda;
+    vec![MixedRow { g, e, lo: -r, hi: r }]
+}
+
 /// The QP with slacks on the soft state rows (see [`StateConstraint::soft`]):
 /// `[U; S]`, `S = [s_r(1..N)]` per soft row `r`, `min 1/2 [U;S]' diag(P, 2 rho I) [U;S] +
 /// q'U + w'S` subject to the hard QP's rows with `- s` added to the soft ones, `S >= 0`.
@@ -535,6 +554,7 @@ impl TrajectoryOptimizer {
                     h: c.h,
                 })
                 .collect(),
+            mixed_rows: steer_rate_rows(&params),
         };
         let riccati = settings.solver == SolverKind::Riccati;
         let mut condenser = Condenser::new(spec);
@@ -852,7 +872,8 @@ impl TrajectoryOptimizer {
             }
             off = n;
         }
-        for blk in 0..self.condenser.spec().state_rows.len() {
+        let spec = self.condenser.spec();
+        for blk in 0..spec.state_rows.len() + spec.mixed_rows.len() {
             let base = off + blk * nn;
             for k in 0..nn {
                 self.warm_shifted.rows[base + k] = if k + stages < nn {

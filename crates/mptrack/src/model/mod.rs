@@ -92,7 +92,20 @@ pub struct KinematicParams {
     pub steer_delay: f64,
     /// Dead time of the acceleration command \[s\], likewise. Default 0.
     pub accel_delay: f64,
+    /// Largest steering rate `|delta'|` the car's actuator delivers \[rad/s\] (at the road
+    /// wheels; real steering systems: 0.3-0.6 rad/s), or `inf` (the paper's model, where
+    /// the lag alone limits the rate). The trajectory optimization keeps the rate of the
+    /// lag, `lambda_1 |delta_in - delta|`, within it less `controller.steer_rate_headroom`
+    /// at every step of the plan, and the feedback limits every command so that the lag's
+    /// rate from the predicted steering angle stays within it (docs/robustness.md). In
+    /// `(0, MAX_STEER_RATE]`, or `inf`. Default `inf`: set it to your car's.
+    pub max_steer_rate: f64,
 }
+
+/// Largest `vehicle.max_steer_rate` \[rad/s\] (about 3 turns of a 15:1 steering wheel per
+/// second).
+pub const MAX_STEER_RATE: f64 = 10.0;
+
 
 /// Largest dead time a model or plant accepts \[s\] (real actuators: 0.05-0.15 s).
 pub const MAX_DELAY: f64 = 1.0;
@@ -105,6 +118,7 @@ impl Default for KinematicParams {
             accel_lag: 2.5,
             steer_delay: 0.0,
             accel_delay: 0.0,
+            max_steer_rate: f64::INFINITY,
         }
     }
 }
@@ -116,7 +130,16 @@ impl KinematicParams {
         positive("vehicle.steer_lag", self.steer_lag)?;
         positive("vehicle.accel_lag", self.accel_lag)?;
         delay("vehicle.steer_delay", self.steer_delay)?;
-        delay("vehicle.accel_delay", self.accel_delay)
+        delay("vehicle.accel_delay", self.accel_delay)?;
+        let r = self.max_steer_rate;
+        if r != f64::INFINITY && !(r > 0.0 && r <= MAX_STEER_RATE) {
+            return Err(SettingsError::new(
+                "vehicle.max_steer_rate",
+                format!("must be in (0, {MAX_STEER_RATE}] rad/s, or inf (no limit), got {r}"),
+            )
+            .with_value(r));
+        }
+        Ok(())
     }
 }
 

@@ -53,6 +53,22 @@ pub struct StateRow<const NX: usize> {
     pub h: f64,
 }
 
+/// A two-sided mixed state-input row `lo <= g' x(t+k) + e' u(t+k) <= hi`, imposed for
+/// `k = 0..N-1` (at `k = 0`, `x(t)` is given and the row bounds `u(t)` alone). With
+/// `g = -lambda e_delta`, `e = lambda e_delta_in` it bounds the rate of a first-order lag,
+/// `lambda (delta_in - delta)`, over each step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MixedRow<const NX: usize, const NU: usize> {
+    /// `g`, the state part.
+    pub g: SVector<f64, NX>,
+    /// `e`, the input part.
+    pub e: SVector<f64, NU>,
+    /// Lower bound (may be `-inf`).
+    pub lo: f64,
+    /// Upper bound (may be `+inf`).
+    pub hi: f64,
+}
+
 /// Cost and constraint data that stay fixed between solves.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CondenseSpec<const NX: usize, const NU: usize> {
@@ -73,6 +89,8 @@ pub struct CondenseSpec<const NX: usize, const NU: usize> {
     pub du: Option<(SVector<f64, NU>, SVector<f64, NU>)>,
     /// State rows `g' x(t+k) <= h`, `k = 1..N`.
     pub state_rows: Vec<StateRow<NX>>,
+    /// Mixed rows `lo <= g' x(t+k) + e' u(t+k) <= hi`, `k = 0..N-1`, after the state rows.
+    pub mixed_rows: Vec<MixedRow<NX, NU>>,
 }
 
 impl<const NX: usize, const NU: usize> CondenseSpec<NX, NU> {
@@ -81,14 +99,15 @@ impl<const NX: usize, const NU: usize> CondenseSpec<NX, NU> {
         NU * self.horizon
     }
 
-    /// Number of general rows: rate rows (`NU N` if enabled) then state rows (`N` per row).
+    /// Number of general rows: rate rows (`NU N` if enabled), then state rows (`N` per
+    /// row), then mixed rows (`N` per row).
     pub fn m(&self) -> usize {
         let rate = if self.du.is_some() {
             NU * self.horizon
         } else {
             0
         };
-        rate + self.state_rows.len() * self.horizon
+        rate + (self.state_rows.len() + self.mixed_rows.len()) * self.horizon
     }
 
     /// Difference order `M`.
@@ -334,6 +353,33 @@ impl<const NX: usize, const NU: usize> Condenser<NX, NU> {
                 }
                 qp.l[row] = f64::NEG_INFINITY;
                 qp.u[row] = sr.h - sr.g.dot(&self.x_free[k]);
+                row += 1;
+            }
+        }
+        for mr in &self.spec.mixed_rows {
+            for k in 0..nn {
+                // g' x(k) + e' u(k) = g' x_free(k) + sum_{j<k} g' Phi(k, j+1) B_j u_j + e' u_k.
+                let mut t = mr.g.transpose();
+                for j in (0..k).rev() {
+                    let coef = t * b[j];
+                    for cc in 0..NU {
+                        qp.a[(row, NU * j + cc)] = coef[cc];
+                    }
+                    if j > 0 {
+                        t *= a[j];
+                    }
+                }
+                for cc in 0..NU {
+                    qp.a[(row, NU * k + cc)] = mr.e[cc];
+                }
+                for j in k + 1..nn {
+                    for cc in 0..NU {
+                        qp.a[(row, NU * j + cc)] = 0.0;
+                    }
+                }
+                let shift = mr.g.dot(&self.x_free[k]);
+                qp.l[row] = mr.lo - shift;
+                qp.u[row] = mr.hi - shift;
                 row += 1;
             }
         }
@@ -737,6 +783,12 @@ mod tests {
                 g: SVector::from_fn(|_, _| lcg(seed)),
                 h: 0.7,
             }],
+            mixed_rows: vec![MixedRow {
+                g: SVector::from_fn(|_, _| lcg(seed)),
+                e: SVector::from_fn(|_, _| lcg(seed)),
+                lo: -0.3,
+                hi: 0.4,
+            }],
         };
         let a = (0..nn)
             .map(|_| SMatrix::identity() + SMatrix::from_fn(|_, _| 0.3 * lcg(seed)))
@@ -924,5 +976,17 @@ mod tests {
             let got = au - qp.u[row];
             assert!((want - got).abs() < REL_TOL * (1.0 + want.abs()), "row {k}");
         }
+        // Mixed rows, after the state rows: l <= A U <= u equals lo <= g' x(k) + e' u(k) <= hi.
+        let mr = spec.mixed_rows[0];
+        for k in 0..8 {
+            let row = 8 + k;
+            let au: f64 = (0..qp.n()).map(|jj| qp.a[(row, jj)] * u[jj]).sum();
+            let uk = SVector::<f64, NU>::from_fn(|i, _| u[NU * k + i]);
+            let value = mr.g.dot(&traj[k]) + mr.e.dot(&uk);
+            let tol = REL_TOL * (1.0 + value.abs());
+            assert!(((value - mr.hi) - (au - qp.u[row])).abs() < tol, "upper side, k = {k}");
+            assert!(((value - mr.lo) - (au - qp.l[row])).abs() < tol, "lower side, k = {k}");
+        }
+        assert_eq!(qp.m(), 16);
     }
 }

@@ -643,6 +643,7 @@ mod tests {
             u_max: SVector::from_element(1.0),
             du: None,
             state_rows: Vec::new(),
+            mixed_rows: Vec::new(),
         }
     }
 
