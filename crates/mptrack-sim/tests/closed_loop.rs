@@ -459,3 +459,71 @@ fn lane_change_in_an_r300_curve_finds_the_gap_and_is_tracked() {
         "y = {y}"
     );
 }
+
+// --- Robustness (docs/robustness.md) -------------------------------------------------
+
+/// A mid-size car's steering rate \[rad/s\] (the plant's default is 0.6).
+const SLOW_STEERING_RATE: f64 = 0.4;
+
+/// Bound on the ISO 3888-1 lane change's lateral RMS with the steering rate limited to
+/// 0.4 rad/s and told to the controller: measured 0.070 m (docs/robustness.md), bounded here
+/// at 10 cm, the bound on the same manoeuvre with a slower lag. Pure pursuit, the
+/// best baseline there, gives 0.378 m.
+const ISO_RATE_LIMITED_LAT_RMS: f64 = 0.10;
+
+#[test]
+fn a_told_steering_rate_limit_holds_the_iso_lane_change() {
+    let mut sc = load("iso3888_1_60kmh.toml");
+    sc.plant.max_steer_rate = SLOW_STEERING_RATE;
+    // Untold (the paper's model): the feedback asks for more rate than the steering has,
+    // overshoots, and the resets chain (measured 6.1 m RMS, 34 resets).
+    let untold = run(&sc).metrics;
+    assert!(
+        untold.rms.lat > 1.0,
+        "untold: lateral RMS {}",
+        untold.rms.lat
+    );
+    assert!(untold.resets > 10, "untold: {} resets", untold.resets);
+    // Told: the plan keeps the rate, the command stays in the rate band, the TVLQR pays
+    // for the rate.
+    sc.vehicle.max_steer_rate = SLOW_STEERING_RATE;
+    sc.feedback.steer_rate_weight = 0.5;
+    let told = run(&sc);
+    let m = &told.metrics;
+    assert_eq!(m.resets, 0);
+    assert_eq!(m.qp.failures, 0);
+    assert!(
+        m.rms.lat <= ISO_RATE_LIMITED_LAT_RMS,
+        "told: lateral RMS {}",
+        m.rms.lat
+    );
+    // Every command is within max_steer_rate / lambda_1 of the estimated steering angle
+    // it acts on (no dead time here), up to rounding.
+    let band = SLOW_STEERING_RATE / sc.vehicle.steer_lag;
+    for row in &told.log {
+        let step = (row.u_cmd[idx::DELTA_IN] - row.est[idx::DELTA]).abs();
+        assert!(step <= band * (1.0 + 1e-12), "t = {}: step {step}", row.t);
+    }
+}
+
+/// Bound on the R = 100 m curve's lateral RMS on the kinematic plant with
+/// `feedback.decouple_progress`: measured 0.0019 m (the lateral MPC baseline: 0.0029 m).
+const CURVE_DECOUPLED_LAT_RMS: f64 = 0.004;
+
+#[test]
+fn the_progress_coupling_costs_a_steady_offset_in_curves() {
+    let mut sc = load("curve_r100.toml");
+    sc.plant.model = mptrack_sim::plant::PlantModel::Kinematic;
+    // The exact design trades lateral offset for progress: about 10 cm inside the curve
+    // while the car lags its nominal by about 0.1 m (measured 0.056 m RMS).
+    let coupled = run(&sc).metrics;
+    assert!(coupled.rms.lat > 0.03, "coupled: {}", coupled.rms.lat);
+    sc.feedback.decouple_progress = true;
+    let decoupled = run(&sc).metrics;
+    assert!(
+        decoupled.rms.lat <= CURVE_DECOUPLED_LAT_RMS,
+        "decoupled: {}",
+        decoupled.rms.lat
+    );
+    assert!(decoupled.rms.lat * 10.0 < coupled.rms.lat);
+}

@@ -63,6 +63,25 @@
 //! The paper writes `A_fb(t) = df/dx` of the continuous model; the discrete error model
 //! needs the Euler step `I + dt df/dx`, which is what [`crate::linearize::jacobian_stage`] returns.
 //!
+//! # Steering rate
+//!
+//! `feedback.steer_rate_weight = w` adds the rate of the error model's steering lag,
+//! `lambda_1 (u_fb,1 - x~_delta)`, to the stage cost: `w lambda_1^2 (u_1 - x~_delta)^2`,
+//! i.e. `rho = w lambda_1^2` on `R_11` and on `Q_delta`, and the cross term
+//! `2 z'N u` with `N = -rho e_delta e_1'`. The change of variables `u_1 = v_1 + c x~_delta`,
+//! `c = rho / (R_11 + rho)`, removes the cross term: the recursion above runs unchanged on
+//! `R_11 + rho`, `Q_delta + rho (1 - c)` and `A_fb(k)[delta, delta] + lambda_1 dt c`, and the
+//! gain is `K_k - c e_1 e_delta'`. (The tests solve the cross-term problem directly.) A steady
+//! steering correction (`u_1 = x~_delta`) costs nothing extra; a fast one does.
+//!
+//! # Progress and offset
+//!
+//! In the path frame the Jacobian has `d sigma' / d d = v kappa cos(theta_e) / (1 - kappa
+//! d)^2`: in a curve a lateral offset to the inside gains progress along the path. The
+//! exact design uses it, so a car behind its nominal (drag, a speed-loop lag) is steered
+//! inside to catch up. `feedback.decouple_progress = true` designs without that entry
+//! (docs/robustness.md has the measurements).
+//!
 //! # Signs and grid
 //!
 //! * `x~ = x_est - x_hat` (estimate minus nominal), `u = u_ff + u_fb`, `u_fb = -K z`.
@@ -215,7 +234,12 @@ impl LqrSettings {
             }
         }
         non_negative("feedback.steer_rate_weight", self.steer_rate_weight)?;
-        crate::error::in_range("feedback.steer_rate_weight", self.steer_rate_weight, 0.0, 1e6)?;
+        crate::error::in_range(
+            "feedback.steer_rate_weight",
+            self.steer_rate_weight,
+            0.0,
+            1e6,
+        )?;
         for (i, f) in self.design_lag_factor.iter().enumerate() {
             positive(format!("feedback.design_lag_factor[{i}]"), *f)?;
             if *f > 1.0 {
@@ -1321,12 +1345,22 @@ mod tests {
             NU,
             |i, j| if i < NX { dense_b(p, dt)[(i, j)] } else { 0.0 },
         );
-        let q = DMatrix::from_diagonal(&nalgebra::DVector::from_column_slice(
+        let mut q = DMatrix::from_diagonal(&nalgebra::DVector::from_column_slice(
             settings.q_bar_diagonal().as_slice(),
         ));
-        let r = DMatrix::from_diagonal(&nalgebra::DVector::from_column_slice(
+        let mut r = DMatrix::from_diagonal(&nalgebra::DVector::from_column_slice(
             &settings.input_weight,
         ));
+        // The steering-rate cost w (lambda_1 (u_1 - x~_delta))^2 written out as it is: the
+        // stage cost z'Qz + u'Ru + 2 z'N u with the cross term N, solved directly
+        // (K = S^-1 (Bz'P Az + N'), P = Q + Az'P Az - (Az'P Bz + N) K), not by the change of
+        // variables the structured pass uses.
+        let delta = crate::model::idx::DELTA;
+        let rho = settings.steer_rate_weight * p.steer_lag * p.steer_lag;
+        q[(delta, delta)] += rho;
+        r[(0, 0)] += rho;
+        let mut nn = DMatrix::zeros(NZ, NU);
+        nn[(delta, 0)] = -rho;
         let mut pk = DMatrix::from_diagonal(&nalgebra::DVector::from_column_slice(
             settings.p_bar_diagonal().as_slice(),
         ));
@@ -1340,8 +1374,11 @@ mod tests {
                 (false, false) => f64::from(u8::from(i == j)),
             });
             let s = &r + bz.transpose() * &pk * &bz;
-            let kk = s.lu().solve(&(bz.transpose() * &pk * &az)).unwrap();
-            let next = &q + az.transpose() * &pk * (&az - &bz * &kk);
+            let kk = s
+                .lu()
+                .solve(&(bz.transpose() * &pk * &az + nn.transpose()))
+                .unwrap();
+            let next = &q + az.transpose() * &pk * &az - (az.transpose() * &pk * &bz + &nn) * &kk;
             pk = (&next + next.transpose()) * 0.5;
             gains[k] = kk;
         }
@@ -1393,6 +1430,9 @@ mod tests {
                 *w = rng.random_range(1e-3..50.0);
             }
             s.terminal_weight = Some(p);
+        }
+        if rng.random_bool(0.5) {
+            s.steer_rate_weight = rng.random_range(0.0..5.0);
         }
         s
     }

@@ -386,7 +386,12 @@ fn steer_rate_rows(params: &KinematicParams) -> Vec<MixedRow<NX, NU>> {
     g[idx::DELTA] = -lambda;
     let mut e = SVector::<f64, NU>::zeros();
     e[idx::DELTA_IN] = lambda;
-    vec![MixedRow { g, e, lo: -r, hi: r }]
+    vec![MixedRow {
+        g,
+        e,
+        lo: -r,
+        hi: r,
+    }]
 }
 
 /// The QP with slacks on the soft state rows (see [`StateConstraint::soft`]):
@@ -1003,4 +1008,80 @@ fn riccati_objective(
     let (x, h) = s.solution_and_hessian_mut();
     h.mul(x, px);
     (0..qp.n()).map(|i| x[i] * (0.5 * px[i] + qp.q[i])).sum()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::reference::Segment;
+
+    /// Steps in the steering of the planner's reference: a plan that follows them needs a
+    /// steering rate far above `RATE`.
+    fn steps() -> Reference {
+        let segments: Vec<Segment> = [(20.0, 0.0), (20.0, 0.06), (20.0, -0.06), (20.0, 0.0)]
+            .iter()
+            .map(|&(speed, steer)| Segment {
+                duration: 2.0,
+                speed,
+                steer,
+            })
+            .collect();
+        Reference::from_segments([0.0, 0.0, 0.0], &segments, 0.1, 2.8).unwrap()
+    }
+
+    /// The told rate \[rad/s\].
+    const RATE: f64 = 0.1;
+
+    /// The plan's steering rate over each step, `(delta(k+1) - delta(k)) / dt`: eq. 3's
+    /// Euler step of the lag is `lambda_1 (delta_in(k) - delta(k))`, the row's quantity.
+    fn max_plan_rate(params: KinematicParams) -> f64 {
+        let settings = OptimizerSettings {
+            frame: Frame::World,
+            ..OptimizerSettings::default()
+        };
+        let dt = settings.dt;
+        let mut opt = TrajectoryOptimizer::new(settings, params).unwrap();
+        let r = steps();
+        let info = opt.solve(&r, 0.5, &r.sample(0.5), &[]).unwrap();
+        assert_eq!(info.status, SolveStatus::Solved);
+        let nom = opt.nominal();
+        let u = opt.feedforward();
+        for k in 0..u.len() {
+            // The row's quantity equals the nominal's difference quotient (eq. 3's lag row).
+            let row = params.steer_lag * (u[k][idx::DELTA_IN] - nom[k][idx::DELTA]);
+            let diff = (nom[k + 1][idx::DELTA] - nom[k][idx::DELTA]) / dt;
+            assert!((row - diff).abs() < 1e-12, "k = {k}: {row} vs {diff}");
+        }
+        nom.windows(2)
+            .map(|w| ((w[1][idx::DELTA] - w[0][idx::DELTA]) / dt).abs())
+            .fold(0.0, f64::max)
+    }
+
+    #[test]
+    fn the_plan_keeps_the_told_steering_rate() {
+        let free = max_plan_rate(KinematicParams::default());
+        assert!(
+            free > 2.0 * RATE,
+            "the reference must need the rate: {free}"
+        );
+        let told = max_plan_rate(KinematicParams {
+            max_steer_rate: RATE,
+            ..KinematicParams::default()
+        });
+        // The active-set solution meets its rows to the solver's feasibility tolerance.
+        assert!(told <= RATE * (1.0 + 1e-9), "planned rate {told}");
+        assert!(told >= RATE * (1.0 - 1e-6), "the rows bind: {told}");
+    }
+
+    #[test]
+    fn a_bad_steering_rate_names_the_field() {
+        for r in [0.0, -1.0, f64::NAN, 11.0, f64::NEG_INFINITY] {
+            let p = KinematicParams {
+                max_steer_rate: r,
+                ..KinematicParams::default()
+            };
+            let e = TrajectoryOptimizer::new(OptimizerSettings::default(), p).unwrap_err();
+            assert!(e.to_string().contains("vehicle.max_steer_rate"), "{r}: {e}");
+        }
+    }
 }

@@ -106,7 +106,6 @@ pub struct KinematicParams {
 /// second).
 pub const MAX_STEER_RATE: f64 = 10.0;
 
-
 /// Largest dead time a model or plant accepts \[s\] (real actuators: 0.05-0.15 s).
 pub const MAX_DELAY: f64 = 1.0;
 

@@ -984,8 +984,14 @@ mod tests {
             let uk = SVector::<f64, NU>::from_fn(|i, _| u[NU * k + i]);
             let value = mr.g.dot(&traj[k]) + mr.e.dot(&uk);
             let tol = REL_TOL * (1.0 + value.abs());
-            assert!(((value - mr.hi) - (au - qp.u[row])).abs() < tol, "upper side, k = {k}");
-            assert!(((value - mr.lo) - (au - qp.l[row])).abs() < tol, "lower side, k = {k}");
+            assert!(
+                ((value - mr.hi) - (au - qp.u[row])).abs() < tol,
+                "upper side, k = {k}"
+            );
+            assert!(
+                ((value - mr.lo) - (au - qp.l[row])).abs() < tol,
+                "lower side, k = {k}"
+            );
         }
         assert_eq!(qp.m(), 16);
     }
