@@ -267,6 +267,13 @@ impl StepOutput {
         self.0.solve.map(|i| i.status.as_str())
     }
 
+    /// Build + solve time of the trajectory optimization that ran in this step \[us\]
+    /// (wall clock), else `None`: the QP's share of a step's time.
+    #[getter]
+    fn solve_us(&self) -> Option<f64> {
+        self.0.solve.map(|i| i.solve_time.as_secs_f64() * 1e6)
+    }
+
     /// The command `[delta_in, alpha_in]` [rad, m/s^2], saturated to the input limits.
     #[getter]
     fn command<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {

@@ -304,3 +304,21 @@ def test_plant_steps_and_measures():
     assert x.dtype == np.float64 and x.shape == (6,)
     # Coasting at 10 m/s against drag and rolling resistance: slower, still ahead.
     assert 9.0 < x[4] < 10.0 and 9.0 < x[0] < 10.0
+
+
+def test_solve_time_is_given_exactly_in_the_steps_that_solve():
+    """`StepOutput.solve_us`: a positive finite time [us] in every step with a QP (one per
+    optimizer interval of 0.1 s, i.e. every 5th feedback step), `None` in the others."""
+    sc = mptrack.load_scenario(EVASIVE)
+    ctl = mptrack.Controller(EVASIVE, previous_inputs=sc["previous_inputs"])
+    ctl.set_reference(sc["reference"])
+    plant = mptrack.Plant(EVASIVE, initial_state=sc["initial_state"], seed=sc["seed"])
+    timed = 0
+    for k in range(50):
+        out = ctl.step(sc["t0"] + k * ctl.dt, plant.measure())
+        assert (out.solve_us is None) == (out.solve_status is None), k
+        if out.solve_us is not None:
+            assert math.isfinite(out.solve_us) and out.solve_us > 0.0, (k, out.solve_us)
+            timed += 1
+        plant.step(out.command, ctl.dt)
+    assert timed == 10

@@ -858,6 +858,17 @@ impl FeedbackFeedforward {
         self.x_nom[i] + (self.x_nom[i + 1] - self.x_nom[i]) * w
     }
 
+    /// The heading a car on tyres has on top of the nominal's course, `D_r a_y` with
+    /// `a_y = v^2 tan(delta) / L` of the nominal (`vehicle.rear_slip_compliance`).
+    fn slip_heading(&self, nom: &State) -> f64 {
+        let p = &self.model.params;
+        if p.rear_slip_compliance == 0.0 {
+            return 0.0;
+        }
+        let v = nom[idx::V];
+        p.rear_slip_compliance * v * v * nom[idx::DELTA].tan() / p.wheelbase
+    }
+
     /// Index of the feedback-grid sample holding `t`.
     fn grid_index(&self, t: f64) -> usize {
         ((t - self.t_nom) / self.dt_fb + 1e-9).floor().max(0.0) as usize
@@ -1148,8 +1159,9 @@ impl FeedbackFeedforward {
             let ti = t + self.delay[i];
             u_ff[i] = self.feedforward_at(ti)[i];
             if self.settings.scheme != Scheme::Feedforward {
-                let mut x_err = x_pred[i] - self.nominal_at(ti);
-                x_err[idx::THETA] = wrap_angle(x_err[idx::THETA]);
+                let nom = self.nominal_at(ti);
+                let mut x_err = x_pred[i] - nom;
+                x_err[idx::THETA] = wrap_angle(x_err[idx::THETA] - self.slip_heading(&nom));
                 let kk = self.grid_index(ti);
                 u_fb[i] = self.lqr.feedback(kk, &x_err, &self.v_int)[i];
                 if self.delay[i] >= self.delay[1 - i] {

@@ -38,6 +38,9 @@ class StepOutput:
     def solve_status(self) -> Optional[str]:
         """The QP's status if a solve ran in this step."""
     @property
+    def solve_us(self) -> Optional[float]:
+        """Build + solve time [us] of the trajectory optimization of this step, else ``None``."""
+    @property
     def command(self) -> _F64:
         """``[delta_in, alpha_in]`` [rad, m/s^2], saturated: apply it until the next step."""
     @property

@@ -100,6 +100,14 @@ pub struct KinematicParams {
     /// rate from the predicted steering angle stays within it (docs/robustness.md). In
     /// `(0, MAX_STEER_RATE]`, or `inf`. Default `inf`: set it to your car's.
     pub max_steer_rate: f64,
+    /// Rear-axle slip per lateral acceleration `D_r` \[rad/(m/s^2)\]: on tyres the rear axle
+    /// moves at the angle `D_r a_y` outside its heading (a kinematic model's is 0), so a car
+    /// on its nominal path points `D_r a_y` into the turn. The feedback takes the nominal's
+    /// heading as `theta_nom + D_r v^2 tan(delta_nom) / L`, so that the slip is not
+    /// corrected away with a lateral offset (docs/robustness.md). For a tyre of cornering
+    /// stiffness `C_r = k F_z`, `D_r = 1 / (k g)` (BMW 320i: k = 21.9 1/rad gives 0.0047).
+    /// In `[0, 0.1]`. Default 0 (the paper's kinematic model).
+    pub rear_slip_compliance: f64,
 }
 
 /// Largest `vehicle.max_steer_rate` \[rad/s\] (about 3 turns of a 15:1 steering wheel per
@@ -118,6 +126,7 @@ impl Default for KinematicParams {
             steer_delay: 0.0,
             accel_delay: 0.0,
             max_steer_rate: f64::INFINITY,
+            rear_slip_compliance: 0.0,
         }
     }
 }
@@ -130,6 +139,7 @@ impl KinematicParams {
         positive("vehicle.accel_lag", self.accel_lag)?;
         delay("vehicle.steer_delay", self.steer_delay)?;
         delay("vehicle.accel_delay", self.accel_delay)?;
+        crate::error::in_range("vehicle.rear_slip_compliance", self.rear_slip_compliance, 0.0, 0.1)?;
         let r = self.max_steer_rate;
         if r != f64::INFINITY && !(r > 0.0 && r <= MAX_STEER_RATE) {
             return Err(SettingsError::new(
