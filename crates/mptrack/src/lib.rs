@@ -27,6 +27,7 @@ pub mod error;
 pub mod estimate;
 pub mod linearize;
 pub mod lqr;
+pub mod margins;
 pub mod model;
 pub mod optimizer;
 pub mod path;

@@ -170,7 +170,11 @@ pub struct LqrSettings {
     /// x~_delta)`, in the stage cost: `+ w (lambda_1 (u_fb,1 - x~_delta))^2` \[s²/rad²\]
     /// (module doc, "Steering rate"). A TVLQR that pays for the rate asks less of a
     /// rate-limited steering and does not overshoot when the rate saturates; a steady
-    /// steering correction costs nothing extra. Default 0 (the paper).
+    /// steering correction costs nothing extra. Default 1: it raises the steering loop's
+    /// delay margin on the prediction model from 36-51 ms (the paper's 0) to 61-88 ms at
+    /// 25-16.7 m/s (`cargo run --release -p mptrack --example margins`), so that 50 ms of
+    /// untold dead time no longer loses the single-track plant (docs/robustness.md).
+    /// 0 is the paper.
     pub steer_rate_weight: f64,
     /// Path frame only: design the TVLQR without the progress gain of a lateral offset,
     /// `d sigma' / d d = v kappa cos(theta_e) / (1 - kappa d)^2` (module doc, "Progress and
@@ -194,7 +198,7 @@ impl Default for LqrSettings {
             terminal_weight: None,
             integrate: [true; NX],
             design_lag_factor: [0.7, 1.0],
-            steer_rate_weight: 0.0,
+            steer_rate_weight: 1.0,
             decouple_progress: false,
         }
     }
@@ -1223,10 +1227,18 @@ mod tests {
     /// `rho^(2·3000) ≈ 5e-9` (prefactor observed ≈ 0.2) on top of ~1e-15 rounding.
     const DARE_GAIN_TOL: f64 = 1e-8;
 
+    /// The paper's cost (no steering-rate term): the DARE below has no cross term.
+    fn paper_cost() -> LqrSettings {
+        LqrSettings {
+            steer_rate_weight: 0.0,
+            ..Default::default()
+        }
+    }
+
     fn only_s_integrator() -> LqrSettings {
         LqrSettings {
             integrate: [true, false, false, false, false, false],
-            ..Default::default()
+            ..paper_cost()
         }
     }
 
@@ -1248,7 +1260,7 @@ mod tests {
     fn long_horizon_gain_equals_sda_dare_gain_with_the_default_integrators() {
         // C = I: the five unweighted integrators get exactly zero gain and the rest equals
         // the DARE gain of the 7-state problem (see `reduced_system`).
-        let (err, off, rho, _) = dare_comparison(&LqrSettings::default(), DARE_HORIZON);
+        let (err, off, rho, _) = dare_comparison(&paper_cost(), DARE_HORIZON);
         assert!(
             rho.powi(2 * DARE_HORIZON as i32) < DARE_GAIN_TOL,
             "rho = {rho}"
