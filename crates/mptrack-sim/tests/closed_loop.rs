@@ -464,6 +464,9 @@ fn lane_change_in_an_r300_curve_finds_the_gap_and_is_tracked() {
 
 /// A mid-size car's steering rate \[rad/s\] (the plant's default is 0.6).
 const SLOW_STEERING_RATE: f64 = 0.4;
+/// `feedback.steer_rate_weight` of the told case (docs/robustness.md: 0.3 is not enough at
+/// 0.4 rad/s, 0.5 to 2 hold).
+const RATE_WEIGHT: f64 = 0.5;
 
 /// Bound on the ISO 3888-1 lane change's lateral RMS with the steering rate limited to
 /// 0.4 rad/s and told to the controller: measured 0.070 m (docs/robustness.md), bounded here
@@ -487,7 +490,7 @@ fn a_told_steering_rate_limit_holds_the_iso_lane_change() {
     // Told: the plan keeps the rate, the command stays in the rate band, the TVLQR pays
     // for the rate.
     sc.vehicle.max_steer_rate = SLOW_STEERING_RATE;
-    sc.feedback.steer_rate_weight = 0.5;
+    sc.feedback.steer_rate_weight = RATE_WEIGHT;
     let told = run(&sc);
     let m = &told.metrics;
     assert_eq!(m.resets, 0);

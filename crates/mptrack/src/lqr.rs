@@ -170,11 +170,12 @@ pub struct LqrSettings {
     /// x~_delta)`, in the stage cost: `+ w (lambda_1 (u_fb,1 - x~_delta))^2` \[s²/rad²\]
     /// (module doc, "Steering rate"). A TVLQR that pays for the rate asks less of a
     /// rate-limited steering and does not overshoot when the rate saturates; a steady
-    /// steering correction costs nothing extra. Default 1: it raises the steering loop's
-    /// delay margin on the prediction model from 36-51 ms (the paper's 0) to 61-88 ms at
-    /// 25-16.7 m/s (`cargo run --release -p mptrack --example margins`), so that 50 ms of
-    /// untold dead time no longer loses the single-track plant (docs/robustness.md).
-    /// 0 is the paper.
+    /// steering correction costs nothing extra. `w = 1` raises the steering loop's delay
+    /// margin on the prediction model from 36-51 ms (the paper's 0) to 61-88 ms at
+    /// 25-16.7 m/s (`cargo run --release -p mptrack --example margins`) and holds 50 ms of
+    /// untold dead time on six of the seven shipped manoeuvres on the single-track plant,
+    /// but loses ISO 3888-1 with a slower steering lag (docs/robustness.md). Default 0 (the
+    /// paper).
     pub steer_rate_weight: f64,
     /// Path frame only: design the TVLQR without the progress gain of a lateral offset,
     /// `d sigma' / d d = v kappa cos(theta_e) / (1 - kappa d)^2` (module doc, "Progress and
@@ -198,7 +199,7 @@ impl Default for LqrSettings {
             terminal_weight: None,
             integrate: [true; NX],
             design_lag_factor: [0.7, 1.0],
-            steer_rate_weight: 1.0,
+            steer_rate_weight: 0.0,
             decouple_progress: false,
         }
     }
