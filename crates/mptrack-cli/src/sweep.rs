@@ -1190,7 +1190,19 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<()> {
         .map(|i| format!("{i}/{}", count.count))
         .collect();
     if !missing.is_empty() {
-        bail!("missing shards: {}", missing.join(", "));
+        // Name what was found too, so that a job array's failed or cancelled tasks can be
+        // told apart from a mistyped folder.
+        let found: Vec<String> = shards
+            .iter()
+            .map(|(i, dir)| format!("{i}/{} in {}", count.count, dir.display()))
+            .collect();
+        let rerun: Vec<String> = missing.iter().map(|s| format!("--shard {s}")).collect();
+        bail!(
+            "missing shards: {} (the input folders hold {}); run {} and merge again",
+            missing.join(", "),
+            found.join(", "),
+            rerun.join(", ")
+        );
     }
     let mut seen = BTreeSet::new();
     for r in &rows {

@@ -217,7 +217,11 @@ fn merge_refuses_overlapping_missing_and_inconsistent_shards() {
         assert!(err.contains(needle), "missing `{needle}` in: {err}");
     };
     merge(&["a0", "a0"], "overlap");
-    merge(&["a0"], "missing shards: 1/2");
+    // The message names the missing shard, the folders given, and the rerun.
+    merge(
+        &["a0"],
+        "missing shards: 1/2 (the input folders hold 0/2 in a0); run --shard 1/2 and merge again",
+    );
     merge(&["a0", "b1"], "differ in vary");
     merge(&["a0", "nowhere"], "sweep.json");
     let o = mptrack(&["sweep", "merge", "a0", "a1", "--out", "m"], d);
