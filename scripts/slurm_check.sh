@@ -44,22 +44,38 @@ fail() {
     exit 1
 }
 
+# stops the daemons started here, the last started first, each by the pid in its pid
+# file, and waits (at most 20 s each) for it to exit
 stop_daemons() {
     [ "${KEEP_SLURM:-0}" = 1 ] && return 0
-    local d pidfile
-    for d in "${STARTED[@]}"; do
+    local i d pidfile pid
+    for ((i = ${#STARTED[@]} - 1; i >= 0; i--)); do
+        d=${STARTED[i]}
         case $d in
             slurmd) pidfile=/run/slurmd.pid ;;
             slurmctld) pidfile=/run/slurmctld.pid ;;
             munged) pidfile=/run/munge/munged.pid ;;
         esac
-        if [ -f "$pidfile" ]; then
-            kill "$(cat "$pidfile")" 2>/dev/null || true
-            echo "stopped $d"
+        [ -f "$pidfile" ] || continue
+        pid=$(cat "$pidfile")
+        kill "$pid" 2>/dev/null || continue
+        if wait_for "! kill -0 $pid || grep -q '^State:.*Z' /proc/$pid/status" 20; then
+            echo "stopped $d (pid $pid)"
+        else
+            echo "$d (pid $pid) is still running 20 s after SIGTERM" >&2
         fi
     done
 }
-trap stop_daemons EXIT
+# cancels the jobs submitted here that have not ended (after a failed check), then stops
+# the daemons
+SUBMITTED=()
+cleanup() {
+    if [ "${#SUBMITTED[@]}" -gt 0 ]; then
+        timeout 10 scancel "${SUBMITTED[@]}" 2>/dev/null || true
+    fi
+    stop_daemons
+}
+trap cleanup EXIT
 
 # waits up to $2 seconds for the command $1 to succeed
 wait_for() {
@@ -218,6 +234,7 @@ submit() {
         fail "$1 did not print 'sweep: job N, merge: job M'"
     JOBID=${BASH_REMATCH[1]}
     MERGEID=${BASH_REMATCH[2]}
+    SUBMITTED+=("$JOBID" "$MERGEID")
 }
 
 # checks that out/sweep/all equals the unsharded sweep but for realtime_factor
