@@ -2,6 +2,9 @@
 # Every test of the project, Rust and Python: the README's test command.
 #
 #   1. cargo test --workspace
+#   1b. the C API: the CMake examples in examples/c against crates/mptrack-c, plain, under
+#      AddressSanitizer + LeakSanitizer and under UndefinedBehaviorSanitizer
+#      (scripts/c_api_test.sh; installs CMake with apt-get when missing)
 #   2. a venv in target/pyenv (python3.11 if present, else python3) with the tools pinned in
 #      scripts/python-requirements.txt
 #   3. the wheel, built by maturin and installed into the venv
@@ -20,6 +23,9 @@ VENV=$TARGET/pyenv
 
 echo "== cargo test --workspace"
 cargo test --workspace
+
+echo "== C API (scripts/c_api_test.sh)"
+bash scripts/c_api_test.sh
 
 echo "== Python venv ($VENV)"
 PY=$(command -v python3.11 || command -v python3)
