@@ -1,18 +1,18 @@
 #!/usr/bin/env bash
-# Every test of the project, Rust and Python: the README's test command.
+# Every test of the project, Rust, C and Python: the README's test command.
 #
 #   1. cargo test --workspace
-#   1b. the C API: the CMake examples in examples/c against crates/mptrack-c, plain, under
+#   2. the C API: the CMake examples in examples/c against crates/mptrack-c, plain, under
 #      AddressSanitizer + LeakSanitizer and under UndefinedBehaviorSanitizer
 #      (scripts/c_api_test.sh; installs CMake with apt-get when missing)
-#   2. a venv in target/pyenv (python3.11 if present, else python3) with the tools pinned in
+#   3. a venv in target/pyenv (python3.11 if present, else python3) with the tools pinned in
 #      scripts/python-requirements.txt
-#   3. the wheel, built by maturin and installed into the venv
-#   4. Foxglove's official JSON schemas: the npm package @foxglove/schemas at a pinned
+#   4. the wheel, built by maturin and installed into the venv
+#   5. Foxglove's official JSON schemas: the npm package @foxglove/schemas at a pinned
 #      version and checksum, unpacked into target/foxglove-schemas (never committed), for
 #      the run.mcap test
-#   5. pytest on crates/mptrack-py/tests, and examples/python/closed_loop.py (headless)
-#   6. a venv in target/crenv (python3.11) with CommonRoad's tools pinned in
+#   6. pytest on crates/mptrack-py/tests, and examples/python/closed_loop.py (headless)
+#   7. a venv in target/crenv (python3.11) with CommonRoad's tools pinned in
 #      scripts/commonroad-requirements.txt: the shipped CommonRoad scenario is regenerated and
 #      compared, and pytest on tests/commonroad checks mptrack's solutions with them
 set -euo pipefail
