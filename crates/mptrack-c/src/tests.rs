@@ -463,3 +463,11 @@ fn header_is_what_cbindgen_writes() {
          MPTRACK_BLESS_HEADER=1 cargo test -p mptrack-c header_is_what_cbindgen_writes"
     );
 }
+
+#[test]
+fn the_clarabel_solver_setting_is_accepted_and_solves() {
+    let ctl = new("[optimizer]\nsolver = \"clarabel\"\n", &straight(10.0)).unwrap();
+    let out = step(ctl, 0.0, &[0.0, 0.0, 0.0, 0.0, V, 0.0]);
+    assert_eq!((out.status, out.has_solve), (MPTRACK_STEP_SOLVED, true));
+    free(ctl);
+}
