@@ -446,9 +446,9 @@ MptrackStatus mptrack_controller_step_with_estimate(struct MptrackController *ct
 /**
  * The feedback interval `feedback.dt` [s] (call the step this often) and the optimizer
  * interval `optimizer.dt` [s] (the optimizer runs this often). Either output pointer
- * may be NULL.
+ * may be NULL (that value is not wanted).
  *
- * Errors: `MPTRACK_ERR_NULL` (`ctl`), `MPTRACK_ERR_POISONED`.
+ * Errors: `MPTRACK_ERR_NULL` (`ctl` NULL, or an output misaligned), `MPTRACK_ERR_POISONED`.
  *
  * # Safety
  * `ctl` is NULL or a live controller; `dt` and `optimizer_dt` are NULL or writable; `err`

@@ -61,6 +61,8 @@ impl Failure {
             "toml" => "toml: is NULL or misaligned (and toml_len > 0)",
             "previous_inputs" => "previous_inputs: is NULL or misaligned (and n_previous > 0)",
             "has_error" => "has_error: is NULL or misaligned",
+            "dt" => "dt: is misaligned",
+            "optimizer_dt" => "optimizer_dt: is misaligned",
             _ => "a pointer argument is NULL or misaligned",
         };
         Self::new(MPTRACK_ERR_NULL, name, message)

@@ -499,11 +499,16 @@ pub extern "C" fn mptrack_solve_status_name(code: MptrackSolveStatus) -> *const 
     name_of(&SOLVE_STATUS_NAMES, code)
 }
 
+/// `names[code]`, or `"unknown"`. It cannot panic (no indexing); `catch_unwind` keeps the
+/// rule of every exported function all the same.
 fn name_of(names: &[&'static CStr], code: i32) -> *const c_char {
-    usize::try_from(code)
-        .ok()
-        .and_then(|i| names.get(i))
-        .map_or(c"unknown".as_ptr(), |n| n.as_ptr())
+    catch_unwind(|| {
+        usize::try_from(code)
+            .ok()
+            .and_then(|i| names.get(i))
+            .map_or(c"unknown".as_ptr(), |n| n.as_ptr())
+    })
+    .unwrap_or(c"unknown".as_ptr())
 }
 
 /// Creates a controller from the controller's TOML text and a first reference.
@@ -729,9 +734,9 @@ unsafe fn step_impl(
 
 /// The feedback interval `feedback.dt` [s] (call the step this often) and the optimizer
 /// interval `optimizer.dt` [s] (the optimizer runs this often). Either output pointer
-/// may be NULL.
+/// may be NULL (that value is not wanted).
 ///
-/// Errors: `MPTRACK_ERR_NULL` (`ctl`), `MPTRACK_ERR_POISONED`.
+/// Errors: `MPTRACK_ERR_NULL` (`ctl` NULL, or an output misaligned), `MPTRACK_ERR_POISONED`.
 ///
 /// # Safety
 /// `ctl` is NULL or a live controller; `dt` and `optimizer_dt` are NULL or writable; `err`
@@ -751,11 +756,18 @@ pub unsafe extern "C" fn mptrack_controller_dt(
         || {
             // SAFETY: the caller's contract on `ctl`; only read here.
             let c = unsafe { controller_ref(ctl)? };
-            for (p, v) in [
-                (dt, c.inner.dt()),
-                (optimizer_dt, c.inner.optimizer().settings().dt),
+            for (p, v, name) in [
+                (dt, c.inner.dt(), "dt"),
+                (
+                    optimizer_dt,
+                    c.inner.optimizer().settings().dt,
+                    "optimizer_dt",
+                ),
             ] {
-                if !p.is_null() && p.is_aligned() {
+                if !p.is_aligned() {
+                    return Err(Failure::null(name));
+                }
+                if !p.is_null() {
                     // SAFETY: non-NULL, aligned and writable (the caller's contract).
                     unsafe { p.write(v) };
                 }
