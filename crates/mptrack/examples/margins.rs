@@ -12,7 +12,9 @@ use mptrack::model::{Input, KinematicModel, KinematicParams, State, StateMatrix,
 
 fn main() {
     let vehicle = KinematicParams::default();
-    println!("| v [m/s] | steer_rate_weight | crossover [rad/s] | phase margin [deg] | delay margin [ms] | gain margin [dB] |");
+    println!(
+        "| v [m/s] | steer_rate_weight | crossover [rad/s] | phase margin [deg] | delay margin [ms] | gain margin [dB] |"
+    );
     println!("|---:|---:|---:|---:|---:|---:|");
     for v in [16.7, 20.0, 25.0] {
         for w in [0.0, 0.25, 0.5, 1.0, 2.0, 4.0] {
@@ -23,7 +25,10 @@ fn main() {
             let n = 250;
             let x = State::new(0.0, 0.0, 0.0, 0.0, v, 0.0);
             let mut lqr = Tvlqr::new(&settings, settings.design_params(&vehicle), n).unwrap();
-            assert!(lqr.update(&vec![x; n], &vec![Input::zeros(); n]).is_updated());
+            assert!(
+                lqr.update(&vec![x; n], &vec![Input::zeros(); n])
+                    .is_updated()
+            );
             // The loop on the prediction model itself (not the slower design model).
             let jx = KinematicModel::new(vehicle).jacobian_x(&x, &Input::zeros());
             let a = StateMatrix::identity() + jx * settings.dt;

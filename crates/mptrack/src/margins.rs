@@ -46,7 +46,13 @@ pub struct Margins {
 }
 
 /// The loop transfer `L(e^{j w dt})` of the module doc.
-fn loop_at(a: &DMatrix<Complex<f64>>, b1: &DVector<Complex<f64>>, k1: &DVector<Complex<f64>>, w: f64, dt: f64) -> Complex<f64> {
+fn loop_at(
+    a: &DMatrix<Complex<f64>>,
+    b1: &DVector<Complex<f64>>,
+    k1: &DVector<Complex<f64>>,
+    w: f64,
+    dt: f64,
+) -> Complex<f64> {
     let z = Complex::from_polar(1.0, w * dt);
     let m = DMatrix::from_fn(NZ, NZ, |i, j| {
         let d = if i == j { z } else { Complex::new(0.0, 0.0) };
@@ -103,7 +109,11 @@ pub fn steering_margins(az: &AugMatrix, bz: &AugInputMatrix, k: &Gain, dt: f64) 
     let (phase_margin, delay_margin) = match crossover {
         Some(wc) => {
             let pm = std::f64::consts::PI + l(wc).arg();
-            let pm = if pm > std::f64::consts::PI { pm - 2.0 * std::f64::consts::PI } else { pm };
+            let pm = if pm > std::f64::consts::PI {
+                pm - 2.0 * std::f64::consts::PI
+            } else {
+                pm
+            };
             (pm, pm / wc)
         }
         None => (f64::INFINITY, f64::INFINITY),
@@ -142,10 +152,18 @@ mod tests {
             let pm = std::f64::consts::FRAC_PI_2 - wc * dt / 2.0;
             let got = m.crossover.unwrap();
             assert!((got - wc).abs() < 1e-9 * wc, "{gb}: w_c {got} vs {wc}");
-            assert!((m.phase_margin - pm).abs() < 1e-9, "{gb}: PM {} vs {pm}", m.phase_margin);
+            assert!(
+                (m.phase_margin - pm).abs() < 1e-9,
+                "{gb}: PM {} vs {pm}",
+                m.phase_margin
+            );
             assert!((m.delay_margin - pm / wc).abs() < 1e-9 * pm / wc);
             // No phase crossover below Nyquist on the open grid.
-            assert!(m.gain_margin >= 2.0 / gb * (1.0 - 1e-6), "{gb}: GM {}", m.gain_margin);
+            assert!(
+                m.gain_margin >= 2.0 / gb * (1.0 - 1e-6),
+                "{gb}: GM {}",
+                m.gain_margin
+            );
         }
     }
 

@@ -139,7 +139,12 @@ impl KinematicParams {
         positive("vehicle.accel_lag", self.accel_lag)?;
         delay("vehicle.steer_delay", self.steer_delay)?;
         delay("vehicle.accel_delay", self.accel_delay)?;
-        crate::error::in_range("vehicle.rear_slip_compliance", self.rear_slip_compliance, 0.0, 0.1)?;
+        crate::error::in_range(
+            "vehicle.rear_slip_compliance",
+            self.rear_slip_compliance,
+            0.0,
+            0.1,
+        )?;
         let r = self.max_steer_rate;
         if r != f64::INFINITY && !(r > 0.0 && r <= MAX_STEER_RATE) {
             return Err(SettingsError::new(
