@@ -108,6 +108,12 @@ def main():
                     done += 1
                     if done % 20 == 0 or done == total:
                         print(f"{done}/{total} points", file=sys.stderr, flush=True)
+    if a.quick:
+        # The lane change's bound of the closed-loop tests (LAT_RMS_TARGET, 0.05 m) at a
+        # mismatch well inside the range: measured 0.013 m at every quick point.
+        for r in rows:
+            if r["scheme"] == "full" and not (r["resets"] == 0 and r["rms_lat"] <= 0.05):
+                sys.exit(f"quick envelope: {r}")
     with open(os.path.join(a.out, "envelope.csv"), "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
         w.writeheader()

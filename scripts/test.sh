@@ -11,7 +11,8 @@
 #   5. Foxglove's official JSON schemas: the npm package @foxglove/schemas at a pinned
 #      version and checksum, unpacked into target/foxglove-schemas (never committed), for
 #      the run.mcap test
-#   6. pytest on crates/mptrack-py/tests, and examples/python/closed_loop.py (headless)
+#   6. pytest on crates/mptrack-py/tests, the quick grid of scripts/robustness_envelope.py
+#      (docs/robustness.md), and examples/python/closed_loop.py (headless)
 #   7. a venv in target/crenv (python3.11) with CommonRoad's tools pinned in
 #      scripts/commonroad-requirements.txt: the shipped CommonRoad scenario is regenerated and
 #      compared, and pytest on tests/commonroad checks mptrack's solutions with them
@@ -84,6 +85,10 @@ case $rc in
     5) echo "pytest collected no tests" >&2; exit 1 ;;
     *) echo "pytest failed (exit $rc)" >&2; exit "$rc" ;;
 esac
+
+echo "== scripts/robustness_envelope.py --quick (docs/robustness.md)"
+"$VENV/bin/python" scripts/robustness_envelope.py --quick --bin "$MPTRACK_BIN" --out "$TARGET/envelope-quick"
+grep -q "| lane_change | kinematic | untold | 0.05 |" "$TARGET/envelope-quick/envelope.md"
 
 echo "== examples/python/closed_loop.py"
 mkdir -p out
