@@ -73,6 +73,7 @@ pub struct Spike {
     /// Time of the spiked measurement (the first step at or after it) \[s\].
     pub time: f64,
     /// Added to `[s, y, theta, delta, v, alpha]` (m, m, rad, rad, m/s, m/s^2).
+    #[serde(deserialize_with = "mptrack::serde_len::array")]
     pub offset: [f64; NX],
 }
 

@@ -144,6 +144,7 @@ pub struct RoadParams {
     /// Start pose `[x, y, heading]` of the reference line (m, m, rad). Default `[0, 0, 0]`.
     /// Not used with `points` (the polyline starts at its first point).
     #[serde(skip_serializing_if = "is_zero_origin")]
+    #[serde(deserialize_with = "mptrack::serde_len::array")]
     pub origin: [f64; 3],
     /// Geometry of the reference line (the right road edge) from `origin`: lines, arcs and
     /// clothoids (see [`RoadSegment`]). Default empty: a straight road along the origin's
@@ -154,6 +155,7 @@ pub struct RoadParams {
     /// smooth by biarcs (see [`crate::reference_line`]); exclusive with `segments` and
     /// `origin`. Default empty.
     #[serde(skip_serializing_if = "Vec::is_empty")]
+    #[serde(default, deserialize_with = "mptrack::serde_len::rows")]
     pub points: Vec<[f64; 2]>,
 }
 
@@ -479,7 +481,11 @@ pub struct Actor {
     /// footprint centre, `t` strictly increasing, linearly interpolated (the heading on the
     /// shorter arc); the first pose is held before the first row and the last after the
     /// last. Default empty: the actor follows the lanes from `s`, `y`.
-    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    #[serde(
+        default,
+        skip_serializing_if = "Vec::is_empty",
+        deserialize_with = "mptrack::serde_len::rows"
+    )]
     pub trajectory: Vec<[f64; 5]>,
 }
 
@@ -713,6 +719,7 @@ pub struct HostParams {
     /// Initial `[s, y, theta, v]` of the rear axle (m, m, rad, m/s) in the road frame
     /// (station, offset, heading relative to the road; on the default straight road the
     /// world pose of the model of eq. 2). Required.
+    #[serde(deserialize_with = "mptrack::serde_len::array")]
     pub state: [f64; 4],
     /// Length bumper to bumper (m). Default 4.8.
     #[serde(default = "default_length")]

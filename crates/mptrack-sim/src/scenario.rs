@@ -29,8 +29,10 @@ use mptrack::reference::{Reference, Segment};
 pub struct InitialSettings {
     /// `x(t)` over `[s, y, theta, delta, v, alpha]`; default: the first reference row with
     /// `delta = alpha = 0`.
+    #[serde(default, deserialize_with = "mptrack::serde_len::option_array")]
     pub state: Option<[f64; NX]>,
     /// `u(t-1), u(t-2), ...` as `[delta_in, alpha_in]` rows; default zeros.
+    #[serde(default, deserialize_with = "mptrack::serde_len::rows")]
     pub previous_inputs: Vec<[f64; NU]>,
 }
 
@@ -45,6 +47,7 @@ pub struct ReferenceSettings {
     pub segments: Option<Vec<Segment>>,
     /// `[s, y, theta]` at `t = 0` for `segments` [m, m, rad]. Default zeros.
     #[serde(default)]
+    #[serde(deserialize_with = "mptrack::serde_len::array")]
     pub start: [f64; 3],
 }
 

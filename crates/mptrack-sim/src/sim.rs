@@ -35,6 +35,7 @@ pub struct SimulationSettings {
     pub seed: u64,
     /// Initial plant state `[s, y, theta, delta, v, alpha]`; default: the reference at its
     /// start with `delta = alpha = 0`.
+    #[serde(default, deserialize_with = "mptrack::serde_len::option_array")]
     pub initial_state: Option<[f64; NX]>,
 }
 

@@ -167,6 +167,7 @@ pub struct ControllerSettings {
     /// Headroom `[steer, accel]` \[rad, m/s^2\] left to the feedback: the optimizer plans
     /// within the `[optimizer]` input limits narrowed by this on each side. Default
     /// `[0.01, 0.25]` (a tenth of the paper's steering box); `[0, 0]` is the paper.
+    #[serde(deserialize_with = "crate::serde_len::array")]
     pub headroom: [f64; NU],
     /// `"conditional"` or `"none"` (the paper). Default `"conditional"`.
     pub anti_windup: AntiWindup,

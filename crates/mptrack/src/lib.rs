@@ -33,5 +33,6 @@ pub mod optimizer;
 pub mod path;
 pub mod qp;
 pub mod reference;
+pub mod serde_len;
 
 pub use error::{ConvexityError, Error, ParseError, ReferenceError, SettingsError};

@@ -140,6 +140,7 @@ pub struct LqrSettings {
     pub horizon: Option<usize>,
     /// `diag Qbar` over the tracking error `x~ = [s, y, theta, delta, v, alpha]`
     /// (units 1/m², 1/m², 1/rad², 1/rad², s²/m², s⁴/m²). Default `[10, 5, 10, 1, 10, 1e-4]`.
+    #[serde(deserialize_with = "crate::serde_len::array")]
     pub error_weight: [f64; NX],
     /// `diag Qbar` over the integrator state `v~` (units: 1/(unit of the state)², per
     /// feedback step). Default `[1e-4, 0, 0, 0, 0, 0]`.
@@ -147,17 +148,21 @@ pub struct LqrSettings {
     /// The paper prints eleven diagonal entries, `diag(10, 5, 10, 1, 10, 1e-4, 1e-4, 0, 0,
     /// 0, 0)`, for the twelve states of `z`; we read the missing one as a trailing zero, so
     /// only the integral of the longitudinal error `s` is weighted.
+    #[serde(deserialize_with = "crate::serde_len::array")]
     pub integral_weight: [f64; NX],
     /// `diag Rbar` over `u_fb = [delta_in, alpha_in]` (units 1/rad², s⁴/m²); must be
     /// strictly positive. Default `[1, 5]`.
+    #[serde(deserialize_with = "crate::serde_len::array")]
     pub input_weight: [f64; NU],
     /// `diag Pbar`, the terminal weight over `z`. Default `None`: `Pbar = Qbar`. Positive
     /// semidefinite suffices for a well-posed recursion because `Rbar` is positive
     /// definite; the paper asks `Pbar` in S++, which this field offers: when given, every
     /// entry must be finite and strictly positive.
+    #[serde(default, deserialize_with = "crate::serde_len::option_array")]
     pub terminal_weight: Option<[f64; NZ]>,
     /// Which error components are integrated, `C = diag(integrate)`. Default all `true`
     /// (`C = I`, as in the paper). An integrator that is off stays at zero.
+    #[serde(deserialize_with = "crate::serde_len::array")]
     pub integrate: [bool; NX],
     /// `[f_1, f_2]`, in (0, 1]: the error model `A_fb`, `B` uses the actuator lags
     /// `f_1 lambda_1`, `f_2 lambda_2` of `[vehicle]` (the optimizer keeps the vehicle's).
@@ -165,6 +170,7 @@ pub struct LqrSettings {
     /// real one is slower (measured: a steering 30 % slower than the model's makes the
     /// paper's design oscillate at the steering limit on the single-track plant), and loses
     /// little when it is faster. Default `[0.7, 1.0]`; `[1, 1]` is the paper.
+    #[serde(deserialize_with = "crate::serde_len::array")]
     pub design_lag_factor: [f64; NU],
     /// `w`, weight of the steering rate of the error model's lag, `lambda_1 (u_fb,1 -
     /// x~_delta)`, in the stage cost: `+ w (lambda_1 (u_fb,1 - x~_delta))^2` \[s²/rad²\]

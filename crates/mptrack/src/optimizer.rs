@@ -80,6 +80,7 @@ pub const MAX_DT: f64 = 10.0;
 #[serde(deny_unknown_fields)]
 pub struct StateConstraint {
     /// `g` over `[s, y, theta, delta, v, alpha]` (units: 1/unit of each state).
+    #[serde(deserialize_with = "crate::serde_len::array")]
     pub g: [f64; NX],
     /// `h` (units of `g . x`).
     pub h: f64,
@@ -116,18 +117,25 @@ pub struct OptimizerSettings {
     /// setting is `"world"`.
     pub frame: Frame,
     /// `diag Q` over `s, y, theta, delta, v, alpha`. Default `[10, 10, 10, 0, 10, 0]`.
+    #[serde(deserialize_with = "crate::serde_len::array")]
     pub state_weight: [f64; NX],
     /// `diag R0` over `delta_in, alpha_in`. Default `[0.1, 0.1]`.
+    #[serde(deserialize_with = "crate::serde_len::array")]
     pub input_weight: [f64; NU],
     /// `diag R_1 .. diag R_M`; `M` is the number of rows (may be empty). Default `[[1, 1]]`.
+    #[serde(default, deserialize_with = "crate::serde_len::rows")]
     pub difference_weights: Vec<[f64; NU]>,
     /// Bounds on `delta_in` \[rad\]. Default `[-0.1, 0.1]`.
+    #[serde(deserialize_with = "crate::serde_len::array")]
     pub steer_input_limits: [f64; 2],
     /// Bounds on `alpha_in` [m/s^2]. Default `[-4.0, 2.5]`.
+    #[serde(deserialize_with = "crate::serde_len::array")]
     pub accel_input_limits: [f64; 2],
     /// Optional bounds on the rate of `delta_in`, `(u(t+k) - u(t+k-1)) / dt` [rad/s].
+    #[serde(default, deserialize_with = "crate::serde_len::option_array")]
     pub steer_rate_limits: Option<[f64; 2]>,
     /// Optional bounds on the rate of `alpha_in` [m/s^3].
+    #[serde(default, deserialize_with = "crate::serde_len::option_array")]
     pub accel_rate_limits: Option<[f64; 2]>,
     /// Polyhedral state constraints. Default none.
     pub state_constraints: Vec<StateConstraint>,
