@@ -477,10 +477,11 @@ mod tests {
 
     /// The top-level keys of `metrics.json`, a public interface (README, output files):
     /// what [`RunSummary`] serialises to.
-    const KEYS: [&str; 13] = [
+    const KEYS: [&str; 14] = [
         "faults",
         "input_limit_violations",
         "lqr",
+        "margins",
         "max",
         "max_abs_jerk",
         "max_abs_lateral_accel",
@@ -508,6 +509,16 @@ mod tests {
         assert_eq!(
             keys(&v["qp"]),
             ["failures", "iterations_max", "solve_time_us", "solves"]
+        );
+        assert_eq!(
+            keys(&v["margins"]),
+            [
+                "max_crossover",
+                "min_delay_margin",
+                "min_phase_margin_deg",
+                "samples",
+                "without_crossover"
+            ]
         );
         assert_eq!(
             keys(&v["qp"]["solve_time_us"]),

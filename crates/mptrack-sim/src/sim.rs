@@ -268,6 +268,52 @@ pub struct LqrStats {
     pub time_us: TimeStats,
 }
 
+/// Stability margins of the TVLQR's steering loop over a run (`mptrack::margins`: the first
+/// stage of the gains in force, on the design model), sampled at the first TVLQR pass of
+/// each second of the run ([`MARGIN_INTERVAL`]). All zero when nothing was sampled (a
+/// baseline, the feedforward alone).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
+pub struct MarginStats {
+    /// Passes sampled.
+    pub samples: usize,
+    /// Samples whose loop gain never reaches 1 (no crossover: unbounded margins); they do
+    /// not enter the extremes below.
+    pub without_crossover: usize,
+    /// Smallest delay margin \[s\]: the dead time at the steering input the loop tolerates.
+    pub min_delay_margin: f64,
+    /// Smallest phase margin \[deg\].
+    pub min_phase_margin_deg: f64,
+    /// Largest gain crossover \[rad/s\].
+    pub max_crossover: f64,
+}
+
+/// Run time between two margin samples \[s\].
+pub const MARGIN_INTERVAL: f64 = 1.0;
+
+impl MarginStats {
+    fn add(&mut self, m: &mptrack::margins::Margins) {
+        self.samples += 1;
+        match m.crossover {
+            None => self.without_crossover += 1,
+            Some(wc) => {
+                let first = self.samples - self.without_crossover == 1;
+                let pm = m.phase_margin.to_degrees();
+                if first {
+                    (
+                        self.min_delay_margin,
+                        self.min_phase_margin_deg,
+                        self.max_crossover,
+                    ) = (m.delay_margin, pm, wc);
+                } else {
+                    self.min_delay_margin = self.min_delay_margin.min(m.delay_margin);
+                    self.min_phase_margin_deg = self.min_phase_margin_deg.min(pm);
+                    self.max_crossover = self.max_crossover.max(wc);
+                }
+            }
+        }
+    }
+}
+
 /// Metrics of a closed-loop run (`metrics.json`).
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
 pub struct Metrics {
@@ -284,6 +330,8 @@ pub struct Metrics {
     pub qp: QpStats,
     /// TVLQR statistics.
     pub lqr: LqrStats,
+    /// Stability margins of the TVLQR's steering loop.
+    pub margins: MarginStats,
     /// Largest `|a_y|` of the plant [m/s^2] ([`Plant::lateral_acceleration`]: `v^2 tan(delta)
     /// / L` on the kinematic plant, the tyre forces over the mass on the single-track one).
     pub max_abs_lateral_accel: f64,
@@ -336,6 +384,8 @@ pub fn run(
     let mut lqr_us = Vec::new();
     let mut step_solve_us = Vec::with_capacity(steps);
     let mut m = Metrics::default();
+    let mut next_margin_t = f64::NEG_INFINITY;
+    let mut analysis = Duration::ZERO;
     let start = Instant::now();
     for k in 0..steps {
         let t = t0 + k as f64 * dt;
@@ -358,6 +408,15 @@ pub fn run(
         step_solve_us.push(out.solve.map(|i| i.solve_time.as_secs_f64() * 1e6));
         if let Some(d) = out.lqr_time {
             lqr_us.push(d.as_secs_f64() * 1e6);
+            if t >= next_margin_t {
+                // An analysis of the run, not part of the loop: kept out of its wall time.
+                let started = Instant::now();
+                if let Some(mg) = controller.steering_margins() {
+                    m.margins.add(&mg);
+                }
+                next_margin_t = t + MARGIN_INTERVAL;
+                analysis += started.elapsed();
+            }
         }
         m.resets += usize::from(out.reset);
         match out.status {
@@ -395,7 +454,7 @@ pub fn run(
         }
     }
     progress(1.0);
-    let wall = start.elapsed();
+    let wall = start.elapsed().saturating_sub(analysis);
     // Error statistics.
     let n = log.len().max(1) as f64;
     let mut sq = ErrorStats::default();
@@ -484,6 +543,13 @@ impl Controller for LoopController {
         match self {
             LoopController::Tracking(c) => c.dt(),
             LoopController::Baseline(c) => c.dt(),
+        }
+    }
+
+    fn steering_margins(&self) -> Option<mptrack::margins::Margins> {
+        match self {
+            LoopController::Tracking(c) => c.steering_margins(),
+            LoopController::Baseline(c) => c.steering_margins(),
         }
     }
 }

@@ -530,3 +530,30 @@ fn the_progress_coupling_costs_a_steady_offset_in_curves() {
     );
     assert!(decoupled.rms.lat * 10.0 < coupled.rms.lat);
 }
+
+/// metrics.json's margins: sampled once a second (15 samples over the 15 s run); the
+/// paper's weights leave the steering loop 36 ms of delay margin at 25 m/s on a straight
+/// (`examples/margins`), and a steering-rate cost raises it (61 ms at `w = 1`).
+#[test]
+fn the_steering_loop_margins_are_reported_and_the_rate_cost_raises_them() {
+    let sc = load("evasive_lane_change.toml");
+    let paper = run(&sc).metrics.margins;
+    assert_eq!(paper.samples, 15);
+    assert_eq!(paper.without_crossover, 0);
+    assert!(
+        (0.02..0.06).contains(&paper.min_delay_margin),
+        "{}",
+        paper.min_delay_margin
+    );
+    assert!(paper.min_phase_margin_deg > 30.0 && paper.max_crossover > 10.0);
+    let mut weighted = sc.clone();
+    weighted.feedback.steer_rate_weight = 1.0;
+    let w = run(&weighted).metrics.margins;
+    assert!(
+        w.min_delay_margin > 1.3 * paper.min_delay_margin,
+        "{} vs {}",
+        w.min_delay_margin,
+        paper.min_delay_margin
+    );
+    assert!(w.max_crossover < paper.max_crossover);
+}

@@ -366,6 +366,11 @@ pub trait Controller {
     fn step(&mut self, t: f64, y: &State) -> ControlOutput;
     /// The feedback step \[s\].
     fn dt(&self) -> f64;
+    /// Stability margins of the feedback's steering loop in force ([`crate::margins`]), if
+    /// the controller has a linear feedback to analyse. Allocates (an analysis, not a step).
+    fn steering_margins(&self) -> Option<crate::margins::Margins> {
+        None
+    }
 }
 
 /// The input derived from a reference with eq. 3 without the first-order lags (the
@@ -1096,6 +1101,13 @@ impl FeedbackFeedforward {
 impl Controller for FeedbackFeedforward {
     fn dt(&self) -> f64 {
         self.dt_fb
+    }
+
+    fn steering_margins(&self) -> Option<crate::margins::Margins> {
+        if self.settings.scheme == Scheme::Feedforward {
+            return None;
+        }
+        crate::margins::first_stage(&self.lqr)
     }
 
     /// Never panics and never returns a non-finite command: a step it cannot compute

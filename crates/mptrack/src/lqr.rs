@@ -497,6 +497,9 @@ pub struct Tvlqr {
     gains_work: Vec<Gain>,
     /// `P_0` of the last successful update, 12×12.
     p0: AugMatrix,
+    /// `A_fb(0)` of the last successful update (the design model), and of the pass under way.
+    a_first: StateMatrix,
+    a_first_work: StateMatrix,
     has_gains: bool,
     ws: Workspace,
 }
@@ -556,6 +559,8 @@ impl Tvlqr {
             gains: vec![Gain::zeros(); horizon_steps],
             gains_work: vec![Gain::zeros(); horizon_steps],
             p0: AugMatrix::zeros(),
+            a_first: StateMatrix::identity(),
+            a_first_work: StateMatrix::identity(),
             has_gains: false,
             ws: Workspace::new(),
         })
@@ -650,6 +655,7 @@ impl Tvlqr {
             }
         }
         std::mem::swap(&mut self.gains, &mut self.gains_work);
+        self.a_first = self.a_first_work;
         self.has_gains = true;
         LqrStatus::Updated
     }
@@ -760,6 +766,9 @@ impl Tvlqr {
             if curvature.is_some() && self.settings.decouple_progress {
                 a[(crate::model::idx::S, crate::model::idx::Y)] = 0.0;
             }
+            if k == 0 {
+                self.a_first_work = a;
+            }
             let delta = crate::model::idx::DELTA;
             a[(delta, delta)] += self.fixed.rate_a;
             let gain = &mut self.gains_work[k];
@@ -781,6 +790,13 @@ impl Tvlqr {
     /// All gains `K_0 .. K_{N-1}`.
     pub fn gains(&self) -> &[Gain] {
         &self.gains
+    }
+
+    /// `A_fb(0)`, the design model's state matrix at the first stage of the last successful
+    /// update (identity before it): with [`Tvlqr::b`] and [`Tvlqr::gain`]`(0)` the loop
+    /// that [`crate::margins`] analyses.
+    pub fn first_stage_a(&self) -> &StateMatrix {
+        &self.a_first
     }
 
     /// `P_0`, the cost-to-go Hessian at the first stage of the last successful update,

@@ -17,15 +17,16 @@
 //! hold a plant's unmodelled dynamics (tyres, yaw inertia), so a real car's are smaller.
 //!
 //! # Memory
-//! [`steering_margins`] allocates its 12×12 complex work matrices (an analysis, not a
-//! control step).
+//! [`steering_margins`] allocates nothing (fixed-size 12×12 complex work matrices); it costs
+//! a few hundred 12×12 complex LU solves, about a millisecond: an analysis, not a control
+//! step.
 
-use nalgebra::{Complex, DMatrix, DVector};
+use nalgebra::{Complex, SMatrix, SVector};
 
-use crate::lqr::{AugInputMatrix, AugMatrix, Gain, NZ};
+use crate::lqr::{AugInputMatrix, AugMatrix, Gain, NZ, Tvlqr, augmented};
 
 /// Points of the logarithmic frequency grid between `W_MIN` and the Nyquist frequency.
-const GRID: usize = 400;
+const GRID: usize = 300;
 /// Lowest frequency of the grid \[rad/s\].
 const W_MIN: f64 = 1e-2;
 /// Bisection steps refining a crossing: the grid's ratio `(pi/dt / W_MIN)^(1/GRID)` shrinks
@@ -45,23 +46,32 @@ pub struct Margins {
     pub gain_margin: f64,
 }
 
+type CMatrix = SMatrix<Complex<f64>, NZ, NZ>;
+type CVector = SVector<Complex<f64>, NZ>;
+
 /// The loop transfer `L(e^{j w dt})` of the module doc.
-fn loop_at(
-    a: &DMatrix<Complex<f64>>,
-    b1: &DVector<Complex<f64>>,
-    k1: &DVector<Complex<f64>>,
-    w: f64,
-    dt: f64,
-) -> Complex<f64> {
+fn loop_at(a: &CMatrix, b1: &CVector, k1: &CVector, w: f64, dt: f64) -> Complex<f64> {
     let z = Complex::from_polar(1.0, w * dt);
-    let m = DMatrix::from_fn(NZ, NZ, |i, j| {
-        let d = if i == j { z } else { Complex::new(0.0, 0.0) };
-        d - a[(i, j)]
-    });
+    let m = CMatrix::from_diagonal_element(z) - a;
     match m.lu().solve(b1) {
+        // `dot` does not conjugate: sum_i k_i x_i.
         Some(x) => k1.dot(&x),
         None => Complex::new(f64::INFINITY, 0.0),
     }
+}
+
+/// Bisection on `[lo, hi]` (geometric) for a sign change of `f`.
+fn refine(mut lo: f64, mut hi: f64, f: &dyn Fn(f64) -> f64) -> f64 {
+    let f_lo = f(lo) > 0.0;
+    for _ in 0..BISECTIONS {
+        let mid = (lo * hi).sqrt();
+        if (f(mid) > 0.0) == f_lo {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    (lo * hi).sqrt()
 }
 
 /// The margins of the steering loop of gain `k` on the stage `(az, bz)` sampled at `dt`
@@ -69,42 +79,35 @@ fn loop_at(
 pub fn steering_margins(az: &AugMatrix, bz: &AugInputMatrix, k: &Gain, dt: f64) -> Margins {
     let c = |v: f64| Complex::new(v, 0.0);
     // Az - Bz_2 K_2: the acceleration loop closed.
-    let a = DMatrix::from_fn(NZ, NZ, |i, j| c(az[(i, j)] - bz[(i, 1)] * k[(1, j)]));
-    let b1 = DVector::from_fn(NZ, |i, _| c(bz[(i, 0)]));
-    let k1 = DVector::from_fn(NZ, |j, _| c(k[(0, j)]));
+    let a = CMatrix::from_fn(|i, j| c(az[(i, j)] - bz[(i, 1)] * k[(1, j)]));
+    let b1 = CVector::from_fn(|i, _| c(bz[(i, 0)]));
+    let k1 = CVector::from_fn(|j, _| c(k[(0, j)]));
     let l = |w: f64| loop_at(&a, &b1, &k1, w, dt);
     let w_max = std::f64::consts::PI / dt;
     let ratio = (w_max / W_MIN).powf(1.0 / GRID as f64);
-    let refine = |mut lo: f64, mut hi: f64, f: &dyn Fn(f64) -> f64| {
-        let f_lo = f(lo);
-        for _ in 0..BISECTIONS {
-            let mid = (lo * hi).sqrt();
-            if (f(mid) > 0.0) == (f_lo > 0.0) {
-                lo = mid;
-            } else {
-                hi = mid;
-            }
-        }
-        (lo * hi).sqrt()
-    };
     let mag = |w: f64| l(w).norm() - 1.0;
     // arg L = -pi where the imaginary part changes sign with a negative real part.
     let imag = |w: f64| l(w).im;
     let mut crossover = None;
     let mut phase_cross = None;
     let mut w = W_MIN;
+    let mut lw = l(w);
     for _ in 0..GRID {
+        if crossover.is_some() && phase_cross.is_some() {
+            break;
+        }
         let w2 = (w * ratio).min(w_max);
-        if crossover.is_none() && (mag(w) > 0.0) != (mag(w2) > 0.0) {
+        let lw2 = l(w2);
+        if crossover.is_none() && (lw.norm() > 1.0) != (lw2.norm() > 1.0) {
             crossover = Some(refine(w, w2, &mag));
         }
-        if phase_cross.is_none() && (imag(w) > 0.0) != (imag(w2) > 0.0) {
+        if phase_cross.is_none() && (lw.im > 0.0) != (lw2.im > 0.0) {
             let wp = refine(w, w2, &imag);
             if l(wp).re < 0.0 {
                 phase_cross = Some(wp);
             }
         }
-        w = w2;
+        (w, lw) = (w2, lw2);
     }
     let (phase_margin, delay_margin) = match crossover {
         Some(wc) => {
@@ -125,6 +128,16 @@ pub fn steering_margins(az: &AugMatrix, bz: &AugInputMatrix, k: &Gain, dt: f64) 
         delay_margin,
         gain_margin,
     }
+}
+
+/// The margins of `lqr`'s first stage after its last successful update (the design model,
+/// `[feedback] design_lag_factor` included), or `None` before one.
+pub fn first_stage(lqr: &Tvlqr) -> Option<Margins> {
+    if !lqr.has_gains() {
+        return None;
+    }
+    let (az, bz) = augmented(lqr.first_stage_a(), lqr.b(), &lqr.settings().integrate);
+    Some(steering_margins(&az, &bz, lqr.gain(0), lqr.dt()))
 }
 
 #[cfg(test)]

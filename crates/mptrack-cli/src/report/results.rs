@@ -130,6 +130,7 @@ pub(super) fn results(
         max_to_nominal,
         qp,
         lqr,
+        margins,
         max_abs_lateral_accel,
         max_abs_jerk,
         max_abs_steer_rate,
@@ -244,6 +245,16 @@ pub(super) fn results(
             ),
             ("QP iterations, max", "–", Cell::count(iterations_max)),
             ("TVLQR backward passes", "–", Cell::count(updates)),
+            (
+                "TVLQR steering loop: smallest delay margin (design model)",
+                "ms",
+                Cell::num(margins.min_delay_margin * 1e3),
+            ),
+            (
+                "TVLQR steering loop: smallest phase margin",
+                "°",
+                Cell::num(margins.min_phase_margin_deg),
+            ),
         ],
     )?;
     h.push_str("</table>\n");

@@ -146,6 +146,13 @@ fn full_summary() -> RunSummary {
                     max: 240.0,
                 },
             },
+            margins: mptrack_sim::sim::MarginStats {
+                samples: 15,
+                without_crossover: 0,
+                min_delay_margin: 0.0423,
+                min_phase_margin_deg: 49.7,
+                max_crossover: 20.5,
+            },
             max_abs_lateral_accel: 1.987,
             max_abs_jerk: 3.456,
             max_abs_steer_rate: 0.0789,
