@@ -82,6 +82,7 @@ def main():
     ap.add_argument("--quick", action="store_true", help="a small grid (the test command)")
     ap.add_argument("--vary", action="append", default=[],
                     help="KEY=VALUE set at every point (e.g. feedback.steer_rate_weight=0.5)")
+    ap.add_argument("--from-csv", help="redo the table and plot from an envelope.csv, no runs")
     a = ap.parse_args()
     scenarios, plants, schemes, axes = SCENARIOS, PLANTS, SCHEMES, AXES
     if a.quick:
@@ -91,7 +92,19 @@ def main():
     rows = []
     total = len(scenarios) * len(plants) * sum(len(v) for v in axes.values())
     done = 0
-    for sc in scenarios:
+    if a.from_csv:
+        with open(a.from_csv, newline="") as f:
+            for r in csv.DictReader(f):
+                r["value"] = float(r["value"])
+                for k in ("rms_lat", "max_lat", "max_jerk"):
+                    r[k] = float(r[k])
+                for k in ("resets", "qp_failures"):
+                    r[k] = int(r[k])
+                rows.append(r)
+        scenarios = list(dict.fromkeys(r["scenario"] for r in rows))
+        plants = list(dict.fromkeys(r["plant"] for r in rows))
+        axes = {ax: None for ax in dict.fromkeys(r["axis"] for r in rows)}
+    for sc in ([] if a.from_csv else scenarios):
         for plant in plants:
             for axis, values in axes.items():
                 for value in values:
@@ -114,7 +127,8 @@ def main():
         for r in rows:
             if r["scheme"] == "full" and not (r["resets"] == 0 and r["rms_lat"] <= 0.05):
                 sys.exit(f"quick envelope: {r}")
-    with open(os.path.join(a.out, "envelope.csv"), "w", newline="") as f:
+    with open(os.path.join(a.out, "envelope.csv") if not a.from_csv else os.devnull, "w",
+              newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
         w.writeheader()
         w.writerows(rows)
@@ -144,14 +158,15 @@ def main():
     for i, plant in enumerate(plants):
         for j, axis in enumerate(axes):
             ax = axs[i][j]
-            for sc in scenarios:
+            for si, sc in enumerate(scenarios):
                 for scheme, style in [("full", "-"), ("pure_pursuit", ":")]:
                     pts = sorted((r["value"], r["rms_lat"]) for r in rows
                                  if r["scenario"] == sc and r["plant"] == plant
                                  and r["axis"] == axis and r["scheme"] == scheme)
                     if pts:
                         ax.plot([p[0] for p in pts], [p[1] for p in pts], style, marker="o",
-                                ms=3, label=f"{sc} ({scheme})" if i == 0 and j == 0 else None)
+                                ms=3, color=f"C{si}",
+                                label=f"{sc} ({scheme})" if i == 0 and j == 0 else None)
             ax.set_yscale("log")
             ax.set_title(f"{plant}: {axis}", fontsize=9)
             ax.set_xlabel({"lag": "lag factor [-]", "rate": "rate limit [rad/s]",
@@ -160,6 +175,7 @@ def main():
     fig.legend(loc="lower center", ncol=4, fontsize=7)
     fig.tight_layout(rect=(0, 0.12, 1, 1))
     fig.savefig(os.path.join(a.out, "envelope.svg"))
+    fig.savefig(os.path.join(a.out, "envelope.png"), dpi=80)
     print(f"wrote {a.out}/envelope.csv, envelope.md, envelope.svg", file=sys.stderr)
 
 

@@ -235,8 +235,8 @@ enum Command {
         /// Print JSON instead of a table.
         #[arg(long)]
         json: bool,
-        /// Solves per case.
-        #[arg(long, default_value_t = 1000)]
+        /// Solves per case (at least 1).
+        #[arg(long, default_value_t = 1000, value_parser = at_least_one)]
         solves: usize,
     },
     /// Monte Carlo over seeds, varied scenario keys and schemes; shards and merge
@@ -385,5 +385,14 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 },
             )
         }
+    }
+}
+
+/// A count of at least 1 (`bench --solves`: a percentile of no samples is undefined).
+fn at_least_one(text: &str) -> Result<usize, String> {
+    match text.parse::<usize>() {
+        Ok(n) if n >= 1 => Ok(n),
+        Ok(_) => Err("must be at least 1".to_string()),
+        Err(e) => Err(e.to_string()),
     }
 }

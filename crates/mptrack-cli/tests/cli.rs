@@ -567,3 +567,36 @@ fn a_commonroad_file_mptrack_cannot_express_names_element_and_line() {
     assert!(v["file"].as_str().unwrap().ends_with("branch.xml"));
     assert!(!d.join("o").exists());
 }
+
+/// Degenerate requests are errors that name what is wrong, never a panic or an empty
+/// success: a run shorter than one feedback step (it used to exit 0 with an empty
+/// `log.csv`) and a benchmark of zero solves (it used to panic).
+#[test]
+fn a_run_without_a_step_and_a_bench_without_solves_are_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    fs::write(
+        d.join("blink.toml"),
+        "[reference]\nsegments = [{ duration = 8.0, speed = 20.0, steer = 0.0 }]\n\
+         [simulation]\nduration = 0.01\n",
+    )
+    .unwrap();
+    let o = mptrack(&["run", "blink.toml", "--out", "o"], d);
+    expect_error(
+        &o,
+        &[
+            "blink.toml",
+            "simulation.duration",
+            "shorter than one feedback step",
+        ],
+    );
+    assert!(!d.join("o").join("log.csv").exists());
+    let o = mptrack(&["bench", "--solves", "0"], d);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        !err.contains("panicked") && err.contains("--solves"),
+        "{err}"
+    );
+    assert!(err.contains("must be at least 1"), "{err}");
+}

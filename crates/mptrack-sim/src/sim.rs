@@ -624,6 +624,19 @@ impl ClosedLoop {
         config.validate()?;
         s.faults.validate()?;
         let steps = s.simulation.duration / s.feedback.dt;
+        // The loop runs floor(duration / dt) steps (`run`): none would log nothing.
+        if (steps + 1e-9).floor() < 1.0 {
+            return Err(SettingsError::new(
+                "simulation.duration",
+                format!(
+                    "{} s is shorter than one feedback step (feedback.dt = {} s): the run would \
+                     compute nothing",
+                    s.simulation.duration, s.feedback.dt
+                ),
+            )
+            .with_value(s.simulation.duration)
+            .into());
+        }
         if steps > MAX_STEPS as f64 {
             return Err(SettingsError::new(
                 "simulation.duration",
