@@ -38,6 +38,17 @@
 //! * **Anti-windup** (`controller.anti_windup = "conditional"`): the integrator does not
 //!   integrate in a step whose command was clipped when integrating would push the clipped
 //!   channel further into its limit (conditional integration).
+//! * **Steering rate** (`vehicle.max_steer_rate = r`, when finite): the optimizer keeps the
+//!   lag's rate `lambda_1 |delta_in - delta|` of its plan within `r` less
+//!   `controller.steer_rate_headroom`, and the steering command is clipped to the moving box
+//!   `delta_pred +- r / lambda_1` around the steering angle predicted for when it acts (inside
+//!   the input box), so that the lag never asks the actuator for more than `r`; the
+//!   anti-windup treats that box like the input box.
+//!
+//! # Slip
+//! With `vehicle.rear_slip_compliance = D_r`, a car on tyres points `D_r a_y` into the turn
+//! while it follows its path; the heading error of the feedback is taken against
+//! `theta_nom + D_r v_nom^2 tan(delta_nom) / L`.
 //!
 //! # Dead time
 //! With `vehicle.steer_delay = d_1` and `vehicle.accel_delay = d_2`, a command sent at `t`
