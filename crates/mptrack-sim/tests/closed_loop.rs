@@ -557,3 +557,18 @@ fn the_steering_loop_margins_are_reported_and_the_rate_cost_raises_them() {
     );
     assert!(w.max_crossover < paper.max_crossover);
 }
+
+/// Stanley on ISO 3888-1 (single-track plant): the kinematic law leaves the yaw mode
+/// undamped at 60 km/h and diverges (measured 6.36 m RMS); Hoffmann et al.'s yaw-rate
+/// damping (the default 0.4 s) holds it (measured 0.200 m; bound 0.3 m, below the
+/// lateral MPC's 0.317 m).
+#[test]
+fn stanley_needs_its_yaw_damping_on_the_iso_lane_change() {
+    let mut sc = load("iso3888_1_60kmh.toml");
+    sc.controller.scheme = mptrack::control::Scheme::Stanley;
+    let damped = run(&sc).metrics;
+    assert!(damped.rms.lat <= 0.3, "damped: {}", damped.rms.lat);
+    sc.baseline.stanley.yaw_damping = 0.0;
+    let bare = run(&sc).metrics;
+    assert!(bare.rms.lat > 1.0, "without damping: {}", bare.rms.lat);
+}

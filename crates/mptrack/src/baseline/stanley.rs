@@ -17,8 +17,9 @@
 //! et al.). The path is the reference's front-axle path ([`super::path::Path::front`]):
 //! our reference is of the rear axle, and the front axle of a car that follows it moves
 //! along `p + L (cos theta, sin theta)` with tangent `theta + atan(L kappa)`, so on a curve
-//! the heading term alone gives the steady-state steering `atan(L kappa)`. The papers'
-//! yaw-rate and steering damping terms are not included. The speed loop is
+//! the heading term alone gives the steady-state steering `atan(L kappa)`. Hoffmann et
+//! al.'s yaw-rate damping `k_d,yaw (r_traj - r_meas)` is added (`yaw_damping`); their
+//! steering damping term is not included. The speed loop is
 //! [`super::speed`] (PI with the reference acceleration as feedforward).
 //!
 //! # Memory
@@ -41,10 +42,20 @@ pub struct StanleySettings {
     /// 0.8-3: at 3 (the best value on the kinematic plant, where the loop oscillates from
     /// 8 on) the tyre dynamics make it oscillate at the steering limit on the lane change,
     /// the curve and the double lane change (2.7-22 m RMS); 1.0 tracks them to 0.04-0.24 m.
-    /// No gain tried keeps the ISO 3888-1 lane change at 60 km/h stable.
+    /// Without `yaw_damping` no gain tried keeps the ISO 3888-1 lane change at 60 km/h
+    /// stable (6.36 m RMS at 1.0).
     pub gain: f64,
     /// Softening speed `k_soft` [m/s]. Default 1.0.
     pub softening: f64,
+    /// Yaw-rate damping `k_d,yaw` \[s\] of Hoffmann et al.: `+ k_d,yaw (r_traj - r_meas)`,
+    /// with `r_traj = v kappa` of the path at the front axle's projection and `r_meas` the
+    /// estimated heading's change over the last feedback step. It damps the yaw mode of a
+    /// car on tyres, which the kinematic law leaves undamped at speed. Default 0.4, measured
+    /// on both plants over the seven shipped closed-loop scenarios among 0-0.4: ISO 3888-1 on
+    /// the single-track plant goes from 6.36 m RMS (diverging) to 0.200 m, and the single-track
+    /// results summed over the seven from 7.19 m to 0.967 m (0.2: 1.02 m); 0 is the law
+    /// without the term (docs/robustness.md).
+    pub yaw_damping: f64,
 }
 
 impl Default for StanleySettings {
@@ -52,6 +63,7 @@ impl Default for StanleySettings {
         Self {
             gain: 1.0,
             softening: 1.0,
+            yaw_damping: 0.4,
         }
     }
 }
@@ -60,7 +72,8 @@ impl StanleySettings {
     /// Checks the gains; errors name `baseline.stanley.<field>`.
     pub fn validate(&self) -> Result<(), SettingsError> {
         positive("baseline.stanley.gain", self.gain)?;
-        positive("baseline.stanley.softening", self.softening)
+        positive("baseline.stanley.softening", self.softening)?;
+        crate::error::in_range("baseline.stanley.yaw_damping", self.yaw_damping, 0.0, 10.0)
     }
 
     /// `delta = psi + atan(k e / (k_soft + max(v, 0)))` \[rad\] for heading error `psi`
@@ -77,6 +90,8 @@ pub struct Stanley {
     common: Common,
     /// The front-axle path.
     path: Path,
+    /// The estimated heading of the previous step \[rad\] (none before the first).
+    last_theta: Option<f64>,
 }
 
 impl Stanley {
@@ -92,6 +107,7 @@ impl Stanley {
             s: settings.stanley,
             common: Common::new(setup, settings.speed, reference)?,
             path,
+            last_theta: None,
         })
     }
 }
@@ -109,7 +125,14 @@ impl Controller for Stanley {
         let proj = self.path.project(front);
         let psi = wrap_angle(proj.theta - x[idx::THETA]);
         // `proj.lat` is positive to the left; the law's `e` is positive to the right.
-        let delta = self.s.steering(psi, -proj.lat, x[idx::V]);
+        let mut delta = self.s.steering(psi, -proj.lat, x[idx::V]);
+        if self.s.yaw_damping > 0.0 {
+            if let Some(prev) = self.last_theta {
+                let r_meas = wrap_angle(x[idx::THETA] - prev) / self.common.dt;
+                delta += self.s.yaw_damping * (x[idx::V] * proj.kappa - r_meas);
+            }
+        }
+        self.last_theta = Some(x[idx::THETA]);
         self.common.steer(t, x, delta, proj.t, proj.kappa, None)
     }
 }
@@ -130,6 +153,7 @@ mod tests {
             stanley: StanleySettings {
                 gain: 2.5,
                 softening: 1.0,
+                yaw_damping: 0.0,
             },
             ..Default::default()
         };
