@@ -116,6 +116,28 @@ impl<const NX: usize, const NU: usize> CondenseSpec<NX, NU> {
     }
 }
 
+/// The input coefficients of `g' x(k)` into row `row` of `m`: `g' Phi(k, j+1) B_j` at the
+/// columns of `u_j`, `j < k` (the row recursion `T = g'`, `T <- T A_j`). Allocates nothing.
+fn state_row_into<const NX: usize, const NU: usize>(
+    g: &SVector<f64, NX>,
+    k: usize,
+    a: &[SMatrix<f64, NX, NX>],
+    b: &[SMatrix<f64, NX, NU>],
+    m: &mut DMatrix<f64>,
+    row: usize,
+) {
+    let mut t = g.transpose();
+    for j in (0..k).rev() {
+        let coef = t * b[j];
+        for cc in 0..NU {
+            m[(row, NU * j + cc)] = coef[cc];
+        }
+        if j > 0 {
+            t *= a[j];
+        }
+    }
+}
+
 /// Binomial coefficients with alternating sign, `(-1)^l C(i, l)`, `l = 0..=i`.
 fn diff_coefs(i: usize) -> Vec<f64> {
     let mut c = vec![1.0];
@@ -336,16 +358,7 @@ impl<const NX: usize, const NU: usize> Condenser<NX, NU> {
         for sr in &self.spec.state_rows {
             for k in 1..=nn {
                 // g' x(k) = g' x_free(k) + sum_{j<k} g' Phi(k, j+1) B_j u_j.
-                let mut t = sr.g.transpose();
-                for j in (0..k).rev() {
-                    let coef = t * b[j];
-                    for cc in 0..NU {
-                        qp.a[(row, NU * j + cc)] = coef[cc];
-                    }
-                    if j > 0 {
-                        t *= a[j];
-                    }
-                }
+                state_row_into(&sr.g, k, a, b, &mut qp.a, row);
                 for j in k..nn {
                     for cc in 0..NU {
                         qp.a[(row, NU * j + cc)] = 0.0;
@@ -359,16 +372,7 @@ impl<const NX: usize, const NU: usize> Condenser<NX, NU> {
         for mr in &self.spec.mixed_rows {
             for k in 0..nn {
                 // g' x(k) + e' u(k) = g' x_free(k) + sum_{j<k} g' Phi(k, j+1) B_j u_j + e' u_k.
-                let mut t = mr.g.transpose();
-                for j in (0..k).rev() {
-                    let coef = t * b[j];
-                    for cc in 0..NU {
-                        qp.a[(row, NU * j + cc)] = coef[cc];
-                    }
-                    if j > 0 {
-                        t *= a[j];
-                    }
-                }
+                state_row_into(&mr.g, k, a, b, &mut qp.a, row);
                 for cc in 0..NU {
                     qp.a[(row, NU * k + cc)] = mr.e[cc];
                 }
