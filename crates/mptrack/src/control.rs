@@ -378,7 +378,8 @@ pub trait Controller {
     /// The feedback step \[s\].
     fn dt(&self) -> f64;
     /// Stability margins of the feedback's steering loop in force ([`crate::margins`]), if
-    /// the controller has a linear feedback to analyse. Allocates (an analysis, not a step).
+    /// the controller has a linear feedback to analyse. About a millisecond: an analysis,
+    /// not part of a control step.
     fn steering_margins(&self) -> Option<crate::margins::Margins> {
         None
     }

@@ -51,7 +51,8 @@ pub struct StanleySettings {
     /// with `r_traj = v kappa` of the path at the front axle's projection and `r_meas` the
     /// estimated heading's change over the last feedback step. It damps the yaw mode of a
     /// car on tyres, which the kinematic law leaves undamped at speed. Default 0.4, measured
-    /// on both plants over the seven shipped closed-loop scenarios among 0-0.4: ISO 3888-1 on
+    /// on both plants over the seven shipped closed-loop scenarios among 0, 0.2 and 0.4
+    /// (0.4 has the smallest sum on each plant): ISO 3888-1 on
     /// the single-track plant goes from 6.36 m RMS (diverging) to 0.200 m, and the single-track
     /// results summed over the seven from 7.19 m to 0.967 m (0.2: 1.02 m); 0 is the law
     /// without the term (docs/robustness.md).
