@@ -127,11 +127,11 @@ impl Controller for Stanley {
         let psi = wrap_angle(proj.theta - x[idx::THETA]);
         // `proj.lat` is positive to the left; the law's `e` is positive to the right.
         let mut delta = self.s.steering(psi, -proj.lat, x[idx::V]);
-        if self.s.yaw_damping > 0.0 {
-            if let Some(prev) = self.last_theta {
-                let r_meas = wrap_angle(x[idx::THETA] - prev) / self.common.dt;
-                delta += self.s.yaw_damping * (x[idx::V] * proj.kappa - r_meas);
-            }
+        if self.s.yaw_damping > 0.0
+            && let Some(prev) = self.last_theta
+        {
+            let r_meas = wrap_angle(x[idx::THETA] - prev) / self.common.dt;
+            delta += self.s.yaw_damping * (x[idx::V] * proj.kappa - r_meas);
         }
         self.last_theta = Some(x[idx::THETA]);
         self.common.steer(t, x, delta, proj.t, proj.kappa, None)
