@@ -7,6 +7,7 @@ scenario is copied next to the original (so that its reference CSV resolves) wit
 `[plant] model` set, compared, and the copy removed.
 """
 import json
+import os
 import pathlib
 import subprocess
 import sys
@@ -14,7 +15,8 @@ import tempfile
 import tomllib
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
-BIN = ROOT / "target" / "release" / "mptrack"
+# The release binary: $MPTRACK_BIN, else target/release/mptrack.
+BIN = pathlib.Path(os.environ.get("MPTRACK_BIN", ROOT / "target" / "release" / "mptrack"))
 SCENARIOS = ["curve_r100", "iso3888_1_60kmh", "evasive_lane_change", "lane_change",
              "double_lane_change", "slow_lead_lane_change"]
 

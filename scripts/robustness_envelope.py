@@ -75,6 +75,36 @@ def run_point(binary, scenario, plant, axis, value, schemes, extra):
             return list(csv.DictReader(f))
 
 
+# The issue's range: lag factor 0.7-1.3, rate limit >= 0.4 rad/s, untold dead time <= 50 ms,
+# told dead time <= 150 ms (docs/robustness.md, "The envelope").
+IN_RANGE = {
+    "lag": lambda v: 0.7 <= v <= 1.3,
+    "rate": lambda v: v >= 0.4,
+    "untold": lambda v: v <= 0.05,
+    "told": lambda v: v <= 0.15,
+}
+
+
+def summary(by):
+    """The full scheme's points in the issue's range, against the three criteria."""
+    nominal = {(k[0], k[1]): v["full"]["rms_lat"] for k, v in by.items()
+               if k[2] == "lag" and k[3] == 1.0 and "full" in v}
+    pts = [(k, v) for k, v in by.items() if "full" in v and IN_RANGE[k[2]](k[3])]
+    if not pts or not all((k[0], k[1]) in nominal for k, _ in pts):
+        return []
+    no_reset = sum(v["full"]["resets"] == 0 for _, v in pts)
+    within = sum(v["full"]["rms_lat"] <= 2 * nominal[(k[0], k[1])] for k, v in pts)
+    lines = [f"In the issue's range ({len(pts)} points of the full scheme):", "",
+             "| criterion | points that hold |", "|---|---:|",
+             f"| no reset | {no_reset} of {len(pts)} |",
+             f"| lateral RMS within 2x the nominal plant's | {within} of {len(pts)} |"]
+    with_pp = [(k, v) for k, v in pts if "pure_pursuit" in v]
+    if with_pp:
+        le = sum(v["full"]["rms_lat"] <= v["pure_pursuit"]["rms_lat"] for _, v in with_pp)
+        lines.append(f"| lateral RMS <= pure pursuit's at the same point | {le} of {len(with_pp)} |")
+    return lines + [""]
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--bin", default=os.path.join(ROOT, "target", "release", "mptrack"))
@@ -145,7 +175,7 @@ def main():
             lines.append(f"| {k[0]} | {k[1]} | {k[2]} | {k[3]} | {full['rms_lat']:.4f} | "
                          f"{full['resets']} | {pp['rms_lat']:.4f} | {ok} |")
     with open(os.path.join(a.out, "envelope.md"), "w") as f:
-        f.write("\n".join(lines) + "\n")
+        f.write("\n".join(summary(by) + lines) + "\n")
     try:
         import matplotlib
         matplotlib.use("Agg")

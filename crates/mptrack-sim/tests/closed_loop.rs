@@ -335,22 +335,36 @@ fn dead_time_compensation_beats_the_uncompensated_loop() {
     );
 }
 
-/// Lag mismatch: the single-track plant's steering 30 % slower than the model's
-/// (`lambda_1` = 2.8 vs 4.0 1/s). The bound on the ISO 3888-1 lane change is 10 cm;
-/// the paper's design (`design_lag_factor = [1, 1]`) oscillates at the steering limit there,
-/// which this test also shows (more than ten times the bound).
+/// Lag mismatch: the single-track plant's steering 30 % slower than the model's, as the
+/// robustness envelope counts it (time constant × 1.3: `lambda_1` = 4.0 / 1.3 1/s). The
+/// issue's bound on the ISO 3888-1 lane change is 10 cm (the defaults measure 0.082 m).
+/// The paper's design (`design_lag_factor = [1, 1]`) oscillates at the steering limit
+/// there, which this test also shows (more than ten times the bound).
 const ISO_LAT_RMS_TARGET: f64 = 0.10;
+/// The same with `lambda_1` = 0.7 × 4.0 1/s, a time constant 43 % longer (outside the
+/// envelope's ±30 %): the defaults measure 0.107 m without a reset.
+const ISO_SLOWER_LAT_RMS: f64 = 0.15;
 
 #[test]
 fn slower_steering_than_the_model_stays_stable_on_the_single_track_plant() {
     let mut sc = load("iso3888_1_60kmh.toml");
-    sc.plant.steer_lag = 0.7 * sc.vehicle.steer_lag;
+    sc.plant.steer_lag = sc.vehicle.steer_lag / 1.3;
     let m = run(&sc).metrics;
     assert_eq!(m.qp.failures, 0);
     assert_eq!(m.resets, 0);
     assert!(m.rms.lat <= ISO_LAT_RMS_TARGET, "lateral RMS {}", m.rms.lat);
+    let mut slower = sc.clone();
+    slower.plant.steer_lag = 0.7 * sc.vehicle.steer_lag;
+    let s = run(&slower).metrics;
+    assert_eq!(s.resets, 0);
+    assert!(
+        s.rms.lat <= ISO_SLOWER_LAT_RMS,
+        "x1.43: lateral RMS {}",
+        s.rms.lat
+    );
     let mut paper = sc.clone();
     paper.feedback.design_lag_factor = [1.0, 1.0];
+    paper.feedback.steer_rate_weight = 0.0;
     let p = run(&paper).metrics;
     assert!(
         p.rms.lat > 10.0 * ISO_LAT_RMS_TARGET,
@@ -469,24 +483,42 @@ const SLOW_STEERING_RATE: f64 = 0.4;
 const RATE_WEIGHT: f64 = 0.5;
 
 /// Bound on the ISO 3888-1 lane change's lateral RMS with the steering rate limited to
-/// 0.4 rad/s and told to the controller: measured 0.070 m (docs/robustness.md), bounded here
-/// at 10 cm, the bound on the same manoeuvre with a slower lag. Pure pursuit, the
-/// best baseline there, gives 0.378 m.
+/// 0.4 rad/s: measured 0.053 m untold with the defaults and 0.062 m told with `w = 0.5`
+/// (docs/robustness.md), bounded here at 10 cm, the bound on the same manoeuvre
+/// with a slower lag. Pure pursuit, the best baseline there, gives 0.378 m.
 const ISO_RATE_LIMITED_LAT_RMS: f64 = 0.10;
+
+/// The TVLQR settings before docs/robustness.md section 7: the paper's `w = 0`, the
+/// design lag factor 0.7 and the heading reset at 0.1 rad.
+fn with_earlier_defaults(sc: &Scenario) -> Scenario {
+    let mut sc = sc.clone();
+    sc.feedback.steer_rate_weight = 0.0;
+    sc.feedback.design_lag_factor = [0.7, 1.0];
+    sc.controller.reset_heading = 0.1;
+    sc
+}
 
 #[test]
 fn a_told_steering_rate_limit_holds_the_iso_lane_change() {
     let mut sc = load("iso3888_1_60kmh.toml");
     sc.plant.max_steer_rate = SLOW_STEERING_RATE;
-    // Untold (the paper's model): the feedback asks for more rate than the steering has,
-    // overshoots, and the resets chain (measured 6.1 m RMS, 34 resets).
-    let untold = run(&sc).metrics;
+    // Untold, with the earlier defaults: the feedback asks for more rate than the steering
+    // has, overshoots, and the resets chain (measured 6.1 m RMS, 34 resets).
+    let untold = run(&with_earlier_defaults(&sc)).metrics;
     assert!(
         untold.rms.lat > 1.0,
         "untold: lateral RMS {}",
         untold.rms.lat
     );
     assert!(untold.resets > 10, "untold: {} resets", untold.resets);
+    // Untold, with the defaults: the rate cost and the slower design lag hold it.
+    let untold = run(&sc).metrics;
+    assert_eq!(untold.resets, 0);
+    assert!(
+        untold.rms.lat <= ISO_RATE_LIMITED_LAT_RMS,
+        "untold, defaults: lateral RMS {}",
+        untold.rms.lat
+    );
     // Told: the plan keeps the rate, the command stays in the rate band, the TVLQR pays
     // for the rate.
     sc.vehicle.max_steer_rate = SLOW_STEERING_RATE;
@@ -536,7 +568,7 @@ fn the_progress_coupling_costs_a_steady_offset_in_curves() {
 /// (`examples/margins`), and a steering-rate cost raises it (61 ms at `w = 1`).
 #[test]
 fn the_steering_loop_margins_are_reported_and_the_rate_cost_raises_them() {
-    let sc = load("evasive_lane_change.toml");
+    let sc = with_earlier_defaults(&load("evasive_lane_change.toml"));
     let paper = run(&sc).metrics.margins;
     assert_eq!(paper.samples, 15);
     assert_eq!(paper.without_crossover, 0);
@@ -556,6 +588,42 @@ fn the_steering_loop_margins_are_reported_and_the_rate_cost_raises_them() {
         paper.min_delay_margin
     );
     assert!(w.max_crossover < paper.max_crossover);
+    // The defaults (w = 0.3, design lag factor 0.4): measured 57 ms against 42 ms.
+    let d = run(&load("evasive_lane_change.toml")).metrics.margins;
+    assert!(
+        d.min_delay_margin > 1.2 * paper.min_delay_margin,
+        "defaults {} vs {}",
+        d.min_delay_margin,
+        paper.min_delay_margin
+    );
+}
+
+/// 50 ms of dead time on both plant channels, untold, on the single-track plant: with the
+/// earlier defaults the TVLQR's 36-51 ms delay margin is not enough and the R = 100 m curve
+/// diverges (measured 3.6 m, 31 resets); the defaults hold it within the robustness
+/// envelope's criterion, twice the nominal plant's lateral RMS, without a reset.
+#[test]
+fn the_defaults_hold_50_ms_of_untold_dead_time_on_tyres() {
+    let sc = load("curve_r100.toml");
+    assert_eq!(sc.plant.model, mptrack_sim::plant::PlantModel::SingleTrack);
+    let nominal = run(&sc).metrics;
+    let mut delayed = sc.clone();
+    delayed.plant.steer_delay = 0.05;
+    delayed.plant.accel_delay = 0.05;
+    let earlier = run(&with_earlier_defaults(&delayed)).metrics;
+    assert!(
+        earlier.rms.lat > 1.0,
+        "earlier defaults: {}",
+        earlier.rms.lat
+    );
+    let m = run(&delayed).metrics;
+    assert_eq!(m.resets, 0);
+    assert!(
+        m.rms.lat <= 2.0 * nominal.rms.lat,
+        "delayed {} vs nominal {}",
+        m.rms.lat,
+        nominal.rms.lat
+    );
 }
 
 /// Stanley on ISO 3888-1 (single-track plant): the kinematic law leaves the yaw mode

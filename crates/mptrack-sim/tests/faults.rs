@@ -150,7 +150,10 @@ fn fault_keys_are_validated() {
 /// the conditional integration, and 0.058 m without any lateral integrator. The test asks for
 /// at least a factor `WINDUP_FACTOR` between the first two, and for the conditional case to
 /// stay within `WINDUP_SLACK` of the loop without a lateral integrator (what it should
-/// approach when the integral is frozen while saturated).
+/// approach when the integral is frozen while saturated). The controller is the earlier,
+/// stiffer one (`steer_rate_weight = 0`, `design_lag_factor = [0.7, 1]`, `reset_heading =
+/// 0.1`, the defaults these figures were measured with): the defaults of docs/robustness.md
+/// section 7 wind up less (0.102 against 0.077 m), and the mechanism is what is tested here.
 const WINDUP_FACTOR: f64 = 2.0;
 /// See [`WINDUP_FACTOR`]: 5 mm, a tenth of the stuck loop's lateral RMS.
 const WINDUP_SLACK: f64 = 0.005;
@@ -162,6 +165,9 @@ fn conditional_anti_windup_prevents_the_overshoot_of_a_wound_up_integrator() {
         let mut sc = scenario();
         sc.controller.anti_windup = anti_windup;
         sc.feedback.integral_weight[1] = w_y;
+        sc.feedback.steer_rate_weight = 0.0;
+        sc.feedback.design_lag_factor = [0.7, 1.0];
+        sc.controller.reset_heading = 0.1;
         sc.faults.stuck = Some(Window {
             start: 2.0,
             duration: 1.5,

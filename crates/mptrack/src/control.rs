@@ -171,7 +171,10 @@ pub struct ControllerSettings {
     /// Reset when the nominal and the filtered state are further apart than this in
     /// position \[m\]. Default 1.0.
     pub reset_position: f64,
-    /// ... or in heading \[rad\]. Default 0.1.
+    /// ... or in heading \[rad\]. Default 0.2: a car on tyres near its friction limit goes
+    /// through heading transients of 0.1 rad that the TVLQR brings back, and a replan from
+    /// the measured state there does harm (docs/robustness.md, sections 6 and 7; the
+    /// default was 0.1).
     pub reset_heading: f64,
     /// ... or in speed [m/s]. Default 1.0.
     pub reset_speed: f64,
@@ -198,7 +201,7 @@ impl Default for ControllerSettings {
             scheme: Scheme::Full,
             initial_state: InitialStateMode::Nominal,
             reset_position: 1.0,
-            reset_heading: 0.1,
+            reset_heading: 0.2,
             reset_speed: 1.0,
             headroom: [0.01, 0.25],
             anti_windup: AntiWindup::Conditional,

@@ -129,7 +129,8 @@ pub type AugInputMatrix = SMatrix<f64, NZ, NU>;
 pub type Gain = SMatrix<f64, NU, NZ>;
 
 /// Settings of the TVLQR feedback (`[feedback]` in a scenario file). Defaults are the
-/// paper's (Sec. IV.B).
+/// paper's (Sec. IV.B) but for `design_lag_factor` and `steer_rate_weight`, which are
+/// chosen for cars that are not the model (docs/robustness.md).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct LqrSettings {
@@ -169,7 +170,8 @@ pub struct LqrSettings {
     /// A TVLQR designed for a slower actuator than the nominal one stays stable when the
     /// real one is slower (measured: a steering 30 % slower than the model's makes the
     /// paper's design oscillate at the steering limit on the single-track plant), and loses
-    /// little when it is faster. Default `[0.7, 1.0]`; `[1, 1]` is the paper.
+    /// little when it is faster. Default `[0.4, 1.0]`, chosen with `steer_rate_weight` over
+    /// the robustness envelope (docs/robustness.md, "The defaults"); `[1, 1]` is the paper.
     #[serde(deserialize_with = "crate::serde_len::array")]
     pub design_lag_factor: [f64; NU],
     /// `w`, weight of the steering rate of the error model's lag, `lambda_1 (u_fb,1 -
@@ -180,8 +182,9 @@ pub struct LqrSettings {
     /// margin on the prediction model from 36-51 ms (the paper's 0) to 61-88 ms at
     /// 25-16.7 m/s (`cargo run --release -p mptrack --example margins`) and holds 50 ms of
     /// untold dead time on six of the seven shipped manoeuvres on the single-track plant,
-    /// but loses ISO 3888-1 with a slower steering lag (docs/robustness.md). Default 0 (the
-    /// paper).
+    /// but loses ISO 3888-1 with a slower steering lag (docs/robustness.md). Default 0.3,
+    /// with `design_lag_factor = [0.4, 1]`: over the envelope of docs/robustness.md
+    /// (section 7) nothing diverges where the paper's 0 loses six points. 0 is the paper.
     pub steer_rate_weight: f64,
     /// Path frame only: design the TVLQR without the progress gain of a lateral offset,
     /// `d sigma' / d d = v kappa cos(theta_e) / (1 - kappa d)^2` (module doc, "Progress and
@@ -204,8 +207,8 @@ impl Default for LqrSettings {
             input_weight: [1.0, 5.0],
             terminal_weight: None,
             integrate: [true; NX],
-            design_lag_factor: [0.7, 1.0],
-            steer_rate_weight: 0.0,
+            design_lag_factor: [0.4, 1.0],
+            steer_rate_weight: 0.3,
             decouple_progress: false,
         }
     }
