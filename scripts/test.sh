@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Every test of the project, Rust, C and Python: the README's test command.
 #
-#   1. cargo test --workspace
+#   1. cargo test --workspace, then the controller crate's clippy and tests in the portable
+#      configuration (`--cfg mptrack_portable`, what an ARM build compiles; target/portable)
 #   2. the C API: the CMake examples in examples/c against crates/mptrack-c, plain, under
 #      AddressSanitizer + LeakSanitizer and under UndefinedBehaviorSanitizer
 #      (scripts/c_api_test.sh; installs CMake with apt-get when missing)
@@ -24,6 +25,13 @@ VENV=$TARGET/pyenv
 
 echo "== cargo test --workspace"
 cargo test --workspace
+
+echo "== the portable configuration (--cfg mptrack_portable: the code a non-x86-64 target compiles)"
+# Its own target folder, so that the flag does not rebuild the main one.
+RUSTFLAGS="--cfg mptrack_portable" CARGO_TARGET_DIR=$TARGET/portable \
+    cargo clippy -p mptrack --all-targets --features clarabel -- -D warnings
+RUSTFLAGS="--cfg mptrack_portable" CARGO_TARGET_DIR=$TARGET/portable \
+    cargo test -p mptrack --features clarabel
 
 echo "== C API (scripts/c_api_test.sh)"
 bash scripts/c_api_test.sh

@@ -673,7 +673,7 @@ impl Tvlqr {
         u_ff: &[Input],
         curvature: Option<&[(f64, f64)]>,
     ) -> Result<(), usize> {
-        #[cfg(target_arch = "x86_64")]
+        #[cfg(all(target_arch = "x86_64", not(mptrack_portable)))]
         {
             if std::arch::is_x86_feature_detected!("avx512f")
                 && std::arch::is_x86_feature_detected!("fma")
@@ -706,7 +706,7 @@ impl Tvlqr {
     ///
     /// # Safety
     /// The CPU must support AVX-512F and FMA.
-    #[cfg(target_arch = "x86_64")]
+    #[cfg(all(target_arch = "x86_64", not(mptrack_portable)))]
     #[target_feature(enable = "avx512f,avx2,fma")]
     unsafe fn backward_pass_avx512(
         &mut self,
@@ -724,7 +724,7 @@ impl Tvlqr {
     ///
     /// # Safety
     /// The CPU must support AVX2 and FMA.
-    #[cfg(target_arch = "x86_64")]
+    #[cfg(all(target_arch = "x86_64", not(mptrack_portable)))]
     #[target_feature(enable = "avx2,fma")]
     unsafe fn backward_pass_avx2(
         &mut self,
@@ -929,7 +929,7 @@ fn riccati_step<const FMA: bool>(
 ///
 /// # Safety
 /// The CPU must support AVX-512F and FMA.
-#[cfg(target_arch = "x86_64")]
+#[cfg(all(target_arch = "x86_64", not(mptrack_portable)))]
 #[target_feature(enable = "avx512f,fma")]
 unsafe fn riccati_step_avx512(
     ws: &mut Workspace,

@@ -447,7 +447,7 @@ impl<const NX: usize, const NU: usize> Condenser<NX, NU> {
     /// `H_ij = T_i B_j` are axpys over all `i > j` at once. Every entry gets the same
     /// operations in the same order as the row-by-row form (a test compares bitwise).
     fn hessian_tracking_part(&mut self, b: &[SMatrix<f64, NX, NU>], pd: &mut [f64]) {
-        #[cfg(target_arch = "x86_64")]
+        #[cfg(all(target_arch = "x86_64", not(mptrack_portable)))]
         if std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: AVX2 was detected just above.
             return unsafe { self.hessian_tracking_part_avx2(b, pd) };
@@ -463,7 +463,7 @@ impl<const NX: usize, const NU: usize> Condenser<NX, NU> {
     ///
     /// # Safety
     /// The CPU must support AVX2.
-    #[cfg(target_arch = "x86_64")]
+    #[cfg(all(target_arch = "x86_64", not(mptrack_portable)))]
     #[target_feature(enable = "avx2")]
     unsafe fn hessian_tracking_part_avx2(&mut self, b: &[SMatrix<f64, NX, NU>], pd: &mut [f64]) {
         use std::arch::x86_64::*;

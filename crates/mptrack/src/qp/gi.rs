@@ -187,7 +187,7 @@ pub struct GoldfarbIdnani<H = DenseCholesky> {
 /// (`b_i -= ((L_ij y_j + L_ij+1 y_j+1) + L_ij+2 y_j+2) + L_ij+3 y_j+3`), which vectorises
 /// and leaves a dependency chain of one block instead of one column.
 fn forward_solve(l: &DMatrix<f64>, inv_diag: &[f64], b: &mut [f64], start: usize) {
-    #[cfg(target_arch = "x86_64")]
+    #[cfg(all(target_arch = "x86_64", not(mptrack_portable)))]
     if std::arch::is_x86_feature_detected!("avx2") {
         // SAFETY: AVX2 was detected just above.
         return unsafe { forward_solve_avx2(l, inv_diag, b, start) };
@@ -199,7 +199,7 @@ fn forward_solve(l: &DMatrix<f64>, inv_diag: &[f64], b: &mut [f64], start: usize
 ///
 /// # Safety
 /// The CPU must support AVX2.
-#[cfg(target_arch = "x86_64")]
+#[cfg(all(target_arch = "x86_64", not(mptrack_portable)))]
 #[target_feature(enable = "avx2")]
 unsafe fn forward_solve_avx2(l: &DMatrix<f64>, inv_diag: &[f64], b: &mut [f64], start: usize) {
     forward_solve_body(l, inv_diag, b, start)
@@ -248,7 +248,7 @@ fn forward_solve_body(l: &DMatrix<f64>, inv_diag: &[f64], b: &mut [f64], start: 
 /// from the bottom: the four dot products with the solved tail are independent (they
 /// overlap in the CPU), then the 4×4 block is solved.
 fn backward_solve(l: &DMatrix<f64>, inv_diag: &[f64], b: &mut [f64]) {
-    #[cfg(target_arch = "x86_64")]
+    #[cfg(all(target_arch = "x86_64", not(mptrack_portable)))]
     if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
         // SAFETY: AVX2 and FMA were detected just above.
         return unsafe { backward_solve_avx2(l, inv_diag, b) };
@@ -263,7 +263,7 @@ fn backward_solve(l: &DMatrix<f64>, inv_diag: &[f64], b: &mut [f64]) {
 ///
 /// # Safety
 /// The CPU must support AVX2 and FMA.
-#[cfg(target_arch = "x86_64")]
+#[cfg(all(target_arch = "x86_64", not(mptrack_portable)))]
 #[target_feature(enable = "avx2,fma")]
 unsafe fn backward_solve_avx2(l: &DMatrix<f64>, inv_diag: &[f64], b: &mut [f64]) {
     backward_solve_body(l, inv_diag, b, |c, x| {
@@ -276,7 +276,7 @@ unsafe fn backward_solve_avx2(l: &DMatrix<f64>, inv_diag: &[f64], b: &mut [f64])
 ///
 /// # Safety
 /// The CPU must support AVX2 and FMA.
-#[cfg(target_arch = "x86_64")]
+#[cfg(all(target_arch = "x86_64", not(mptrack_portable)))]
 #[target_feature(enable = "avx2,fma")]
 unsafe fn dot4_avx2(c: [&[f64]; 4], x: &[f64]) -> [f64; 4] {
     use std::arch::x86_64::*;

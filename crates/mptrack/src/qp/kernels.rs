@@ -31,32 +31,21 @@ pub(crate) struct Pivot {
     pub value: f64,
 }
 
-/// `true` when the AVX2 path may run (detected once, then cached by `std`).
+/// `true` when the AVX2 path may run (detected once, then cached by `std`). Only where the
+/// dispatch exists: x86-64 without `--cfg mptrack_portable`.
+#[cfg(all(target_arch = "x86_64", not(mptrack_portable)))]
 #[inline]
 fn has_avx2() -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        std::arch::is_x86_feature_detected!("avx2")
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        false
-    }
+    std::arch::is_x86_feature_detected!("avx2")
 }
 
 /// `true` when the AVX-512 path may run (AVX-512F, FMA and AVX2).
+#[cfg(all(target_arch = "x86_64", not(mptrack_portable)))]
 #[inline]
 fn has_avx512() -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        std::arch::is_x86_feature_detected!("avx512f")
-            && std::arch::is_x86_feature_detected!("fma")
-            && has_avx2()
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        false
-    }
+    std::arch::is_x86_feature_detected!("avx512f")
+        && std::arch::is_x86_feature_detected!("fma")
+        && has_avx2()
 }
 
 /// Finishes column `j` of the factor (`d = L[j, j]` after all updates): fails on a pivot
@@ -158,7 +147,7 @@ fn panel_rows_scalar(data: &mut [f64], n: usize, j0: usize, i0: usize) {
 ///
 /// # Safety
 /// The caller must have checked that the CPU supports AVX2, and `i0 + 4 m <= n`.
-#[cfg(target_arch = "x86_64")]
+#[cfg(all(target_arch = "x86_64", not(mptrack_portable)))]
 #[target_feature(enable = "avx2")]
 unsafe fn panel_rows_avx2(data: &mut [f64], n: usize, j0: usize, i0: usize, m: usize) {
     use std::arch::x86_64::*;
@@ -219,7 +208,7 @@ unsafe fn panel_rows_avx2(data: &mut [f64], n: usize, j0: usize, i0: usize, m: u
 ///
 /// # Safety
 /// The caller must have checked that the CPU supports AVX-512F, and `i0 + 8 m <= n`.
-#[cfg(target_arch = "x86_64")]
+#[cfg(all(target_arch = "x86_64", not(mptrack_portable)))]
 #[target_feature(enable = "avx512f,fma")]
 unsafe fn panel_rows_avx512(data: &mut [f64], n: usize, j0: usize, i0: usize, m: usize) {
     use std::arch::x86_64::*;
@@ -384,12 +373,12 @@ fn cholesky_blocked(
 /// equal to [`cholesky_lower_reference`] except on the fused AVX-512 path (module doc).
 pub(crate) fn cholesky_lower(data: &mut [f64], n: usize, tol: f64) -> Result<(), Pivot> {
     assert_eq!(data.len(), n * n);
-    #[cfg(target_arch = "x86_64")]
+    #[cfg(all(target_arch = "x86_64", not(mptrack_portable)))]
     if has_avx512() {
         // SAFETY: AVX-512F, FMA and AVX2 were detected.
         return unsafe { cholesky_avx512(data, n, tol) };
     }
-    #[cfg(target_arch = "x86_64")]
+    #[cfg(all(target_arch = "x86_64", not(mptrack_portable)))]
     if has_avx2() {
         // SAFETY: AVX2 was detected.
         return unsafe { cholesky_avx2(data, n, tol) };
@@ -402,7 +391,7 @@ pub(crate) fn cholesky_lower(data: &mut [f64], n: usize, tol: f64) -> Result<(),
 ///
 /// # Safety
 /// The CPU must support AVX-512F, FMA and AVX2.
-#[cfg(target_arch = "x86_64")]
+#[cfg(all(target_arch = "x86_64", not(mptrack_portable)))]
 #[target_feature(enable = "avx512f,avx2,fma")]
 unsafe fn cholesky_avx512(data: &mut [f64], n: usize, tol: f64) -> Result<(), Pivot> {
     cholesky_blocked(
@@ -432,7 +421,7 @@ unsafe fn cholesky_avx512(data: &mut [f64], n: usize, tol: f64) -> Result<(), Pi
 ///
 /// # Safety
 /// The CPU must support AVX2.
-#[cfg(target_arch = "x86_64")]
+#[cfg(all(target_arch = "x86_64", not(mptrack_portable)))]
 #[target_feature(enable = "avx2")]
 unsafe fn cholesky_avx2(data: &mut [f64], n: usize, tol: f64) -> Result<(), Pivot> {
     cholesky_blocked(
@@ -503,7 +492,7 @@ mod tests {
             );
             // The AVX2 kernel is bitwise the reference; the fused AVX-512 one (the
             // dispatch's choice where the CPU has it) agrees to rounding.
-            #[cfg(target_arch = "x86_64")]
+            #[cfg(all(target_arch = "x86_64", not(mptrack_portable)))]
             if has_avx2() {
                 let mut d = m.clone();
                 // SAFETY: AVX2 was detected.

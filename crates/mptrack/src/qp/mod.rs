@@ -213,7 +213,7 @@ impl DenseQp {
 /// AVX2; the same operations either way): the product `P x` of the KKT residual (public
 /// for benchmarks: `examples/profile_riccati.rs`).
 pub fn mat_vec(m: &[f64], n: usize, x: &[f64], out: &mut [f64]) {
-    #[cfg(target_arch = "x86_64")]
+    #[cfg(all(target_arch = "x86_64", not(mptrack_portable)))]
     if std::arch::is_x86_feature_detected!("avx2") {
         // SAFETY: AVX2 was detected just above.
         return unsafe { mat_vec_avx2(m, n, x, out) };
@@ -225,7 +225,7 @@ pub fn mat_vec(m: &[f64], n: usize, x: &[f64], out: &mut [f64]) {
 ///
 /// # Safety
 /// The CPU must support AVX2.
-#[cfg(target_arch = "x86_64")]
+#[cfg(all(target_arch = "x86_64", not(mptrack_portable)))]
 #[target_feature(enable = "avx2")]
 unsafe fn mat_vec_avx2(m: &[f64], n: usize, x: &[f64], out: &mut [f64]) {
     mat_vec_body(m, n, x, out)
