@@ -106,6 +106,10 @@ pub const MAX_ACTORS: usize = 256;
 /// Largest `|s|`, `|y|` of a host or actor position \[m\] (1000 km).
 pub const MAX_POSITION: f64 = 1e6;
 
+/// Largest `|heading|` of a host or actor relative to the road \[rad\] (the bound of
+/// `host.state[2]`).
+pub const MAX_HEADING: f64 = 100.0;
+
 /// Largest speed of a road, host or actor [m/s] (540 km/h).
 pub const MAX_SPEED: f64 = 150.0;
 
@@ -546,6 +550,7 @@ impl Actor {
         mptrack::error::in_range(f("s"), self.s, -MAX_POSITION, MAX_POSITION)?;
         mptrack::error::in_range(f("y"), self.y, -MAX_POSITION, MAX_POSITION)?;
         finite(f("heading"), self.heading)?;
+        mptrack::error::in_range(f("heading"), self.heading, -MAX_HEADING, MAX_HEADING)?;
         mptrack::error::in_range(f("speed"), self.speed, f64::NEG_INFINITY, MAX_SPEED)?;
         if !(self.speed.is_finite() && self.speed >= 0.0) {
             return Err(SettingsError::new(
@@ -758,7 +763,7 @@ impl HostParams {
                 format!("the speed v = state[3] must be >= 0, got {}", self.state[3]),
             ));
         }
-        for (i, lim) in [MAX_POSITION, MAX_POSITION, 100.0, MAX_SPEED]
+        for (i, lim) in [MAX_POSITION, MAX_POSITION, MAX_HEADING, MAX_SPEED]
             .iter()
             .enumerate()
         {

@@ -132,6 +132,11 @@ impl Scenario {
                 p.field = toml_pos::key_at_line(text, line);
                 p.value = text.get(span).map(str::to_string);
             }
+            // The parser's message names the line and the leaf key at most: lead with the
+            // dotted path (`optimizer.horizon`, `actors[1].trajectory`).
+            if let Some(field) = &p.field {
+                p.message = format!("{field}: {}", p.message);
+            }
             Error::Parse(p)
         })?;
         s.validate().map_err(|mut e| {
@@ -152,13 +157,16 @@ impl Scenario {
         self.filter.validate()?;
         self.simulation.validate()?;
         self.faults.validate()?;
-        if let Some(x) = self.initial.state
-            && let Some(i) = (0..NX).find(|&i| !x[i].is_finite())
-        {
-            return Err(SettingsError::new(
-                format!("initial.state[{i}]"),
-                format!("{} must be finite", idx::NAMES[i]),
-            ));
+        if let Some(x) = self.initial.state {
+            if let Some(i) = (0..NX).find(|&i| !x[i].is_finite()) {
+                return Err(SettingsError::new(
+                    format!("initial.state[{i}]"),
+                    format!("{} must be finite", idx::NAMES[i]),
+                ));
+            }
+            for (i, lim) in crate::sim::INITIAL_STATE_LIMITS.iter().enumerate() {
+                mptrack::error::in_range(format!("initial.state[{i}]"), x[i], -lim, *lim)?;
+            }
         }
         for (r, u) in self.initial.previous_inputs.iter().enumerate() {
             if !u.iter().all(|v| v.is_finite()) {
@@ -217,6 +225,10 @@ impl Scenario {
             }
             if !r.start.iter().all(|v| v.is_finite()) {
                 return Err(SettingsError::new("reference.start", "must be finite"));
+            }
+            // `[s, y, theta]`: the bounds of `simulation.initial_state`.
+            for (i, lim) in crate::sim::INITIAL_STATE_LIMITS[..3].iter().enumerate() {
+                mptrack::error::in_range(format!("reference.start[{i}]"), r.start[i], -lim, *lim)?;
             }
         }
         Ok(())

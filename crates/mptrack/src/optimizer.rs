@@ -273,10 +273,16 @@ impl OptimizerSettings {
             }
         }
         for (i, c) in self.state_constraints.iter().enumerate() {
-            if !c.g.iter().all(|v| v.is_finite()) || !c.h.is_finite() {
+            if let Some(j) = c.g.iter().position(|v| !v.is_finite()) {
                 return Err(SettingsError::new(
-                    format!("optimizer.state_constraints[{i}]"),
-                    "g and h must be finite",
+                    format!("optimizer.state_constraints[{i}].g[{j}]"),
+                    format!("must be finite, got {}", c.g[j]),
+                ));
+            }
+            if !c.h.is_finite() {
+                return Err(SettingsError::new(
+                    format!("optimizer.state_constraints[{i}].h"),
+                    format!("must be finite, got {}", c.h),
                 ));
             }
             if c.g.iter().all(|v| *v == 0.0) {

@@ -181,15 +181,30 @@ impl Reference {
             return Err(Error::reference(format!("dt must be positive, got {dt}")));
         }
         for (i, sg) in segments.iter().enumerate() {
-            let ok = sg.duration.is_finite()
-                && sg.duration > 0.0
-                && sg.speed.is_finite()
-                && sg.speed.abs() <= MAX_SEGMENT_SPEED
-                && sg.steer.is_finite()
-                && sg.steer.abs() < std::f64::consts::FRAC_PI_2;
-            if !ok {
+            // Each field on its own, so that the message names the one that is wrong.
+            let checks = [
+                (
+                    "duration",
+                    sg.duration,
+                    sg.duration.is_finite() && sg.duration > 0.0,
+                    "must be finite and > 0 s".to_string(),
+                ),
+                (
+                    "speed",
+                    sg.speed,
+                    sg.speed.is_finite() && sg.speed.abs() <= MAX_SEGMENT_SPEED,
+                    format!("must be finite with |speed| <= {MAX_SEGMENT_SPEED} m/s"),
+                ),
+                (
+                    "steer",
+                    sg.steer,
+                    sg.steer.is_finite() && sg.steer.abs() < std::f64::consts::FRAC_PI_2,
+                    "must be finite with |steer| < pi/2 rad".to_string(),
+                ),
+            ];
+            if let Some((name, v, _, rule)) = checks.iter().find(|c| !c.2) {
                 return Err(Error::reference(format!(
-                    "reference.segments[{i}]: duration must be > 0, |speed| <= {MAX_SEGMENT_SPEED} m/s, |steer| < pi/2 (got {sg:?})"
+                    "reference.segments[{i}].{name}: {rule}, got {v}"
                 )));
             }
         }

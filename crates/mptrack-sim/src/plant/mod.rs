@@ -243,6 +243,12 @@ impl PlantParams {
     /// Checks every parameter; the error names the field as `plant.<field>`.
     pub fn validate(&self) -> Result<(), SettingsError> {
         positive("plant.wheelbase", self.wheelbase)?;
+        mptrack::error::in_range(
+            "plant.wheelbase",
+            self.wheelbase,
+            0.0,
+            mptrack::model::MAX_WHEELBASE,
+        )?;
         positive("plant.steer_lag", self.steer_lag)?;
         positive("plant.max_steer_rate", self.max_steer_rate)?;
         positive("plant.max_steer", self.max_steer)?;

@@ -135,6 +135,7 @@ impl KinematicParams {
     /// Checks that every parameter is finite and positive.
     pub fn validate(&self) -> Result<(), SettingsError> {
         positive("vehicle.wheelbase", self.wheelbase)?;
+        crate::error::in_range("vehicle.wheelbase", self.wheelbase, 0.0, MAX_WHEELBASE)?;
         positive("vehicle.steer_lag", self.steer_lag)?;
         positive("vehicle.accel_lag", self.accel_lag)?;
         delay("vehicle.steer_delay", self.steer_delay)?;
@@ -156,6 +157,10 @@ impl KinematicParams {
         Ok(())
     }
 }
+
+/// Largest wheelbase `L` of the model and of the plant \[m\] (a road vehicle's is below
+/// 20 m; beyond, a typo).
+pub const MAX_WHEELBASE: f64 = 100.0;
 
 /// Checks a dead time: finite, in `[0, MAX_DELAY]` \[s\].
 pub fn delay(field: &str, d: f64) -> Result<(), SettingsError> {
