@@ -140,7 +140,17 @@ pub fn write_csv(
     let mut w =
         csv::Writer::from_path(path).with_context(|| format!("cannot write {}", path.display()))?;
     w.write_record(header)?;
-    for r in rows {
+    for (i, r) in rows.into_iter().enumerate() {
+        // No NaN or infinity in an output file: a reader would take it for data.
+        if let Some(c) = r.iter().position(|v| !v.is_finite()) {
+            anyhow::bail!(
+                "{}: row {} column `{}` is {} (not finite): not written",
+                path.display(),
+                i + 1,
+                header.get(c).copied().unwrap_or("?"),
+                r[c]
+            );
+        }
         w.write_record(r.iter().map(|v| format_num(*v)))?;
     }
     w.flush()
@@ -169,6 +179,28 @@ pub fn write_states_csv(path: &Path, t: &[f64], x: &[State]) -> Result<()> {
 }
 
 /// Writes pretty JSON.
+/// The dotted path of the first `null` of `v`, if any: in an output whose optional values
+/// are left out when absent (`metrics.json`), a `null` is a NaN or an infinity that
+/// `serde_json` could not write as a number.
+pub fn first_null(v: &serde_json::Value, path: &str) -> Option<String> {
+    match v {
+        serde_json::Value::Null => Some(path.to_string()),
+        serde_json::Value::Object(m) => m.iter().find_map(|(k, v)| {
+            let p = if path.is_empty() {
+                k.clone()
+            } else {
+                format!("{path}.{k}")
+            };
+            first_null(v, &p)
+        }),
+        serde_json::Value::Array(a) => a
+            .iter()
+            .enumerate()
+            .find_map(|(i, v)| first_null(v, &format!("{path}[{i}]"))),
+        _ => None,
+    }
+}
+
 pub fn write_json(path: &Path, value: &serde_json::Value) -> Result<()> {
     let mut f =
         fs::File::create(path).with_context(|| format!("cannot write {}", path.display()))?;

@@ -115,6 +115,9 @@ fn error_json(e: &anyhow::Error) -> serde_json::Value {
                 }
             }
         }
+        if let Some(b) = cause.downcast_ref::<run::BadOutcome>() {
+            f.kind.get_or_insert(b.outcome.outcome.as_str());
+        }
         if cause.downcast_ref::<std::io::Error>().is_some() {
             f.kind.get_or_insert("io");
         }
@@ -277,7 +280,10 @@ fn main() -> ExitCode {
                 ErrorFormat::Text => eprintln!("error: {e:#}"),
                 ErrorFormat::Json => eprintln!("{}", error_json(&e)),
             }
-            ExitCode::FAILURE
+            match e.downcast_ref::<run::BadOutcome>() {
+                Some(b) => ExitCode::from(b.exit_status()),
+                None => ExitCode::FAILURE,
+            }
         }
         Err(payload) => match stdout_failure(payload.as_ref()) {
             Some(m) if m.contains("Broken pipe") => ExitCode::from(BROKEN_PIPE_STATUS),

@@ -11,7 +11,7 @@ use mptrack::reference::Reference;
 use mptrack_sim::planner::Plan;
 use mptrack_sim::safety::SafetyMetrics;
 use mptrack_sim::sim::{ClosedLoop, ClosedLoopSettings, Metrics, SimResult};
-use mptrack_sim::summary::RunSummary;
+use mptrack_sim::summary::{Outcome, RunOutcome, RunSummary};
 
 use crate::io::{self, LoadedScenario};
 use crate::plot::{Figure, LegendPosition, LineStyle, Panel, Series};
@@ -146,10 +146,11 @@ pub fn run(ls: &LoadedScenario, o: &RunOptions) -> Result<()> {
         );
     }
     let summary = RunSummary::new(&ls.scenario, &res);
-    io::write_json(
-        &o.out.join("metrics.json"),
-        &serde_json::to_value(&summary).context("metrics.json")?,
-    )?;
+    let metrics = serde_json::to_value(&summary).context("metrics.json")?;
+    if let Some(key) = io::first_null(&metrics, "") {
+        anyhow::bail!("metrics.json: `{key}` is not finite (NaN or infinite): not written");
+    }
+    io::write_json(&o.out.join("metrics.json"), &metrics)?;
     if let Some(path) = crate::commonroad::write_solution(ls, &res, &o.commonroad, &o.out)? {
         println!("CommonRoad solution: {}", path.display());
     }
@@ -161,11 +162,61 @@ pub fn run(ls: &LoadedScenario, o: &RunOptions) -> Result<()> {
     if o.compare {
         compare(ls, &p, &o.out)?;
     }
+    let outcome = summary.outcome.clone();
     let report = o.out.join("report.html");
     crate::report::write_report(&report, &report_input(ls, o, &p, &res, summary, figures)?)?;
     println!("wrote {}; report: {}", o.out.display(), report.display());
+    if outcome.outcome != Outcome::Tracked {
+        return Err(BadOutcome {
+            origin: ls.origin.clone(),
+            outcome,
+        }
+        .into());
+    }
     Ok(())
 }
+
+/// Exit status of a run in which every trajectory optimization failed.
+pub const EXIT_OPTIMIZER_NEVER_SUCCEEDED: u8 = 3;
+
+/// Exit status of a run whose plant ended farther than
+/// [`mptrack_sim::summary::MAX_FINAL_DISTANCE`] from its reference.
+pub const EXIT_DIVERGED: u8 = 4;
+
+/// A run that finished and wrote every output, but did not track its reference
+/// (`outcome` in `metrics.json`): an error with its own exit status.
+#[derive(Debug)]
+pub struct BadOutcome {
+    /// The scenario's origin (its file, or the built-in name).
+    pub origin: String,
+    /// What the run came to, and why.
+    pub outcome: RunOutcome,
+}
+
+impl BadOutcome {
+    /// The exit status of `mptrack run` for this outcome.
+    pub fn exit_status(&self) -> u8 {
+        match self.outcome.outcome {
+            Outcome::OptimizerNeverSucceeded => EXIT_OPTIMIZER_NEVER_SUCCEEDED,
+            Outcome::Diverged => EXIT_DIVERGED,
+            Outcome::Tracked => 0,
+        }
+    }
+}
+
+impl std::fmt::Display for BadOutcome {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "the run of {} did not track its reference (outcome `{}` in metrics.json): {}",
+            self.origin,
+            self.outcome.outcome.as_str(),
+            self.outcome.verdict
+        )
+    }
+}
+
+impl std::error::Error for BadOutcome {}
 
 fn print_summary(origin: &str, p: &Prepared, m: &Metrics) {
     println!(
@@ -477,8 +528,9 @@ mod tests {
 
     /// The top-level keys of `metrics.json`, a public interface (README, output files):
     /// what [`RunSummary`] serialises to.
-    const KEYS: [&str; 14] = [
+    const KEYS: [&str; 17] = [
         "faults",
+        "final_distance",
         "input_limit_violations",
         "lqr",
         "margins",
@@ -487,11 +539,13 @@ mod tests {
         "max_abs_lateral_accel",
         "max_abs_steer_rate",
         "max_to_nominal",
+        "outcome",
         "qp",
         "realtime_factor",
         "resets",
         "rms",
         "rms_to_nominal",
+        "verdict",
     ];
 
     fn keys(v: &serde_json::Value) -> Vec<String> {
@@ -503,6 +557,7 @@ mod tests {
         let mut s = RunSummary {
             metrics: Metrics::default(),
             safety: None,
+            outcome: mptrack_sim::summary::RunOutcome::of(&Metrics::default(), None),
         };
         let v = serde_json::to_value(&s).expect("serialise");
         assert_eq!(keys(&v), KEYS);
@@ -541,7 +596,6 @@ mod tests {
             v["safety"],
             serde_json::json!({
                 "min_distance": {"van": 1.5},
-                "min_time_headway": null,
                 "min_time_headway_settled": 2.0,
                 "overlap": false
             })

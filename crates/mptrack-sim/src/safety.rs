@@ -24,9 +24,13 @@ const BOUND_MARGIN: f64 = 1e-9;
 pub struct SafetyMetrics {
     /// Smallest footprint distance to each actor over the run \[m\], by actor name.
     pub min_distance: std::collections::BTreeMap<String, f64>,
-    /// Smallest time headway over the run \[s\]; `None` when no actor ever leads.
+    /// Smallest time headway over the run \[s\]; `None` (the key left out of
+    /// `metrics.json`) when no actor ever leads.
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub min_time_headway: Option<f64>,
-    /// Smallest time headway while the host is within one lane \[s\].
+    /// Smallest time headway while the host is within one lane \[s\]; `None` (left out)
+    /// when no actor leads while the host is in one lane.
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub min_time_headway_settled: Option<f64>,
     /// Whether the host's footprint overlapped an actor's at any logged time.
     pub overlap: bool,

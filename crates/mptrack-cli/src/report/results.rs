@@ -121,7 +121,23 @@ pub(super) fn results(
     summary: &RunSummary,
     top_view: Option<&TopView>,
 ) -> anyhow::Result<()> {
-    let RunSummary { metrics, safety } = summary;
+    let RunSummary {
+        metrics,
+        safety,
+        outcome,
+    } = summary;
+    let mptrack_sim::summary::RunOutcome {
+        outcome,
+        verdict,
+        final_distance,
+    } = outcome;
+    writeln!(
+        h,
+        "<p class=\"outcome\">Outcome: <code>{}</code>: {} (final distance {} m)</p>",
+        outcome.as_str(),
+        esc(verdict),
+        fmt_sig(*final_distance)
+    )?;
     let Metrics {
         faults,
         rms,

@@ -166,6 +166,7 @@ fn full_summary() -> RunSummary {
             min_time_headway_settled: None,
             overlap: true,
         }),
+        outcome: mptrack_sim::summary::RunOutcome::of(&Metrics::default(), Some((0.01, 0.02))),
     }
 }
 
