@@ -50,8 +50,11 @@ def main():
         with tempfile.TemporaryDirectory() as d:
             scn = pathlib.Path(d) / "s.toml"
             scn.write_text(with_faults(base, faults, controller))
-            subprocess.run([str(BIN), "run", str(scn), "--out", d], check=True,
-                           capture_output=True)
+            done = subprocess.run([str(BIN), "run", str(scn), "--out", d],
+                                  capture_output=True, text=True)
+            # 3: every solve failed (the missed deadlines): a finished run, as documented.
+            if done.returncode not in (0, 3):
+                sys.exit(f"mptrack run ({name}): exit {done.returncode}\n{done.stderr}")
             m = json.loads((pathlib.Path(d) / "metrics.json").read_text())
         f = m["faults"]
         counted = ", ".join(f"{k} {v}" for k, v in f.items() if v) or "-"
