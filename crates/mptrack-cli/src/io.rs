@@ -24,12 +24,25 @@ pub struct LoadedScenario {
 /// Reads and parses a scenario TOML file, or a CommonRoad XML file (text starting with `<`).
 /// Errors name the file and the field.
 pub fn load_scenario(path: &Path) -> Result<LoadedScenario> {
+    if path.is_dir() {
+        anyhow::bail!(
+            "cannot read scenario file {}: it is a folder; pass a scenario .toml file (or a \
+             CommonRoad .xml) in it, e.g. `mptrack run {}/SCENARIO.toml`",
+            path.display(),
+            path.display()
+        );
+    }
     let text = fs::read_to_string(path)
         .with_context(|| format!("cannot read scenario file {}", path.display()))?;
     if text.trim_start().starts_with('<') {
         return crate::commonroad::load(path, &text);
     }
-    let scenario = Scenario::from_toml_str(&text).context(InFile::new("scenario", path))?;
+    let scenario = Scenario::from_toml_str(&text)
+        .map_err(|e| match csv_hint(path, &text) {
+            Some(hint) => anyhow::Error::new(e).context(hint),
+            None => anyhow::Error::new(e),
+        })
+        .context(InFile::new("scenario", path))?;
     let base = path
         .parent()
         .map(Path::to_path_buf)
@@ -39,6 +52,28 @@ pub fn load_scenario(path: &Path) -> Result<LoadedScenario> {
         base,
         origin: path.display().to_string(),
         commonroad: None,
+    })
+}
+
+/// A hint when the text that failed to parse as a scenario looks like a reference CSV (a
+/// `.csv` name, or a first line of comma-separated names with `t` among them).
+fn csv_hint(path: &Path, text: &str) -> Option<String> {
+    let by_name = path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("csv"));
+    let header = text
+        .lines()
+        .find(|l| !l.trim().is_empty() && !l.trim_start().starts_with('#'))
+        .unwrap_or_default();
+    let by_header =
+        header.contains(',') && !header.contains('=') && header.split(',').any(|c| c.trim() == "t");
+    (by_name || by_header).then(|| {
+        format!(
+            "{} looks like a CSV reference; pass a scenario .toml file, and the reference \
+             with `--reference {}` (or `[reference] csv = \"...\"` in the scenario)",
+            path.display(),
+            path.display()
+        )
     })
 }
 

@@ -262,8 +262,54 @@ fn stdout_failure(payload: &(dyn std::any::Any + Send)) -> Option<String> {
 /// report it.
 const BROKEN_PIPE_STATUS: u8 = 141;
 
+/// Exit status of a command-line argument error (clap's convention).
+const ARGUMENT_ERROR_STATUS: u8 = 2;
+
+/// Whether the raw arguments ask for JSON errors (`--error-format json` or
+/// `--error-format=json`): read before parsing, for the errors of parsing itself.
+fn wants_json_errors(args: &[String]) -> bool {
+    args.windows(2)
+        .any(|w| w[0] == "--error-format" && w[1] == "json")
+        || args.iter().any(|a| a == "--error-format=json")
+}
+
+/// A command-line argument error as the JSON object of `--error-format json`: `kind` is
+/// `"argument"`, `field` the argument (`--seed <SEED>`), `value` the text given.
+fn argument_error_json(e: &clap::Error) -> serde_json::Value {
+    use clap::error::{ContextKind, ContextValue};
+    let text = |k: ContextKind| match e.get(k) {
+        Some(ContextValue::String(s)) => Some(s.clone()),
+        Some(ContextValue::Strings(v)) => v.first().cloned(),
+        _ => None,
+    };
+    let full = e.to_string();
+    let first = full.lines().next().unwrap_or_default();
+    serde_json::json!({
+        "error": first.trim_start_matches("error: "),
+        "kind": "argument",
+        "file": null,
+        "field": text(ContextKind::InvalidArg).or_else(|| text(ContextKind::InvalidSubcommand)),
+        "line": null,
+        "column": null,
+        "row": null,
+        "value": text(ContextKind::InvalidValue),
+        "causes": [first.trim_start_matches("error: ")],
+    })
+}
+
 fn main() -> ExitCode {
-    let cli = Cli::parse();
+    let lossy: Vec<String> = std::env::args_os()
+        .map(|a| a.to_string_lossy().into_owned())
+        .collect();
+    let cli = match Cli::try_parse_from(std::env::args_os()) {
+        Ok(cli) => cli,
+        Err(e) if e.use_stderr() && wants_json_errors(&lossy) => {
+            eprintln!("{}", argument_error_json(&e));
+            return ExitCode::from(ARGUMENT_ERROR_STATUS);
+        }
+        // --help, --version, and argument errors as text (exit status 2).
+        Err(e) => e.exit(),
+    };
     let error_format = cli.error_format;
     // A stdout that cannot be written is an error of the run, not a crash: silence the
     // panic message of print!/println! and report it below.

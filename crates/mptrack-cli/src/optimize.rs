@@ -27,6 +27,11 @@ pub struct OptimizeOptions {
 
 /// Runs the command; returns an error (non-zero exit) on bad input or a failed solve.
 pub fn run(ls: &LoadedScenario, o: &OptimizeOptions) -> Result<()> {
+    use anyhow::Context as _;
+    run_inner(ls, o).with_context(|| format!("optimizing {}", ls.origin))
+}
+
+fn run_inner(ls: &LoadedScenario, o: &OptimizeOptions) -> Result<()> {
     let sc = &ls.scenario;
     let reference = io::load_reference(ls, o.reference.as_deref())?;
     let mut settings = sc.optimizer.clone();

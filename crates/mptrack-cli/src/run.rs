@@ -90,10 +90,47 @@ pub fn safety(ls: &LoadedScenario, res: &SimResult) -> Option<SafetyMetrics> {
     ls.scenario.safety(&res.log)
 }
 
+/// The optimizer's setup at the reference's start, before the run: weights that do not
+/// make the QP strictly convex are an error naming them (else every solve of the run fails
+/// for that one cause). Only for the schemes that optimize; a window that cannot be built
+/// here is left to the run, which reports it step by step.
+fn check_optimizer_setup(
+    s: &ClosedLoopSettings,
+    reference: &Reference,
+    t0: f64,
+) -> Result<(), mptrack::Error> {
+    use mptrack::control::Scheme;
+    use mptrack::optimizer::{TrajectoryOptimizer, WorkingFrame};
+    if !matches!(s.controller.scheme, Scheme::Full | Scheme::Feedforward) {
+        return Ok(());
+    }
+    let frame = WorkingFrame::new(s.optimizer.frame, reference)?;
+    let x0 = s
+        .simulation
+        .initial_state
+        .map(mptrack::model::State::from)
+        .unwrap_or_else(|| reference.rest_state(t0));
+    let mut opt = TrajectoryOptimizer::new(s.optimizer.clone(), s.vehicle)?;
+    if opt
+        .build(
+            frame.reference(),
+            t0,
+            &frame.to_local(&x0),
+            &s.previous_inputs,
+        )
+        .is_err()
+    {
+        return Ok(());
+    }
+    opt.check_strict_convexity()
+}
+
 /// Runs one closed loop with a progress bar (if `show`), returning the loop and result.
 pub fn simulate(p: &Prepared, origin: &str, show: bool) -> Result<(ClosedLoop, SimResult)> {
     let mut cl = ClosedLoop::new(&p.settings, &p.reference)
         .with_context(|| format!("setting up the closed loop of {origin}"))?;
+    check_optimizer_setup(&p.settings, &cl.reference, cl.t0)
+        .with_context(|| format!("setting up the trajectory optimization of {origin}"))?;
     if cl.extended && show {
         eprintln!(
             "warning: the reference of {origin} ends at t = {:.2} s, before the run plus one horizon; \

@@ -160,8 +160,9 @@ pub enum Error {
     #[error(transparent)]
     Settings(#[from] SettingsError),
     /// A reference trajectory is malformed.
+    /// (Not the error's `source`: its message is already part of this one's.)
     #[error("reference: {0}")]
-    Reference(#[from] ReferenceError),
+    Reference(ReferenceError),
     /// The reference does not cover the window `[needed_start, needed_end]` \[s\] of a
     /// horizon: it covers `[start, end]`.
     #[error(
@@ -184,6 +185,12 @@ pub enum Error {
     /// A scenario or data text could not be parsed.
     #[error(transparent)]
     Parse(#[from] ParseError),
+}
+
+impl From<ReferenceError> for Error {
+    fn from(e: ReferenceError) -> Self {
+        Error::Reference(e)
+    }
 }
 
 impl Error {

@@ -292,11 +292,21 @@ impl PlantParams {
         }
         let k = 0.5 * self.air_density * self.drag_coefficient * self.frontal_area / self.mass;
         if k > MAX_DRAG_PER_MASS {
+            // Blame the mass when the same drag on the default car's mass would be fine (a
+            // tiny mass, not a large drag coefficient, is what is out of range).
+            let default_mass = Self::default().mass;
+            let field = if k * self.mass / default_mass <= MAX_DRAG_PER_MASS {
+                "plant.mass"
+            } else {
+                "plant.drag_coefficient"
+            };
             return Err(SettingsError::new(
-                "plant.drag_coefficient",
+                field,
                 format!(
-                    "0.5 air_density drag_coefficient frontal_area / mass = {k} 1/m exceeds \
-                     {MAX_DRAG_PER_MASS} 1/m (the drag would make the integration unstable)"
+                    "0.5 plant.air_density plant.drag_coefficient plant.frontal_area / plant.mass \
+                     = {k} 1/m exceeds {MAX_DRAG_PER_MASS} 1/m (the drag would make the \
+                     integration unstable; mass {} kg)",
+                    self.mass
                 ),
             ));
         }
