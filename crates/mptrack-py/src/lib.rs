@@ -145,8 +145,11 @@ impl Controller {
     /// measured state `x = [s, y, theta, delta, v, alpha]`, filtered by the built-in
     /// `[filter]`. Returns a `StepOutput`; its `command` is what to apply until the next
     /// step. A measurement that is not finite is rejected with a status (the previous
-    /// command is held), as is a time that goes backwards.
+    /// command is held), as is a time that goes backwards. A time that is not finite (NaN,
+    /// an infinity) is a `ValueError` naming `t`: it is no time at all, not one going
+    /// backwards (the controller is left as it was).
     fn step(&self, t: f64, x: &Bound<'_, PyAny>) -> PyResult<StepOutput> {
+        finite_time(t)?;
         let y = convert::state_any(x, "x")?;
         self.with(|c| c.step(t, &y))
     }
@@ -154,6 +157,7 @@ impl Controller {
     /// Like `step`, with the caller's own state estimate `x_est` (world coordinates)
     /// instead of the built-in filter: the estimator seam.
     fn step_with_estimate(&self, t: f64, x_est: &Bound<'_, PyAny>) -> PyResult<StepOutput> {
+        finite_time(t)?;
         let x = convert::state_any(x_est, "x_est")?;
         self.with(|c| c.step_with_estimate(t, &x))
     }
@@ -554,6 +558,18 @@ fn run_settings(
     Ok(s)
 }
 
+/// `t` of a step: finite, else a `ValueError` naming it and its value.
+fn finite_time(t: f64) -> PyResult<()> {
+    if t.is_finite() {
+        Ok(())
+    } else {
+        Err(value_error(format!(
+            "t: must be finite, got {t} (a time that is not a number is rejected, not taken \
+             for a time going backwards)"
+        )))
+    }
+}
+
 /// Runs a closed loop like `mptrack run` (without writing files).
 ///
 /// `scenario`: the path of a scenario TOML file, or `None` for the built-in evasive lane
@@ -577,10 +593,9 @@ fn run<'py>(
             let mut cl = world::ClosedLoop::new(&settings, &reference)
                 .map_err(|e| format!("scenario: {origin}: {e}"))?;
             let res: world::SimResult = cl.run(&mut |_| {});
-            let mut metrics = serde_json::to_value(res.metrics).map_err(|e| e.to_string())?;
-            if let Some(sm) = sc.safety(&res.log) {
-                metrics["safety"] = serde_json::to_value(sm).map_err(|e| e.to_string())?;
-            }
+            // What metrics.json holds: the metrics, safety and the outcome.
+            let summary = world::RunSummary::new(&sc, &res);
+            let metrics = serde_json::to_value(summary).map_err(|e| e.to_string())?;
             Ok((res, metrics))
         })
         .map_err(value_error)?;

@@ -6,6 +6,7 @@ pub use mptrack_sim::scenario::{ReferenceSource, Scenario};
 pub use mptrack_sim::sim::{
     ClosedLoop, ClosedLoopSettings, LOG_COLUMNS, SimResult, SimulationSettings,
 };
+pub use mptrack_sim::summary::RunSummary;
 
 /// A reference CSV text (`t, s, y, theta, v` + optional `delta, alpha`, by column name).
 pub fn reference_from_csv(text: &str) -> Result<mptrack::reference::Reference, mptrack::Error> {

@@ -227,6 +227,16 @@ def test_bad_step_input_names_the_argument():
         mptrack.run("/no/such/scenario.toml")
     with pytest.raises(ValueError, match="solver"):
         mptrack.run(solver="osqp")
+    # A value of the wrong type: a TypeError naming the argument.
+    for call, name in [
+        (lambda: mptrack.run(seed="abc"), "seed"),
+        (lambda: mptrack.load_scenario(seed="abc"), "seed"),
+        (lambda: mptrack.Plant(seed="abc"), "seed"),
+        (lambda: ctl.step("abc", [0, 0, 0, 0, 20, 0]), "t"),
+        (lambda: plant.step([0, 0], "abc"), "dt"),
+    ]:
+        with pytest.raises(TypeError, match=f"'{name}'"):
+            call()
 
 
 def test_no_step_returns_a_non_finite_command():
@@ -252,8 +262,15 @@ def test_no_step_returns_a_non_finite_command():
         plant.step(out.command, ctl.dt)
     back = ctl.step(t - 1.0, plant.measure())
     assert back.status == "time_went_backwards" and np.all(np.isfinite(back.command))
-    nan_t = ctl.step(float("nan"), plant.measure())
-    assert np.all(np.isfinite(nan_t.command))
+    # A time that is not a number is no time going backwards: a ValueError naming `t`, and
+    # the controller goes on as if the call had not been made.
+    for bad_t in (float("nan"), float("inf"), float("-inf")):
+        with pytest.raises(ValueError, match=r"^t: must be finite, got (NaN|inf|-inf)"):
+            ctl.step(bad_t, plant.measure())
+        with pytest.raises(ValueError, match=r"^t: must be finite"):
+            ctl.step_with_estimate(bad_t, plant.measure())
+    after = ctl.step(t + ctl.dt, plant.measure())
+    assert after.status != "time_went_backwards" and np.all(np.isfinite(after.command))
     # The 6 s reference does not cover a 5 s horizon from t = 1.1 s on.
     assert {"measurement_rejected", "reference_too_short"} <= statuses, statuses
     assert "reference" in (ctl.last_error or "")
