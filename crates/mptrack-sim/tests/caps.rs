@@ -314,3 +314,111 @@ fn road_geometry_and_trajectory_caps() {
         rows(road::MAX_TRAJECTORY_SAMPLES + 1),
     );
 }
+
+/// `n` with a space between thousands (`20 000`), as docs/reliability.md writes counts.
+fn spaced(n: usize) -> String {
+    let digits = n.to_string();
+    let mut out = String::new();
+    for (i, c) in digits.chars().enumerate() {
+        if i > 0 && (digits.len() - i).is_multiple_of(3) {
+            out.push(' ');
+        }
+        out.push(c);
+    }
+    out
+}
+
+/// docs/reliability.md's caps table and the README's horizon state the code's constants:
+/// each row that names a constant also gives its value (issue 20: the README said
+/// `1..=2000` for a cap of 200).
+#[test]
+fn the_caps_table_states_the_code_constants() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let doc = std::fs::read_to_string(root.join("docs/reliability.md")).unwrap();
+    let caps: Vec<(&str, String)> = vec![
+        (
+            "`optimizer::MAX_HORIZON`",
+            format!("1..={} steps", optimizer::MAX_HORIZON),
+        ),
+        (
+            "`optimizer::MIN_DT`",
+            format!("[{:e}, {}] s", optimizer::MIN_DT, optimizer::MAX_DT),
+        ),
+        ("`lqr::MIN_DT`", format!(">= {:e} s", lqr::MIN_DT)),
+        (
+            "`lqr::MAX_HORIZON`",
+            format!("1..={} steps", spaced(lqr::MAX_HORIZON)),
+        ),
+        ("`estimate::MAX_STD`", format!("<= {}", estimate::MAX_STD)),
+        (
+            "`plant::MAX_NOISE_STD`",
+            format!("<= {}", plant::MAX_NOISE_STD),
+        ),
+        (
+            "`sim::MAX_DURATION`",
+            format!("(0, {}] s", sim::MAX_DURATION),
+        ),
+        (
+            "`sim::MAX_STEPS`",
+            format!("{} feedback steps", spaced(sim::MAX_STEPS)),
+        ),
+        ("`road::MAX_LANES`", format!("1..={}", road::MAX_LANES)),
+        (
+            "`road::MAX_ACTORS`",
+            format!("at most {}", road::MAX_ACTORS),
+        ),
+        ("`plant::MAX_MASS`", format!("<= {:e} kg", plant::MAX_MASS)),
+        (
+            "`plant::MAX_CG_HEIGHT`",
+            format!("<= {} m", plant::MAX_CG_HEIGHT),
+        ),
+        ("`plant::MAX_LAG`", format!("<= {} 1/s", plant::MAX_LAG)),
+        (
+            "`plant::MAX_DRAG_PER_MASS`",
+            format!("<= {} 1/m", plant::MAX_DRAG_PER_MASS),
+        ),
+        (
+            "`optimizer::MAX_LAG_STEP`",
+            format!("<= {}", optimizer::MAX_LAG_STEP),
+        ),
+        (
+            "`reference::MAX_SEGMENT_SPEED`",
+            format!("<= {} m/s", reference::MAX_SEGMENT_SPEED),
+        ),
+        (
+            "`reference::MAX_ROWS`",
+            format!("at most {}", spaced(reference::MAX_ROWS)),
+        ),
+        (
+            "`reference::MAX_EXTENSION_ROWS`",
+            format!("at most {}", spaced(reference::MAX_EXTENSION_ROWS)),
+        ),
+        (
+            "`model::MAX_WHEELBASE`",
+            format!("<= {} m", mptrack::model::MAX_WHEELBASE),
+        ),
+        (
+            "`road::MAX_HEADING`",
+            format!("<= {} rad", road::MAX_HEADING),
+        ),
+    ];
+    for (constant, value) in &caps {
+        let row = doc
+            .lines()
+            .find(|l| l.starts_with('|') && l.contains(constant))
+            .unwrap_or_else(|| panic!("no row of docs/reliability.md names {constant}"));
+        assert!(
+            row.contains(value.as_str()),
+            "{constant}: `{value}` not in {row}"
+        );
+    }
+    let readme = std::fs::read_to_string(root.join("README.md")).unwrap();
+    let horizon = readme
+        .lines()
+        .find(|l| l.starts_with("horizon ="))
+        .expect("the README's example has a horizon");
+    assert!(
+        horizon.contains(&format!("(1..={})", optimizer::MAX_HORIZON)),
+        "{horizon}"
+    );
+}
