@@ -131,7 +131,9 @@ pub fn table(ls: &LoadedScenario, p: &Prepared, out: &Path) -> Result<Vec<Row>> 
     let rows = run_all(ls, p)?;
     let seed = p.settings.simulation.seed;
     println!();
-    print!("{}", console_table(&ls.origin, seed, &rows));
+    let plant = plant_name(p.settings.plant.model);
+    print!("{}", console_table(&ls.origin, plant, seed, &rows));
+    println!("{}", reading_note(plant));
     write_csv(&out.join("compare.csv"), &rows)?;
     let json_rows: Vec<Value> = rows
         .iter()
@@ -154,7 +156,7 @@ pub fn table(ls: &LoadedScenario, p: &Prepared, out: &Path) -> Result<Vec<Row>> 
         &out.join("compare.json"),
         &json!({"scenario": ls.origin, "seed": seed, "units": units, "rows": json_rows}),
     )?;
-    let md = markdown(&ls.origin, seed, &rows);
+    let md = markdown(&ls.origin, plant, seed, &rows);
     std::fs::write(out.join("compare.md"), md)
         .with_context(|| format!("cannot write {}", out.join("compare.md").display()))?;
     Ok(rows)
@@ -220,9 +222,31 @@ fn cells() -> [Cell; 12] {
     ]
 }
 
-fn console_table(origin: &str, seed: u64, rows: &[Row]) -> String {
+/// The plant's name as `plant.model` spells it, with what it is.
+fn plant_name(model: mptrack_sim::plant::PlantModel) -> &'static str {
+    match model {
+        mptrack_sim::plant::PlantModel::Kinematic => {
+            "kinematic plant (plant.model = \"kinematic\", the controller's own model)"
+        }
+        mptrack_sim::plant::PlantModel::SingleTrack => {
+            "single-track plant (plant.model = \"single_track\", tyres)"
+        }
+    }
+}
+
+/// How to read the table: which plant it is, and where the schemes are compared properly.
+fn reading_note(plant: &str) -> String {
+    format!(
+        "All schemes ran on the {plant}. The ranking depends on the plant: \
+         docs/comparison.md has this table for every shipped scenario on both plants \
+         (on the kinematic plant, the default and the controller's own model, the baselines \
+         can track closer than the full scheme)."
+    )
+}
+
+fn console_table(origin: &str, plant: &str, seed: u64, rows: &[Row]) -> String {
     let mut s = String::new();
-    let _ = writeln!(s, "comparison on {origin} (same plant and seed {seed}):");
+    let _ = writeln!(s, "comparison on {origin} ({plant}, seed {seed}):");
     let cs = cells();
     let _ = write!(s, "{:<32}", "scheme");
     for (h, _, _) in &cs {
@@ -244,9 +268,12 @@ fn console_table(origin: &str, seed: u64, rows: &[Row]) -> String {
 }
 
 /// `compare.md`: the same table in Markdown.
-fn markdown(origin: &str, seed: u64, rows: &[Row]) -> String {
+fn markdown(origin: &str, plant: &str, seed: u64, rows: &[Row]) -> String {
     let cs = cells();
-    let mut s = format!("Comparison on {origin} (same plant and seed {seed}).\n\n| scheme |");
+    let mut s = format!(
+        "Comparison on {origin} ({plant}, seed {seed}); docs/comparison.md compares the \
+         schemes on every shipped scenario on both plants.\n\n| scheme |"
+    );
     for (h, u, _) in &cs {
         let _ = if u.is_empty() {
             write!(s, " {h} |")

@@ -388,7 +388,16 @@ fn compare_writes_one_table_over_every_scheme() {
         dir.path(),
     );
     assert!(o.status.success(), "{}", stderr(&o));
+    // The printout says which plant ran and points to the full comparison (issue 20).
+    let printed = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        printed.contains("(kinematic plant (plant.model = \"kinematic\""),
+        "{printed}"
+    );
+    assert!(printed.contains("docs/comparison.md"), "{printed}");
     let out = dir.path().join("c");
+    let md = fs::read_to_string(out.join("compare.md")).unwrap();
+    assert!(md.contains("kinematic plant") && md.contains("docs/comparison.md"));
     let schemes = [
         "feedforward",
         "full",
