@@ -14,6 +14,9 @@
              l: document.getElementById("mpt-anim-actor-label-" + i) };
   });
   var vb = svg.getAttribute("viewBox").split(" ").map(Number);
+  // The s tick labels, and half the width of the widest ("-1230 m" at font size 1.05) [m].
+  var ticks = Array.prototype.slice.call(svg.querySelectorAll("text.mpt-anim-tick"));
+  var TICK_HALF = 2.6;
   var T0 = D.t[0], T1 = D.t[n - 1], t = T0, playing = false, last = null;
   function at(a, t) {
     if (t <= T0) return a[0];
@@ -39,6 +42,12 @@
     });
     vb[0] = cx - D.at * D.win;
     svg.setAttribute("viewBox", vb.map(function (v) { return v.toFixed(2); }).join(" "));
+    // A label the window's edge would cut is hidden, not shown in part.
+    ticks.forEach(function (el) {
+      var x = Number(el.getAttribute("x"));
+      var inside = x - TICK_HALF >= vb[0] && x + TICK_HALF <= vb[0] + vb[2];
+      el.setAttribute("visibility", inside ? "visible" : "hidden");
+    });
     slider.value = t;
     timeOut.textContent = "t = " + t.toFixed(2) + " s";
     readout.textContent = "host rear axle: s = " + at(D.s, t).toFixed(1) + " m, y = " +

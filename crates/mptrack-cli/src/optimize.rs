@@ -201,6 +201,7 @@ fn plot(
         .push(Series::new("optimized (nominal)", t.to_vec(), col(nominal, idx::V)).with_color(2));
     let tu: Vec<f64> = t[..ff.len()].to_vec();
     let mut steer = Panel::new("Steering input", "t [s]", "delta_in [rad]");
+    steer.legend_room = true;
     steer.series.push(
         Series::new(
             "feedforward delta_in",
@@ -222,6 +223,7 @@ fn plot(
         steer.hlines.push((lim, LineStyle::Dashed));
     }
     let mut accel = Panel::new("Acceleration input", "t [s]", "alpha_in [m/s^2]");
+    accel.legend_room = true;
     accel.series.push(
         Series::new(
             "feedforward alpha_in",

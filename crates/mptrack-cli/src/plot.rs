@@ -156,6 +156,10 @@ pub struct Panel {
     pub y_range: Option<(f64, f64)>,
     /// Legend placement (drawn only when something has a label).
     pub legend: LegendPosition,
+    /// Widen the automatic y range on the legend's side (top for the upper corners) by the
+    /// legend's height, so that the legend sits above (or below) every curve instead of on
+    /// them (inputs.png: the legend covered the acceleration traces).
+    pub legend_room: bool,
 }
 
 impl Panel {
@@ -462,6 +466,25 @@ where
             .y_label_area_size(Y_LABEL_AREA_PX);
         b
     };
+    let labels = panel.series.iter().filter(|s| !s.label.is_empty()).count();
+    if panel.legend_room && panel.y_range.is_none() && !panel.equal_aspect && labels > 0 {
+        let probe = builder().build_cartesian_2d(x_range.0..x_range.1, y_range.0..y_range.1)?;
+        let h = f64::from(probe.plotting_area().dim_in_pixel().1.max(1));
+        // The legend: one row of LEGEND_PX type per label with its spacing, and its frame.
+        let legend_px = labels as f64 * f64::from(LEGEND_PX) * 1.6 + 16.0;
+        // The data keeps the rest of the height (at least a third of it).
+        let keep = (1.0 - legend_px / h).max(1.0 / 3.0);
+        let span = y_range.1 - y_range.0;
+        let extra = span / keep - span;
+        y_range = match panel.legend {
+            LegendPosition::UpperRight | LegendPosition::UpperLeft => {
+                (y_range.0, y_range.1 + extra)
+            }
+            LegendPosition::LowerRight | LegendPosition::LowerLeft => {
+                (y_range.0 - extra, y_range.1)
+            }
+        };
+    }
     if panel.equal_aspect {
         // Build once to learn the plotting area's size in pixels (building draws nothing).
         let probe = builder().build_cartesian_2d(x_range.0..x_range.1, y_range.0..y_range.1)?;

@@ -404,6 +404,7 @@ pub fn run_figures(
     let ri = reference_inputs(&cl.reference, t0, dt, n, s.vehicle.wheelbase);
     let tr: Vec<f64> = (0..n).map(|k| t0 + k as f64 * dt).collect();
     let mut steer = Panel::new("Steering input", "t [s]", "delta_in [rad]");
+    steer.legend_room = true;
     steer.series.push(
         Series::new(
             "derived from the reference",
@@ -422,6 +423,7 @@ pub fn run_figures(
             .with_color(2),
     );
     let mut accel = Panel::new("Acceleration input", "t [s]", "alpha_in [m/s^2]");
+    accel.legend_room = true;
     accel.series.push(
         Series::new(
             "derived from the reference",

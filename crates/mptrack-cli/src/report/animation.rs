@@ -208,14 +208,15 @@ pub(super) fn animation(h: &mut String, tv: &TopView) -> anyhow::Result<()> {
             y = fmt_fixed(y + if y == 0.0 { -0.15 } else { 0.15 }, 2)
         )?;
     }
-    // s ticks every 10 m below the right edge.
+    // s ticks every 10 m below the right edge; the player hides a label that the moving
+    // window would cut (a clipped "-30 m" read "0 m").
     h.push_str("<g fill=\"#333\" font-size=\"1.05\" text-anchor=\"middle\">");
     let mut s = s_lo;
     while s <= s_hi + 1e-9 {
         write!(
             h,
             "<line x1=\"{x}\" y1=\"0\" x2=\"{x}\" y2=\"0.45\" stroke=\"#555\" stroke-width=\"0.08\"/>\
-             <text x=\"{x}\" y=\"1.6\">{x} m</text>",
+             <text class=\"mpt-anim-tick\" x=\"{x}\" y=\"1.6\">{x} m</text>",
             x = fmt_fixed(s, 0)
         )?;
         s += 10.0;

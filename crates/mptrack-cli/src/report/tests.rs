@@ -229,6 +229,12 @@ fn report_is_self_contained_and_complete() {
     assert!(script.contains("const MPT_ANIM = {"));
     assert!(script.contains("car\\u003c\\u0026\\u003e"));
     assert!(script.contains("requestAnimationFrame"));
+    // The s tick labels are the player's to hide at the window's edges (issue 20: a cut
+    // "-30 m" read "0 m"): every one carries the class the script selects.
+    let ticks = html.matches("<text class=\"mpt-anim-tick\"").count();
+    assert!(ticks >= 10, "{ticks} tick labels");
+    assert!(script.contains("querySelectorAll(\"text.mpt-anim-tick\")"));
+    assert!(script.contains("\"visibility\""));
 }
 
 #[test]
