@@ -24,12 +24,25 @@ pub struct LoadedScenario {
 /// Reads and parses a scenario TOML file, or a CommonRoad XML file (text starting with `<`).
 /// Errors name the file and the field.
 pub fn load_scenario(path: &Path) -> Result<LoadedScenario> {
+    if path.is_dir() {
+        anyhow::bail!(
+            "cannot read scenario file {}: it is a folder; pass a scenario .toml file (or a \
+             CommonRoad .xml) in it, e.g. `mptrack run {}/SCENARIO.toml`",
+            path.display(),
+            path.display()
+        );
+    }
     let text = fs::read_to_string(path)
         .with_context(|| format!("cannot read scenario file {}", path.display()))?;
     if text.trim_start().starts_with('<') {
         return crate::commonroad::load(path, &text);
     }
-    let scenario = Scenario::from_toml_str(&text).context(InFile::new("scenario", path))?;
+    let scenario = Scenario::from_toml_str(&text)
+        .map_err(|e| match csv_hint(path, &text) {
+            Some(hint) => anyhow::Error::new(e).context(hint),
+            None => anyhow::Error::new(e),
+        })
+        .context(InFile::new("scenario", path))?;
     let base = path
         .parent()
         .map(Path::to_path_buf)
@@ -39,6 +52,28 @@ pub fn load_scenario(path: &Path) -> Result<LoadedScenario> {
         base,
         origin: path.display().to_string(),
         commonroad: None,
+    })
+}
+
+/// A hint when the text that failed to parse as a scenario looks like a reference CSV (a
+/// `.csv` name, or a first line of comma-separated names with `t` among them).
+fn csv_hint(path: &Path, text: &str) -> Option<String> {
+    let by_name = path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("csv"));
+    let header = text
+        .lines()
+        .find(|l| !l.trim().is_empty() && !l.trim_start().starts_with('#'))
+        .unwrap_or_default();
+    let by_header =
+        header.contains(',') && !header.contains('=') && header.split(',').any(|c| c.trim() == "t");
+    (by_name || by_header).then(|| {
+        format!(
+            "{} looks like a CSV reference; pass a scenario .toml file, and the reference \
+             with `--reference {}` (or `[reference] csv = \"...\"` in the scenario)",
+            path.display(),
+            path.display()
+        )
     })
 }
 
@@ -140,7 +175,17 @@ pub fn write_csv(
     let mut w =
         csv::Writer::from_path(path).with_context(|| format!("cannot write {}", path.display()))?;
     w.write_record(header)?;
-    for r in rows {
+    for (i, r) in rows.into_iter().enumerate() {
+        // No NaN or infinity in an output file: a reader would take it for data.
+        if let Some(c) = r.iter().position(|v| !v.is_finite()) {
+            anyhow::bail!(
+                "{}: row {} column `{}` is {} (not finite): not written",
+                path.display(),
+                i + 1,
+                header.get(c).copied().unwrap_or("?"),
+                r[c]
+            );
+        }
         w.write_record(r.iter().map(|v| format_num(*v)))?;
     }
     w.flush()
@@ -169,6 +214,28 @@ pub fn write_states_csv(path: &Path, t: &[f64], x: &[State]) -> Result<()> {
 }
 
 /// Writes pretty JSON.
+/// The dotted path of the first `null` of `v`, if any: in an output whose optional values
+/// are left out when absent (`metrics.json`), a `null` is a NaN or an infinity that
+/// `serde_json` could not write as a number.
+pub fn first_null(v: &serde_json::Value, path: &str) -> Option<String> {
+    match v {
+        serde_json::Value::Null => Some(path.to_string()),
+        serde_json::Value::Object(m) => m.iter().find_map(|(k, v)| {
+            let p = if path.is_empty() {
+                k.clone()
+            } else {
+                format!("{path}.{k}")
+            };
+            first_null(v, &p)
+        }),
+        serde_json::Value::Array(a) => a
+            .iter()
+            .enumerate()
+            .find_map(|(i, v)| first_null(v, &format!("{path}[{i}]"))),
+        _ => None,
+    }
+}
+
 pub fn write_json(path: &Path, value: &serde_json::Value) -> Result<()> {
     let mut f =
         fs::File::create(path).with_context(|| format!("cannot write {}", path.display()))?;

@@ -27,6 +27,11 @@ pub struct OptimizeOptions {
 
 /// Runs the command; returns an error (non-zero exit) on bad input or a failed solve.
 pub fn run(ls: &LoadedScenario, o: &OptimizeOptions) -> Result<()> {
+    use anyhow::Context as _;
+    run_inner(ls, o).with_context(|| format!("optimizing {}", ls.origin))
+}
+
+fn run_inner(ls: &LoadedScenario, o: &OptimizeOptions) -> Result<()> {
     let sc = &ls.scenario;
     let reference = io::load_reference(ls, o.reference.as_deref())?;
     let mut settings = sc.optimizer.clone();
@@ -196,6 +201,7 @@ fn plot(
         .push(Series::new("optimized (nominal)", t.to_vec(), col(nominal, idx::V)).with_color(2));
     let tu: Vec<f64> = t[..ff.len()].to_vec();
     let mut steer = Panel::new("Steering input", "t [s]", "delta_in [rad]");
+    steer.legend_room = true;
     steer.series.push(
         Series::new(
             "feedforward delta_in",
@@ -217,6 +223,7 @@ fn plot(
         steer.hlines.push((lim, LineStyle::Dashed));
     }
     let mut accel = Panel::new("Acceleration input", "t [s]", "alpha_in [m/s^2]");
+    accel.legend_room = true;
     accel.series.push(
         Series::new(
             "feedforward alpha_in",

@@ -11,7 +11,7 @@ use mptrack::reference::Reference;
 use mptrack_sim::planner::Plan;
 use mptrack_sim::safety::SafetyMetrics;
 use mptrack_sim::sim::{ClosedLoop, ClosedLoopSettings, Metrics, SimResult};
-use mptrack_sim::summary::RunSummary;
+use mptrack_sim::summary::{Outcome, RunOutcome, RunSummary};
 
 use crate::io::{self, LoadedScenario};
 use crate::plot::{Figure, LegendPosition, LineStyle, Panel, Series};
@@ -90,10 +90,47 @@ pub fn safety(ls: &LoadedScenario, res: &SimResult) -> Option<SafetyMetrics> {
     ls.scenario.safety(&res.log)
 }
 
+/// The optimizer's setup at the reference's start, before the run: weights that do not
+/// make the QP strictly convex are an error naming them (else every solve of the run fails
+/// for that one cause). Only for the schemes that optimize; a window that cannot be built
+/// here is left to the run, which reports it step by step.
+fn check_optimizer_setup(
+    s: &ClosedLoopSettings,
+    reference: &Reference,
+    t0: f64,
+) -> Result<(), mptrack::Error> {
+    use mptrack::control::Scheme;
+    use mptrack::optimizer::{TrajectoryOptimizer, WorkingFrame};
+    if !matches!(s.controller.scheme, Scheme::Full | Scheme::Feedforward) {
+        return Ok(());
+    }
+    let frame = WorkingFrame::new(s.optimizer.frame, reference)?;
+    let x0 = s
+        .simulation
+        .initial_state
+        .map(mptrack::model::State::from)
+        .unwrap_or_else(|| reference.rest_state(t0));
+    let mut opt = TrajectoryOptimizer::new(s.optimizer.clone(), s.vehicle)?;
+    if opt
+        .build(
+            frame.reference(),
+            t0,
+            &frame.to_local(&x0),
+            &s.previous_inputs,
+        )
+        .is_err()
+    {
+        return Ok(());
+    }
+    opt.check_strict_convexity()
+}
+
 /// Runs one closed loop with a progress bar (if `show`), returning the loop and result.
 pub fn simulate(p: &Prepared, origin: &str, show: bool) -> Result<(ClosedLoop, SimResult)> {
     let mut cl = ClosedLoop::new(&p.settings, &p.reference)
         .with_context(|| format!("setting up the closed loop of {origin}"))?;
+    check_optimizer_setup(&p.settings, &cl.reference, cl.t0)
+        .with_context(|| format!("setting up the trajectory optimization of {origin}"))?;
     if cl.extended && show {
         eprintln!(
             "warning: the reference of {origin} ends at t = {:.2} s, before the run plus one horizon; \
@@ -146,10 +183,11 @@ pub fn run(ls: &LoadedScenario, o: &RunOptions) -> Result<()> {
         );
     }
     let summary = RunSummary::new(&ls.scenario, &res);
-    io::write_json(
-        &o.out.join("metrics.json"),
-        &serde_json::to_value(&summary).context("metrics.json")?,
-    )?;
+    let metrics = serde_json::to_value(&summary).context("metrics.json")?;
+    if let Some(key) = io::first_null(&metrics, "") {
+        anyhow::bail!("metrics.json: `{key}` is not finite (NaN or infinite): not written");
+    }
+    io::write_json(&o.out.join("metrics.json"), &metrics)?;
     if let Some(path) = crate::commonroad::write_solution(ls, &res, &o.commonroad, &o.out)? {
         println!("CommonRoad solution: {}", path.display());
     }
@@ -161,11 +199,61 @@ pub fn run(ls: &LoadedScenario, o: &RunOptions) -> Result<()> {
     if o.compare {
         compare(ls, &p, &o.out)?;
     }
+    let outcome = summary.outcome.clone();
     let report = o.out.join("report.html");
     crate::report::write_report(&report, &report_input(ls, o, &p, &res, summary, figures)?)?;
     println!("wrote {}; report: {}", o.out.display(), report.display());
+    if outcome.outcome != Outcome::Tracked {
+        return Err(BadOutcome {
+            origin: ls.origin.clone(),
+            outcome,
+        }
+        .into());
+    }
     Ok(())
 }
+
+/// Exit status of a run in which every trajectory optimization failed.
+pub const EXIT_OPTIMIZER_NEVER_SUCCEEDED: u8 = 3;
+
+/// Exit status of a run whose plant ended farther than
+/// [`mptrack_sim::summary::MAX_FINAL_DISTANCE`] from its reference.
+pub const EXIT_DIVERGED: u8 = 4;
+
+/// A run that finished and wrote every output, but did not track its reference
+/// (`outcome` in `metrics.json`): an error with its own exit status.
+#[derive(Debug)]
+pub struct BadOutcome {
+    /// The scenario's origin (its file, or the built-in name).
+    pub origin: String,
+    /// What the run came to, and why.
+    pub outcome: RunOutcome,
+}
+
+impl BadOutcome {
+    /// The exit status of `mptrack run` for this outcome.
+    pub fn exit_status(&self) -> u8 {
+        match self.outcome.outcome {
+            Outcome::OptimizerNeverSucceeded => EXIT_OPTIMIZER_NEVER_SUCCEEDED,
+            Outcome::Diverged => EXIT_DIVERGED,
+            Outcome::Tracked => 0,
+        }
+    }
+}
+
+impl std::fmt::Display for BadOutcome {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "the run of {} did not track its reference (outcome `{}` in metrics.json): {}",
+            self.origin,
+            self.outcome.outcome.as_str(),
+            self.outcome.verdict
+        )
+    }
+}
+
+impl std::error::Error for BadOutcome {}
 
 fn print_summary(origin: &str, p: &Prepared, m: &Metrics) {
     println!(
@@ -316,6 +404,7 @@ pub fn run_figures(
     let ri = reference_inputs(&cl.reference, t0, dt, n, s.vehicle.wheelbase);
     let tr: Vec<f64> = (0..n).map(|k| t0 + k as f64 * dt).collect();
     let mut steer = Panel::new("Steering input", "t [s]", "delta_in [rad]");
+    steer.legend_room = true;
     steer.series.push(
         Series::new(
             "derived from the reference",
@@ -334,6 +423,7 @@ pub fn run_figures(
             .with_color(2),
     );
     let mut accel = Panel::new("Acceleration input", "t [s]", "alpha_in [m/s^2]");
+    accel.legend_room = true;
     accel.series.push(
         Series::new(
             "derived from the reference",
@@ -477,8 +567,9 @@ mod tests {
 
     /// The top-level keys of `metrics.json`, a public interface (README, output files):
     /// what [`RunSummary`] serialises to.
-    const KEYS: [&str; 14] = [
+    const KEYS: [&str; 17] = [
         "faults",
+        "final_distance",
         "input_limit_violations",
         "lqr",
         "margins",
@@ -487,11 +578,13 @@ mod tests {
         "max_abs_lateral_accel",
         "max_abs_steer_rate",
         "max_to_nominal",
+        "outcome",
         "qp",
         "realtime_factor",
         "resets",
         "rms",
         "rms_to_nominal",
+        "verdict",
     ];
 
     fn keys(v: &serde_json::Value) -> Vec<String> {
@@ -503,6 +596,7 @@ mod tests {
         let mut s = RunSummary {
             metrics: Metrics::default(),
             safety: None,
+            outcome: mptrack_sim::summary::RunOutcome::of(&Metrics::default(), None),
         };
         let v = serde_json::to_value(&s).expect("serialise");
         assert_eq!(keys(&v), KEYS);
@@ -541,7 +635,6 @@ mod tests {
             v["safety"],
             serde_json::json!({
                 "min_distance": {"van": 1.5},
-                "min_time_headway": null,
                 "min_time_headway_settled": 2.0,
                 "overlap": false
             })
