@@ -37,6 +37,39 @@ pub const SCENARIO_SECTIONS: [&str; 16] = [
     "faults",
 ];
 
+/// Why a configuration was refused: the dotted field (`feedback.dt`, "" when the text as a
+/// whole is at fault), its 1-based line in the text (0 when it is not written there) and a
+/// message that starts with the field. For Rust callers of the same parser as the C API
+/// (the ROS 2 node reads its `--config` file with it).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ConfigError {
+    /// The offending field, dotted.
+    pub field: String,
+    /// Its 1-based line; 0 when unknown.
+    pub line: u32,
+    /// What is wrong, in words.
+    pub message: String,
+}
+
+impl std::fmt::Display for ConfigError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.message)
+    }
+}
+
+impl std::error::Error for ConfigError {}
+
+/// The controller's settings from TOML `bytes`, as `mptrack_controller_new` reads them
+/// (unknown sections and keys refused, every setting validated), with the field and line of
+/// an error.
+pub fn controller_config(bytes: &[u8]) -> Result<ControllerConfig, ConfigError> {
+    from_toml_bytes(bytes).map_err(|f| ConfigError {
+        field: f.field.into_owned(),
+        line: f.line,
+        message: f.message.into_owned(),
+    })
+}
+
 /// Parses and validates the controller's settings from TOML `bytes` (UTF-8).
 pub(crate) fn from_toml_bytes(bytes: &[u8]) -> Result<ControllerConfig, Failure> {
     let text = std::str::from_utf8(bytes).map_err(|e| {

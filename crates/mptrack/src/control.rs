@@ -838,6 +838,35 @@ impl FeedbackFeedforward {
         self.path.as_ref()
     }
 
+    /// The nominal trajectory in force, in world coordinates: `(t_k, x_nom(t_k))` for every
+    /// `stride`-th state of the feedback grid (`H + 1` states from the nominal's start), as
+    /// many as fit in `out`; returns how many were written, 0 before the first nominal.
+    /// `stride = optimizer.dt / feedback.dt` gives the optimizer's grid. A consumer such as
+    /// a ROS node's predicted trajectory reads it after each step that planned.
+    ///
+    /// # Memory
+    /// Allocates nothing.
+    pub fn nominal_into(&self, stride: usize, out: &mut [(f64, State)]) -> usize {
+        if !self.has_nominal {
+            return 0;
+        }
+        let stride = stride.max(1);
+        let mut n = 0;
+        for (slot, (k, x)) in out
+            .iter_mut()
+            .zip(self.x_nom.iter().enumerate().step_by(stride))
+        {
+            *slot = (self.t_nom + k as f64 * self.dt_fb, self.to_world(x));
+            n += 1;
+        }
+        n
+    }
+
+    /// The number of states of the nominal on the feedback grid, `H + 1`.
+    pub fn nominal_len(&self) -> usize {
+        self.x_nom.len()
+    }
+
     /// Optimizer solves that did not return `Solved`.
     pub fn failures(&self) -> usize {
         self.failures
