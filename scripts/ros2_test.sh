@@ -14,7 +14,10 @@
 #   3. the mptrack wheel (the in-process Controller the node is compared with) into the venv
 #   4. cargo build -p mptrack-ros2
 #   5. tests/ros2/test_node.py inside `unshare -n` (a network namespace with only `lo`),
-#      domain id 42: rclpy plays Autoware around the node
+#      domain id 42: rclpy plays Autoware around the node. Fast DDS publishes synchronously
+#      there (RMW_FASTRTPS_PUBLICATION_MODE), so that a step's steering and acceleration,
+#      published first, reach the node before its odometry: the commands are then compared
+#      bit for bit with the in-process controller fed the same inputs.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 ROOT=$PWD
@@ -33,12 +36,14 @@ if [ ! -x "$ENV/bin/python" ] || ! cmp -s "$REQ" "$ENV/.requirements"; then
     # `python -c` below runs after it.
     INC=$("$ENV/bin/python" -c 'import sysconfig; print(sysconfig.get_paths()["include"])')
     SITE=$("$ENV/bin/python" -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')
-    grep -rlZ /opt/python/cp311-cp311 "$ENV/share" | xargs -0 -r sed -i \
+    grep -rlZ --include='*.cmake' /opt/python/cp311-cp311 "$ENV/share" | xargs -0 -r sed -i \
         -e "s|/opt/python/cp311-cp311/include/python3.11|$INC|g" \
         -e "s|/opt/python/cp311-cp311/lib/python3.11/site-packages|$SITE|g"
-    if grep -rq /opt/python/cp311-cp311 "$ENV/share"; then
+    # (The ament index's parent_prefix_path entries name the builder's prefix too; they are
+    # only searched, never required.)
+    if grep -rq --include='*.cmake' /opt/python/cp311-cp311 "$ENV/share"; then
         echo "the wheels' CMake files name a path of the wheel builder not rewritten:" >&2
-        grep -rho '/opt/python/cp311-cp311[^";) ]*' "$ENV/share" | sort -u >&2
+        grep -rho --include='*.cmake' '/opt/python/cp311-cp311[^";) ]*' "$ENV/share" | sort -u >&2
         exit 1
     fi
     cp "$REQ" "$ENV/.requirements"
@@ -100,6 +105,7 @@ unshare -n env \
     LD_LIBRARY_PATH="$MSGS/install/lib${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}" \
     AMENT_PREFIX_PATH="$MSGS/install:$ENV" \
     RMW_IMPLEMENTATION=rmw_fastrtps_cpp \
+    RMW_FASTRTPS_PUBLICATION_MODE=SYNCHRONOUS \
     ROS_DOMAIN_ID=42 \
     ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST \
     MPTRACK_ROS2_NODE="$NODE" \

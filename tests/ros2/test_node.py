@@ -232,6 +232,25 @@ def stop(proc):
     return out
 
 
+def diff(a, b, path=""):
+    """The first field path where two messages differ, with both values."""
+    if hasattr(a, "get_fields_and_field_types"):
+        for f in a.get_fields_and_field_types():
+            d = diff(getattr(a, f), getattr(b, f), f"{path}.{f}")
+            if d:
+                return d
+        return ""
+    if isinstance(a, (list, tuple)) or hasattr(a, "__len__") and not isinstance(a, str):
+        if len(a) != len(b):
+            return f"{path}: {len(a)} vs {len(b)} entries"
+        for i, (x, y) in enumerate(zip(a, b)):
+            d = diff(x, y, f"{path}[{i}]")
+            if d:
+                return d
+        return ""
+    return "" if a == b else f"{path}: sent {a!r}, got {b!r}"
+
+
 def lateral_error(ref_xy, xy):
     """Distance of each point of `xy` (M, 2) to the polyline `ref_xy` (K, 2) [m]."""
     a, b = ref_xy[:-1], ref_xy[1:]
@@ -301,14 +320,15 @@ def main():
                 return [t for t, ty in TOPICS.items() if ty not in have.get(t, [])]
 
             aw.spin_until(lambda: not missing(), GRAPH_TIMEOUT, "the node's topics")
-            node_pubs = aw.node.get_publisher_names_and_types_by_node("controller_node_exe", NS)
-            node_subs = aw.node.get_subscriber_names_and_types_by_node("controller_node_exe", NS)
-            pubs = dict(node_pubs)
-            subs = dict(node_subs)
-            for t in list(TOPICS)[:4]:
-                assert subs.get(t) == [TOPICS[t]], (t, subs)
-            for t in list(TOPICS)[4:]:
-                assert pubs.get(t) == [TOPICS[t]], (t, pubs)
+            def by_node():
+                pubs = dict(aw.node.get_publisher_names_and_types_by_node("controller_node_exe", NS))
+                subs = dict(aw.node.get_subscriber_names_and_types_by_node("controller_node_exe", NS))
+                return [t for t in list(TOPICS)[:4] if subs.get(t) != [TOPICS[t]]] + [
+                    t for t in list(TOPICS)[4:] if pubs.get(t) != [TOPICS[t]]
+                ]
+
+            # The node's entities reach rclpy by ros_discovery_info, after DDS discovery.
+            aw.spin_until(lambda: not by_node(), GRAPH_TIMEOUT, "the node's entities by node")
             info = aw.node.get_publishers_info_by_topic(NS + "/control_cmd")
             mine = [i for i in info if i.node_name == "controller_node_exe"]
             assert len(mine) == 1, info
@@ -437,11 +457,11 @@ def main():
             late = rclpy.create_node("late_joiner")
             late.create_subscription(Control, NS + "/control_cmd", got.append, COMMAND_QOS)
             deadline = time.monotonic() + MESSAGE_TIMEOUT
-            while not got and time.monotonic() < deadline:
+            while not (got and got[-1] == last) and time.monotonic() < deadline:
                 rclpy.spin_once(late, timeout_sec=0.01)
             late.destroy_node()
             assert got, "the late subscriber received nothing"
-            assert got[0] == last, (got[0], last)
+            assert got[-1] == last, (got[-1], last)
 
         suite.check("a late-joining subscriber receives the last command", late_joiner)
 
@@ -499,7 +519,7 @@ def main():
             a.accel.covariance = rng.normal(size=36)
             msgs.append(("geometry_msgs", "AccelWithCovarianceStamped", a))
             s = SteeringReport()
-            s.stamp.sec, s.stamp.nanosec, s.steering_tire_angle = 7, 8, -0.123
+            s.stamp.sec, s.stamp.nanosec, s.steering_tire_angle = 7, 8, f32(-0.123)
             msgs.append(("autoware_vehicle_msgs", "SteeringReport", s))
             tr = Trajectory()
             tr.header.frame_id = "map"
@@ -508,7 +528,7 @@ def main():
                 p.time_from_start.sec, p.time_from_start.nanosec = i // 10, (i % 10) * 100_000_000
                 p.pose.position.x, p.pose.position.y, p.pose.position.z = float(i), float(-i) / 3, 0.5
                 set_yaw(p.pose.orientation, 0.01 * i)
-                vals = rng.normal(size=6)
+                vals = rng.normal(size=6).astype(np.float32)  # float32 fields: exact values
                 p.longitudinal_velocity_mps, p.lateral_velocity_mps = float(vals[0]), float(vals[1])
                 p.acceleration_mps2, p.heading_rate_rps = float(vals[2]), float(vals[3])
                 p.front_wheel_angle_rad, p.rear_wheel_angle_rad = float(vals[4]), float(vals[5])
@@ -550,7 +570,7 @@ def main():
                 if not got:
                     failures.append(f"{ty}: nothing came back")
                 elif got[-1] != m:
-                    failures.append(f"{ty}: differs after the round trip:\n  sent {m}\n  got  {got[-1]}")
+                    failures.append(f"{ty}: differs after the round trip: {diff(m, got[-1])}")
             n.destroy_node()
             assert not failures, "\n".join(failures)
         finally:

@@ -236,7 +236,7 @@ pub fn run(settings: &NodeSettings, mut follower: Follower) -> Result<(), String
 
     let poll = Poll::new().map_err(|e| format!("poll: {e}"))?;
     let reg = |s: &dyn ros2_client::dds::rustdds::mio::Evented, t: usize| {
-        poll.register(s, Token(t), Ready::readable(), PollOpt::edge())
+        poll.register(s, Token(t), Ready::readable(), PollOpt::level())
             .map_err(|e| format!("poll: {e}"))
     };
     reg(&io.trajectory, 0)?;
@@ -366,7 +366,7 @@ pub fn echo(settings: &NodeSettings) -> Result<(), String> {
             let publ: Publisher<$t> = node
                 .create_publisher(&tout, Some(output_qos()))
                 .map_err(|e| format!("{e:?}"))?;
-            poll.register(&sub, Token($token), Ready::readable(), PollOpt::edge())
+            poll.register(&sub, Token($token), Ready::readable(), PollOpt::level())
                 .map_err(|e| format!("poll: {e}"))?;
             pairs.push(Box::new(move || {
                 while let Ok(Some((m, _))) = sub.take() {
