@@ -16,6 +16,10 @@
 #   7. a venv in target/crenv (python3.11) with CommonRoad's tools pinned in
 #      scripts/commonroad-requirements.txt: the shipped CommonRoad scenario is regenerated and
 #      compared, and pytest on tests/commonroad checks mptrack's solutions with them
+#   8. the ROS 2 node against real ROS 2 (scripts/ros2_test.sh): a venv in target/ros2env
+#      (python3.11) with the ROS 2 Kilted wheels pinned in tests/ros2/requirements.txt,
+#      Autoware's message packages built from tests/ros2/msgs (cached in target/ros2msgs),
+#      and rclpy playing Autoware around mptrack-ros2 in a network namespace (unshare -n)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 ROOT=$PWD
@@ -119,3 +123,6 @@ case $rc in
     5) echo "pytest collected no CommonRoad tests" >&2; exit 1 ;;
     *) echo "CommonRoad pytest failed (exit $rc)" >&2; exit "$rc" ;;
 esac
+
+echo "== ROS 2 node (scripts/ros2_test.sh)"
+bash scripts/ros2_test.sh

@@ -93,6 +93,9 @@ impl Topics {
 }
 
 /// mptrack-ros2: the mptrack controller as Autoware's trajectory follower (docs/ros2.md).
+// The field docs are also the `--help` text, where `[s]` and `[vehicle]` are read as written;
+// rustdoc would take them for links.
+#[allow(rustdoc::broken_intra_doc_links)]
 #[derive(Debug, Parser)]
 #[command(name = "mptrack-ros2", version, about)]
 pub struct Args {
@@ -266,12 +269,17 @@ mod tests {
     fn remap_by_key_or_name() {
         let mut t = Topics::default();
         t.remap("odometry:=/sim/odom").unwrap();
-        t.remap("/control/trajectory_follower/control_cmd:=/x/cmd").unwrap();
+        t.remap("/control/trajectory_follower/control_cmd:=/x/cmd")
+            .unwrap();
         assert_eq!(t.odometry, "/sim/odom");
         assert_eq!(t.control_cmd, "/x/cmd");
         assert!(t.remap("odometry=/a").unwrap_err().contains("FROM:=TO"));
         assert!(t.remap("nope:=/a").unwrap_err().contains("\"nope\""));
-        assert!(t.remap("steering:=relative").unwrap_err().contains("absolute"));
+        assert!(
+            t.remap("steering:=relative")
+                .unwrap_err()
+                .contains("absolute")
+        );
     }
 
     #[test]
@@ -315,12 +323,18 @@ mod tests {
         let p = dir.join("bad.toml");
         std::fs::write(&p, "[feedback]\ndt = -1.0\n").unwrap();
         let e = load_config(Some(&p)).unwrap_err();
-        assert!(e.contains("bad.toml:2:") && e.contains("feedback.dt"), "{e}");
+        assert!(
+            e.contains("bad.toml:2:") && e.contains("feedback.dt"),
+            "{e}"
+        );
         std::fs::write(&p, "[controller]\nscheme = \"stanley\"\n").unwrap();
         let e = load_config(Some(&p)).unwrap_err();
         assert!(e.contains("controller.scheme"), "{e}");
         let e = load_config(Some(&dir.join("missing.toml"))).unwrap_err();
-        assert!(e.contains("missing.toml") && e.contains("cannot read"), "{e}");
+        assert!(
+            e.contains("missing.toml") && e.contains("cannot read"),
+            "{e}"
+        );
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

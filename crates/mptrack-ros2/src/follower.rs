@@ -3,7 +3,7 @@
 //! and the input checks are tested without a network.
 //!
 //! # The mapping (docs/ros2.md has the table)
-//! * Time: the controller's `t` [s] is ROS time less `epoch`, the whole seconds of the first
+//! * Time: the controller's `t` \[s\] is ROS time less `epoch`, the whole seconds of the first
 //!   trajectory's `header.stamp`: `t = (sec - epoch) + 1e-9 nanosec` (f64 keeps 1 ns over
 //!   decades that way, not over the Unix epoch).
 //! * Trajectory → reference rows: `t = t(header.stamp) + time_from_start`, `s, y` =
@@ -92,11 +92,14 @@ impl Default for Timeouts {
 }
 
 /// What one odometry message led to.
+// The command variant is large (the step's report); boxing it would allocate in the control
+// step, which allocates nothing.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Outcome {
     /// An input has never arrived: nothing is published but the diagnostic.
     Waiting(Input),
-    /// An input is older than its timeout (`age` [s]): nothing is published but the
+    /// An input is older than its timeout (`age` \[s\]): nothing is published but the
     /// diagnostic.
     Stale {
         /// Which input.
@@ -180,7 +183,10 @@ impl Follower {
 
     /// Whether `scheme` runs here (the baselines run in the simulator only).
     pub fn scheme_supported(scheme: Scheme) -> bool {
-        matches!(scheme, Scheme::Full | Scheme::Feedforward | Scheme::Feedback)
+        matches!(
+            scheme,
+            Scheme::Full | Scheme::Feedforward | Scheme::Feedback
+        )
     }
 
     /// The feedback interval `feedback.dt` \[s\].
@@ -211,7 +217,8 @@ impl Follower {
             )));
         }
         let epoch = self.epoch.unwrap_or(msg.header.stamp.sec);
-        let t0 = f64::from(msg.header.stamp.sec - epoch) + f64::from(msg.header.stamp.nanosec) * 1e-9;
+        let t0 =
+            f64::from(msg.header.stamp.sec - epoch) + f64::from(msg.header.stamp.nanosec) * 1e-9;
         let t = msg
             .points
             .iter()
@@ -258,7 +265,9 @@ impl Follower {
                 Input::Trajectory => (self.trajectory_at, self.timeouts.trajectory),
                 Input::Odometry => (self.odometry_at, self.timeouts.measurement),
                 Input::Steering => (self.steering.map(|s| s.1), self.timeouts.measurement),
-                Input::Acceleration => (self.accel.as_ref().map(|a| a.1), self.timeouts.measurement),
+                Input::Acceleration => {
+                    (self.accel.as_ref().map(|a| a.1), self.timeouts.measurement)
+                }
             };
             let Some(at) = at else {
                 return Some(Outcome::Waiting(input));
@@ -440,5 +449,170 @@ pub fn command(o: &ControlOutput, stamp: Time, steer_lag: f64, accel_lag: f64) -
             is_defined_acceleration: true,
             is_defined_jerk: true,
         },
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::msgs::{Header, Point};
+
+    fn trajectory(stamp_sec: i32, y: f64) -> Trajectory {
+        let points = (0..=100)
+            .map(|k| TrajectoryPoint {
+                time_from_start: Duration {
+                    sec: k / 10,
+                    nanosec: (k % 10) as u32 * 100_000_000,
+                },
+                pose: Pose {
+                    position: Point {
+                        x: k as f64,
+                        y,
+                        z: 0.0,
+                    },
+                    orientation: quaternion(0.0),
+                },
+                longitudinal_velocity_mps: 10.0,
+                front_wheel_angle_rad: 0.0,
+                ..TrajectoryPoint::default()
+            })
+            .collect();
+        Trajectory {
+            header: Header {
+                stamp: Time {
+                    sec: stamp_sec,
+                    nanosec: 0,
+                },
+                frame_id: "map".into(),
+            },
+            points,
+        }
+    }
+
+    fn odometry(sec: i32, nanosec: u32, x: f64) -> Odometry {
+        let mut o = Odometry::default();
+        o.header.stamp = Time { sec, nanosec };
+        o.pose.pose.position.x = x;
+        o.twist.twist.linear.x = 10.0;
+        o
+    }
+
+    #[test]
+    fn quaternion_and_yaw_agree_and_the_yaw_stays_continuous() {
+        for a in [-3.1, -1.0, 0.0, 0.3, 3.1] {
+            assert!((yaw(&quaternion(a)) - a).abs() < 1e-12, "{a}");
+        }
+        // Across +-pi the measured yaw keeps going; within pi it is the raw value exactly.
+        assert_eq!(continuous(-3.1, 3.1), -3.1 + std::f64::consts::TAU);
+        assert_eq!(continuous(0.123, 0.1), 0.123);
+        assert_eq!(
+            continuous(3.1, -3.1 + 4.0 * std::f64::consts::PI),
+            3.1 + std::f64::consts::TAU
+        );
+    }
+
+    #[test]
+    fn nothing_until_every_input_then_commands() {
+        let now = Instant::now();
+        let mut f = Follower::new(ControllerConfig::default(), Timeouts::default(), "map");
+        assert_eq!(
+            f.on_odometry(&odometry(1000, 0, 0.0), now),
+            Outcome::Waiting(Input::Trajectory)
+        );
+        f.on_trajectory(&trajectory(1000, 0.0), now).unwrap();
+        f.on_steering(SteeringReport::default(), now);
+        assert_eq!(
+            f.on_odometry(&odometry(1000, 0, 0.0), now),
+            Outcome::Waiting(Input::Acceleration)
+        );
+        f.on_acceleration(AccelWithCovarianceStamped::default(), now);
+        let Outcome::Command {
+            command, planned, ..
+        } = f.on_odometry(&odometry(1000, 20_000_000, 0.2), now)
+        else {
+            panic!("no command");
+        };
+        assert!(planned, "the first step plans");
+        assert_eq!(
+            command.stamp,
+            Time {
+                sec: 1000,
+                nanosec: 20_000_000
+            }
+        );
+        assert!(command.lateral.is_defined_steering_tire_rotation_rate);
+        assert!(command.longitudinal.is_defined_acceleration);
+        // On the reference with zero error: straight ahead, the reference's speed.
+        assert!(
+            command.lateral.steering_tire_angle.abs() < 1e-6,
+            "{command:?}"
+        );
+        assert!(
+            (command.longitudinal.velocity - 10.0).abs() < 1e-3,
+            "{command:?}"
+        );
+        let p = f.predicted();
+        assert!(p.points.len() > 10 && p.header.frame_id == "map");
+        // Faster than the feedback rate: skipped.
+        assert_eq!(
+            f.on_odometry(&odometry(1000, 25_000_000, 0.25), now),
+            Outcome::Skipped
+        );
+    }
+
+    #[test]
+    fn a_stale_input_is_named_and_stops_the_commands() {
+        let t0 = Instant::now();
+        let mut f = Follower::new(ControllerConfig::default(), Timeouts::default(), "map");
+        f.on_trajectory(&trajectory(1000, 0.0), t0).unwrap();
+        f.on_steering(SteeringReport::default(), t0);
+        f.on_acceleration(AccelWithCovarianceStamped::default(), t0);
+        let later = t0 + std::time::Duration::from_millis(600);
+        f.on_acceleration(AccelWithCovarianceStamped::default(), later);
+        match f.on_odometry(&odometry(1000, 0, 0.0), later) {
+            Outcome::Stale { input, age } => {
+                assert_eq!(input, Input::Steering);
+                assert!((age - 0.6).abs() < 1e-9, "{age}");
+            }
+            o => panic!("{o:?}"),
+        }
+    }
+
+    #[test]
+    fn a_bad_trajectory_is_refused_and_changes_nothing() {
+        let now = Instant::now();
+        let mut f = Follower::new(ControllerConfig::default(), Timeouts::default(), "map");
+        let mut one = trajectory(1000, 0.0);
+        one.points.truncate(1);
+        assert!(
+            f.on_trajectory(&one, now)
+                .unwrap_err()
+                .0
+                .contains("at least 2")
+        );
+        let mut back = trajectory(1000, 0.0);
+        back.points[5].time_from_start = Duration { sec: 0, nanosec: 0 };
+        assert!(f.on_trajectory(&back, now).is_err());
+        assert_eq!(
+            f.on_odometry(&odometry(1000, 0, 0.0), now),
+            Outcome::Waiting(Input::Trajectory)
+        );
+    }
+
+    #[test]
+    fn times_are_from_the_first_trajectory_s_whole_second() {
+        let now = Instant::now();
+        let mut f = Follower::new(ControllerConfig::default(), Timeouts::default(), "map");
+        assert_eq!(f.time_of(Time { sec: 5, nanosec: 0 }), None);
+        let mut tr = trajectory(1_700_000_000, 0.0);
+        tr.header.stamp.nanosec = 250_000_000;
+        f.on_trajectory(&tr, now).unwrap();
+        assert_eq!(
+            f.time_of(Time {
+                sec: 1_700_000_002,
+                nanosec: 500_000_000
+            }),
+            Some(2.5)
+        );
     }
 }

@@ -89,8 +89,12 @@ fn build(node: &mut Node, topics: &Topics) -> Result<Io, String> {
         move |err: ros2_client::CreateError| format!("{what}: {err:?}")
     };
     let sub_topic = |name: &str, pkg: &str, ty: &str| {
-        node.create_topic(&topic_name(name)?, MessageTypeName::new(pkg, ty), &input_qos())
-            .map_err(e(name))
+        node.create_topic(
+            &topic_name(name)?,
+            MessageTypeName::new(pkg, ty),
+            &input_qos(),
+        )
+        .map_err(e(name))
     };
     let t_traj = sub_topic(&topics.trajectory, "autoware_planning_msgs", "Trajectory")?;
     let t_odom = sub_topic(&topics.odometry, "nav_msgs", "Odometry")?;
@@ -158,7 +162,10 @@ fn report(outcome: &Outcome, follower: &Follower) -> Option<Report> {
         Outcome::Waiting(input) => Report {
             level: DiagnosticStatus::WARN,
             status: "waiting_for_input",
-            message: format!("waiting_for_input: no {} yet; nothing is published", input.as_str()),
+            message: format!(
+                "waiting_for_input: no {} yet; nothing is published",
+                input.as_str()
+            ),
         },
         Outcome::Stale { input, age } => Report {
             level: DiagnosticStatus::STALE,
@@ -220,8 +227,8 @@ pub fn run(settings: &NodeSettings, mut follower: Follower) -> Result<(), String
     let participant = builder
         .build()
         .map_err(|e| format!("DDS participant (domain {}): {e:?}", settings.domain_id))?;
-    let context = Context::from_domain_participant(participant)
-        .map_err(|e| format!("ROS context: {e:?}"))?;
+    let context =
+        Context::from_domain_participant(participant).map_err(|e| format!("ROS context: {e:?}"))?;
     let node_name = NodeName::new(&settings.namespace, &settings.name).map_err(|e| {
         format!(
             "--node-name {:?} / --namespace {:?}: not a ROS node name ({e:?})",
@@ -253,7 +260,11 @@ pub fn run(settings: &NodeSettings, mut follower: Follower) -> Result<(), String
     eprintln!(
         "mptrack-ros2: {node_fqn} on domain {}{}; waiting for {}, {}, {}, {}",
         settings.domain_id,
-        if settings.localhost_only { " (localhost only)" } else { "" },
+        if settings.localhost_only {
+            " (localhost only)"
+        } else {
+            ""
+        },
         settings.topics.trajectory,
         settings.topics.odometry,
         settings.topics.steering,
@@ -317,8 +328,7 @@ pub fn run(settings: &NodeSettings, mut follower: Follower) -> Result<(), String
         {
             let key = (r.level, r.status);
             // On every change of status, and once a second otherwise.
-            if last_report != Some(key) || now.duration_since(last_report_at).as_secs_f64() >= 1.0
-            {
+            if last_report != Some(key) || now.duration_since(last_report_at).as_secs_f64() >= 1.0 {
                 publish_report(&io, &r, &node_fqn);
                 last_report = Some(key);
                 last_report_at = now;
@@ -327,7 +337,6 @@ pub fn run(settings: &NodeSettings, mut follower: Follower) -> Result<(), String
     }
 }
 
-
 /// The echo mode (`--echo`, for the tests): every message type of the node is read on
 /// `/mptrack_echo/in/<Type>` and written back unchanged on `/mptrack_echo/out/<Type>`, so
 /// that rclpy can check each hand-written struct against ROS's own type field by field.
@@ -335,8 +344,8 @@ pub fn echo(settings: &NodeSettings) -> Result<(), String> {
     let participant = DomainParticipantBuilder::new(settings.domain_id)
         .build()
         .map_err(|e| format!("DDS participant (domain {}): {e:?}", settings.domain_id))?;
-    let context = Context::from_domain_participant(participant)
-        .map_err(|e| format!("ROS context: {e:?}"))?;
+    let context =
+        Context::from_domain_participant(participant).map_err(|e| format!("ROS context: {e:?}"))?;
     let name = NodeName::new("/", "mptrack_echo").map_err(|e| format!("{e:?}"))?;
     let mut node = context
         .new_node(name, NodeOptions::new().enable_rosout(false))
