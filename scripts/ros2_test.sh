@@ -94,9 +94,11 @@ if [ -z "$WHEEL" ]; then
 fi
 "$ENV/bin/python" -m pip install --quiet --disable-pip-version-check --force-reinstall --no-deps "$WHEEL"
 
-echo "== cargo build -p mptrack-ros2"
-cargo build --quiet -p mptrack-ros2
-NODE=$TARGET/debug/mptrack-ros2
+# `bash scripts/ros2_test.sh --bench`: the figures of docs/ros2.md (the release build).
+if [ "${1:-}" = "--bench" ]; then PROFILE=release; else PROFILE=debug; fi
+echo "== cargo build -p mptrack-ros2 ($PROFILE)"
+if [ "$PROFILE" = release ]; then cargo build --quiet --release -p mptrack-ros2; else cargo build --quiet -p mptrack-ros2; fi
+NODE=$TARGET/$PROFILE/mptrack-ros2
 
 echo "== tests/ros2/test_node.py (unshare -n: loopback only; ROS_DOMAIN_ID=42)"
 SITE_MSGS=$MSGS/install/lib/python3.11/site-packages

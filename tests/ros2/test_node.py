@@ -378,15 +378,28 @@ def main():
             for k in range(n_steps):
                 t = t_start + k * dt
                 y = plant.measure()
-                decoded, (sec, ns), sent = aw.send_measurement(t, y)
                 n_before = len(aw.commands)
-                aw.spin_until(
-                    lambda: len(aw.commands) > n_before
-                    and aw.commands[-1].stamp.sec == sec
-                    and aw.commands[-1].stamp.nanosec == ns,
-                    MESSAGE_TIMEOUT,
-                    f"the command of step {k}",
-                )
+
+                def arrived():
+                    return (
+                        len(aw.commands) > n_before
+                        and aw.commands[-1].stamp.sec == sec
+                        and aw.commands[-1].stamp.nanosec == ns
+                    )
+
+                decoded, (sec, ns), sent = aw.send_measurement(t, y)
+                if k == 0:
+                    # RustDDS matches a new remote writer seconds after rclpy sees the match
+                    # (about 3 s here); samples before that are lost (volatile). The first
+                    # step's inputs are sent again, unchanged, until its command comes (the
+                    # node steps once per odometry time).
+                    deadline = time.monotonic() + GRAPH_TIMEOUT
+                    while not arrived():
+                        assert time.monotonic() < deadline, "no first command"
+                        aw.spin_for(0.05)
+                        if not arrived():
+                            decoded, (sec, ns), sent = aw.send_measurement(t, y)
+                aw.spin_until(arrived, MESSAGE_TIMEOUT, f"the command of step {k}")
                 latencies.append(aw.command_times[-1] - sent)
                 c = aw.commands[-1]
                 out = ctl.step(node_time(sec, ns), decoded)
@@ -603,5 +616,84 @@ def main():
     return 1 if suite.failed else 0
 
 
+def cpu_seconds(pid):
+    """User + system CPU time of a process so far [s] (/proc/PID/stat)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def bench(seconds=30.0):
+    """The figures of docs/ros2.md: the node in real time at the feedback rate (50 Hz) on
+    the built-in lane change, the plant here. Per-message latency = the odometry's publish to
+    the command's arrival in rclpy (both clocks here: an upper bound on the node's share);
+    CPU = the node's user + system time over the run."""
+    rclpy.init(domain_id=DOMAIN)
+    aw = Autoware("bench")
+    setup = mptrack.load_scenario(str(SCENARIO), seed=1)
+    dt = setup["dt"]
+    ref_full = np.asarray(setup["reference"])
+    step = max(1, int(round(0.1 / np.median(np.diff(ref_full[:, 0])))))
+    # The reference repeated at constant speed past the run is load_scenario's extension.
+    node = start_node()
+    try:
+        aw.wait_matched()
+        aw.send_trajectory(ref_full[::step])
+        aw.spin_for(0.3)
+        # Warm-up: until DDS discovery has matched every input on the node's side, it is
+        # waiting (a diagnostic says for what); the measured run starts at the first command.
+        x0 = np.asarray(setup["initial_state"], dtype=float)
+        warm = time.monotonic()
+        k = 0
+        while not aw.commands:
+            assert time.monotonic() - warm < GRAPH_TIMEOUT, "no command during the warm-up"
+            aw.send_measurement(setup["t0"] + k * dt, x0)
+            aw.spin_for(dt)
+            k += 1
+        print(f"bench: first command {time.monotonic() - warm:.2f} s after the inputs started")
+        t_first = (aw.commands[-1].stamp.sec - EPOCH) + 1e-9 * aw.commands[-1].stamp.nanosec
+        aw.commands.clear()
+        aw.command_times.clear()
+        plant = mptrack.Plant(config=str(SCENARIO), initial_state=setup["initial_state"], seed=1)
+        n = min(int(seconds / dt), int((ref_full[-1, 0] - 5.5 - setup["t0"]) / dt))
+        lat, sent_at = [], {}
+        cpu0, wall0 = cpu_seconds(node.pid), time.monotonic()
+        start = time.monotonic()
+        for k in range(n):
+            t = t_first + (k + 1) * dt
+            _, (sec, ns), sent = aw.send_measurement(t, plant.measure())
+            sent_at[(sec, ns)] = sent
+            deadline = start + (k + 1) * dt
+            while time.monotonic() < deadline:
+                rclpy.spin_once(aw.node, timeout_sec=max(0.0, deadline - time.monotonic()))
+            if aw.commands:
+                c = aw.commands[-1]
+                plant.step([c.lateral.steering_tire_angle, c.longitudinal.acceleration], dt)
+        cpu = cpu_seconds(node.pid) - cpu0
+        wall = time.monotonic() - wall0
+        for c, at in zip(aw.commands, aw.command_times):
+            key = (c.stamp.sec, c.stamp.nanosec)
+            if key in sent_at:
+                lat.append(at - sent_at[key])
+        got = {(c.stamp.sec, c.stamp.nanosec) for c in aw.commands}
+        missing = [i for i, key in enumerate(sent_at) if key not in got]
+        if missing:
+            print(f"bench: no command for {len(missing)} steps, e.g. {missing[:10]} ... {missing[-3:]}")
+        lat = np.array(lat) * 1e3
+        print(f"bench: {n} steps at {1 / dt:.0f} Hz over {wall:.1f} s, {len(lat)} commands")
+        print(f"bench: latency median {np.median(lat):.3f} ms, p90 {np.percentile(lat, 90):.3f} ms, "
+              f"p99 {np.percentile(lat, 99):.3f} ms, max {lat.max():.3f} ms")
+        print(f"bench: node CPU {cpu:.2f} s in {wall:.1f} s = {100 * cpu / wall:.1f} % of one core")
+        for task in sorted(Path(f"/proc/{node.pid}/task").iterdir()):
+            name = (task / "comm").read_text().strip()
+            print(f"bench:   thread {name}: {cpu_seconds(f'{node.pid}/task/{task.name}'):.2f} s")
+    finally:
+        out = stop(node)
+        if os.environ.get("BENCH_LOG"):
+            print(out[-3000:])
+        aw.node.destroy_node()
+        rclpy.shutdown()
+    return 0
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(bench() if "--bench" in sys.argv[1:] else main())

@@ -11,7 +11,7 @@ use std::net::{IpAddr, Ipv4Addr};
 use std::time::{Duration, Instant};
 
 use ros2_client::dds::rustdds::DomainParticipantBuilder;
-use ros2_client::dds::rustdds::mio::{Events, Poll, PollOpt, Ready, Token};
+use ros2_client::dds::rustdds::mio1::{Events, Interest, Poll, Token};
 use ros2_client::qos::{Durability, History, WhenFull};
 use ros2_client::{
     Context, MessageTypeName, Name, Node, NodeName, NodeOptions, Publisher, QosProfile,
@@ -241,15 +241,17 @@ pub fn run(settings: &NodeSettings, mut follower: Follower) -> Result<(), String
         .map_err(|e| format!("ROS node: {e:?}"))?;
     let io = build(&mut node, &settings.topics)?;
 
-    let poll = Poll::new().map_err(|e| format!("poll: {e}"))?;
-    let reg = |s: &dyn ros2_client::dds::rustdds::mio::Evented, t: usize| {
-        poll.register(s, Token(t), Ready::readable(), PollOpt::level())
-            .map_err(|e| format!("poll: {e}"))
-    };
-    reg(&io.trajectory, 0)?;
-    reg(&io.odometry, 1)?;
-    reg(&io.steering, 2)?;
-    reg(&io.accel, 3)?;
+    // Edge-triggered (mio 1): every queue is drained after each wake-up. (RustDDS 0.15's
+    // mio 0.6 channel is never drained by `take`: level-triggered it spins, edge-triggered
+    // it stops waking after the first sample.)
+    let mut poll = Poll::new().map_err(|e| format!("poll: {e}"))?;
+    let mut io = io;
+    let registry = poll.registry();
+    let reg = |r: std::io::Result<()>| r.map_err(|e| format!("poll: {e}"));
+    reg(registry.register(&mut io.trajectory, Token(0), Interest::READABLE))?;
+    reg(registry.register(&mut io.odometry, Token(1), Interest::READABLE))?;
+    reg(registry.register(&mut io.steering, Token(2), Interest::READABLE))?;
+    reg(registry.register(&mut io.accel, Token(3), Interest::READABLE))?;
     let mut events = Events::with_capacity(16);
 
     let started = Instant::now();
@@ -350,7 +352,7 @@ pub fn echo(settings: &NodeSettings) -> Result<(), String> {
     let mut node = context
         .new_node(name, NodeOptions::new().enable_rosout(false))
         .map_err(|e| format!("ROS node: {e:?}"))?;
-    let poll = Poll::new().map_err(|e| format!("poll: {e}"))?;
+    let mut poll = Poll::new().map_err(|e| format!("poll: {e}"))?;
     let mut pairs: Vec<Box<dyn FnMut()>> = Vec::new();
     macro_rules! pair {
         ($t:ty, $pkg:literal, $ty:literal, $token:literal) => {{
@@ -369,13 +371,14 @@ pub fn echo(settings: &NodeSettings) -> Result<(), String> {
                     &qos,
                 )
                 .map_err(|e| format!("{e:?}"))?;
-            let sub: Subscription<$t> = node
+            let mut sub: Subscription<$t> = node
                 .create_subscription(&tin, Some(input_qos()))
                 .map_err(|e| format!("{e:?}"))?;
             let publ: Publisher<$t> = node
                 .create_publisher(&tout, Some(output_qos()))
                 .map_err(|e| format!("{e:?}"))?;
-            poll.register(&sub, Token($token), Ready::readable(), PollOpt::level())
+            poll.registry()
+                .register(&mut sub, Token($token), Interest::READABLE)
                 .map_err(|e| format!("poll: {e}"))?;
             pairs.push(Box::new(move || {
                 while let Ok(Some((m, _))) = sub.take() {
