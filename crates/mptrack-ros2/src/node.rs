@@ -218,8 +218,9 @@ fn publish_report(io: &Io, r: &Report, node_fqn: &str) {
     }
 }
 
-/// Runs the node until killed (or `run_for`).
-pub fn run(settings: &NodeSettings, mut follower: Follower) -> Result<(), String> {
+/// The ROS context on the DDS participant of `settings` (domain, localhost only): built
+/// here, since ros2-client reads neither `ROS_DOMAIN_ID` nor the localhost setting.
+fn context(settings: &NodeSettings) -> Result<Context, String> {
     let mut builder = DomainParticipantBuilder::new(settings.domain_id);
     if settings.localhost_only {
         builder = builder.with_only_networks([IpAddr::V4(Ipv4Addr::LOCALHOST)]);
@@ -227,8 +228,12 @@ pub fn run(settings: &NodeSettings, mut follower: Follower) -> Result<(), String
     let participant = builder
         .build()
         .map_err(|e| format!("DDS participant (domain {}): {e:?}", settings.domain_id))?;
-    let context =
-        Context::from_domain_participant(participant).map_err(|e| format!("ROS context: {e:?}"))?;
+    Context::from_domain_participant(participant).map_err(|e| format!("ROS context: {e:?}"))
+}
+
+/// Runs the node until killed (or `run_for`).
+pub fn run(settings: &NodeSettings, mut follower: Follower) -> Result<(), String> {
+    let context = context(settings)?;
     let node_name = NodeName::new(&settings.namespace, &settings.name).map_err(|e| {
         format!(
             "--node-name {:?} / --namespace {:?}: not a ROS node name ({e:?})",
@@ -328,8 +333,16 @@ pub fn run(settings: &NodeSettings, mut follower: Follower) -> Result<(), String
         if let Some(o) = outcome
             && let Some(r) = report(&o, &follower)
         {
-            let key = (r.level, r.status);
-            // On every change of status, and once a second otherwise.
+            // On every change of status, and once a second otherwise; `solved` and
+            // `tracking` alternate every optimizer step and are one status here.
+            let key = (
+                r.level,
+                if r.level == DiagnosticStatus::OK {
+                    "ok"
+                } else {
+                    r.status
+                },
+            );
             if last_report != Some(key) || now.duration_since(last_report_at).as_secs_f64() >= 1.0 {
                 publish_report(&io, &r, &node_fqn);
                 last_report = Some(key);
@@ -343,11 +356,7 @@ pub fn run(settings: &NodeSettings, mut follower: Follower) -> Result<(), String
 /// `/mptrack_echo/in/<Type>` and written back unchanged on `/mptrack_echo/out/<Type>`, so
 /// that rclpy can check each hand-written struct against ROS's own type field by field.
 pub fn echo(settings: &NodeSettings) -> Result<(), String> {
-    let participant = DomainParticipantBuilder::new(settings.domain_id)
-        .build()
-        .map_err(|e| format!("DDS participant (domain {}): {e:?}", settings.domain_id))?;
-    let context =
-        Context::from_domain_participant(participant).map_err(|e| format!("ROS context: {e:?}"))?;
+    let context = context(settings)?;
     let name = NodeName::new("/", "mptrack_echo").map_err(|e| format!("{e:?}"))?;
     let mut node = context
         .new_node(name, NodeOptions::new().enable_rosout(false))
