@@ -1,6 +1,6 @@
 //! Allocation counting through the C API: `mptrack_controller_new` allocates,
-//! `mptrack_controller_step` allocates nothing (STYLE.md, Numerics), also when it fails on
-//! a NULL pointer.
+//! `mptrack_controller_step` allocates nothing (as `FeedbackFeedforward::step` does not:
+//! crates/mptrack-sim/tests/alloc.rs), also when it fails on a NULL pointer.
 //!
 //! A counting global allocator wraps [`System`]; counting is armed per thread, only around
 //! the calls measured, so the harness's threads never enter the count.

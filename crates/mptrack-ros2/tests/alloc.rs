@@ -1,6 +1,6 @@
 //! The control step of the node, `Follower::on_odometry` (message → state, the controller's
 //! step, the command, the predicted trajectory's points), allocates nothing; the trajectory
-//! (setup) does (STYLE.md, Numerics). DDS itself (RustDDS's (de)serialization of samples) is
+//! (setup) does (as for the controller: crates/mptrack-sim/tests/alloc.rs). DDS itself (RustDDS's (de)serialization of samples) is
 //! outside and allocates per sample; docs/ros2.md says so.
 //!
 //! A counting global allocator wraps [`System`]; counting is armed per thread, only around

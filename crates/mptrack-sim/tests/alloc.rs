@@ -1,4 +1,5 @@
-//! Allocation counting: setup allocates, `solve()` allocates nothing (STYLE.md, Numerics).
+//! Allocation counting: setup allocates, `solve()` and the control step allocate nothing (the
+//! `# Memory` sections of the controller's docs; docs/performance.md).
 //!
 //! A counting global allocator wraps [`System`]. Counting is armed per thread, only around
 //! the call being measured, so the test harness's own threads (and other tests running in
@@ -8,7 +9,7 @@
 //! find where one comes from):
 //!
 //! ```text
-//! MPTRACK_ALLOC_BACKTRACE=1 cargo test -p mptrack --test alloc -- --nocapture
+//! MPTRACK_ALLOC_BACKTRACE=1 cargo test -p mptrack-sim --test alloc -- --nocapture
 //! ```
 
 use std::alloc::{GlobalAlloc, Layout, System};

@@ -1,4 +1,6 @@
-//! Property tests for the identities the mathematics promises (STYLE.md, second layer).
+//! Property tests for the identities the mathematics promises (the second of the three test
+//! layers: unit tests beside the code, these, and the scenario tests with physical
+//! assertions).
 //!
 //! - Random well-posed dense QPs: our Goldfarb-Idnani solver meets the KKT conditions to
 //!   [`KKT_TOL`] and agrees with the independent Clarabel backend to [`AGREE_TOL`].
