@@ -12,8 +12,9 @@
 #   5. Foxglove's official JSON schemas: the npm package @foxglove/schemas at a pinned
 #      version and checksum, unpacked into target/foxglove-schemas (never committed), for
 #      the run.mcap test
-#   6. pytest on crates/mptrack-py/tests, the quick grid of scripts/robustness_envelope.py
-#      (docs/robustness.md), and examples/python/closed_loop.py (headless)
+#   6. pytest on crates/mptrack-py/tests, mypy --strict on them and on examples/python, the
+#      quick grid of scripts/robustness_envelope.py (docs/robustness.md), and
+#      examples/python/closed_loop.py (headless)
 #   7. a venv in target/crenv (python3.11) with CommonRoad's tools pinned in
 #      scripts/commonroad-requirements.txt: the shipped CommonRoad scenario is regenerated and
 #      compared, and pytest on tests/commonroad checks mptrack's solutions with them
@@ -97,6 +98,10 @@ case $rc in
     5) echo "pytest collected no tests" >&2; exit 1 ;;
     *) echo "pytest failed (exit $rc)" >&2; exit "$rc" ;;
 esac
+
+echo "== mypy --strict (the stubs against the tests and examples/python)"
+"$VENV/bin/python" -m mypy --strict --config-file crates/mptrack-py/pyproject.toml \
+    crates/mptrack-py/tests examples/python
 
 echo "== scripts/robustness_envelope.py --quick (docs/robustness.md)"
 "$VENV/bin/python" scripts/robustness_envelope.py --quick --bin "$MPTRACK_BIN" --out "$TARGET/envelope-quick"

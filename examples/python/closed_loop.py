@@ -12,6 +12,7 @@ runs without a display.
 
 import argparse
 import math
+from typing import Dict, List
 
 import matplotlib
 
@@ -25,8 +26,8 @@ REPLAN_AT = 6.0  # [s]
 SHIFT = 0.5  # lateral shift of the new reference [m]
 
 
-def main():
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def main() -> None:
+    ap = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
     ap.add_argument("--scenario", default=None, help="scenario TOML (default: built-in)")
     ap.add_argument("--out", default="closed_loop.png", help="PNG file to write")
     a = ap.parse_args()
@@ -41,7 +42,11 @@ def main():
     shifted[:, 2] += SHIFT
     dt, t0 = ctl.dt, sc["t0"]
     steps = math.floor(sc["duration"] / dt + 1e-9)
-    t, x, nom, cmd, statuses = [], [], [], [], {}
+    ts: List[float] = []
+    xs: List[np.ndarray] = []
+    noms: List[np.ndarray] = []
+    cmds: List[np.ndarray] = []
+    statuses: Dict[mptrack.StepStatus, int] = {}
     replanned = False
     for k in range(steps):
         tk = t0 + k * dt
@@ -50,18 +55,19 @@ def main():
             replanned = True
         out = ctl.step(tk, plant.measure())
         statuses[out.status] = statuses.get(out.status, 0) + 1
-        t.append(tk)
-        x.append(plant.state)
-        nom.append(out.nominal)
-        cmd.append(out.command)
+        ts.append(tk)
+        xs.append(plant.state)
+        noms.append(out.nominal)
+        cmds.append(out.command)
         plant.step(out.command, dt)
-    t, x, nom, cmd = map(np.array, (t, x, nom, cmd))
+    t, x, nom, cmd = np.array(ts), np.array(xs), np.array(noms), np.array(cmds)
     assert np.all(np.isfinite(cmd)), "a non-finite command"
 
     y_ref = np.where(t >= t0 + REPLAN_AT, np.interp(t, shifted[:, 0], shifted[:, 2]),
                      np.interp(t, ref[:, 0], ref[:, 2]))
     err = x[:, 1] - y_ref
-    print(f"{steps} steps of {dt} s; statuses: {statuses}")
+    counts = ", ".join(f"{s} {n}" for s, n in statuses.items())
+    print(f"{steps} steps of {dt} s; statuses: {counts}")
     print(f"lateral error vs the reference in force: RMS {np.sqrt(np.mean(err**2)):.4f} m, "
           f"max {np.abs(err).max():.4f} m; final {err[-1]:+.4f} m")
 

@@ -110,15 +110,13 @@ impl From<Error> for Failure {
                 ..Self::new(MPTRACK_ERR_SETTINGS, s.field, message)
             },
             Error::NotStrictlyConvex(c) => Self::new(MPTRACK_ERR_SETTINGS, c.field, message),
-            Error::Parse(p) => Self {
-                line: p.line.map_or(0, line_u32),
-                ..Self::new(MPTRACK_ERR_SETTINGS, p.field.unwrap_or_default(), message)
-            },
             Error::Reference(r) => Self {
                 row: r.row.unwrap_or(0),
                 ..Self::new(MPTRACK_ERR_REFERENCE, r.field.unwrap_or_default(), message)
             },
             Error::ReferenceTooShort { .. } => Self::new(MPTRACK_ERR_REFERENCE, "", message),
+            // A kind newer than this API (`Error` is non-exhaustive): bad input all the same.
+            _ => Self::new(MPTRACK_ERR_SETTINGS, "", message),
         }
     }
 }

@@ -34,7 +34,7 @@
 use std::ffi::{CStr, c_char};
 use std::panic::{AssertUnwindSafe, catch_unwind};
 
-use mptrack::control::{ControlOutput, Controller as _, FeedbackFeedforward, Scheme, StepStatus};
+use mptrack::control::{Controller as _, FeedbackFeedforward, Scheme, StepOutput, StepStatus};
 use mptrack::model::{Input, NU, NX, State};
 use mptrack::qp::SolveStatus;
 use mptrack::reference::{MAX_ROWS, Reference};
@@ -293,6 +293,11 @@ fn step_status_code(s: &StepStatus) -> MptrackStepStatus {
         StepStatus::ReferenceLoaded => MPTRACK_STEP_REFERENCE_LOADED,
         StepStatus::MeasurementRejected => MPTRACK_STEP_MEASUREMENT_REJECTED,
         StepStatus::TimeWentBackwards { .. } => MPTRACK_STEP_TIME_WENT_BACKWARDS,
+        // A status newer than this API (`StepStatus` is non-exhaustive; the test
+        // `status_names_match_the_rust_names_for_every_variant` fails until it has its own
+        // code): the nearest code that is already there.
+        s if s.is_optimizer_failure() => MPTRACK_STEP_OPTIMIZER_ERROR,
+        _ => MPTRACK_STEP_TRACKING,
     }
 }
 
@@ -307,7 +312,7 @@ fn solve_status_code(s: SolveStatus) -> MptrackSolveStatus {
 }
 
 /// The C view of a step's output. Allocates nothing.
-fn step_output(o: &ControlOutput) -> MptrackStepOutput {
+fn step_output(o: &StepOutput) -> MptrackStepOutput {
     let (fallback, short_by, previous_t) = match o.status {
         StepStatus::ReferenceFallback { .. } => (true, 0.0, 0.0),
         StepStatus::ReferenceTooShort { short_by, fallback } => (fallback, short_by, 0.0),

@@ -382,6 +382,13 @@ fn status_names_match_the_rust_names_for_every_variant() {
         StepStatus::TimeWentBackwards { previous: 0.0 },
     ];
     assert_eq!(variants.len(), STEP_STATUS_NAMES.len());
+    // Every status of the controller (its `StepStatus::NAMES`, checked against every variant
+    // in the controller crate) has its own code here, in the same order.
+    let c_names: Vec<&str> = STEP_STATUS_NAMES
+        .iter()
+        .map(|n| n.to_str().expect("ASCII"))
+        .collect();
+    assert_eq!(c_names, StepStatus::NAMES);
     let mut codes: Vec<_> = variants.iter().map(step_status_code).collect();
     for (v, code) in variants.iter().zip(&codes) {
         assert_eq!(name(mptrack_step_status_name(*code)), v.as_str());

@@ -60,7 +60,7 @@ impl CommonRoadOptions {
 fn mapped(path: &Path, doc: Arc<Document>, vehicle: &CrVehicle) -> Result<LoadedScenario> {
     let m = doc
         .to_scenario(vehicle)
-        .map_err(|e| mptrack::Error::Parse(e.into()))
+        .map_err(|e| mptrack_sim::Error::Parse(e.into()))
         .context(InFile {
             kind: "scenario",
             path: path.to_path_buf(),
@@ -83,7 +83,7 @@ fn mapped(path: &Path, doc: Arc<Document>, vehicle: &CrVehicle) -> Result<Loaded
 /// to stderr.
 pub fn load(path: &Path, text: &str) -> Result<LoadedScenario> {
     let doc = commonroad::parse(text)
-        .map_err(|e| mptrack::Error::Parse(e.into()))
+        .map_err(|e| mptrack_sim::Error::Parse(e.into()))
         .context(InFile {
             kind: "scenario",
             path: path.to_path_buf(),

@@ -76,43 +76,49 @@ fn error_json(e: &anyhow::Error) -> serde_json::Value {
             f.value = s.value.map(number);
         }
     };
+    let parse = |f: &mut Found, p: &mptrack_sim::ParseError| {
+        f.kind.get_or_insert("parse");
+        f.field = f.field.take().or_else(|| p.field.clone());
+        f.line = f.line.or(p.line);
+        f.column = f.column.or(p.column);
+        if f.value.is_none() {
+            f.value = p.value.clone().map(serde_json::Value::String);
+        }
+    };
+    let controller = |f: &mut Found, m: &mptrack::Error| match m {
+        mptrack::Error::Settings(s) => settings(f, s),
+        mptrack::Error::Reference(r) => {
+            f.kind.get_or_insert("reference");
+            f.field = f.field.take().or_else(|| r.field.clone());
+            f.row = f.row.or(r.row);
+        }
+        mptrack::Error::ReferenceTooShort { .. } => {
+            f.kind.get_or_insert("reference_too_short");
+        }
+        mptrack::Error::NotStrictlyConvex(c) => {
+            f.kind.get_or_insert("not_strictly_convex");
+            f.field.get_or_insert_with(|| c.field.clone());
+        }
+        // A kind newer than this binary knows: the message says it all.
+        _ => {}
+    };
     for cause in e.chain() {
         if let Some(s) = cause.downcast_ref::<mptrack::SettingsError>() {
             settings(&mut f, s);
         }
-        if let Some(p) = cause.downcast_ref::<mptrack::ParseError>() {
-            f.kind.get_or_insert("parse");
-            f.field = f.field.take().or_else(|| p.field.clone());
-            f.line = f.line.or(p.line);
-            f.column = f.column.or(p.column);
-            if f.value.is_none() {
-                f.value = p.value.clone().map(serde_json::Value::String);
-            }
+        if let Some(p) = cause.downcast_ref::<mptrack_sim::ParseError>() {
+            parse(&mut f, p);
         }
         if let Some(m) = cause.downcast_ref::<mptrack::Error>() {
-            match m {
-                mptrack::Error::Settings(s) => settings(&mut f, s),
-                mptrack::Error::Reference(r) => {
-                    f.kind.get_or_insert("reference");
-                    f.field = f.field.take().or_else(|| r.field.clone());
-                    f.row = f.row.or(r.row);
-                }
-                mptrack::Error::ReferenceTooShort { .. } => {
-                    f.kind.get_or_insert("reference_too_short");
-                }
-                mptrack::Error::NotStrictlyConvex(c) => {
-                    f.kind.get_or_insert("not_strictly_convex");
-                    f.field.get_or_insert_with(|| c.field.clone());
-                }
-                mptrack::Error::Parse(p) => {
-                    f.kind.get_or_insert("parse");
-                    f.field = f.field.take().or_else(|| p.field.clone());
-                    f.line = f.line.or(p.line);
-                    f.column = f.column.or(p.column);
-                    if f.value.is_none() {
-                        f.value = p.value.clone().map(serde_json::Value::String);
-                    }
-                }
+            controller(&mut f, m);
+        }
+        // What reading a scenario or a reference text failed with (its variants are
+        // transparent: the inner error is not a cause of its own in the chain).
+        if let Some(w) = cause.downcast_ref::<mptrack_sim::Error>() {
+            match w {
+                mptrack_sim::Error::Controller(m) => controller(&mut f, m),
+                mptrack_sim::Error::Parse(p) => parse(&mut f, p),
+                _ => {}
             }
         }
         if let Some(b) = cause.downcast_ref::<run::BadOutcome>() {

@@ -1,9 +1,10 @@
 //! Conversions between Python values and the Rust types: real arrays in (lists, tuples,
 //! ndarrays of any real dtype), float64 ndarrays out, configuration dicts and TOML files
 //! to the settings structs, JSON values to Python objects. Every error is a `ValueError`
-//! that names the argument or the TOML field.
+//! that names the argument or the TOML field, but a file that cannot be read, which is an
+//! `OSError` ([`read_file`]).
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use mptrack::model::{Input, NX, State};
 use mptrack::reference::Reference;
@@ -11,7 +12,7 @@ use numpy::{
     PyArray1, PyArray2, PyArrayDyn, PyArrayMethods, PyUntypedArray, PyUntypedArrayMethods,
 };
 use numpy::{PyArrayDescrMethods, ndarray::Array2};
-use pyo3::exceptions::PyValueError;
+use pyo3::exceptions::{PyOSError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyList, PyString, PyTuple};
 use serde::de::DeserializeOwned;
@@ -19,6 +20,29 @@ use serde::de::DeserializeOwned;
 /// A `ValueError` with `message`.
 pub fn value_error(message: impl Into<String>) -> PyErr {
     PyValueError::new_err(message.into())
+}
+
+/// The text of the file `path` that the argument `arg` names. A file that cannot be read
+/// raises `OSError`, of the subclass its `errno` selects (`FileNotFoundError`,
+/// `PermissionError`, `IsADirectoryError`, ...), with `filename` set; a file that is not
+/// UTF-8 text is a `ValueError`.
+pub fn read_file(path: &Path, arg: &str) -> PyResult<String> {
+    std::fs::read_to_string(path).map_err(|e| io_error(path, arg, &e))
+}
+
+/// The Python exception of a failure `e` to read `path` (see [`read_file`]). Needs no GIL
+/// (the exception is made lazily), so that it can be returned from a detached closure.
+pub fn io_error(path: &Path, arg: &str, e: &std::io::Error) -> PyErr {
+    let shown = path.display();
+    if e.kind() == std::io::ErrorKind::InvalidData {
+        return value_error(format!("{arg}: cannot read {shown}: {e}"));
+    }
+    let message = format!("{arg}: cannot read {shown}: {e}");
+    match e.raw_os_error() {
+        // `OSError(errno, strerror, filename)` is an instance of the errno's subclass.
+        Some(errno) => PyOSError::new_err((errno, message, shown.to_string())),
+        None => PyOSError::new_err(message),
+    }
 }
 
 /// A library error as a `ValueError` (its message names the field).
@@ -243,8 +267,7 @@ pub fn config_source(obj: Option<&Bound<'_, PyAny>>, arg: &str) -> PyResult<Conf
                 obj.get_type().name().map(|n| n.to_string()).unwrap_or_default()
             ))
         })?;
-            let text = std::fs::read_to_string(&path)
-                .map_err(|e| value_error(format!("{arg}: cannot read {}: {e}", path.display())))?;
+            let text = read_file(&path, arg)?;
             let table: toml::Table = toml::from_str(&text)
                 .map_err(|e| value_error(format!("{arg}: {}: {e}", path.display())))?;
             (table, path.display().to_string())

@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 
 use mptrack::control::{
-    ControlOutput, Controller as _, ControllerConfig, FeedbackFeedforward, Scheme, StepStatus,
+    Controller as _, ControllerConfig, FeedbackFeedforward, Scheme, StepStatus,
 };
 use mptrack::model::{Input, NX, State, idx};
 use mptrack::optimizer::{TrajectoryOptimizer, WorkingFrame};
@@ -17,6 +17,7 @@ use mptrack::qp::SolverKind;
 use mptrack::reference::Reference;
 use numpy::{PyArray1, PyArray2};
 use pyo3::prelude::*;
+use pyo3::sync::PyOnceLock;
 use pyo3::types::PyDict;
 use serde::Deserialize;
 
@@ -28,11 +29,12 @@ use convert::{lib_error, value_error};
 /// The sections of a controller configuration.
 const CONTROLLER_SECTIONS: [&str; 5] = ["vehicle", "optimizer", "feedback", "controller", "filter"];
 
-/// Reads `config=` into the controller's settings and validates them.
+/// Reads `config=` into the controller's settings and checks each section
+/// (`ControllerConfig::validate_sections`: what `optimize` needs).
 fn controller_config(obj: Option<&Bound<'_, PyAny>>) -> PyResult<ControllerConfig> {
     let source = convert::config_source(obj, "config")?;
     let c: ControllerConfig = convert::settings(&source, &CONTROLLER_SECTIONS)?;
-    c.validate().map_err(|e| lib_error("config", e))?;
+    c.validate_sections().map_err(|e| lib_error("config", e))?;
     Ok(c)
 }
 
@@ -51,10 +53,23 @@ fn solver_kind(solver: Option<&str>) -> PyResult<Option<SolverKind>> {
         })
 }
 
-/// A straight 2-row reference, to check a configuration before the user's reference comes.
-fn probe_reference() -> Reference {
-    let x = |s: f64| State::new(s, 0.0, 0.0, 0.0, 10.0, 0.0);
-    Reference::new(vec![0.0, 1.0], vec![x(0.0), x(10.0)]).expect("valid probe")
+/// The members of the Python `mptrack.StepStatus`, in the order of [`StepStatus::NAMES`].
+static STEP_STATUS_MEMBERS: PyOnceLock<Vec<Py<PyAny>>> = PyOnceLock::new();
+
+/// `status` as its `mptrack.StepStatus` member (looked up once per process).
+fn step_status<'py>(py: Python<'py>, status: &StepStatus) -> PyResult<Bound<'py, PyAny>> {
+    let members = STEP_STATUS_MEMBERS.get_or_try_init(py, || -> PyResult<_> {
+        let class = py.import("mptrack._status")?.getattr("StepStatus")?;
+        StepStatus::NAMES
+            .iter()
+            .map(|name| class.call1((*name,)).map(Bound::unbind))
+            .collect()
+    })?;
+    let i = StepStatus::NAMES
+        .iter()
+        .position(|name| *name == status.as_str())
+        .expect("StepStatus::NAMES holds every status");
+    Ok(members[i].bind(py).clone())
 }
 
 /// The streaming feedback-feedforward controller (Fig. 1 of the paper).
@@ -95,10 +110,9 @@ impl Controller {
             Some(p) if !p.is_none() => convert::inputs(p, "previous_inputs")?,
             _ => Vec::new(),
         };
-        // The checks across sections (feedback.dt divides optimizer.dt, headroom) run in
-        // the constructor of the Rust controller: run them now, on a probe reference.
-        FeedbackFeedforward::new(&config, probe_reference(), &previous_inputs)
-            .map_err(|e| lib_error("config", e))?;
+        // The checks across sections too (feedback.dt divides optimizer.dt, the headroom
+        // leaves a box, ...): a configuration that passes makes a Rust controller.
+        config.validate().map_err(|e| lib_error("config", e))?;
         Ok(Self {
             config,
             previous_inputs,
@@ -193,7 +207,7 @@ impl Controller {
 impl Controller {
     fn with(
         &self,
-        f: impl FnOnce(&mut FeedbackFeedforward) -> ControlOutput,
+        f: impl FnOnce(&mut FeedbackFeedforward) -> mptrack::StepOutput,
     ) -> PyResult<StepOutput> {
         let mut inner = self.inner.lock().expect("controller lock");
         let c = inner.as_mut().ok_or_else(|| {
@@ -205,7 +219,7 @@ impl Controller {
 
 /// What the controller did in one step. Arrays are float64 copies.
 #[pyclass(module = "mptrack", frozen)]
-struct StepOutput(ControlOutput);
+struct StepOutput(mptrack::StepOutput);
 
 fn status_detail(s: &StepStatus) -> Option<String> {
     match s {
@@ -241,12 +255,13 @@ fn status_detail(s: &StepStatus) -> Option<String> {
 
 #[pymethods]
 impl StepOutput {
-    /// What happened: `"tracking"`, `"solved"`, `"kept_nominal"`, `"reference_fallback"`,
-    /// `"reference_too_short"`, `"optimizer_error"`, `"reference_loaded"`,
+    /// What happened, a `mptrack.StepStatus` (a `str`): `"tracking"`, `"solved"`,
+    /// `"kept_nominal"`, `"reference_fallback"`, `"reference_too_short"`,
+    /// `"optimizer_error"`, `"deadline_missed"`, `"injected_failure"`, `"reference_loaded"`,
     /// `"measurement_rejected"` or `"time_went_backwards"`.
     #[getter]
-    fn status(&self) -> &'static str {
-        self.0.status.as_str()
+    fn status<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        step_status(py, &self.0.status)
     }
 
     /// The cause of a status other than tracking or solved, in words; else `None`.
@@ -494,9 +509,7 @@ fn load_scenario_file(
             let path: PathBuf = obj.extract().map_err(|_| {
                 value_error("scenario: must be None (the built-in evasive lane change) or the path of a TOML file")
             })?;
-            let text = std::fs::read_to_string(&path).map_err(|e| {
-                value_error(format!("scenario: cannot read {}: {e}", path.display()))
-            })?;
+            let text = convert::read_file(&path, "scenario")?;
             let sc = world::Scenario::from_toml_str(&text)
                 .map_err(|e| value_error(format!("scenario: {}: {e}", path.display())))?;
             let base = path
@@ -510,34 +523,33 @@ fn load_scenario_file(
 
 /// The scenario's reference, as `mptrack run` loads it: the CSV (relative to the file), the
 /// segments, or the motion planner's plan.
-fn scenario_reference(
-    sc: &world::Scenario,
-    base: &Path,
-    origin: &str,
-) -> Result<Reference, String> {
+/// A file that cannot be read is an `OSError` (see [`convert::read_file`]), anything else a
+/// `ValueError`.
+fn scenario_reference(sc: &world::Scenario, base: &Path, origin: &str) -> PyResult<Reference> {
     match sc.reference_source() {
         Some(world::ReferenceSource::Csv(rel)) => {
             let p = base.join(rel);
             let text = std::fs::read_to_string(&p).map_err(|e| {
-                format!(
-                    "scenario: {origin}: reference.csv: cannot read {}: {e}",
-                    p.display()
-                )
+                convert::io_error(&p, &format!("scenario: {origin}: reference.csv"), &e)
             })?;
-            world::reference_from_csv(&text)
-                .map_err(|e| format!("scenario: {origin}: reference.csv {}: {e}", p.display()))
+            world::reference_from_csv(&text).map_err(|e| {
+                value_error(format!(
+                    "scenario: {origin}: reference.csv {}: {e}",
+                    p.display()
+                ))
+            })
         }
         Some(world::ReferenceSource::Segments(..)) => sc
             .segment_reference()
             .expect("segments source")
-            .map_err(|e| format!("scenario: {origin}: reference.segments: {e}")),
+            .map_err(|e| value_error(format!("scenario: {origin}: reference.segments: {e}"))),
         None => match sc.plan() {
             Some(plan) => plan
                 .map(|p| p.reference)
-                .map_err(|e| format!("scenario: {origin}: motion planner: {e}")),
-            None => Err(format!(
+                .map_err(|e| value_error(format!("scenario: {origin}: motion planner: {e}"))),
+            None => Err(value_error(format!(
                 "scenario: {origin} has no [reference] section (nor [road] and [host] for the planner)"
-            )),
+            ))),
         },
     }
 }
@@ -587,18 +599,16 @@ fn run<'py>(
 ) -> PyResult<(Bound<'py, PyDict>, Bound<'py, PyAny>)> {
     let (sc, base, origin) = load_scenario_file(scenario)?;
     let settings = run_settings(&sc, seed, solver)?;
-    let (res, metrics) = py
-        .detach(move || -> Result<_, String> {
-            let reference = scenario_reference(&sc, &base, &origin)?;
-            let mut cl = world::ClosedLoop::new(&settings, &reference)
-                .map_err(|e| format!("scenario: {origin}: {e}"))?;
-            let res: world::SimResult = cl.run(&mut |_| {});
-            // What metrics.json holds: the metrics, safety and the outcome.
-            let summary = world::RunSummary::new(&sc, &res);
-            let metrics = serde_json::to_value(summary).map_err(|e| e.to_string())?;
-            Ok((res, metrics))
-        })
-        .map_err(value_error)?;
+    let (res, metrics) = py.detach(move || -> PyResult<_> {
+        let reference = scenario_reference(&sc, &base, &origin)?;
+        let mut cl = world::ClosedLoop::new(&settings, &reference)
+            .map_err(|e| value_error(format!("scenario: {origin}: {e}")))?;
+        let res: world::SimResult = cl.run(&mut |_| {});
+        // What metrics.json holds: the metrics, safety and the outcome.
+        let summary = world::RunSummary::new(&sc, &res);
+        let metrics = serde_json::to_value(summary).map_err(|e| value_error(e.to_string()))?;
+        Ok((res, metrics))
+    })?;
     let rows: Vec<_> = res.log.iter().map(|r| r.values()).collect();
     let log = PyDict::new(py);
     for (j, name) in world::LOG_COLUMNS.iter().enumerate() {
@@ -623,17 +633,15 @@ fn load_scenario<'py>(
 ) -> PyResult<Bound<'py, PyDict>> {
     let (sc, base, origin) = load_scenario_file(scenario)?;
     let settings = run_settings(&sc, seed, None)?;
-    let (cl, settings) = py
-        .detach(move || -> Result<_, String> {
-            let reference = scenario_reference(&sc, &base, &origin)?;
-            let cl = world::ClosedLoop::new(&settings, &reference)
-                .map_err(|e| format!("scenario: {origin}: {e}"))?;
-            Ok((
-                (cl.reference.clone(), cl.t0, cl.duration, cl.plant.state()),
-                settings,
-            ))
-        })
-        .map_err(value_error)?;
+    let (cl, settings) = py.detach(move || -> PyResult<_> {
+        let reference = scenario_reference(&sc, &base, &origin)?;
+        let cl = world::ClosedLoop::new(&settings, &reference)
+            .map_err(|e| value_error(format!("scenario: {origin}: {e}")))?;
+        Ok((
+            (cl.reference.clone(), cl.t0, cl.duration, cl.plant.state()),
+            settings,
+        ))
+    })?;
     let (reference, t0, duration, _) = cl;
     // The plant's initial state as `ClosedLoop::new` chose it.
     let x0 = match settings.simulation.initial_state {
@@ -778,6 +786,8 @@ fn _mptrack(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(load_scenario, m)?)?;
     m.add_function(wrap_pyfunction!(state_names, m)?)?;
     m.add("LOG_COLUMNS", world::LOG_COLUMNS.to_vec())?;
+    // The Rust statuses, that `mptrack.StepStatus` is tested against.
+    m.add("STEP_STATUSES", StepStatus::NAMES.to_vec())?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

@@ -9,6 +9,6 @@ pub use mptrack_sim::sim::{
 pub use mptrack_sim::summary::RunSummary;
 
 /// A reference CSV text (`t, s, y, theta, v` + optional `delta, alpha`, by column name).
-pub fn reference_from_csv(text: &str) -> Result<mptrack::reference::Reference, mptrack::Error> {
+pub fn reference_from_csv(text: &str) -> Result<mptrack::reference::Reference, mptrack_sim::Error> {
     mptrack_sim::reference_csv::from_csv_str(text)
 }

@@ -4,15 +4,20 @@ import csv
 import os
 import pathlib
 import subprocess
+from typing import Callable, Dict, Optional, Union
 
 import numpy as np
+import numpy.typing as npt
 import pytest
+
+#: Runs `mptrack ARGS...` (the `cli` fixture).
+Cli = Callable[..., "subprocess.CompletedProcess[str]"]
 
 ROOT = pathlib.Path(__file__).resolve().parents[3]
 SCENARIOS = ROOT / "scenarios"
 
 
-def _binary():
+def _binary() -> Optional[pathlib.Path]:
     env = os.environ.get("MPTRACK_BIN")
     if env:
         return pathlib.Path(env)
@@ -24,7 +29,7 @@ def _binary():
 
 
 @pytest.fixture(scope="session")
-def mptrack_bin():
+def mptrack_bin() -> pathlib.Path:
     """The `mptrack` binary (MPTRACK_BIN, or target/{release,debug}/mptrack)."""
     p = _binary()
     if p is None or not p.exists():
@@ -36,10 +41,13 @@ def mptrack_bin():
 
 
 @pytest.fixture(scope="session")
-def cli(mptrack_bin):
+def cli(mptrack_bin: pathlib.Path) -> Cli:
     """Runs `mptrack ARGS...`; fails the test on a non-zero exit."""
 
-    def call(*args, cwd=None):
+    def call(
+        *args: Union[str, "os.PathLike[str]", float],
+        cwd: Optional[pathlib.Path] = None,
+    ) -> "subprocess.CompletedProcess[str]":
         r = subprocess.run(
             [str(mptrack_bin), *map(str, args)],
             cwd=cwd,
@@ -52,7 +60,7 @@ def cli(mptrack_bin):
     return call
 
 
-def read_csv(path):
+def read_csv(path: Union[str, "os.PathLike[str]"]) -> Dict[str, npt.NDArray[np.float64]]:
     """A CSV with a header row as a dict of float64 columns."""
     with open(path, newline="") as f:
         rows = list(csv.reader(f))

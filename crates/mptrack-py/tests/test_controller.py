@@ -2,14 +2,21 @@
 
 import json
 import math
+import pathlib
 import threading
 import time
+from typing import Any, Callable, Dict, List, Mapping, Optional, Set, Tuple, Union
 
 import numpy as np
+import numpy.typing as npt
 import pytest
 
 import mptrack
-from conftest import SCENARIOS, read_csv
+from conftest import SCENARIOS, Cli, read_csv
+
+F64 = npt.NDArray[np.float64]
+#: `(t, plant state, estimate, nominal, feedforward, feedback, command)` of one step.
+Row = Tuple[float, F64, F64, F64, F64, F64, F64]
 
 EVASIVE = SCENARIOS / "evasive_lane_change.toml"
 # The Python loop calls the same Rust steps on the same doubles as `sim::run`; 1e-9 is the
@@ -20,7 +27,7 @@ STATE = ["s", "y", "theta", "delta", "v", "alpha"]
 TIMING = {("realtime_factor",), ("qp", "solve_time_us"), ("lqr", "time_us")}
 
 
-def noise_off(tmp_path):
+def noise_off(tmp_path: pathlib.Path) -> pathlib.Path:
     """The evasive lane change with the measurement noise off."""
     text = EVASIVE.read_text()
     assert "[plant" not in text
@@ -29,7 +36,7 @@ def noise_off(tmp_path):
     return p
 
 
-def python_loop(scenario, steps=None):
+def python_loop(scenario: pathlib.Path, steps: Optional[int] = None) -> List[Row]:
     """`sim::run` rebuilt: measure -> Controller.step -> Plant.step(u, dt), at t0 + k dt."""
     sc = mptrack.load_scenario(scenario)
     ctl = mptrack.Controller(scenario, previous_inputs=sc["previous_inputs"])
@@ -38,7 +45,7 @@ def python_loop(scenario, steps=None):
     dt, t0 = ctl.dt, sc["t0"]
     assert dt == sc["dt"]
     n = math.floor(sc["duration"] / dt + 1e-9) if steps is None else steps
-    rows = []
+    rows: List[Row] = []
     for k in range(n):
         t = t0 + k * dt
         x = plant.state
@@ -48,9 +55,13 @@ def python_loop(scenario, steps=None):
     return rows
 
 
-def columns(log):
-    st = lambda pre: np.column_stack([log[pre + n] for n in STATE])
-    u = lambda suf: np.column_stack([log["delta_" + suf], log["alpha_" + suf]])
+def columns(log: Mapping[str, F64]) -> Dict[str, F64]:
+    def st(pre: str) -> F64:
+        return np.column_stack([log[pre + n] for n in STATE])
+
+    def u(suf: str) -> F64:
+        return np.column_stack([log["delta_" + suf], log["alpha_" + suf]])
+
     return {
         "t": log["t"],
         "plant": st(""),
@@ -62,7 +73,7 @@ def columns(log):
     }
 
 
-def assert_loop_equals(rows, log):
+def assert_loop_equals(rows: List[Row], log: Mapping[str, F64]) -> None:
     c = columns(log)
     assert len(rows) == len(c["t"])
     for j, key in enumerate(["t", "plant", "est", "nom", "ff", "fb", "cmd"]):
@@ -71,14 +82,14 @@ def assert_loop_equals(rows, log):
 
 
 @pytest.mark.parametrize("noise", ["off", "on"])
-def test_python_loop_equals_mptrack_run(cli, tmp_path, noise):
+def test_python_loop_equals_mptrack_run(cli: Cli, tmp_path: pathlib.Path, noise: str) -> None:
     scenario = noise_off(tmp_path) if noise == "off" else EVASIVE
     out = tmp_path / "run"
     cli("run", scenario, "--out", out)
     assert_loop_equals(python_loop(scenario), read_csv(out / "log.csv"))
 
 
-def strip_timing(d, path=()):
+def strip_timing(d: Mapping[str, Any], path: Tuple[str, ...] = ()) -> Dict[str, Any]:
     return {
         k: strip_timing(v, path + (k,)) if isinstance(v, dict) else v
         for k, v in d.items()
@@ -86,7 +97,7 @@ def strip_timing(d, path=()):
     }
 
 
-def test_run_equals_the_cli_files(cli, tmp_path):
+def test_run_equals_the_cli_files(cli: Cli, tmp_path: pathlib.Path) -> None:
     out = tmp_path / "run"
     cli("run", EVASIVE, "--out", out)
     log, metrics = mptrack.run(EVASIVE)
@@ -101,7 +112,7 @@ def test_run_equals_the_cli_files(cli, tmp_path):
     assert metrics["safety"]["overlap"] is False
 
 
-def test_run_default_is_the_builtin_evasive_lane_change():
+def test_run_default_is_the_builtin_evasive_lane_change() -> None:
     log_a, m_a = mptrack.run()
     log_b, m_b = mptrack.run(EVASIVE)
     np.testing.assert_array_equal(log_a["y"], log_b["y"])
@@ -109,24 +120,27 @@ def test_run_default_is_the_builtin_evasive_lane_change():
     # The seed changes the noise, the solver override is taken.
     log_c, _ = mptrack.run(seed=2)
     assert not np.array_equal(log_a["est_alpha"], log_c["est_alpha"])
+    # `None` keeps the scenario's seed and solver (the stub types them Optional for it).
+    log_d, _ = mptrack.run(EVASIVE, seed=None, solver=None)
+    np.testing.assert_array_equal(log_d["y"], log_b["y"])
 
 
-def straight(v=20.0, y=0.0, t_end=12.0, dt=0.1):
+def straight(v: float = 20.0, y: float = 0.0, t_end: float = 12.0, dt: float = 0.1) -> F64:
     t = np.arange(0.0, t_end + dt / 2, dt)
     return np.column_stack([t, v * t, np.full_like(t, y), 0 * t, np.full_like(t, v)])
 
 
-def test_set_reference_mid_run_is_a_replan():
+def test_set_reference_mid_run_is_a_replan() -> None:
     """A new reference 3.5 m to the left, given between two optimizer instants: nothing
     changes until the next instant, which solves on it; the car then moves over."""
-    def loop(switch_at=None):
+    def loop(switch_at: Optional[int] = None) -> List[Tuple[float, mptrack.StepStatus, F64, F64]]:
         ctl = mptrack.Controller()
         ctl.set_reference(straight())
         plant = mptrack.Plant(
             {"plant": {"noise": {"delta_std": 0, "alpha_std": 0}}},
             initial_state=[0, 0, 0, 0, 20, 0],
         )
-        outs = []
+        outs: List[Tuple[float, mptrack.StepStatus, F64, F64]] = []
         for k in range(300):  # 6 s
             t = k * ctl.dt
             if switch_at is not None and k == switch_at:
@@ -149,17 +163,18 @@ def test_set_reference_mid_run_is_a_replan():
     assert abs(base[-1][3][1]) < SETTLED_TOL
 
 
-def test_list_float32_and_integer_input():
+def test_list_float32_and_integer_input() -> None:
     ref = straight()
     x = np.array([0.0, 0.0, 0.0, 0.0, 20.0, 0.0])
-    outs = []
-    for r, xs in [
+    outs: List[F64] = []
+    cases: List[Tuple[Any, Any]] = [
         (ref, x),
         (ref.tolist(), x.tolist()),
         (ref, x.astype(np.float32)),  # exact in float32
         (ref, x.astype(np.int64)),
         (ref.astype(np.float32), x.astype(np.float32)),  # ref rounded: close, not equal
-    ]:
+    ]
+    for r, xs in cases:
         ctl = mptrack.Controller()
         ctl.set_reference(r)
         out = ctl.step(0.0, xs)
@@ -184,35 +199,36 @@ def test_list_float32_and_integer_input():
         ({"filter": {"kind": "magic"}}, "filter"),
         ({"vehicle": {"wheelbase": "long"}}, "vehicle"),
         ({"optimzer": {}}, "optimzer"),
-        ("/no/such/file.toml", "config"),
         (42, "config"),
     ],
 )
-def test_bad_config_names_the_field(config, needle):
+def test_bad_config_names_the_field(config: Any, needle: str) -> None:
     with pytest.raises(ValueError) as e:
         mptrack.Controller(config)
     assert needle in str(e.value), str(e.value)
 
 
-def test_bad_step_input_names_the_argument():
+def test_bad_step_input_names_the_argument() -> None:
     ctl = mptrack.Controller()
     with pytest.raises(ValueError, match="set_reference"):
         ctl.step(0.0, [0, 0, 0, 0, 20, 0])
-    for bad, needle in [
+    bad_refs: List[Tuple[Any, str]] = [
         (np.zeros((4, 5)), "ref"),
         ([[0, 0, 0, 0, 20], [0, 1, 0, 0, 20]], "ref"),  # t does not increase
         ([[0, 0, 0, 0, 20]], "ref"),
         (np.zeros((3, 6)), "ref"),
         ([["a"] * 5] * 3, "ref"),
         (np.ones((3, 5), dtype=complex), "ref"),
-    ]:
+    ]
+    for bad, needle in bad_refs:
         with pytest.raises(ValueError) as e:
             ctl.set_reference(bad)
         assert needle in str(e.value)
     ctl.set_reference(straight())
-    for bad in ([0, 0, 0], "abc", [[0] * 6], None):
+    bad_states: List[Any] = [[0, 0, 0], "abc", [[0] * 6], None]
+    for bad_x in bad_states:
         with pytest.raises(ValueError) as e:
-            ctl.step(0.0, bad)
+            ctl.step(0.0, bad_x)
         assert "x" in str(e.value)
     plant = mptrack.Plant()
     with pytest.raises(ValueError, match="dt"):
@@ -223,28 +239,33 @@ def test_bad_step_input_names_the_argument():
         mptrack.Plant(initial_state=[0, 0, 0, 0, -1, 0])
     with pytest.raises(ValueError, match="plant.mass"):
         mptrack.Plant({"plant": {"mass": -5}})
-    with pytest.raises(ValueError, match="scenario"):
+    with pytest.raises(FileNotFoundError, match="scenario"):
         mptrack.run("/no/such/scenario.toml")
+    with pytest.raises(FileNotFoundError, match="config"):
+        mptrack.Controller("/no/such/file.toml")
     with pytest.raises(ValueError, match="solver"):
         mptrack.run(solver="osqp")
     # A value of the wrong type: a TypeError naming the argument.
-    for call, name in [
-        (lambda: mptrack.run(seed="abc"), "seed"),
-        (lambda: mptrack.load_scenario(seed="abc"), "seed"),
-        (lambda: mptrack.Plant(seed="abc"), "seed"),
-        (lambda: ctl.step("abc", [0, 0, 0, 0, 20, 0]), "t"),
-        (lambda: plant.step([0, 0], "abc"), "dt"),
-    ]:
+    # (The wrong type is the point: it is typed `Any` to get past the type checker.)
+    abc: Any = "abc"
+    wrong_types: List[Tuple[Callable[[], object], str]] = [
+        (lambda: mptrack.run(seed=abc), "seed"),
+        (lambda: mptrack.load_scenario(seed=abc), "seed"),
+        (lambda: mptrack.Plant(seed=abc), "seed"),
+        (lambda: ctl.step(abc, [0, 0, 0, 0, 20, 0]), "t"),
+        (lambda: plant.step([0, 0], abc), "dt"),
+    ]
+    for call, name in wrong_types:
         with pytest.raises(TypeError, match=f"'{name}'"):
             call()
 
 
-def test_no_step_returns_a_non_finite_command():
+def test_no_step_returns_a_non_finite_command() -> None:
     """Rejected measurements, time going backwards, a short reference, a car far off."""
     ctl = mptrack.Controller()
     ctl.set_reference(straight(t_end=6.0))
     plant = mptrack.Plant(initial_state=[0, 0, 0, 0, 20, 0])
-    statuses = set()
+    statuses: Set[str] = set()
     t = 0.0
     for k in range(200):
         t = k * ctl.dt
@@ -276,22 +297,23 @@ def test_no_step_returns_a_non_finite_command():
     assert "reference" in (ctl.last_error or "")
 
 
-def test_reference_too_short_says_by_how_much():
+def test_reference_too_short_says_by_how_much() -> None:
     ctl = mptrack.Controller()
     ctl.set_reference(straight(t_end=3.0))
     out = ctl.step(0.0, [0, 0, 0, 0, 20, 0])
     assert out.status == "reference_too_short"
     # The horizon [0, 5] s against a reference ending at 3 s.
     assert out.short_by == pytest.approx(2.0, abs=1e-12)
-    assert "2.000 s" in out.detail
+    assert out.detail is not None and "2.000 s" in out.detail
 
 
-def test_gil_is_released_while_running():
+def test_gil_is_released_while_running() -> None:
     """Another Python thread runs during the middle of `run` and `optimize`."""
-    def probe(call):
-        times, span = [], {}
+    def probe(call: Callable[[], object]) -> int:
+        times: List[float] = []
+        span: Dict[str, float] = {}
 
-        def worker():
+        def worker() -> None:
             span["start"] = time.perf_counter()
             call()
             span["end"] = time.perf_counter()
@@ -312,7 +334,7 @@ def test_gil_is_released_while_running():
     assert probe(lambda: mptrack.optimize(ref, [0, 0, 0, 0, 20, 0], config=big, solver="own")) > 0
 
 
-def test_plant_steps_and_measures():
+def test_plant_steps_and_measures() -> None:
     p = mptrack.Plant({"plant": {"noise": {"delta_std": 0, "alpha_std": 0}}},
                       initial_state=[0, 0, 0, 0, 10, 0])
     assert np.array_equal(p.measure(), p.state)
@@ -323,7 +345,7 @@ def test_plant_steps_and_measures():
     assert 9.0 < x[4] < 10.0 and 9.0 < x[0] < 10.0
 
 
-def test_solve_time_is_given_exactly_in_the_steps_that_solve():
+def test_solve_time_is_given_exactly_in_the_steps_that_solve() -> None:
     """`StepOutput.solve_us`: a positive finite time [us] in every step with a QP (one per
     optimizer interval of 0.1 s, i.e. every 5th feedback step), `None` in the others."""
     sc = mptrack.load_scenario(EVASIVE)

@@ -11,12 +11,13 @@ import json
 import os
 import pathlib
 from collections import Counter
+from typing import Any, Dict, Iterator, Tuple, Union
 
 import jsonschema
 import pytest
 from mcap.reader import make_reader
 
-from conftest import SCENARIOS, read_csv
+from conftest import SCENARIOS, Cli, read_csv
 
 # A 3 s run: long enough for every rate of the log to publish several times
 # (the static topics every 1 s, the trails every 0.1 s).
@@ -45,7 +46,7 @@ EXPECTED_SCHEMAS = {
 
 
 @pytest.fixture(scope="module")
-def run_dir(cli, tmp_path_factory):
+def run_dir(cli: Cli, tmp_path_factory: pytest.TempPathFactory) -> pathlib.Path:
     """A short evasive lane change run with --mcap."""
     d = tmp_path_factory.mktemp("mcap")
     text = (SCENARIOS / "evasive_lane_change.toml").read_text()
@@ -56,7 +57,7 @@ def run_dir(cli, tmp_path_factory):
     return d / "out"
 
 
-def messages(path):
+def messages(path: pathlib.Path) -> Iterator[Tuple[Any, Any, Any, Any]]:
     """(schema, channel, message, decoded JSON) of every message, in file order."""
     with open(path, "rb") as f:
         reader = make_reader(f)
@@ -64,24 +65,25 @@ def messages(path):
             yield schema, channel, message, json.loads(message.data)
 
 
-def validator(schema_json):
+def validator(schema_json: Union[str, bytes]) -> Any:
     schema = json.loads(schema_json)
     cls = jsonschema.validators.validator_for(schema, default=jsonschema.Draft202012Validator)
     cls.check_schema(schema)
     return cls(schema)
 
 
-def test_channels_counts_and_times(run_dir):
+def test_channels_counts_and_times(run_dir: pathlib.Path) -> None:
     rows = len(read_csv(run_dir / "log.csv")["t"])
     with open(run_dir / "run.mcap", "rb") as f:
         summary = make_reader(f).get_summary()
+    assert summary is not None and summary.statistics is not None
     topics = {c.topic: summary.schemas[c.schema_id].name for c in summary.channels.values()}
     assert topics == EXPECTED_SCHEMAS
     for c in summary.channels.values():
         assert c.message_encoding == "json"
         assert summary.schemas[c.schema_id].encoding == "jsonschema"
-    counts = Counter()
-    last = {}
+    counts: Counter[str] = Counter()
+    last: Dict[str, int] = {}
     for _, channel, message, _ in messages(run_dir / "run.mcap"):
         counts[channel.topic] += 1
         assert message.log_time > last.get(channel.topic, -1), channel.topic
@@ -100,7 +102,7 @@ def test_channels_counts_and_times(run_dir):
     assert sum(counts.values()) == summary.statistics.message_count
 
 
-def test_log_time_is_the_simulation_time(run_dir):
+def test_log_time_is_the_simulation_time(run_dir: pathlib.Path) -> None:
     log = read_csv(run_dir / "log.csv")
     times = [
         (m.log_time, d["t"], d["e_lat"])
@@ -113,8 +115,8 @@ def test_log_time_is_the_simulation_time(run_dir):
     assert all(abs(ns - round(t * 1e9)) <= 1 for ns, t, _ in times)
 
 
-def test_messages_validate_against_the_embedded_schemas(run_dir):
-    validators = {}
+def test_messages_validate_against_the_embedded_schemas(run_dir: pathlib.Path) -> None:
+    validators: Dict[int, Any] = {}
     n = 0
     for schema, channel, _, data in messages(run_dir / "run.mcap"):
         if schema.id not in validators:
@@ -124,13 +126,13 @@ def test_messages_validate_against_the_embedded_schemas(run_dir):
     assert n > 0
 
 
-def test_foxglove_messages_validate_against_foxglove_schemas(run_dir):
-    folder = os.environ.get("FOXGLOVE_SCHEMAS")
-    if not folder:
+def test_foxglove_messages_validate_against_foxglove_schemas(run_dir: pathlib.Path) -> None:
+    env = os.environ.get("FOXGLOVE_SCHEMAS")
+    if not env:
         pytest.skip("FOXGLOVE_SCHEMAS is not set (scripts/test.sh fetches @foxglove/schemas)")
-    folder = pathlib.Path(folder)
-    validators = {}
-    checked = Counter()
+    folder = pathlib.Path(env)
+    validators: Dict[str, Any] = {}
+    checked: Counter[str] = Counter()
     for schema, _, _, data in messages(run_dir / "run.mcap"):
         if not schema.name.startswith("foxglove."):
             continue

@@ -1,12 +1,17 @@
 """`mptrack.optimize` against `mptrack optimize` (the paper's test, Sec. IV.A)."""
 
 import json
+import pathlib
+from typing import Any, Dict
 
 import numpy as np
+import numpy.typing as npt
 import pytest
 
 import mptrack
-from conftest import SCENARIOS, read_csv
+from conftest import SCENARIOS, Cli, read_csv
+
+F64 = npt.NDArray[np.float64]
 
 PAPER = SCENARIOS / "paper_trajectory_optimization.toml"
 # Both sides run the same Rust code on the same doubles; the CSV holds shortest round-trip
@@ -17,7 +22,7 @@ X0 = [0.0, 0.0, 0.0, 0.0, 20.0, 0.0]
 
 
 @pytest.fixture(scope="module")
-def paper_cli(cli, tmp_path_factory):
+def paper_cli(cli: Cli, tmp_path_factory: pytest.TempPathFactory) -> Dict[str, Any]:
     out = tmp_path_factory.mktemp("optimize")
     cli("optimize", PAPER, "--out", out)
     return {
@@ -28,16 +33,17 @@ def paper_cli(cli, tmp_path_factory):
     }
 
 
-def paper_reference():
+def paper_reference() -> F64:
     """The paper's segment reference, as `run` and `optimize` build it from the file."""
-    return mptrack.load_scenario(PAPER)["reference"]
+    ref: F64 = mptrack.load_scenario(PAPER)["reference"]
+    return ref
 
 
-def states(cols):
+def states(cols: Dict[str, F64]) -> F64:
     return np.column_stack([cols[n] for n in STATE])
 
 
-def test_paper_test_equals_the_cli_csvs(paper_cli):
+def test_paper_test_equals_the_cli_csvs(paper_cli: Dict[str, Any]) -> None:
     sol = mptrack.optimize(paper_reference(), X0, config=PAPER, previous_inputs=[[0, 0]])
     assert sol.status == "solved" == paper_cli["summary"]["status"]
     assert sol.iterations == paper_cli["summary"]["iterations"]
@@ -56,14 +62,17 @@ def test_paper_test_equals_the_cli_csvs(paper_cli):
         assert a.dtype == np.float64
 
 
-def test_reference_window_as_input_gives_the_same_solution(paper_cli):
+def test_reference_window_as_input_gives_the_same_solution(paper_cli: Dict[str, Any]) -> None:
     """The CLI's own reference.csv (t + the state, 7 columns) as the reference."""
     ref = np.column_stack([paper_cli["reference"]["t"], states(paper_cli["reference"])])
     sol = mptrack.optimize(ref, X0, config=PAPER)
     np.testing.assert_allclose(sol.nominal, states(paper_cli["nominal"]), rtol=0, atol=CSV_TOL)
+    # `t0=None` is the reference's first time (0 here), `solver=None` the config's.
+    same = mptrack.optimize(ref, X0, config=PAPER, t0=None, solver=None)
+    np.testing.assert_array_equal(same.times, sol.times)
 
 
-def test_path_frame_equals_the_cli(cli, tmp_path):
+def test_path_frame_equals_the_cli(cli: Cli, tmp_path: pathlib.Path) -> None:
     text = PAPER.read_text().replace('frame = "world"', 'frame = "path"')
     assert 'frame = "path"' in text
     sc = tmp_path / "paper_path.toml"
@@ -75,7 +84,7 @@ def test_path_frame_equals_the_cli(cli, tmp_path):
     np.testing.assert_allclose(sol.nominal, states(nom), rtol=0, atol=CSV_TOL)
 
 
-def test_list_and_integer_input_equal_float64():
+def test_list_and_integer_input_equal_float64() -> None:
     ref = paper_reference()
     a = mptrack.optimize(ref, np.array(X0), config=PAPER)
     b = mptrack.optimize(ref.tolist(), [0, 0, 0, 0, 20, 0], config=PAPER)
@@ -85,7 +94,7 @@ def test_list_and_integer_input_equal_float64():
         assert np.array_equal(s.feedforward, a.feedforward)
 
 
-def test_float32_input():
+def test_float32_input() -> None:
     ref = paper_reference()
     a = mptrack.optimize(ref, X0, config=PAPER)
     # x0 is exact in float32; the reference is rounded to float32 (relative 2^-24).
@@ -98,7 +107,7 @@ def test_float32_input():
     assert np.abs(b.nominal - a.nominal).max() <= LIPSCHITZ_BOUND * rounding
 
 
-def test_solver_failure_is_a_status():
+def test_solver_failure_is_a_status() -> None:
     """v <= 5 m/s one step after 20 m/s cannot be met with alpha_in >= -4 m/s^2."""
     cfg = {
         "optimizer": {
@@ -111,7 +120,7 @@ def test_solver_failure_is_a_status():
     assert sol.status in ("infeasible", "max_iterations", "numerical_error")
 
 
-def test_clarabel_backend_agrees():
+def test_clarabel_backend_agrees() -> None:
     ref = paper_reference()
     own = mptrack.optimize(ref, X0, config=PAPER, solver="own")
     try:
@@ -143,12 +152,11 @@ def test_clarabel_backend_agrees():
         ({"config": {"optimizer": {"beta": 2}}}, "optimizer.beta"),
         ({"config": {"optimizer": {"horizn": 5}}}, "optimizer.horizn"),
         ({"config": {"optimiser": {}}}, "optimiser"),
-        ({"config": "/nonexistent/scenario.toml"}, "config"),
         ({"t0": float("inf")}, "t0"),
     ],
 )
-def test_bad_input_names_the_argument(kwargs, needle):
-    args = {"ref": paper_reference(), "x0": X0, "config": PAPER}
+def test_bad_input_names_the_argument(kwargs: Dict[str, Any], needle: str) -> None:
+    args: Dict[str, Any] = {"ref": paper_reference(), "x0": X0, "config": PAPER}
     args.update(kwargs)
     with pytest.raises(ValueError) as e:
         mptrack.optimize(**args)

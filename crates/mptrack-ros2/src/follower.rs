@@ -29,7 +29,7 @@
 use std::time::Instant;
 
 use mptrack::control::{
-    ControlOutput, Controller as _, ControllerConfig, FeedbackFeedforward, Scheme, StepStatus,
+    Controller as _, ControllerConfig, FeedbackFeedforward, Scheme, StepOutput, StepStatus,
 };
 use mptrack::model::{NX, State};
 use mptrack::reference::{MAX_ROWS, Reference};
@@ -115,7 +115,7 @@ pub enum Outcome {
         /// The command.
         command: Control,
         /// The step's report.
-        output: ControlOutput,
+        output: StepOutput,
         /// Whether [`Follower::predicted`] holds a new nominal.
         planned: bool,
     },
@@ -427,7 +427,7 @@ fn fill_predicted(out: &mut Trajectory, nominal: &[(f64, State)], epoch: i32, st
 }
 
 /// The command of a step (see the module doc), stamped `stamp`.
-pub fn command(o: &ControlOutput, stamp: Time, steer_lag: f64, accel_lag: f64) -> Control {
+pub fn command(o: &StepOutput, stamp: Time, steer_lag: f64, accel_lag: f64) -> Control {
     let delta_in = o.u_cmd[0];
     let alpha_in = o.u_cmd[1];
     Control {

@@ -114,11 +114,11 @@ impl fmt::Display for CommonRoadError {
 
 impl std::error::Error for CommonRoadError {}
 
-impl From<CommonRoadError> for mptrack::ParseError {
+impl From<CommonRoadError> for crate::ParseError {
     /// The same error as the library's structured parse error: format `xml`, the line and
     /// the element as the field.
     fn from(e: CommonRoadError) -> Self {
-        let mut p = mptrack::ParseError::new("xml", e.to_string());
+        let mut p = crate::ParseError::new("xml", e.to_string());
         if e.line > 0 {
             p.line = Some(e.line as usize);
         }

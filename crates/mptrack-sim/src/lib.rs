@@ -10,6 +10,7 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod commonroad;
+pub mod error;
 pub mod faults;
 pub mod model_check;
 pub mod planner;
@@ -22,6 +23,8 @@ pub mod scenario;
 pub mod sim;
 pub mod summary;
 pub mod toml_pos;
+
+pub use error::{Error, ParseError};
 
 /// The README's Rust example, compiled and run as a doctest.
 #[cfg(doctest)]

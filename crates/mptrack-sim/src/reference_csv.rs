@@ -1,8 +1,8 @@
 //! Reference trajectories from CSV text (the controller crate takes no file formats).
 
+use crate::error::{Error, ParseError};
 use mptrack::model::State;
 use mptrack::reference::Reference;
-use mptrack::{Error, ParseError};
 
 /// Parses a CSV text with a header row. Columns are found by name: `t, s, y, theta, v`
 /// are required, `delta, alpha` optional (default 0); other columns are ignored; lines
@@ -97,8 +97,8 @@ pub fn from_csv_str(text: &str) -> Result<Reference, Error> {
     }
     // Rows are finite and increasing by now: what is left is the row count.
     Reference::new(t, x).map_err(|e| match e {
-        Error::Reference(r) => ParseError::new("csv", r.to_string()).into(),
-        e => e,
+        mptrack::Error::Reference(r) => ParseError::new("csv", r.to_string()).into(),
+        e => e.into(),
     })
 }
 

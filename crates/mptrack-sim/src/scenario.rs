@@ -15,7 +15,9 @@ use crate::sim::{ClosedLoopSettings, LogRow, SimulationSettings};
 use crate::toml_pos;
 use mptrack::baseline::BaselineSettings;
 use mptrack::control::ControllerSettings;
-use mptrack::error::{Error, ParseError, SettingsError};
+use mptrack::error::SettingsError;
+
+use crate::error::{Error, ParseError};
 use mptrack::estimate::FilterParams;
 use mptrack::linearize::Frame;
 use mptrack::lqr::LqrSettings;
@@ -246,7 +248,7 @@ impl Scenario {
     }
 
     /// The segment reference sampled at the optimizer's dt, if the scenario has one.
-    pub fn segment_reference(&self) -> Option<Result<Reference, Error>> {
+    pub fn segment_reference(&self) -> Option<Result<Reference, mptrack::Error>> {
         match self.reference_source()? {
             ReferenceSource::Segments(s, start) => Some(Reference::from_segments(
                 start,

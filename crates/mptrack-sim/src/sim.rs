@@ -15,7 +15,7 @@ use crate::faults::{FaultCounts, FaultSettings, FaultState};
 use crate::plant::{Plant, PlantParams, Sensor};
 use mptrack::baseline::{Baseline, BaselineSettings, Setup};
 use mptrack::control::{
-    ControlOutput, Controller, ControllerConfig, ControllerSettings, FeedbackFeedforward, Scheme,
+    Controller, ControllerConfig, ControllerSettings, FeedbackFeedforward, Scheme, StepOutput,
     StepStatus,
 };
 use mptrack::error::{Error, SettingsError};
@@ -532,7 +532,7 @@ impl LoopController {
 }
 
 impl Controller for LoopController {
-    fn step(&mut self, t: f64, y: &State) -> ControlOutput {
+    fn step(&mut self, t: f64, y: &State) -> StepOutput {
         match self {
             LoopController::Tracking(c) => c.step(t, y),
             LoopController::Baseline(c) => c.step(t, y),

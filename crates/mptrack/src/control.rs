@@ -19,7 +19,7 @@
 //! reference's own path ([`crate::path`]): the reference, the measured state, the nominal and
 //! the errors are all `[sigma, d, theta_e, delta, v, alpha]`, the optimizer uses eq. 3 (or the
 //! Jacobian) in that frame and the TVLQR the Jacobian of [`crate::linearize::FrenetModel`].
-//! Inputs are frame-free. What the controller reports ([`ControlOutput`]) is in world
+//! Inputs are frame-free. What the controller reports ([`StepOutput`]) is in world
 //! coordinates.
 //!
 //! # Initial state and resets
@@ -228,8 +228,10 @@ impl ControllerSettings {
 }
 
 /// What a control step did, with its cause. The underlying [`Error`] of an optimizer that
-/// returned one stays available from [`FeedbackFeedforward::last_error`].
+/// returned one stays available from [`FeedbackFeedforward::last_error`]. New causes may be
+/// added: a `match` on it needs a wildcard arm.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[non_exhaustive]
 pub enum StepStatus {
     /// No optimizer instant fell in this step: the current nominal is tracked.
     #[default]
@@ -268,7 +270,8 @@ pub enum StepStatus {
         /// Whether the raw reference is now tracked.
         fallback: bool,
     },
-    /// A solver failure injected for testing ([`FeedbackFeedforward::with_solve_faults`]).
+    /// A solver failure injected for testing (`FeedbackFeedforward::with_solve_faults`, with
+    /// the feature `fault-injection`; never reported without it).
     InjectedFailure {
         /// Whether the raw reference is now tracked.
         fallback: bool,
@@ -287,6 +290,23 @@ pub enum StepStatus {
 }
 
 impl StepStatus {
+    /// The snake-case name of every variant, in declaration order: what
+    /// [`StepStatus::as_str`] returns (the `status` of `run.mcap`'s `/mptrack/solver`
+    /// messages, the values of the Python `mptrack.StepStatus`, the C API's status names).
+    pub const NAMES: [&'static str; 11] = [
+        "tracking",
+        "solved",
+        "kept_nominal",
+        "reference_fallback",
+        "reference_too_short",
+        "optimizer_error",
+        "deadline_missed",
+        "injected_failure",
+        "reference_loaded",
+        "measurement_rejected",
+        "time_went_backwards",
+    ];
+
     /// Snake-case name (`"solved"`, `"kept_nominal"`, `"reference_fallback"`,
     /// `"reference_too_short"`, ...).
     pub fn as_str(&self) -> &'static str {
@@ -339,19 +359,112 @@ pub struct ControllerConfig {
 }
 
 impl ControllerConfig {
-    /// Checks every section; errors name the field (`section.field`).
+    /// Checks every section, then the settings across sections: `feedback.dt` divides
+    /// `optimizer.dt` into whole steps, `controller.headroom` leaves the optimizer an input
+    /// box around 0, and `controller.steer_rate_headroom` leaves the plan some of
+    /// `vehicle.max_steer_rate`, the lags' Euler steps over `optimizer.dt` are stable, and
+    /// the TVLQR's design lags (`feedback.design_lag_factor`) are valid. Errors name the
+    /// field (`section.field`).
+    /// [`FeedbackFeedforward::new`] accepts exactly the configurations that pass.
     pub fn validate(&self) -> Result<(), SettingsError> {
+        self.validate_sections()?;
+        self.feedback_ratio()?;
+        let planned = self.planned_input_limits()?;
+        let plan_params = self.planned_max_steer_rate()?;
+        crate::optimizer::check_lag_steps(&planned, &plan_params)?;
+        self.feedback.design_params(&self.vehicle).validate()?;
+        Ok(())
+    }
+
+    /// Checks each section alone, not the settings across sections: enough for a user of
+    /// one part, such as a [`TrajectoryOptimizer`] built from `vehicle` and `optimizer`
+    /// (which checks what it needs of the two itself). Errors name the field.
+    pub fn validate_sections(&self) -> Result<(), SettingsError> {
         self.vehicle.validate()?;
         self.optimizer.validate()?;
         self.feedback.validate()?;
         self.controller.validate()?;
         self.filter.validate()
     }
+
+    /// Feedback steps per optimizer step: `optimizer.dt / feedback.dt`, a whole number.
+    fn feedback_ratio(&self) -> Result<usize, SettingsError> {
+        let dt_opt = self.optimizer.dt;
+        let dt_fb = self.feedback.dt;
+        let ratio_f = dt_opt / dt_fb;
+        let error = || {
+            SettingsError::new(
+                "feedback.dt",
+                format!("must divide optimizer.dt = {dt_opt} s into whole steps, got {dt_fb} s"),
+            )
+        };
+        if !(0.5..=1e6).contains(&ratio_f) {
+            return Err(error());
+        }
+        let ratio = ratio_f.round() as usize;
+        if ratio == 0 || (ratio_f - ratio as f64).abs() > 1e-9 * ratio_f {
+            return Err(error());
+        }
+        Ok(ratio)
+    }
+
+    /// The optimizer's settings with its input limits narrowed by `controller.headroom` on
+    /// each side.
+    fn planned_input_limits(&self) -> Result<OptimizerSettings, SettingsError> {
+        let lim = [
+            self.optimizer.steer_input_limits,
+            self.optimizer.accel_input_limits,
+        ];
+        let mut planned = self.optimizer.clone();
+        for (i, name) in ["steer_input_limits", "accel_input_limits"]
+            .iter()
+            .enumerate()
+        {
+            let h = self.controller.headroom[i];
+            let (lo, hi) = (lim[i][0] + h, lim[i][1] - h);
+            if !(lo <= 0.0 && hi >= 0.0 && lo < hi) {
+                return Err(SettingsError::new(
+                    format!("controller.headroom[{i}]"),
+                    format!(
+                        "{h} leaves optimizer.{name} = {:?} without a box around 0",
+                        lim[i]
+                    ),
+                ));
+            }
+            if i == 0 {
+                planned.steer_input_limits = [lo, hi];
+            } else {
+                planned.accel_input_limits = [lo, hi];
+            }
+        }
+        Ok(planned)
+    }
+
+    /// The vehicle the optimizer plans for: `vehicle.max_steer_rate` less
+    /// `controller.steer_rate_headroom` (unchanged when the rate is not limited).
+    fn planned_max_steer_rate(&self) -> Result<crate::model::KinematicParams, SettingsError> {
+        let params = self.vehicle;
+        let mut plan_params = params;
+        if params.max_steer_rate.is_finite() {
+            plan_params.max_steer_rate =
+                params.max_steer_rate - self.controller.steer_rate_headroom;
+            if plan_params.max_steer_rate <= 0.0 {
+                return Err(SettingsError::new(
+                    "controller.steer_rate_headroom",
+                    format!(
+                        "{} rad/s leaves nothing of vehicle.max_steer_rate = {} rad/s to the plan",
+                        self.controller.steer_rate_headroom, params.max_steer_rate
+                    ),
+                ));
+            }
+        }
+        Ok(plan_params)
+    }
 }
 
 /// What the controller did in one feedback step.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct ControlOutput {
+pub struct StepOutput {
     /// What happened in this step, with its cause.
     pub status: StepStatus,
     /// Command sent to the vehicle (saturated) `[delta_in, alpha_in]`.
@@ -377,7 +490,7 @@ pub struct ControlOutput {
 /// A controller as the simulator sees it: one call per feedback step.
 pub trait Controller {
     /// The command for the step starting at `t` \[s\], given the measured state `y`.
-    fn step(&mut self, t: f64, y: &State) -> ControlOutput;
+    fn step(&mut self, t: f64, y: &State) -> StepOutput;
     /// The feedback step \[s\].
     fn dt(&self) -> f64;
     /// Stability margins of the feedback's steering loop in force ([`crate::margins`]), if
@@ -530,11 +643,12 @@ pub struct FeedbackFeedforward {
     /// Time of the last computed step \[s\].
     last_t: Option<f64>,
     /// The last computed output (held by rejected steps).
-    last_output: ControlOutput,
+    last_output: StepOutput,
     /// Clock of the solve deadline: seconds since an arbitrary origin.
     clock: Clock,
-    /// Injected solver failures: `fail(k)` for the `k`-th trajectory optimization.
-    solve_faults: Option<SolveFaults>,
+    /// Injected solver failures: `fail(k)` for the `k`-th trajectory optimization (only
+    /// ever set with the feature `fault-injection`).
+    solve_faults: Option<FaultPredicate>,
     /// Trajectory optimizations attempted.
     solves: u64,
 }
@@ -542,8 +656,13 @@ pub struct FeedbackFeedforward {
 /// A clock for the solve deadline \[s since an arbitrary origin\].
 pub type Clock = Box<dyn FnMut() -> f64 + Send>;
 
-/// A predicate that makes the `k`-th trajectory optimization (from 0) fail.
-pub type SolveFaults = Box<dyn FnMut(u64) -> bool + Send>;
+/// A predicate that makes the `k`-th trajectory optimization (from 0) fail (feature
+/// `fault-injection`, [`FeedbackFeedforward::with_solve_faults`]).
+#[cfg(feature = "fault-injection")]
+pub type SolveFaults = FaultPredicate;
+
+/// What [`SolveFaults`] is, also where the feature is off (the controller then holds none).
+type FaultPredicate = Box<dyn FnMut(u64) -> bool + Send>;
 
 /// The monotonic wall clock.
 fn wall_clock() -> Clock {
@@ -579,58 +698,22 @@ impl FeedbackFeedforward {
     ) -> Result<Self, Error> {
         config.validate()?;
         let settings = config.controller;
-        let optimizer_settings = config.optimizer.clone();
         let params = config.vehicle;
         let lqr_settings = &config.feedback;
         let filter_params = config.filter;
-        let dt_opt = optimizer_settings.dt;
+        let dt_opt = config.optimizer.dt;
         let dt_fb = lqr_settings.dt;
-        let ratio_f = dt_opt / dt_fb;
-        if !(0.5..=1e6).contains(&ratio_f) {
-            return Err(SettingsError::new(
-                "feedback.dt",
-                format!("must divide optimizer.dt = {dt_opt} s into whole steps, got {dt_fb} s"),
-            )
-            .into());
-        }
-        let ratio = ratio_f.round() as usize;
-        if ratio == 0 || (ratio_f - ratio as f64).abs() > 1e-9 * ratio_f {
-            return Err(SettingsError::new(
-                "feedback.dt",
-                format!("must divide optimizer.dt = {dt_opt} s into whole steps, got {dt_fb} s"),
-            )
-            .into());
-        }
-        let m = optimizer_settings.order();
-        let lim = [
-            optimizer_settings.steer_input_limits,
-            optimizer_settings.accel_input_limits,
-        ];
-        let u_min = Input::new(lim[0][0], lim[1][0]);
-        let u_max = Input::new(lim[0][1], lim[1][1]);
-        let mut opt_settings = optimizer_settings;
-        for (i, name) in ["steer_input_limits", "accel_input_limits"]
-            .iter()
-            .enumerate()
-        {
-            let h = settings.headroom[i];
-            let (lo, hi) = (lim[i][0] + h, lim[i][1] - h);
-            if !(lo <= 0.0 && hi >= 0.0 && lo < hi) {
-                return Err(SettingsError::new(
-                    format!("controller.headroom[{i}]"),
-                    format!(
-                        "{h} leaves optimizer.{name} = {:?} without a box around 0",
-                        lim[i]
-                    ),
-                )
-                .into());
-            }
-            if i == 0 {
-                opt_settings.steer_input_limits = [lo, hi];
-            } else {
-                opt_settings.accel_input_limits = [lo, hi];
-            }
-        }
+        let ratio = config.feedback_ratio()?;
+        let m = config.optimizer.order();
+        let u_min = Input::new(
+            config.optimizer.steer_input_limits[0],
+            config.optimizer.accel_input_limits[0],
+        );
+        let u_max = Input::new(
+            config.optimizer.steer_input_limits[1],
+            config.optimizer.accel_input_limits[1],
+        );
+        let opt_settings = config.planned_input_limits()?;
         let u_min_opt = Input::new(
             opt_settings.steer_input_limits[0],
             opt_settings.accel_input_limits[0],
@@ -643,20 +726,7 @@ impl FeedbackFeedforward {
         let horizon = lqr_settings.horizon_steps(opt_settings.horizon_time());
         let n_opt = opt_settings.horizon;
         // The plan keeps the steering rate within the car's less the headroom.
-        let mut plan_params = params;
-        if params.max_steer_rate.is_finite() {
-            plan_params.max_steer_rate = params.max_steer_rate - settings.steer_rate_headroom;
-            if plan_params.max_steer_rate <= 0.0 {
-                return Err(SettingsError::new(
-                    "controller.steer_rate_headroom",
-                    format!(
-                        "{} rad/s leaves nothing of vehicle.max_steer_rate = {} rad/s to the plan",
-                        settings.steer_rate_headroom, params.max_steer_rate
-                    ),
-                )
-                .into());
-            }
-        }
+        let plan_params = config.planned_max_steer_rate()?;
         let optimizer = TrajectoryOptimizer::new(opt_settings, plan_params)?;
         let lqr = Tvlqr::new(lqr_settings, lqr_settings.design_params(&params), horizon)?;
         let filter = Filter::new(filter_params, params.steer_lag, params.accel_lag, dt_fb)?;
@@ -721,7 +791,7 @@ impl FeedbackFeedforward {
             rehint: false,
             last_error: None,
             last_t: None,
-            last_output: ControlOutput {
+            last_output: StepOutput {
                 u_cmd: held,
                 ..Default::default()
             },
@@ -740,7 +810,9 @@ impl FeedbackFeedforward {
 
     /// The same controller with injected solver failures: the `k`-th trajectory
     /// optimization (from 0) is treated as failed when `fail(k)`
-    /// ([`StepStatus::InjectedFailure`]).
+    /// ([`StepStatus::InjectedFailure`]). A test hook: only with the feature
+    /// `fault-injection`.
+    #[cfg(feature = "fault-injection")]
     pub fn with_solve_faults(mut self, fail: SolveFaults) -> Self {
         self.solve_faults = Some(fail);
         self
@@ -800,7 +872,7 @@ impl FeedbackFeedforward {
 
     /// One step with the caller's own state estimate (world coordinates) instead of the
     /// built-in filter: the estimator seam. Same contract as [`Controller::step`].
-    pub fn step_with_estimate(&mut self, t: f64, x_est: &State) -> ControlOutput {
+    pub fn step_with_estimate(&mut self, t: f64, x_est: &State) -> StepOutput {
         if let Some(out) = self.reject(t, x_est) {
             return out;
         }
@@ -809,7 +881,7 @@ impl FeedbackFeedforward {
 
     /// The held output for a step that cannot be computed (time going backwards, a
     /// non-finite input), or `None`.
-    fn reject(&mut self, t: f64, y: &State) -> Option<ControlOutput> {
+    fn reject(&mut self, t: f64, y: &State) -> Option<StepOutput> {
         let status = match self.last_t {
             _ if !t.is_finite() => StepStatus::TimeWentBackwards {
                 previous: self.last_t.unwrap_or(f64::NAN),
@@ -1156,8 +1228,8 @@ impl Controller for FeedbackFeedforward {
 
     /// Never panics and never returns a non-finite command: a step it cannot compute
     /// (time going backwards, a non-finite measurement) holds the previous command and says
-    /// so in [`ControlOutput::status`].
-    fn step(&mut self, t: f64, y: &State) -> ControlOutput {
+    /// so in [`StepOutput::status`].
+    fn step(&mut self, t: f64, y: &State) -> StepOutput {
         if let Some(out) = self.reject(t, y) {
             return out;
         }
@@ -1170,7 +1242,7 @@ impl Controller for FeedbackFeedforward {
 
 impl FeedbackFeedforward {
     /// The step after the filter: replanning on schedule, feedback, saturation.
-    fn control(&mut self, t: f64, x_est: State) -> ControlOutput {
+    fn control(&mut self, t: f64, x_est: State) -> StepOutput {
         let t_first = *self.t_first.get_or_insert(t);
         let next_plan = t_first + self.plans as f64 * self.dt_opt;
         let replan_now = t >= next_plan - SCHEDULE_SLACK * self.dt_fb;
@@ -1268,7 +1340,7 @@ impl FeedbackFeedforward {
         }
         self.history.push(t, u_cmd);
         let x_nom = self.to_world(&self.nominal_at(t));
-        let out = ControlOutput {
+        let out = StepOutput {
             status,
             u_cmd,
             u_ff,
@@ -1283,5 +1355,58 @@ impl FeedbackFeedforward {
         self.last_t = Some(t);
         self.last_output = out;
         out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// One value of every variant, in declaration order. The `match` has no wildcard: a new
+    /// variant does not compile until it is added to it, beside the list it checks (and then
+    /// to [`StepStatus::NAMES`], which the Python package's `StepStatus` is tested against).
+    fn every_variant() -> Vec<StepStatus> {
+        let solve = SolveStatus::MaxIterations;
+        let all = vec![
+            StepStatus::Tracking,
+            StepStatus::Solved,
+            StepStatus::KeptNominal { solve },
+            StepStatus::ReferenceFallback { solve },
+            StepStatus::ReferenceTooShort {
+                short_by: 1.0,
+                fallback: true,
+            },
+            StepStatus::OptimizerError { fallback: false },
+            StepStatus::DeadlineMissed {
+                solve_us: 1.0,
+                fallback: false,
+            },
+            StepStatus::InjectedFailure { fallback: false },
+            StepStatus::ReferenceLoaded,
+            StepStatus::MeasurementRejected,
+            StepStatus::TimeWentBackwards { previous: 0.0 },
+        ];
+        for s in &all {
+            match s {
+                StepStatus::Tracking
+                | StepStatus::Solved
+                | StepStatus::KeptNominal { .. }
+                | StepStatus::ReferenceFallback { .. }
+                | StepStatus::ReferenceTooShort { .. }
+                | StepStatus::OptimizerError { .. }
+                | StepStatus::DeadlineMissed { .. }
+                | StepStatus::InjectedFailure { .. }
+                | StepStatus::ReferenceLoaded
+                | StepStatus::MeasurementRejected
+                | StepStatus::TimeWentBackwards { .. } => {}
+            }
+        }
+        all
+    }
+
+    #[test]
+    fn names_are_the_names_of_every_variant_in_order() {
+        let names: Vec<&str> = every_variant().iter().map(StepStatus::as_str).collect();
+        assert_eq!(names, StepStatus::NAMES);
     }
 }

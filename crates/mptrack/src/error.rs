@@ -88,54 +88,6 @@ impl std::fmt::Display for ReferenceError {
 
 impl std::error::Error for ReferenceError {}
 
-/// A text that could not be parsed: its format, and where in it the fault is.
-/// `Display` is the message alone (it already says the line, as the format's parser words
-/// it); the fields are for programs.
-#[derive(Debug, Clone, PartialEq, Error)]
-#[error("{message}")]
-pub struct ParseError {
-    /// `"toml"`, `"csv"` or `"xml"`.
-    pub format: &'static str,
-    /// The 1-based line of the text.
-    pub line: Option<usize>,
-    /// The 1-based column (in characters) of the text.
-    pub column: Option<usize>,
-    /// The key or column the fault is in (a dotted path for TOML, a column name for CSV,
-    /// an element or attribute for XML).
-    pub field: Option<String>,
-    /// The offending text.
-    pub value: Option<String>,
-    /// The whole message.
-    pub message: String,
-}
-
-impl ParseError {
-    /// An error with a message and no position.
-    pub fn new(format: &'static str, message: impl Into<String>) -> Self {
-        Self {
-            format,
-            line: None,
-            column: None,
-            field: None,
-            value: None,
-            message: message.into(),
-        }
-    }
-
-    /// The same error at `line` (1-based).
-    pub fn at_line(mut self, line: usize) -> Self {
-        self.line = Some(line);
-        self
-    }
-
-    /// The same error in `field`, with the offending text `value`.
-    pub fn in_field(mut self, field: impl Into<String>, value: Option<String>) -> Self {
-        self.field = Some(field.into());
-        self.value = value;
-        self
-    }
-}
-
 /// The Hessian is not positive definite: the input `input` (a name of
 /// [`crate::model::idx::INPUT_NAMES`]) at stage `stage` is not penalised enough.
 #[derive(Debug, Clone, PartialEq, Error)]
@@ -153,8 +105,9 @@ pub struct ConvexityError {
     pub message: String,
 }
 
-/// Errors of the library.
+/// Errors of the library. New kinds may be added: a `match` on it needs a wildcard arm.
 #[derive(Debug, Clone, PartialEq, Error)]
+#[non_exhaustive]
 pub enum Error {
     /// A setting is out of its domain (shown as the setting's own message, once).
     #[error(transparent)]
@@ -182,9 +135,6 @@ pub enum Error {
     /// convex (Proposition 1 needs `H = R0 + sum E^i' R_i E^i + B' Q B` positive definite).
     #[error("the QP is not strictly convex: {0}")]
     NotStrictlyConvex(ConvexityError),
-    /// A scenario or data text could not be parsed.
-    #[error(transparent)]
-    Parse(#[from] ParseError),
 }
 
 impl From<ReferenceError> for Error {

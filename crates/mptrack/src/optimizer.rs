@@ -513,27 +513,36 @@ impl std::fmt::Debug for TrajectoryOptimizer {
     }
 }
 
+/// `Ok` if the Euler step of each first-order lag of eq. 3 over `optimizer.dt` is stable:
+/// `lambda * dt <= MAX_LAG_STEP`; else an error naming the lag.
+pub(crate) fn check_lag_steps(
+    settings: &OptimizerSettings,
+    params: &KinematicParams,
+) -> Result<(), SettingsError> {
+    for (field, lambda) in [
+        ("vehicle.steer_lag", params.steer_lag),
+        ("vehicle.accel_lag", params.accel_lag),
+    ] {
+        if lambda * settings.dt > MAX_LAG_STEP {
+            return Err(SettingsError::new(
+                field,
+                format!(
+                    "times optimizer.dt = {} s must be at most {MAX_LAG_STEP} (the Euler \
+                     step of the lag in eq. 3 diverges beyond it), got {lambda}",
+                    settings.dt
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
 impl TrajectoryOptimizer {
     /// Validates the settings and allocates the workspace.
     pub fn new(settings: OptimizerSettings, params: KinematicParams) -> Result<Self, Error> {
         settings.validate()?;
         params.validate()?;
-        for (field, lambda) in [
-            ("vehicle.steer_lag", params.steer_lag),
-            ("vehicle.accel_lag", params.accel_lag),
-        ] {
-            if lambda * settings.dt > MAX_LAG_STEP {
-                return Err(SettingsError::new(
-                    field,
-                    format!(
-                        "times optimizer.dt = {} s must be at most {MAX_LAG_STEP} (the Euler \
-                         step of the lag in eq. 3 diverges beyond it), got {lambda}",
-                        settings.dt
-                    ),
-                )
-                .into());
-            }
-        }
+        check_lag_steps(&settings, &params)?;
         let nn = settings.horizon;
         let dt = settings.dt;
         let du = if settings.steer_rate_limits.is_some() || settings.accel_rate_limits.is_some() {

@@ -5,7 +5,9 @@ controller), ``optimize`` (one trajectory optimization), ``run`` (a closed loop 
 ``mptrack run``), ``load_scenario`` (what ``run`` starts from) and ``Plant`` (the nonlinear
 test vehicle). Arrays in may be lists or of any real dtype; arrays out are float64. Bad
 input raises ``ValueError`` naming the argument or the TOML field; a solver failure is a
-status, not an exception. SI units and radians throughout.
+status, not an exception: ``StepOutput.status`` is a ``StepStatus``, a ``str``-valued enum
+that compares equal to its string. A file that cannot be read raises ``OSError``
+(``FileNotFoundError`` when it is missing). SI units and radians throughout.
 """
 
 from ._mptrack import (
@@ -20,6 +22,7 @@ from ._mptrack import (
     run,
     state_names,
 )
+from ._status import StepStatus
 
 __all__ = [
     "LOG_COLUMNS",
@@ -27,6 +30,7 @@ __all__ = [
     "Plant",
     "Solution",
     "StepOutput",
+    "StepStatus",
     "__version__",
     "load_scenario",
     "optimize",

@@ -6,6 +6,8 @@ from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple, Union
 import numpy as np
 import numpy.typing as npt
 
+from ._status import StepStatus
+
 _F64 = npt.NDArray[np.float64]
 #: A real array: a nested list or tuple of numbers, or an ndarray of a bool, integer or
 #: floating dtype.
@@ -16,6 +18,8 @@ _Config = Union[None, Mapping[str, Any], str, "os.PathLike[str]"]
 __version__: str
 #: The columns of ``log.csv``, in order (the keys of ``run``'s log).
 LOG_COLUMNS: List[str]
+#: The Rust ``StepStatus::NAMES``: the values of ``StepStatus``, in order.
+STEP_STATUSES: List[str]
 
 def state_names() -> List[str]:
     """The state components ``["s", "y", "theta", "delta", "v", "alpha"]``."""
@@ -24,9 +28,10 @@ class StepOutput:
     """What the controller did in one step."""
 
     @property
-    def status(self) -> str:
-        """``"tracking"``, ``"solved"``, ``"kept_nominal"``, ``"reference_fallback"``,
-        ``"reference_too_short"``, ``"optimizer_error"``, ``"reference_loaded"``,
+    def status(self) -> StepStatus:
+        """What happened (a ``str``): ``"tracking"``, ``"solved"``, ``"kept_nominal"``,
+        ``"reference_fallback"``, ``"reference_too_short"``, ``"optimizer_error"``,
+        ``"deadline_missed"``, ``"injected_failure"``, ``"reference_loaded"``,
         ``"measurement_rejected"`` or ``"time_went_backwards"``."""
     @property
     def detail(self) -> Optional[str]:
@@ -69,7 +74,8 @@ class Controller:
     (``{"optimizer": {"horizon": 30}}``) or the path of a TOML file (a scenario file works:
     ``[vehicle]``, ``[optimizer]``, ``[feedback]``, ``[controller]``, ``[filter]`` are read).
     ``previous_inputs``: ``u(t-1), u(t-2), ...`` as ``(M, 2)`` rows.
-    Raises ``ValueError`` naming the TOML field for a bad setting.
+    Raises ``ValueError`` naming the TOML field for a bad setting (the checks across
+    sections included), ``OSError`` for a file that cannot be read.
     """
 
     def __init__(self, config: _Config = None, previous_inputs: Optional[_Real] = None) -> None: ...
@@ -130,21 +136,27 @@ def optimize(
     t0: Optional[float] = 0.0,
     solver: Optional[str] = "riccati",
 ) -> Solution:
-    """One trajectory optimization (Sec. III.A) in world coordinates; releases the GIL."""
+    """One trajectory optimization (Sec. III.A) in world coordinates; releases the GIL.
+
+    ``t0=None``: the reference's first time; ``solver=None``: the config's
+    ``optimizer.solver``."""
 
 def run(
     scenario: Union[None, str, "os.PathLike[str]"] = None,
     seed: Optional[int] = 1,
     solver: Optional[str] = "riccati",
 ) -> Tuple[Dict[str, _F64], Dict[str, Any]]:
-    """A closed loop like ``mptrack run``: ``(log, metrics)``; releases the GIL."""
+    """A closed loop like ``mptrack run``: ``(log, metrics)``; releases the GIL.
+
+    ``seed=None``, ``solver=None``: the scenario's. ``OSError`` for a file that cannot be
+    read (the scenario, its reference CSV)."""
 
 def load_scenario(
     scenario: Union[None, str, "os.PathLike[str]"] = None,
     seed: Optional[int] = 1,
 ) -> Dict[str, Any]:
     """What ``run`` starts from: ``reference`` (K, 7), ``initial_state``, ``previous_inputs``,
-    ``t0``, ``duration``, ``dt``, ``seed``."""
+    ``t0``, ``duration``, ``dt``, ``seed``. ``seed=None``: the scenario's."""
 
 class Plant:
     """The nonlinear test vehicle with its noisy sensor."""

@@ -41,7 +41,7 @@
 //! strictly convex because `r_rate > 0` makes the difference operator positive definite.
 //! It is solved every feedback step by [`GoldfarbIdnani`], warm-started from the previous
 //! active set, and `u_0` is applied. A solve that is not `Solved` keeps the previous
-//! steering command and is counted; the QP report is in [`ControlOutput::solve`] (time:
+//! steering command and is counted; the QP report is in [`StepOutput::solve`] (time:
 //! condensing + solve). The speed loop is [`super::speed`].
 //!
 //! # Memory
@@ -53,7 +53,7 @@ use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 
 use super::{BaselineSettings, Common, Path, Setup};
-use crate::control::{ControlOutput, Controller};
+use crate::control::{Controller, StepOutput};
 use crate::error::{Error, SettingsError, non_negative, positive};
 use crate::model::{State, idx};
 use crate::qp::gi::GoldfarbIdnani;
@@ -316,7 +316,7 @@ impl Controller for LateralMpc {
         self.common.dt
     }
 
-    fn step(&mut self, t: f64, y: &State) -> ControlOutput {
+    fn step(&mut self, t: f64, y: &State) -> StepOutput {
         let x = self.common.estimate(y);
         let started = Instant::now();
         let proj = self.path.project([x[idx::S], x[idx::Y]]);

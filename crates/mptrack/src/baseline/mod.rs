@@ -20,7 +20,7 @@
 //! is clipped to the optimizer's input box (`[optimizer] steer_input_limits`,
 //! `accel_input_limits`), `saturated` tells when it was, and a non-finite raw command
 //! falls back to the feedforward part (or 0): the command is always finite.
-//! [`ControlOutput::x_nom`] is the reference state used: the reference at the time of the
+//! [`StepOutput::x_nom`] is the reference state used: the reference at the time of the
 //! projection, with the reference steering `atan(L kappa)` of the path there and the
 //! speed target `v_ref(t)`, `a_ref(t)`. `u_ff` is `[0, a_ref]`, `u_fb` the rest of the raw
 //! command.
@@ -36,7 +36,7 @@ pub mod stanley;
 
 use serde::{Deserialize, Serialize};
 
-use crate::control::{ControlOutput, Controller, Scheme, StepStatus};
+use crate::control::{Controller, Scheme, StepOutput, StepStatus};
 use crate::error::{Error, SettingsError};
 use crate::estimate::{Filter, FilterParams};
 use crate::model::{Input, KinematicParams, NU, State, idx};
@@ -183,7 +183,7 @@ impl Common {
         t_p: f64,
         kappa: f64,
         solve: Option<SolveInfo>,
-    ) -> ControlOutput {
+    ) -> StepOutput {
         let (accel, a_ref) = self.accel(t, x[idx::V]);
         let x_nom = self.nominal(t, t_p, kappa);
         self.finish(
@@ -204,7 +204,7 @@ impl Common {
         x_est: State,
         x_nom: State,
         solve: Option<SolveInfo>,
-    ) -> ControlOutput {
+    ) -> StepOutput {
         let mut u_cmd = Input::zeros();
         let mut saturated = false;
         for i in 0..NU {
@@ -220,7 +220,7 @@ impl Common {
             Some(info) if info.status == SolveStatus::Solved => StepStatus::Solved,
             Some(info) => StepStatus::KeptNominal { solve: info.status },
         };
-        ControlOutput {
+        StepOutput {
             status,
             u_cmd,
             u_ff,
@@ -274,7 +274,7 @@ impl Baseline {
 }
 
 impl Controller for Baseline {
-    fn step(&mut self, t: f64, y: &State) -> ControlOutput {
+    fn step(&mut self, t: f64, y: &State) -> StepOutput {
         match self {
             Baseline::PurePursuit(c) => c.step(t, y),
             Baseline::Stanley(c) => c.step(t, y),

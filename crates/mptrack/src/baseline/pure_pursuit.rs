@@ -26,7 +26,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::{BaselineSettings, Common, Path, Setup};
-use crate::control::{ControlOutput, Controller};
+use crate::control::{Controller, StepOutput};
 use crate::error::{Error, SettingsError, non_negative, positive};
 use crate::model::{State, idx};
 use crate::reference::Reference;
@@ -140,7 +140,7 @@ impl Controller for PurePursuit {
         self.common.dt
     }
 
-    fn step(&mut self, t: f64, y: &State) -> ControlOutput {
+    fn step(&mut self, t: f64, y: &State) -> StepOutput {
         let x = self.common.estimate(y);
         let q = [x[idx::S], x[idx::Y]];
         let proj = self.path.project(q);

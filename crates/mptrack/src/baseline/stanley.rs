@@ -28,7 +28,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::{BaselineSettings, Common, Path, Setup};
-use crate::control::{ControlOutput, Controller};
+use crate::control::{Controller, StepOutput};
 use crate::error::{Error, SettingsError, positive};
 use crate::model::{State, idx};
 use crate::reference::{Reference, wrap_angle};
@@ -118,7 +118,7 @@ impl Controller for Stanley {
         self.common.dt
     }
 
-    fn step(&mut self, t: f64, y: &State) -> ControlOutput {
+    fn step(&mut self, t: f64, y: &State) -> StepOutput {
         let x = self.common.estimate(y);
         let (st, ct) = x[idx::THETA].sin_cos();
         let l = self.common.wheelbase;
