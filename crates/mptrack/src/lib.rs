@@ -95,6 +95,8 @@
 //! ```
 //!
 //! `--config` takes the controller's sections of a TOML file, as [`ControllerConfig`] does.
+//! The front page of `mptrack_ros2` runs the node's logic without DDS (its `Follower`:
+//! Autoware's trajectory and odometry in, the `Control` command out) as a doctest.
 //!
 //! # Features
 //!
