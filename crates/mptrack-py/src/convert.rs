@@ -37,11 +37,21 @@ pub fn io_error(path: &Path, arg: &str, e: &std::io::Error) -> PyErr {
     if e.kind() == std::io::ErrorKind::InvalidData {
         return value_error(format!("{arg}: cannot read {shown}: {e}"));
     }
-    let message = format!("{arg}: cannot read {shown}: {e}");
     match e.raw_os_error() {
-        // `OSError(errno, strerror, filename)` is an instance of the errno's subclass.
-        Some(errno) => PyOSError::new_err((errno, message, shown.to_string())),
-        None => PyOSError::new_err(message),
+        // `OSError(errno, strerror, filename)` is an instance of the errno's subclass, and
+        // shows as `[Errno 2] config: cannot read (No such file or directory): 'x.toml'`.
+        Some(errno) => {
+            let text = e.to_string();
+            let reason = text
+                .rsplit_once(" (os error")
+                .map_or(text.as_str(), |(r, _)| r);
+            PyOSError::new_err((
+                errno,
+                format!("{arg}: cannot read ({reason})"),
+                shown.to_string(),
+            ))
+        }
+        None => PyOSError::new_err(format!("{arg}: cannot read {shown}: {e}")),
     }
 }
 

@@ -1405,6 +1405,43 @@ mod tests {
     }
 
     #[test]
+    fn validate_does_the_checks_across_sections_that_new_does() {
+        let reference = Reference::from_segments(
+            [0.0, 0.0, 0.0],
+            &[crate::reference::Segment {
+                duration: 10.0,
+                speed: 20.0,
+                steer: 0.0,
+            }],
+            0.1,
+            2.8,
+        )
+        .expect("valid segments");
+        let mut cases = Vec::new();
+        let mut c = ControllerConfig::default();
+        c.feedback.dt = 0.03;
+        cases.push((c, "feedback.dt"));
+        let mut c = ControllerConfig::default();
+        c.controller.headroom[0] = 1.0;
+        cases.push((c, "controller.headroom[0]"));
+        let mut c = ControllerConfig::default();
+        c.vehicle.max_steer_rate = 0.05;
+        cases.push((c, "controller.steer_rate_headroom"));
+        for (c, field) in cases {
+            c.validate_sections().expect("each section is valid alone");
+            assert_eq!(c.validate().unwrap_err().field, field);
+            let Err(Error::Settings(e)) = FeedbackFeedforward::new(&c, reference.clone(), &[])
+            else {
+                panic!("{field}: the controller is refused");
+            };
+            assert_eq!(e.field, field);
+        }
+        let ok = ControllerConfig::default();
+        ok.validate().expect("the defaults");
+        FeedbackFeedforward::new(&ok, reference, &[]).expect("the defaults");
+    }
+
+    #[test]
     fn names_are_the_names_of_every_variant_in_order() {
         let names: Vec<&str> = every_variant().iter().map(StepStatus::as_str).collect();
         assert_eq!(names, StepStatus::NAMES);
