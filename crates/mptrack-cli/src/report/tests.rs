@@ -367,6 +367,12 @@ fn report_draws_a_curved_road_in_the_world_and_straightened() {
     assert!(html.contains("aria-label=\"world top view\""));
     assert!(html.contains("aria-label=\"top view\""));
     assert!(html.contains("The road is curved"));
+    // 300 m of road over about 1000 px: the world overview enlarges the vehicles and says
+    // so (issue 20: they were specks); the straightened view stays to true scale.
+    assert!(
+        html.contains("× their size to be seen"),
+        "no enlargement note"
+    );
     assert!(html.contains("given trajectory of 2 rows"));
     // The straightened scene is the synthetic straight one again.
     let tv = input.top_view.as_ref().unwrap();

@@ -5,7 +5,7 @@ use std::fmt::Write as _;
 
 use anyhow::bail;
 use mptrack::model::{State, idx};
-use mptrack_sim::road::{Footprint, ReferenceLine, actor_footprint, host_footprint};
+use mptrack_sim::road::{Footprint, ReferenceLine, actor_footprint, distance, host_footprint};
 
 use super::format::{esc, fmt_fixed};
 use super::scene::{
@@ -30,6 +30,12 @@ const LABEL_ROW_PX: f64 = 15.0;
 const TICKS_H_PX: f64 = 20.0;
 /// Gap between two strips, px.
 const STRIP_GAP_PX: f64 = 14.0;
+/// The captions' note on dashed footprints ([`shared_at_other_times`]).
+const GHOST_CAPTION: &str = " Dashed outlines: footprints of two vehicles on the same place \
+                             at different times (they were not there together).";
+/// Smallest drawn length of the host in the world overview, px: below it the footprints
+/// are drawn enlarged (a 4.6 m car over a 400 m region would be a 10 px speck).
+const WORLD_MIN_HOST_PX: f64 = 24.0;
 /// Verge drawn beside the road on each side (m).
 const VERGE_M: f64 = 1.0;
 /// Tolerance of the path simplification in the static top view, px: a quarter pixel is
@@ -157,9 +163,39 @@ fn simplify(p: &[(f64, f64)], tol: f64) -> Vec<(f64, f64)> {
         .collect()
 }
 
-/// The actors' footprints at the snapshot times `snaps` (a parked actor once), then the
-/// host's on top, each faded by `fade(k)` with the snapshot's index; `attrs` is added to
-/// every polygon.
+/// Which footprints share their place with another vehicle's footprint drawn at another
+/// time. Each item is `(vehicle, snapshot, footprint)`, `snapshot` `None` for a parked
+/// actor (there at every time). Two footprints of different vehicles that overlap at
+/// different snapshots were not there together, yet filled they read as a collision: they
+/// are drawn as dashed outlines. At the same snapshot, or with a parked actor, an overlap
+/// is a collision and stays filled; a vehicle's own successive footprints may overlap.
+fn shared_at_other_times(items: &[(usize, Option<usize>, Footprint)]) -> Vec<bool> {
+    items
+        .iter()
+        .map(|(who, when, fp)| {
+            items.iter().any(|(who_b, when_b, fp_b)| {
+                who != who_b
+                    && matches!((when, when_b), (Some(a), Some(b)) if a != b)
+                    && distance(fp, fp_b) == 0.0
+            })
+        })
+        .collect()
+}
+
+/// The footprint `fp` enlarged `k` times about its centre.
+fn enlarged(fp: Footprint, k: f64) -> Footprint {
+    Footprint {
+        length: k * fp.length,
+        width: k * fp.width,
+        ..fp
+    }
+}
+
+/// Draws the actors' footprints at the snapshot times `snaps` (a parked actor once), then
+/// the host's on top, each faded by `fade(k)` with the snapshot's index and drawn `enlarge`
+/// times its size (1: true scale); `attrs` is added to every polygon. Returns how many were
+/// drawn as dashed outlines ([`shared_at_other_times`], decided at true scale).
+#[allow(clippy::too_many_arguments)] // the drawing's parts are independent inputs
 fn footprints(
     h: &mut String,
     tv: &TopView,
@@ -168,33 +204,54 @@ fn footprints(
     fade: &dyn Fn(usize) -> f64,
     px: &dyn Fn(f64, f64) -> (f64, f64),
     attrs: &str,
-) -> anyhow::Result<()> {
-    let shape = |h: &mut String, fp: &Footprint, paint: (&str, &str), op: f64| {
-        writeln!(
-            h,
-            "<polygon points=\"{}\" fill=\"{}\" fill-opacity=\"{}\" stroke=\"{}\" \
-             stroke-opacity=\"{}\"{attrs}/>",
-            polygon(fp, px),
-            paint.0,
-            fmt_fixed(0.75 * op, 2),
-            paint.1,
-            fmt_fixed(op, 2)
-        )
-    };
+    enlarge: f64,
+) -> anyhow::Result<usize> {
+    // (vehicle: 0 the host, 1 + i actor i; snapshot; footprint; paint; opacity)
+    let mut items: Vec<(usize, Option<usize>, Footprint)> = Vec::new();
+    let mut paints: Vec<((&str, &str), f64)> = Vec::new();
     for (i, a) in tv.actors.iter().enumerate() {
         let Paint { fill, stroke, .. } = actor_paint(i);
-        let times: &[f64] = if is_parked(a) { &snaps[..1] } else { snaps };
-        for (j, &t) in times.iter().enumerate() {
-            let op = if is_parked(a) { 1.0 } else { fade(j) };
-            shape(h, &actor_footprint(line, a, t), (fill, stroke), op)?;
+        if is_parked(a) {
+            items.push((1 + i, None, actor_footprint(line, a, snaps[0])));
+            paints.push(((fill, stroke), 1.0));
+            continue;
+        }
+        for (j, &t) in snaps.iter().enumerate() {
+            items.push((1 + i, Some(j), actor_footprint(line, a, t)));
+            paints.push(((fill, stroke), fade(j)));
         }
     }
     for (j, &t) in snaps.iter().enumerate() {
         let x = state_at(&tv.t, &tv.actual, t);
-        let paint = (HOST_PAINT.fill, HOST_PAINT.stroke);
-        shape(h, &host_footprint(&tv.host, &x), paint, fade(j))?;
+        items.push((0, Some(j), host_footprint(&tv.host, &x)));
+        paints.push(((HOST_PAINT.fill, HOST_PAINT.stroke), fade(j)));
     }
-    Ok(())
+    let ghost = shared_at_other_times(&items);
+    for (((_, _, fp), (paint, op)), &ghost) in items.iter().zip(&paints).zip(&ghost) {
+        let fp = enlarged(*fp, enlarge);
+        if ghost {
+            writeln!(
+                h,
+                "<polygon points=\"{}\" fill=\"none\" stroke=\"{}\" stroke-opacity=\"{}\" \
+                 stroke-dasharray=\"4 3\"{attrs}/>",
+                polygon(&fp, px),
+                paint.1,
+                fmt_fixed(*op, 2)
+            )?;
+        } else {
+            writeln!(
+                h,
+                "<polygon points=\"{}\" fill=\"{}\" fill-opacity=\"{}\" stroke=\"{}\" \
+                 stroke-opacity=\"{}\"{attrs}/>",
+                polygon(&fp, px),
+                paint.0,
+                fmt_fixed(0.75 * op, 2),
+                paint.1,
+                fmt_fixed(*op, 2)
+            )?;
+        }
+    }
+    Ok(ghost.iter().filter(|&&g| g).count())
 }
 
 /// The planned states inside the run's time span (the plan may reach further).
@@ -275,6 +332,7 @@ pub(super) fn static_top_view(h: &mut String, tv: &TopView) -> anyhow::Result<()
     legend(h, tv)?;
 
     let step = tick_step(strip_len, 14.0);
+    let mut ghosts = 0;
     let fade = |k: usize| {
         if snaps.len() > 1 {
             0.3 + 0.7 * k as f64 / (snaps.len() - 1) as f64
@@ -354,7 +412,7 @@ pub(super) fn static_top_view(h: &mut String, tv: &TopView) -> anyhow::Result<()
         // Footprints, clipped to the strip: actors, then the host on top.
         writeln!(h, "<g clip-path=\"url(#{clip})\" stroke-width=\"1.2\">")?;
         let to_px = |s: f64, y: f64| (m.x(s), m.y(y));
-        footprints(h, tv, &line, &snaps, &fade, &to_px, "")?;
+        ghosts += footprints(h, tv, &line, &snaps, &fade, &to_px, "", 1.0)?;
         // Paths on top: planned, nominal, actual.
         for (xs, (_, color, dash), width) in [
             (&planned, PATH_PLANNED, 1.6),
@@ -478,10 +536,11 @@ pub(super) fn static_top_view(h: &mut String, tv: &TopView) -> anyhow::Result<()
          of the host and the actors at t = {} s, older ones fainter; parked actors are drawn \
          once. The lines are rear-axle paths: planned (the planner's reference), nominal (the \
          trajectory optimization) and actual (the plant). They differ by centimetres, which \
-         this scale cannot show: see the tracking-error figure.</figcaption>\n</figure>",
+         this scale cannot show: see the tracking-error figure.{}</figcaption>\n</figure>",
         if strips == 1 { "" } else { "s" },
         fmt_fixed(strip_len, 0),
-        times.join(", ")
+        times.join(", "),
+        if ghosts > 0 { GHOST_CAPTION } else { "" }
     )?;
     Ok(())
 }
@@ -699,7 +758,17 @@ pub(super) fn world_view(h: &mut String, tv: &TopView) -> anyhow::Result<()> {
             1.0
         }
     };
-    footprints(h, tv, &line, &snaps, &fade, &px, " stroke-width=\"1\"")?;
+    let enlarge = (WORLD_MIN_HOST_PX / (tv.host.length * ppm)).max(1.0);
+    let ghosts = footprints(
+        h,
+        tv,
+        &line,
+        &snaps,
+        &fade,
+        &px,
+        " stroke-width=\"1\"",
+        enlarge,
+    )?;
     for (xs, (_, color, dash), width) in [
         (&planned, PATH_PLANNED, 1.6),
         (&tv.nominal, PATH_NOMINAL, 2.0),
@@ -745,9 +814,18 @@ pub(super) fn world_view(h: &mut String, tv: &TopView) -> anyhow::Result<()> {
         h,
         "<figcaption><b>World top view</b> to true scale (x to the right, y up), fitted to the \
          driven region: the road edges (solid) and lane lines (dashed) of the curved road, \
-         footprints of the host and the actors at t = {} s, older ones fainter, and the \
-         planned, nominal and actual rear-axle paths.</figcaption>\n</figure>",
-        times.join(", ")
+         footprints of the host and the actors at t = {} s, older ones fainter{}, and the \
+         planned, nominal and actual rear-axle paths.{}</figcaption>\n</figure>",
+        times.join(", "),
+        if enlarge > 1.0 {
+            format!(
+                " (drawn {}× their size to be seen; the straightened view is to true scale)",
+                fmt_fixed(enlarge, 1)
+            )
+        } else {
+            String::new()
+        },
+        if ghosts > 0 { GHOST_CAPTION } else { "" }
     )?;
     Ok(())
 }
@@ -755,6 +833,45 @@ pub(super) fn world_view(h: &mut String, tv: &TopView) -> anyhow::Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn car(s: f64, y: f64) -> Footprint {
+        Footprint {
+            center: (s, y),
+            heading: 0.0,
+            length: 4.6,
+            width: 1.8,
+        }
+    }
+
+    #[test]
+    fn report_dashes_footprints_that_share_a_place_only_at_different_times() {
+        // Vehicles 0 and 1 on the same place at snapshots 0 and 1: not together, dashed.
+        let items = [(0, Some(0), car(10.0, 0.0)), (1, Some(1), car(12.0, 0.5))];
+        assert_eq!(shared_at_other_times(&items), vec![true, true]);
+        // At the same snapshot it is a collision: filled.
+        let items = [(0, Some(1), car(10.0, 0.0)), (1, Some(1), car(12.0, 0.5))];
+        assert_eq!(shared_at_other_times(&items), vec![false, false]);
+        // A parked actor is there at every time: filled.
+        let items = [(0, Some(3), car(10.0, 0.0)), (1, None, car(12.0, 0.5))];
+        assert_eq!(shared_at_other_times(&items), vec![false, false]);
+        // A vehicle's own successive footprints may overlap; apart (4.6 m + 1 cm) no dash.
+        let items = [
+            (0, Some(0), car(10.0, 0.0)),
+            (0, Some(1), car(12.0, 0.0)),
+            (1, Some(0), car(16.61, 0.0)),
+        ];
+        assert_eq!(shared_at_other_times(&items), vec![false, false, false]);
+        // Touching counts as the same place (distance 0).
+        let items = [(0, Some(0), car(10.0, 0.0)), (1, Some(1), car(14.6, 0.0))];
+        assert_eq!(shared_at_other_times(&items), vec![true, true]);
+    }
+
+    #[test]
+    fn report_enlarges_about_the_centre() {
+        let fp = enlarged(car(10.0, 2.0), 3.0);
+        assert_eq!((fp.center, fp.heading), ((10.0, 2.0), 0.0));
+        assert_eq!((fp.length, fp.width), (3.0 * 4.6, 3.0 * 1.8));
+    }
 
     #[test]
     fn report_simplify_keeps_corners_and_drops_collinear_points() {
