@@ -619,6 +619,24 @@ fn obstacle(n: Node, dynamic: bool, warnings: &mut Vec<String>) -> Result<Obstac
                     ));
                 }
                 let st = state(s, true)?;
+                if trajectory.is_empty() && st.time_step == initial.time_step {
+                    // A first state at the initial time step: commonroad-io reads such files
+                    // and answers the initial state at that step (`state_at_time`), so the
+                    // repeat is shadowed. Dropped, with a warning if it differs.
+                    if st.position != initial.position
+                        || st.orientation != initial.orientation
+                        || st.velocity != initial.velocity
+                    {
+                        warnings.push(format!(
+                            "line {}: obstacle {id}: the trajectory's first state repeats the \
+                             initial time step {} with another pose or speed; the initial state \
+                             is used at that step, as commonroad-io does",
+                            Origin::of(s).line,
+                            st.time_step
+                        ));
+                    }
+                    continue;
+                }
                 let last = trajectory
                     .last()
                     .map_or(initial.time_step, |p: &CrState| p.time_step);
@@ -2095,6 +2113,52 @@ mod tests {
             d.warnings[0].contains("bounding square"),
             "{}",
             d.warnings[0]
+        );
+    }
+
+    /// A trajectory whose first state repeats the initial time step is read as commonroad-io
+    /// reads it: the initial state holds at that step; a repeat later is still an error.
+    #[test]
+    fn a_repeated_initial_time_step_is_accepted() {
+        let car = |first: &str, rest: &str| {
+            format!(
+                "<dynamicObstacle id=\"31\"><type>car</type><shape><rectangle><length>4.5</length>\
+                 <width>1.8</width></rectangle></shape><initialState>{}</initialState>\
+                 <trajectory><state>{first}</state><state>{rest}</state></trajectory></dynamicObstacle>\n",
+                state_xml(0, 30.0, 5.25, 0.0, 15.0)
+            )
+        };
+        let same = car(
+            &state_xml(0, 30.0, 5.25, 0.0, 15.0),
+            &state_xml(1, 31.5, 5.25, 0.0, 15.0),
+        );
+        let d = parse(&two_lanes(&same, GOAL_LANELET_4)).expect("a repeated step is read");
+        let b = &d.obstacles[0];
+        assert_eq!(
+            b.trajectory.iter().map(|s| s.time_step).collect::<Vec<_>>(),
+            [1]
+        );
+        assert!(d.warnings.is_empty(), "{:?}", d.warnings);
+        // A repeat with another pose: read, the initial state kept, and said.
+        let other = car(
+            &state_xml(0, 30.2, 5.25, 0.0, 15.0),
+            &state_xml(1, 31.5, 5.25, 0.0, 15.0),
+        );
+        let d = parse(&two_lanes(&other, GOAL_LANELET_4)).expect("read");
+        assert_eq!(d.obstacles[0].initial.position, [30.0, 5.25]);
+        assert_eq!(d.obstacles[0].trajectory.len(), 1);
+        assert_eq!(d.warnings.len(), 1, "{:?}", d.warnings);
+        assert!(d.warnings[0].contains("repeats the initial time step 0"));
+        // A step that repeats a trajectory state is still refused.
+        let twice = car(
+            &state_xml(1, 31.5, 5.25, 0.0, 15.0),
+            &state_xml(1, 31.5, 5.25, 0.0, 15.0),
+        );
+        let e = err(&two_lanes(&twice, GOAL_LANELET_4));
+        assert!(
+            e.to_string()
+                .contains("does not follow the previous one (1)"),
+            "{e}"
         );
     }
 
