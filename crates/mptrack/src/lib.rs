@@ -25,6 +25,7 @@ pub mod baseline;
 pub mod control;
 pub mod error;
 pub mod estimate;
+pub mod kernels;
 pub mod linearize;
 pub mod lqr;
 pub mod margins;

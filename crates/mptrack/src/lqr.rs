@@ -54,11 +54,11 @@
 //! a 6×6 block times a 6×6 or 6×2 block by columns: columns are padded to eight lanes (one
 //! AVX-512 register), the right factor's entries are broadcast, `A'` is gathered from `A`
 //! by rows, `S^{-1}` is an explicit 2×2 inverse and `G' K` a rank-2 update: about 1100
-//! multiply-adds of which 180 are whole-column (8-lane) operations. On x86-64 the pass
-//! runs an AVX-512 kernel with fused multiply-add (`riccati_step_avx512`) or the portable
-//! kernel compiled for AVX2 and FMA, chosen at run time; elsewhere the portable kernel
-//! without FMA. They differ in rounding only; tests check each against a plain dense
-//! recursion.
+//! multiply-adds of which 180 are whole-column (8-lane) operations. The step and the sweep
+//! over the stages are [`crate::kernels`]' (`riccati_sweep`): an AVX-512 kernel with fused
+//! multiply-add, the portable kernel compiled for AVX2 and FMA, or the portable kernel
+//! (fused where the target has FMA), by [`crate::kernels::level`]. They differ in rounding
+//! only; tests check each level the CPU has against a plain dense recursion.
 //!
 //! The paper writes `A_fb(t) = df/dx` of the continuous model; the discrete error model
 //! needs the Euler step `I + dt df/dx`, which is what [`crate::linearize::jacobian_stage`] returns.
@@ -358,57 +358,10 @@ impl LqrStatus {
     }
 }
 
-/// A column of a 6-row block, padded to eight lanes (lanes 6 and 7 stay zero): one AVX-512
-/// register or two AVX2 registers, so that every column operation is whole vectors.
-type Col = [f64; 8];
-/// A 6×6 block stored as six padded columns: `m[c][r]` is entry `(r, c)`.
-type Block = [Col; NX];
+use crate::kernels::{Col, RiccatiFixed, RiccatiWork, ZERO_COL, diagonal};
 
-const ZERO_COL: Col = [0.0; 8];
-
-/// `acc + a b`, fused where the build has FMA (`FMA = true` only in the FMA builds).
-#[inline(always)]
-fn madd<const FMA: bool>(acc: f64, a: f64, b: f64) -> f64 {
-    if FMA { a.mul_add(b, acc) } else { acc + a * b }
-}
-
-/// `y += a x` over the eight lanes.
-#[inline(always)]
-fn axpy<const FMA: bool>(y: &mut Col, a: f64, x: &Col) {
-    for (yi, xi) in y.iter_mut().zip(x) {
-        *yi = madd::<FMA>(*yi, a, *xi);
-    }
-}
-
-/// `y += m ⊙ x` (a 0/1 mask: a masked copy, exact).
-#[inline(always)]
-fn add_masked(y: &mut Col, m: &Col, x: &Col) {
-    for i in 0..8 {
-        y[i] += m[i] * x[i];
-    }
-}
-
-/// `out = L R` for a 6×6 block `L` and a 6×C block `R`, both by columns: column `j` is
-/// `sum_s L[:, s] R[s, j]`, accumulated in registers.
-#[inline(always)]
-fn prod<const FMA: bool, const C: usize>(out: &mut [Col; C], l: &Block, r: &[Col; C]) {
-    for (o, rc) in out.iter_mut().zip(r) {
-        let mut acc = ZERO_COL;
-        for s in 0..NX {
-            axpy::<FMA>(&mut acc, rc[s], &l[s]);
-        }
-        *o = acc;
-    }
-}
-
-/// A diagonal block `diag(d)`.
-fn diagonal(d: &[f64]) -> Block {
-    let mut m = [ZERO_COL; NX];
-    for (i, c) in m.iter_mut().enumerate() {
-        c[i] = d[i];
-    }
-    m
-}
+// The Riccati kernels work on this module's block sizes.
+const _: () = assert!(NX == crate::kernels::NX && NU == crate::kernels::NU);
 
 /// A padded copy of a 6-vector.
 fn padded(v: &State) -> Col {
@@ -417,66 +370,13 @@ fn padded(v: &State) -> Col {
     c
 }
 
-/// Work storage of the backward pass (all fixed-size, on the struct).
-#[derive(Debug, Clone)]
-struct Workspace {
-    /// The blocks of the cost-to-go Hessian `P_{k+1}` (then `P_k`):
-    /// `P = [P11 P12; P21 P22]`, `P21 = P12'` kept as a block of its own, so that every
-    /// product below is block times block by columns and nothing is transposed.
-    p11: Block,
-    p12: Block,
-    p21: Block,
-    p22: Block,
-    /// `A = A_fb(k)` by columns, and `A'` by columns (the rows of `A`).
-    a: Block,
-    at: Block,
-    /// The blocks of `Az' P Az` (`X22 = P22`) and `W11` (see [`riccati_step`]).
-    w11: Block,
-    x11: Block,
-    x12: Block,
-    x21: Block,
-    /// `P11 B`, `G1'`, `G2'`, `K1'`, `K2'`: 6×2 by columns.
-    pb: [Col; NU],
-    g1: [Col; NU],
-    g2: [Col; NU],
-    k1: [Col; NU],
-    k2: [Col; NU],
-}
-
-impl Workspace {
-    fn new() -> Self {
-        Self {
-            p11: [ZERO_COL; NX],
-            p12: [ZERO_COL; NX],
-            p21: [ZERO_COL; NX],
-            p22: [ZERO_COL; NX],
-            a: [ZERO_COL; NX],
-            at: [ZERO_COL; NX],
-            w11: [ZERO_COL; NX],
-            x11: [ZERO_COL; NX],
-            x12: [ZERO_COL; NX],
-            x21: [ZERO_COL; NX],
-            pb: [ZERO_COL; NU],
-            g1: [ZERO_COL; NU],
-            g2: [ZERO_COL; NU],
-            k1: [ZERO_COL; NU],
-            k2: [ZERO_COL; NU],
-        }
-    }
-}
-
-/// The stage-independent data of the recursion, padded.
+/// The stage-independent data of the recursion: the kernels' part, padded, and the
+/// steering-rate change of variables.
 #[derive(Debug, Clone)]
 struct Fixed {
-    /// `B` by columns.
-    b: [Col; NU],
-    /// `diag C` as 0/1.
-    c: Col,
-    /// `diag Qbar` over `x~` and over `v~`, as blocks.
-    q_x: Block,
-    q_v: Block,
-    /// `diag Rbar`, with the steering-rate weight folded in (`R_1 + rho`).
-    r: Input,
+    /// `B`, `diag C`, `diag Qbar` and `diag Rbar` (with the steering-rate weight folded
+    /// in, `R_1 + rho`), as the kernels take them.
+    k: RiccatiFixed,
     /// `c = rho / (R_1 + rho)`, `rho = w lambda_1^2`: the steering-rate cost's change of
     /// variables `u_fb,1 = v_1 + c x~_delta` (module doc); 0 without it.
     rate_c: f64,
@@ -504,7 +404,7 @@ pub struct Tvlqr {
     a_first: StateMatrix,
     a_first_work: StateMatrix,
     has_gains: bool,
-    ws: Workspace,
+    ws: RiccatiWork,
 }
 
 impl std::fmt::Debug for Tvlqr {
@@ -542,14 +442,16 @@ impl Tvlqr {
         q[crate::model::idx::DELTA] += rho * (1.0 - rate_c);
         r[0] += rho;
         let fixed = Fixed {
-            b: [
-                padded(&b.column(0).into_owned()),
-                padded(&b.column(1).into_owned()),
-            ],
-            c: padded(&c),
-            q_x: diagonal(&q.as_slice()[..NX]),
-            q_v: diagonal(&q.as_slice()[NX..]),
-            r,
+            k: RiccatiFixed {
+                b: [
+                    padded(&b.column(0).into_owned()),
+                    padded(&b.column(1).into_owned()),
+                ],
+                c: padded(&c),
+                q_x: diagonal(&q.as_slice()[..NX]),
+                q_v: diagonal(&q.as_slice()[NX..]),
+                r: [r[0], r[1]],
+            },
             rate_c,
             rate_a: lambda * settings.dt * rate_c,
         };
@@ -565,7 +467,7 @@ impl Tvlqr {
             a_first: StateMatrix::identity(),
             a_first_work: StateMatrix::identity(),
             has_gains: false,
-            ws: Workspace::new(),
+            ws: RiccatiWork::new(),
         })
     }
 
@@ -664,100 +566,41 @@ impl Tvlqr {
     }
 
     /// The backward recursion `P_N = Pbar`, then `K_k`, `P_k` for `k = N-1..0` into
-    /// `gains_work` and the workspace; `Err(k)` if stage `k` fails. Runs a build for
-    /// AVX-512 or AVX2, with fused multiply-add, where the CPU has them (chosen at run time);
-    /// the builds differ in rounding only.
+    /// `gains_work` and the workspace at the current [`crate::kernels::level`]; `Err(k)`
+    /// if stage `k` fails.
     fn backward_pass(
         &mut self,
         x_nom: &[State],
         u_ff: &[Input],
         curvature: Option<&[(f64, f64)]>,
     ) -> Result<(), usize> {
-        #[cfg(all(target_arch = "x86_64", not(mptrack_portable)))]
-        {
-            if std::arch::is_x86_feature_detected!("avx512f")
-                && std::arch::is_x86_feature_detected!("fma")
-            {
-                // SAFETY: AVX-512F and FMA were detected just above.
-                return unsafe { self.backward_pass_avx512(x_nom, u_ff, curvature) };
-            }
-            if std::arch::is_x86_feature_detected!("avx2")
-                && std::arch::is_x86_feature_detected!("fma")
-            {
-                // SAFETY: AVX2 and FMA were detected just above.
-                return unsafe { self.backward_pass_avx2(x_nom, u_ff, curvature) };
-            }
-        }
-        self.backward_pass_portable(x_nom, u_ff, curvature)
+        self.backward_pass_at(crate::kernels::level(), x_nom, u_ff, curvature)
     }
 
-    /// The portable build of the pass (no FMA; the fallback, and the cross-check of the
-    /// AVX-512 kernel in the tests).
-    fn backward_pass_portable(
+    /// [`Tvlqr::backward_pass`] with the kernels of `level` (the tests run every level).
+    fn backward_pass_at(
         &mut self,
+        level: crate::kernels::SimdLevel,
         x_nom: &[State],
         u_ff: &[Input],
         curvature: Option<&[(f64, f64)]>,
     ) -> Result<(), usize> {
-        self.backward_pass_body(x_nom, u_ff, curvature, riccati_step::<false>)
-    }
-
-    /// [`Tvlqr::backward_pass`] with the AVX-512 kernel ([`riccati_step_avx512`]).
-    ///
-    /// # Safety
-    /// The CPU must support AVX-512F and FMA.
-    #[cfg(all(target_arch = "x86_64", not(mptrack_portable)))]
-    #[target_feature(enable = "avx512f,avx2,fma")]
-    unsafe fn backward_pass_avx512(
-        &mut self,
-        x_nom: &[State],
-        u_ff: &[Input],
-        curvature: Option<&[(f64, f64)]>,
-    ) -> Result<(), usize> {
-        self.backward_pass_body(x_nom, u_ff, curvature, |ws, f, a, g| {
-            // SAFETY: the caller guarantees AVX-512F and FMA.
-            unsafe { riccati_step_avx512(ws, f, a, g) }
-        })
-    }
-
-    /// [`Tvlqr::backward_pass`] with the portable kernel compiled for AVX2 with FMA.
-    ///
-    /// # Safety
-    /// The CPU must support AVX2 and FMA.
-    #[cfg(all(target_arch = "x86_64", not(mptrack_portable)))]
-    #[target_feature(enable = "avx2,fma")]
-    unsafe fn backward_pass_avx2(
-        &mut self,
-        x_nom: &[State],
-        u_ff: &[Input],
-        curvature: Option<&[(f64, f64)]>,
-    ) -> Result<(), usize> {
-        self.backward_pass_body(x_nom, u_ff, curvature, riccati_step::<true>)
-    }
-
-    #[inline(always)]
-    fn backward_pass_body(
-        &mut self,
-        x_nom: &[State],
-        u_ff: &[Input],
-        curvature: Option<&[(f64, f64)]>,
-        step: impl Fn(&mut Workspace, &Fixed, &StateMatrix, &mut Gain) -> bool,
-    ) -> Result<(), usize> {
-        let n = self.gains.len();
         let dt = self.settings.dt;
         let ws = &mut self.ws;
         ws.p11 = diagonal(&self.p_bar.as_slice()[..NX]);
         ws.p12 = [ZERO_COL; NX];
         ws.p21 = [ZERO_COL; NX];
         ws.p22 = diagonal(&self.p_bar.as_slice()[NX..]);
-        for k in (0..n).rev() {
+        let (model, settings, rate_a) = (&self.model, &self.settings, self.fixed.rate_a);
+        let a_first = &mut self.a_first_work;
+        let a_of = |k: usize| {
             // A_fb(k) = I + dt df/dx, as `jacobian_stage` forms it (its B and affine term
             // are not needed here).
             let jx = match curvature {
-                None => self.model.jacobian_x(&x_nom[k], &u_ff[k]),
+                None => model.jacobian_x(&x_nom[k], &u_ff[k]),
                 Some(c) => {
                     let m = FrenetModel {
-                        params: self.model.params,
+                        params: model.params,
                         kappa: c[k].0,
                         dkappa: c[k].1,
                         sigma_0: x_nom[k][crate::model::idx::S],
@@ -766,20 +609,20 @@ impl Tvlqr {
                 }
             };
             let mut a = StateMatrix::identity() + jx * dt;
-            if curvature.is_some() && self.settings.decouple_progress {
+            if curvature.is_some() && settings.decouple_progress {
                 a[(crate::model::idx::S, crate::model::idx::Y)] = 0.0;
             }
             if k == 0 {
-                self.a_first_work = a;
+                *a_first = a;
             }
             let delta = crate::model::idx::DELTA;
-            a[(delta, delta)] += self.fixed.rate_a;
-            let gain = &mut self.gains_work[k];
-            if !step(ws, &self.fixed, &a, gain) {
-                return Err(k);
-            }
-            // Back from v_1 to u_1 = v_1 + c x~_delta.
-            gain[(0, delta)] -= self.fixed.rate_c;
+            a[(delta, delta)] += rate_a;
+            a
+        };
+        crate::kernels::riccati_sweep(level, ws, &self.fixed.k, &mut self.gains_work, a_of)?;
+        // Back from v_1 to u_1 = v_1 + c x~_delta.
+        for gain in &mut self.gains_work {
+            gain[(0, crate::model::idx::DELTA)] -= self.fixed.rate_c;
         }
         Ok(())
     }
@@ -817,252 +660,8 @@ impl Tvlqr {
 
     /// The integrator update `v~(k+1) = v~(k) + C x~(k)`.
     pub fn next_integral(&self, v_int: &State, x_err: &State) -> State {
-        State::from_fn(|i, _| v_int[i] + self.fixed.c[i] * x_err[i])
+        State::from_fn(|i, _| v_int[i] + self.fixed.k.c[i] * x_err[i])
     }
-}
-
-/// One step of the structured recursion (module doc), portable: reads `P_{k+1}` from `ws`
-/// and `A = A_fb(k)` from `a`, writes `K_k` into `gain` and `P_k` into `ws`. Returns
-/// `false` (with `ws` and `gain` unspecified) if `S` is not positive definite or `K_k` is
-/// not finite. Every product is a block times a block by columns (six or two columns,
-/// padded to eight lanes); `C` is a 0/1 mask.
-#[inline(always)]
-fn riccati_step<const FMA: bool>(
-    ws: &mut Workspace,
-    f: &Fixed,
-    a: &StateMatrix,
-    gain: &mut Gain,
-) -> bool {
-    for c in 0..NX {
-        ws.a[c][..NX].copy_from_slice(a.column(c).as_slice());
-        for r in 0..NX {
-            ws.at[r][c] = a[(r, c)];
-        }
-    }
-    let mask = &f.c;
-    prod::<FMA, NX>(&mut ws.w11, &ws.p11, &ws.a);
-    prod::<FMA, NX>(&mut ws.x21, &ws.p21, &ws.a);
-    for c in 0..NX {
-        let m = mask[c];
-        for i in 0..8 {
-            ws.w11[c][i] += m * ws.p12[c][i];
-            ws.x21[c][i] += m * ws.p22[c][i];
-        }
-    }
-    prod::<FMA, NX>(&mut ws.x11, &ws.at, &ws.w11);
-    prod::<FMA, NX>(&mut ws.x12, &ws.at, &ws.p12);
-    for j in 0..NX {
-        add_masked(&mut ws.x11[j], mask, &ws.x21[j]);
-        add_masked(&mut ws.x12[j], mask, &ws.p22[j]);
-    }
-    prod::<FMA, NU>(&mut ws.pb, &ws.p11, &f.b);
-    prod::<FMA, NU>(&mut ws.g2, &ws.p21, &f.b);
-    prod::<FMA, NU>(&mut ws.g1, &ws.at, &ws.pb);
-    for u in 0..NU {
-        add_masked(&mut ws.g1[u], mask, &ws.g2[u]);
-    }
-    // S = Rbar + B' P11 B.
-    let mut s = [[0.0; NU]; NU];
-    for u in 0..NU {
-        for v in 0..NU {
-            let mut acc = if u == v { f.r[u] } else { 0.0 };
-            for r in 0..NX {
-                acc = madd::<FMA>(acc, f.b[u][r], ws.pb[v][r]);
-            }
-            s[u][v] = acc;
-        }
-    }
-    let det = s[0][0] * s[1][1] - s[0][1] * s[1][0];
-    if !(det.is_finite() && det > 0.0 && s[0][0] > 0.0) {
-        return false;
-    }
-    let s_inv = [
-        [s[1][1] / det, -s[0][1] / det],
-        [-s[1][0] / det, s[0][0] / det],
-    ];
-    // K1' = G1' S^{-1}, K2' = G2' S^{-1} (6×2 by columns).
-    let mut finite = true;
-    for u in 0..NU {
-        for i in 0..8 {
-            let k1 = ws.g1[0][i] * s_inv[0][u] + ws.g1[1][i] * s_inv[1][u];
-            let k2 = ws.g2[0][i] * s_inv[0][u] + ws.g2[1][i] * s_inv[1][u];
-            ws.k1[u][i] = k1;
-            ws.k2[u][i] = k2;
-            finite &= k1.is_finite() & k2.is_finite();
-        }
-    }
-    if !finite {
-        return false;
-    }
-    let gc = &mut gain.data.0;
-    for j in 0..NX {
-        for u in 0..NU {
-            gc[j][u] = ws.k1[u][j];
-            gc[NX + j][u] = ws.k2[u][j];
-        }
-    }
-    // P_k = Qbar + Az' P Az - G' K, block by block; column j of G1' K1 is
-    // sum_u G1'[:, u] K1'[j, u]. Each column is built in registers and stored once.
-    for j in 0..NX {
-        let (mut c11, mut c12, mut c21, mut c22) = (ws.x11[j], ws.x12[j], ws.x21[j], ws.p22[j]);
-        for u in 0..NU {
-            axpy::<FMA>(&mut c11, -ws.k1[u][j], &ws.g1[u]);
-            axpy::<FMA>(&mut c12, -ws.k2[u][j], &ws.g1[u]);
-            axpy::<FMA>(&mut c21, -ws.k1[u][j], &ws.g2[u]);
-            axpy::<FMA>(&mut c22, -ws.k2[u][j], &ws.g2[u]);
-        }
-        for i in 0..8 {
-            c11[i] += f.q_x[j][i];
-            c22[i] += f.q_v[j][i];
-        }
-        ws.p11[j] = c11;
-        ws.p12[j] = c12;
-        ws.p21[j] = c21;
-        ws.p22[j] = c22;
-    }
-    true
-}
-
-/// [`riccati_step`] with AVX-512 intrinsics and fused multiply-add: one register per
-/// padded column, every block product `L R` as broadcasts of `R`'s entries times `L`'s
-/// columns (two partial sums per column), `A'` gathered from `a` by rows.
-///
-/// # Safety
-/// The CPU must support AVX-512F and FMA.
-#[cfg(all(target_arch = "x86_64", not(mptrack_portable)))]
-#[target_feature(enable = "avx512f,fma")]
-unsafe fn riccati_step_avx512(
-    ws: &mut Workspace,
-    f: &Fixed,
-    a: &StateMatrix,
-    gain: &mut Gain,
-) -> bool {
-    use std::arch::x86_64::*;
-    // Loads and stores of whole padded columns (8 lanes, in bounds of a `Col`).
-    macro_rules! ld {
-        ($c:expr) => {
-            unsafe { _mm512_loadu_pd($c.as_ptr()) }
-        };
-    }
-    macro_rules! st {
-        ($c:expr, $v:expr) => {
-            unsafe { _mm512_storeu_pd($c.as_mut_ptr(), $v) }
-        };
-    }
-    // `sum_s l[s] r[s]` for a column `r` in memory (6 entries), two partial sums.
-    macro_rules! col_prod {
-        ($l:expr, $r:expr) => {{
-            let r: &[f64] = &$r[..NX];
-            let l = &$l;
-            let e = _mm512_mul_pd(l[0], _mm512_set1_pd(r[0]));
-            let o = _mm512_mul_pd(l[1], _mm512_set1_pd(r[1]));
-            let e = _mm512_fmadd_pd(l[2], _mm512_set1_pd(r[2]), e);
-            let o = _mm512_fmadd_pd(l[3], _mm512_set1_pd(r[3]), o);
-            let e = _mm512_fmadd_pd(l[4], _mm512_set1_pd(r[4]), e);
-            let o = _mm512_fmadd_pd(l[5], _mm512_set1_pd(r[5]), o);
-            _mm512_add_pd(e, o)
-        }};
-    }
-    let ad: &[f64] = a.as_slice();
-    // Columns of A (entry (s, j) at ad[6 j + s]) are read as scalars; the rows of A
-    // (the columns of A') are gathered: lane c of row r is ad[6 c + r].
-    let idx = _mm512_set_epi64(0, 0, 30, 24, 18, 12, 6, 0);
-    let mut at = [_mm512_setzero_pd(); NX];
-    for (r, v) in at.iter_mut().enumerate() {
-        // SAFETY: lanes 0..6 read ad[r + 6 c] < 36; lanes 6, 7 are masked off.
-        *v = unsafe {
-            _mm512_mask_i64gather_pd::<8>(_mm512_setzero_pd(), 0x3f, idx, ad.as_ptr().add(r))
-        };
-    }
-    let mask = ld!(f.c);
-    let mut p11 = [_mm512_setzero_pd(); NX];
-    let mut p21 = [_mm512_setzero_pd(); NX];
-    for s in 0..NX {
-        p11[s] = ld!(ws.p11[s]);
-        p21[s] = ld!(ws.p21[s]);
-    }
-    // W11 = P11 A + P12 C, X21 = P21 A + P22 C (dense: the zeros of A cost less than
-    // branches that would skip them).
-    for j in 0..NX {
-        let aj = &ad[NX * j..NX * j + NX];
-        let cj = _mm512_set1_pd(f.c[j]);
-        let w = _mm512_fmadd_pd(ld!(ws.p12[j]), cj, col_prod!(p11, aj));
-        let x = _mm512_fmadd_pd(ld!(ws.p22[j]), cj, col_prod!(p21, aj));
-        st!(ws.w11[j], w);
-        st!(ws.x21[j], x);
-    }
-    // X11 = A' W11 + C X21, X12 = A' P12 + C P22.
-    for j in 0..NX {
-        let x11 = _mm512_fmadd_pd(mask, ld!(ws.x21[j]), col_prod!(at, ws.w11[j]));
-        let x12 = _mm512_fmadd_pd(mask, ld!(ws.p22[j]), col_prod!(at, ws.p12[j]));
-        st!(ws.x11[j], x11);
-        st!(ws.x12[j], x12);
-    }
-    // P11 B, G2' = P21 B, G1' = A' P11 B + C G2'.
-    let mut pb = [_mm512_setzero_pd(); NU];
-    let mut g1 = [_mm512_setzero_pd(); NU];
-    let mut g2 = [_mm512_setzero_pd(); NU];
-    for u in 0..NU {
-        pb[u] = col_prod!(p11, f.b[u]);
-        g2[u] = col_prod!(p21, f.b[u]);
-        st!(ws.pb[u], pb[u]);
-    }
-    for u in 0..NU {
-        g1[u] = _mm512_fmadd_pd(mask, g2[u], col_prod!(at, ws.pb[u]));
-    }
-    // S = Rbar + B' P11 B (symmetric: one off-diagonal entry).
-    let b0 = ld!(f.b[0]);
-    let b1 = ld!(f.b[1]);
-    let s00 = f.r[0] + _mm512_reduce_add_pd(_mm512_mul_pd(b0, pb[0]));
-    let s11 = f.r[1] + _mm512_reduce_add_pd(_mm512_mul_pd(b1, pb[1]));
-    let s01 = _mm512_reduce_add_pd(_mm512_mul_pd(b0, pb[1]));
-    let det = s00 * s11 - s01 * s01;
-    if !(det.is_finite() && det > 0.0 && s00 > 0.0) {
-        return false;
-    }
-    let inv = 1.0 / det;
-    let s_inv = [[s11 * inv, -s01 * inv], [-s01 * inv, s00 * inv]];
-    // K1' = G1' S^{-1}, K2' = G2' S^{-1}.
-    let mut k1 = [_mm512_setzero_pd(); NU];
-    let mut k2 = [_mm512_setzero_pd(); NU];
-    let zero = _mm512_setzero_pd();
-    let mut bad: __mmask8 = 0;
-    for u in 0..NU {
-        let (i0, i1) = (_mm512_set1_pd(s_inv[0][u]), _mm512_set1_pd(s_inv[1][u]));
-        k1[u] = _mm512_fmadd_pd(g1[1], i1, _mm512_mul_pd(g1[0], i0));
-        k2[u] = _mm512_fmadd_pd(g2[1], i1, _mm512_mul_pd(g2[0], i0));
-        // `x - x` is 0 for finite x and NaN otherwise; NaN compares unequal.
-        bad |= _mm512_cmp_pd_mask::<_CMP_NEQ_UQ>(_mm512_sub_pd(k1[u], k1[u]), zero);
-        bad |= _mm512_cmp_pd_mask::<_CMP_NEQ_UQ>(_mm512_sub_pd(k2[u], k2[u]), zero);
-        st!(ws.k1[u], k1[u]);
-        st!(ws.k2[u], k2[u]);
-    }
-    if bad != 0 {
-        return false;
-    }
-    let gc = &mut gain.data.0;
-    for j in 0..NX {
-        for u in 0..NU {
-            gc[j][u] = ws.k1[u][j];
-            gc[NX + j][u] = ws.k2[u][j];
-        }
-    }
-    // P_k = Qbar + Az' P Az - G' K; column j of G1' K1 is sum_u G1'[:, u] K1'[j, u].
-    for j in 0..NX {
-        let (k10, k11) = (_mm512_set1_pd(ws.k1[0][j]), _mm512_set1_pd(ws.k1[1][j]));
-        let (k20, k21) = (_mm512_set1_pd(ws.k2[0][j]), _mm512_set1_pd(ws.k2[1][j]));
-        let c11 = _mm512_add_pd(ld!(ws.x11[j]), ld!(f.q_x[j]));
-        let c11 = _mm512_fnmadd_pd(g1[1], k11, _mm512_fnmadd_pd(g1[0], k10, c11));
-        let c12 = _mm512_fnmadd_pd(g1[1], k21, _mm512_fnmadd_pd(g1[0], k20, ld!(ws.x12[j])));
-        let c21 = _mm512_fnmadd_pd(g2[1], k11, _mm512_fnmadd_pd(g2[0], k10, ld!(ws.x21[j])));
-        let c22 = _mm512_add_pd(ld!(ws.p22[j]), ld!(f.q_v[j]));
-        let c22 = _mm512_fnmadd_pd(g2[1], k21, _mm512_fnmadd_pd(g2[0], k20, c22));
-        st!(ws.p11[j], c11);
-        st!(ws.p12[j], c12);
-        st!(ws.p21[j], c21);
-        st!(ws.p22[j], c22);
-    }
-    true
 }
 
 #[cfg(test)]
@@ -1509,14 +1108,16 @@ mod tests {
                 let err = (kf - kd).amax() / scale;
                 prop_assert!(err < EQUIVALENCE_TOL, "stage {}: relative error {}", k, err);
             }
-            // The portable kernel (the fallback on CPUs without AVX-512 or AVX2) against
-            // the one the dispatch chose here, into the work buffer.
-            prop_assert!(lqr.backward_pass_portable(&x_nom, &u_ff, None).is_ok());
-            for (k, kd) in dense.iter().enumerate() {
-                let kp = &lqr.gains_work[k];
-                let kf = DMatrix::from_fn(NU, NZ, |i, j| kp[(i, j)]);
-                let err = (kf - kd).amax() / scale;
-                prop_assert!(err < EQUIVALENCE_TOL, "portable, stage {}: relative error {}", k, err);
+            // Every level the CPU has (the portable one, the fallback elsewhere, included)
+            // against the dense recursion, into the work buffer.
+            for level in crate::kernels::available() {
+                prop_assert!(lqr.backward_pass_at(level, &x_nom, &u_ff, None).is_ok());
+                for (k, kd) in dense.iter().enumerate() {
+                    let kp = &lqr.gains_work[k];
+                    let kf = DMatrix::from_fn(NU, NZ, |i, j| kp[(i, j)]);
+                    let err = (kf - kd).amax() / scale;
+                    prop_assert!(err < EQUIVALENCE_TOL, "{}, stage {}: relative error {}", level, k, err);
+                }
             }
         }
     }

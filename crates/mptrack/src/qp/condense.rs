@@ -447,30 +447,11 @@ impl<const NX: usize, const NU: usize> Condenser<NX, NU> {
     /// `H_ij = T_i B_j` are axpys over all `i > j` at once. Every entry gets the same
     /// operations in the same order as the row-by-row form (a test compares bitwise).
     fn hessian_tracking_part(&mut self, b: &[SMatrix<f64, NX, NU>], pd: &mut [f64]) {
-        #[cfg(all(target_arch = "x86_64", not(mptrack_portable)))]
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: AVX2 was detected just above.
-            return unsafe { self.hessian_tracking_part_avx2(b, pd) };
-        }
-        self.hessian_tracking_part_body(b, pd)
-    }
-
-    /// [`Condenser::hessian_tracking_part`] with AVX2, fused into one pass per block column:
-    /// four stacked rows at a time, `T <- T A_{j+1}` and `H_ij = T_i B_j` are formed in
-    /// registers and stored once (no zero fill, no copy, no second pass). Every entry gets
-    /// the same operations in the same order as the portable form (no fused
-    /// multiply-add), so the result is bitwise the same.
-    ///
-    /// # Safety
-    /// The CPU must support AVX2.
-    #[cfg(all(target_arch = "x86_64", not(mptrack_portable)))]
-    #[target_feature(enable = "avx2")]
-    unsafe fn hessian_tracking_part_avx2(&mut self, b: &[SMatrix<f64, NX, NU>], pd: &mut [f64]) {
-        use std::arch::x86_64::*;
         let nn = self.spec.horizon;
         let n = NU * nn;
         assert!(pd.len() == n * n && self.t_cols.len() == NX * n);
         let tc = &mut self.t_cols;
+        // The block diagonal H_ii = T_i B_i, and the rows T_i stacked by columns.
         for i in 0..nn {
             let t: SMatrix<f64, NU, NX> = (b[i].transpose() * self.p[i + 1]) * 2.0;
             let hii = t * b[i];
@@ -481,115 +462,18 @@ impl<const NX: usize, const NU: usize> Condenser<NX, NU> {
                 }
             }
         }
-        let tp = tc.as_mut_ptr();
-        let pp = pd.as_mut_ptr();
-        for j in (0..nn.saturating_sub(1)).rev() {
-            let lo = NU * (j + 1);
-            let (a_nz, b_nz) = (&self.a_nz[j + 1], &self.b_nz[j]);
-            let mut e = lo;
-            while e + 4 <= n {
-                // SAFETY: rows e..e+4 <= n of the NX columns of `tc` (NX n long) and of the
-                // n columns of `pd` (n n long); the mirror writes rows < n of columns < n.
-                unsafe {
-                    let mut tnew = [_mm256_setzero_pd(); NX];
-                    for &(r, cc, v) in a_nz {
-                        let x = _mm256_loadu_pd(tp.add(r * n + e));
-                        tnew[cc] = _mm256_add_pd(tnew[cc], _mm256_mul_pd(x, _mm256_set1_pd(v)));
-                    }
-                    for (cc, t) in tnew.iter().enumerate() {
-                        _mm256_storeu_pd(tp.add(cc * n + e), *t);
-                    }
-                    for c in 0..NU {
-                        let mut h = _mm256_setzero_pd();
-                        for &(r, cc, v) in b_nz {
-                            if cc == c {
-                                h = _mm256_add_pd(h, _mm256_mul_pd(tnew[r], _mm256_set1_pd(v)));
-                            }
-                        }
-                        let col = NU * j + c;
-                        _mm256_storeu_pd(pp.add(col * n + e), h);
-                        let mut hv = [0.0; 4];
-                        _mm256_storeu_pd(hv.as_mut_ptr(), h);
-                        for (q, hq) in hv.iter().enumerate() {
-                            *pp.add((e + q) * n + col) = *hq;
-                        }
-                    }
-                }
-                e += 4;
-            }
-            for e in e..n {
-                let mut tnew = [0.0; NX];
-                for &(r, cc, v) in a_nz {
-                    tnew[cc] += tc[r * n + e] * v;
-                }
-                for (cc, t) in tnew.iter().enumerate() {
-                    tc[cc * n + e] = *t;
-                }
-                for c in 0..NU {
-                    let mut h = 0.0;
-                    for &(r, cc, v) in b_nz {
-                        if cc == c {
-                            h += tnew[r] * v;
-                        }
-                    }
-                    let col = NU * j + c;
-                    pd[col * n + e] = h;
-                    pd[e * n + col] = h;
-                }
-            }
-        }
-    }
-
-    #[inline(always)]
-    fn hessian_tracking_part_body(&mut self, b: &[SMatrix<f64, NX, NU>], pd: &mut [f64]) {
-        let nn = self.spec.horizon;
-        let n = NU * nn;
-        let tc = &mut self.t_cols;
-        for i in 0..nn {
-            let t: SMatrix<f64, NU, NX> = (b[i].transpose() * self.p[i + 1]) * 2.0;
-            let hii = t * b[i];
-            set_block(pd, n, i, i, &hii);
-            for r in 0..NX {
-                for u in 0..NU {
-                    tc[r * n + NU * i + u] = t[(u, r)];
-                }
-            }
-        }
-        for j in (0..nn.saturating_sub(1)).rev() {
-            let lo = NU * (j + 1);
-            // T <- T A_{j+1} on the rows i > j, column by column of A over its nonzeros.
-            let tn = &mut self.t_next;
-            for cc in 0..NX {
-                tn[cc * n + lo..cc * n + n].fill(0.0);
-            }
-            for &(r, cc, v) in &self.a_nz[j + 1] {
-                let (src, dst) = (r * n, cc * n);
-                for e in lo..n {
-                    tn[dst + e] += tc[src + e] * v;
-                }
-            }
-            for cc in 0..NX {
-                tc[cc * n + lo..cc * n + n].copy_from_slice(&tn[cc * n + lo..cc * n + n]);
-            }
-            // H_ij = T_i B_j for all i > j: column NU j + c of P below the block diagonal,
-            // and its mirror in row NU j + c.
-            for c in 0..NU {
-                let h = &mut self.h_col;
-                h[lo..n].fill(0.0);
-                for &(r, cc, v) in &self.b_nz[j] {
-                    if cc == c {
-                        for e in lo..n {
-                            h[e] += tc[r * n + e] * v;
-                        }
-                    }
-                }
-                let col = NU * j + c;
-                pd[col * n + lo..col * n + n].copy_from_slice(&h[lo..n]);
-                for e in lo..n {
-                    pd[e * n + col] = h[e];
-                }
-            }
-        }
+        // The block columns below the diagonal (`crate::kernels`; bitwise the same at
+        // every level).
+        crate::kernels::tracking_columns::<NX, NU>(
+            crate::kernels::level(),
+            nn,
+            tc,
+            pd,
+            &self.a_nz,
+            &self.b_nz,
+            &mut self.t_next,
+            &mut self.h_col,
+        );
     }
 
     /// Step-by-step simulation of the LTV model under `u` (stage-major, `NU N`) into

@@ -116,10 +116,13 @@ pub fn cholesky_in_place(m: &mut DMatrix<f64>, rel_tol: f64) -> Result<(), NotPo
     }
     let tol = rel_tol * max_diag.max(f64::MIN_POSITIVE);
     // Left-looking, blocked by four columns, vectorised where the CPU allows
-    // (`super::kernels`).
-    super::kernels::cholesky_lower(m.as_mut_slice(), n, tol).map_err(|p| NotPositiveDefinite {
-        pivot: p.index,
-        value: p.value,
+    // (`crate::kernels`).
+    let level = crate::kernels::level();
+    crate::kernels::cholesky_lower(level, m.as_mut_slice(), n, tol).map_err(|p| {
+        NotPositiveDefinite {
+            pivot: p.index,
+            value: p.value,
+        }
     })
 }
 
@@ -181,197 +184,6 @@ pub struct GoldfarbIdnani<H = DenseCholesky> {
     res_m: DVector<f64>,
 }
 
-/// Solves `L y = b` in place (`L` lower, column-major, n×n; `inv_diag[j] = 1 / L[j, j]`),
-/// skipping the leading zeros of `b` below `start`. Blocked by four columns: the 4×4
-/// diagonal block is solved, then the rows below take the four columns in one pass
-/// (`b_i -= ((L_ij y_j + L_ij+1 y_j+1) + L_ij+2 y_j+2) + L_ij+3 y_j+3`), which vectorises
-/// and leaves a dependency chain of one block instead of one column.
-fn forward_solve(l: &DMatrix<f64>, inv_diag: &[f64], b: &mut [f64], start: usize) {
-    #[cfg(all(target_arch = "x86_64", not(mptrack_portable)))]
-    if std::arch::is_x86_feature_detected!("avx2") {
-        // SAFETY: AVX2 was detected just above.
-        return unsafe { forward_solve_avx2(l, inv_diag, b, start) };
-    }
-    forward_solve_body(l, inv_diag, b, start)
-}
-
-/// [`forward_solve`] compiled for AVX2 (the same operations).
-///
-/// # Safety
-/// The CPU must support AVX2.
-#[cfg(all(target_arch = "x86_64", not(mptrack_portable)))]
-#[target_feature(enable = "avx2")]
-unsafe fn forward_solve_avx2(l: &DMatrix<f64>, inv_diag: &[f64], b: &mut [f64], start: usize) {
-    forward_solve_body(l, inv_diag, b, start)
-}
-
-#[inline(always)]
-fn forward_solve_body(l: &DMatrix<f64>, inv_diag: &[f64], b: &mut [f64], start: usize) {
-    let n = l.nrows();
-    let ld = l.as_slice();
-    let mut j = start;
-    while j + 4 <= n {
-        let c = [
-            &ld[j * n..j * n + n],
-            &ld[(j + 1) * n..(j + 1) * n + n],
-            &ld[(j + 2) * n..(j + 2) * n + n],
-            &ld[(j + 3) * n..(j + 3) * n + n],
-        ];
-        let y0 = b[j] * inv_diag[j];
-        let y1 = (b[j + 1] - c[0][j + 1] * y0) * inv_diag[j + 1];
-        let y2 = (b[j + 2] - (c[0][j + 2] * y0 + c[1][j + 2] * y1)) * inv_diag[j + 2];
-        let y3 = (b[j + 3] - ((c[0][j + 3] * y0 + c[1][j + 3] * y1) + c[2][j + 3] * y2))
-            * inv_diag[j + 3];
-        b[j] = y0;
-        b[j + 1] = y1;
-        b[j + 2] = y2;
-        b[j + 3] = y3;
-        let lo = j + 4;
-        let (c0, c1, c2, c3) = (&c[0][lo..], &c[1][lo..], &c[2][lo..], &c[3][lo..]);
-        for (i, bi) in b[lo..n].iter_mut().enumerate() {
-            *bi -= ((c0[i] * y0 + c1[i] * y1) + c2[i] * y2) + c3[i] * y3;
-        }
-        j += 4;
-    }
-    while j < n {
-        let yj = b[j] * inv_diag[j];
-        b[j] = yj;
-        let col = &ld[j * n + j + 1..j * n + n];
-        for (bi, li) in b[j + 1..n].iter_mut().zip(col) {
-            *bi -= yj * li;
-        }
-        j += 1;
-    }
-}
-
-/// Solves `L' x = y` in place (`inv_diag` as in [`forward_solve`]). Blocked by four rows
-/// from the bottom: the four dot products with the solved tail are independent (they
-/// overlap in the CPU), then the 4×4 block is solved.
-fn backward_solve(l: &DMatrix<f64>, inv_diag: &[f64], b: &mut [f64]) {
-    #[cfg(all(target_arch = "x86_64", not(mptrack_portable)))]
-    if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
-        // SAFETY: AVX2 and FMA were detected just above.
-        return unsafe { backward_solve_avx2(l, inv_diag, b) };
-    }
-    backward_solve_body(l, inv_diag, b, |c, x| {
-        [dot(c[0], x), dot(c[1], x), dot(c[2], x), dot(c[3], x)]
-    })
-}
-
-/// [`backward_solve`] with the four dot products of a block in AVX2 registers (one load
-/// of the tail for four columns), fused multiply-add.
-///
-/// # Safety
-/// The CPU must support AVX2 and FMA.
-#[cfg(all(target_arch = "x86_64", not(mptrack_portable)))]
-#[target_feature(enable = "avx2,fma")]
-unsafe fn backward_solve_avx2(l: &DMatrix<f64>, inv_diag: &[f64], b: &mut [f64]) {
-    backward_solve_body(l, inv_diag, b, |c, x| {
-        // SAFETY: the caller guarantees AVX2 and FMA.
-        unsafe { dot4_avx2(c, x) }
-    })
-}
-
-/// `[c0 . x, c1 . x, c2 . x, c3 . x]`, all of `x`'s length.
-///
-/// # Safety
-/// The CPU must support AVX2 and FMA.
-#[cfg(all(target_arch = "x86_64", not(mptrack_portable)))]
-#[target_feature(enable = "avx2,fma")]
-unsafe fn dot4_avx2(c: [&[f64]; 4], x: &[f64]) -> [f64; 4] {
-    use std::arch::x86_64::*;
-    let len = x.len();
-    assert!(c.iter().all(|ci| ci.len() == len));
-    let mut acc = [_mm256_setzero_pd(); 4];
-    let mut i = 0;
-    while i + 4 <= len {
-        // SAFETY: i + 4 <= len, the length of x and of every c[k] (asserted).
-        unsafe {
-            let xv = _mm256_loadu_pd(x.as_ptr().add(i));
-            for k in 0..4 {
-                acc[k] = _mm256_fmadd_pd(_mm256_loadu_pd(c[k].as_ptr().add(i)), xv, acc[k]);
-            }
-        }
-        i += 4;
-    }
-    // Horizontal sums of the four accumulators into one vector [s0, s1, s2, s3].
-    let t0 = _mm256_hadd_pd(acc[0], acc[1]);
-    let t1 = _mm256_hadd_pd(acc[2], acc[3]);
-    let sum = _mm256_add_pd(
-        _mm256_permute2f128_pd::<0x20>(t0, t1),
-        _mm256_permute2f128_pd::<0x31>(t0, t1),
-    );
-    let mut out = [0.0; 4];
-    // SAFETY: `out` holds four f64.
-    unsafe { _mm256_storeu_pd(out.as_mut_ptr(), sum) };
-    for j in i..len {
-        for k in 0..4 {
-            out[k] += c[k][j] * x[j];
-        }
-    }
-    out
-}
-
-#[inline(always)]
-fn backward_solve_body(
-    l: &DMatrix<f64>,
-    inv_diag: &[f64],
-    b: &mut [f64],
-    dot4: impl Fn([&[f64]; 4], &[f64]) -> [f64; 4],
-) {
-    let n = l.nrows();
-    let ld = l.as_slice();
-    let mut hi = n;
-    while hi >= 4 {
-        let i = hi - 4;
-        let col = |r: usize| &ld[r * n..r * n + n];
-        let tail = &b[hi..n];
-        let d = dot4(
-            [
-                &col(i)[hi..n],
-                &col(i + 1)[hi..n],
-                &col(i + 2)[hi..n],
-                &col(i + 3)[hi..n],
-            ],
-            tail,
-        );
-        let x3 = (b[i + 3] - d[3]) * inv_diag[i + 3];
-        let x2 = (b[i + 2] - d[2] - col(i + 2)[i + 3] * x3) * inv_diag[i + 2];
-        let x1 =
-            (b[i + 1] - d[1] - (col(i + 1)[i + 2] * x2 + col(i + 1)[i + 3] * x3)) * inv_diag[i + 1];
-        let x0 = (b[i] - d[0] - ((col(i)[i + 1] * x1 + col(i)[i + 2] * x2) + col(i)[i + 3] * x3))
-            * inv_diag[i];
-        b[i] = x0;
-        b[i + 1] = x1;
-        b[i + 2] = x2;
-        b[i + 3] = x3;
-        hi = i;
-    }
-    for i in (0..hi).rev() {
-        let col = &ld[i * n + i + 1..i * n + n];
-        b[i] = (b[i] - dot(col, &b[i + 1..n])) * inv_diag[i];
-    }
-}
-
-/// `a . b` with eight independent partial sums: the backward solves are chains of dot
-/// products, and one accumulator would make them wait on the adder's latency.
-#[inline(always)]
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    let mut acc = [0.0; 8];
-    let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
-    let (ra, rb) = (ca.remainder(), cb.remainder());
-    for (x, y) in ca.zip(cb) {
-        for k in 0..8 {
-            acc[k] += x[k] * y[k];
-        }
-    }
-    let mut tail = 0.0;
-    for (x, y) in ra.iter().zip(rb) {
-        tail += x * y;
-    }
-    (((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7]))) + tail
-}
-
 /// The dense Cholesky factor `P = L L'` with the two triangular solves of the solver, for
 /// callers that need `P^{-1} b` outside a solve (benchmarks, `qp::riccati` comparisons).
 ///
@@ -407,8 +219,11 @@ impl DenseCholesky {
     /// `b <- P^{-1} b` for `b` zero before index `start` (a unit vector `e_start`, say):
     /// the forward solve skips those rows.
     pub fn solve_in_place(&self, b: &mut [f64], start: usize) {
-        forward_solve(&self.l, &self.inv_diag, b, start);
-        backward_solve(&self.l, &self.inv_diag, b);
+        // L y = b, then L' x = y (`crate::kernels`).
+        let (level, n) = (crate::kernels::level(), self.l.nrows());
+        let l = self.l.as_slice();
+        crate::kernels::forward_solve(level, l, n, &self.inv_diag, b, start);
+        crate::kernels::backward_solve(level, l, n, &self.inv_diag, b);
     }
 }
 

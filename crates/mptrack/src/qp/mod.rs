@@ -20,7 +20,6 @@
 pub mod clarabel;
 pub mod condense;
 pub mod gi;
-mod kernels;
 pub mod riccati;
 
 use std::time::Duration;
@@ -209,37 +208,11 @@ impl DenseQp {
     }
 }
 
-/// `out = M x` for the column-major n×n `m` (column axpys, vectorised where the CPU has
-/// AVX2; the same operations either way): the product `P x` of the KKT residual (public
-/// for benchmarks: `examples/profile_riccati.rs`).
+/// `out = M x` for the column-major n×n `m` (column axpys, [`crate::kernels`] at the
+/// current [`crate::kernels::level`]; the same operations at every level): the product
+/// `P x` of the KKT residual (public for benchmarks: `examples/profile_riccati.rs`).
 pub fn mat_vec(m: &[f64], n: usize, x: &[f64], out: &mut [f64]) {
-    #[cfg(all(target_arch = "x86_64", not(mptrack_portable)))]
-    if std::arch::is_x86_feature_detected!("avx2") {
-        // SAFETY: AVX2 was detected just above.
-        return unsafe { mat_vec_avx2(m, n, x, out) };
-    }
-    mat_vec_body(m, n, x, out)
-}
-
-/// [`mat_vec`] compiled for AVX2.
-///
-/// # Safety
-/// The CPU must support AVX2.
-#[cfg(all(target_arch = "x86_64", not(mptrack_portable)))]
-#[target_feature(enable = "avx2")]
-unsafe fn mat_vec_avx2(m: &[f64], n: usize, x: &[f64], out: &mut [f64]) {
-    mat_vec_body(m, n, x, out)
-}
-
-#[inline(always)]
-fn mat_vec_body(m: &[f64], n: usize, x: &[f64], out: &mut [f64]) {
-    let out = &mut out[..n];
-    out.fill(0.0);
-    for (col, xj) in m.chunks_exact(n).zip(x) {
-        for (o, c) in out.iter_mut().zip(col) {
-            *o += c * xj;
-        }
-    }
+    crate::kernels::mat_vec(crate::kernels::level(), m, n, x, out)
 }
 
 /// The parts of the relative KKT residual (see [`DenseQp::kkt_residual`]).

@@ -1,0 +1,501 @@
+//! The numeric kernels of the solvers, one implementation per instruction set, chosen at
+//! run time.
+//!
+//! # Levels
+//!
+//! A [`SimdLevel`] names one set of kernels. It is detected once per process
+//! ([`detected`]: the best level the CPU supports) and may be lowered for the whole process
+//! with [`force`] (tests, benchmarks; the library reads no environment variable, the `mptrack`
+//! binary, the benches and the examples honour `MPTRACK_SIMD=avx512|avx2|portable`).
+//! [`level`] is the one the solvers use.
+//!
+//! | level | kernels | requires |
+//! |---|---|---|
+//! | [`SimdLevel::Avx512`] | `avx512.rs` (Cholesky panel, Riccati step), else `avx2.rs` | AVX-512F, AVX2, FMA |
+//! | [`SimdLevel::Avx2Fma`] | `avx2.rs` | AVX2, FMA |
+//! | [`SimdLevel::Portable`] | `portable.rs`, plain Rust | nothing |
+//!
+//! Only `Portable` exists on targets other than x86-64 and under `--cfg mptrack_portable`
+//! (which compiles, on x86-64, exactly the code such a target compiles). The portable
+//! kernels fuse multiply-adds (`f64::mul_add`) where the target has FMA
+//! (`target_feature = "fma"`, or aarch64), and are the reference of the tests: each level
+//! is checked against them, bitwise where it does the same operations in the same order,
+//! else to a tolerance derived from the operation count.
+//!
+//! # Kernels and notation
+//!
+//! Matrices are column-major slices: entry `(i, j)` of an n×n `m` is `m[j n + i]`.
+//!
+//! - [`cholesky_lower`]: `P = L L'` in place, left-looking, blocked by panels of four
+//!   columns. The update of a panel by the finished columns to its left,
+//!   `L[i, j] -= sum_{k < j0} L[j, k] L[i, k]`, `j = j0..j0+3`, `i >= j`, loads each
+//!   `L[i, k]` once for the four columns. Portable and AVX2 sum over `k` in groups of four,
+//!   `c -= ((l0 c0 + l1 c1) + l2 c2) + l3 c3`, unfused (bitwise equal); AVX-512 goes
+//!   sixteen rows at a time with `c -= L[j, k] L[i, k]` fused, one `k` at a time.
+//! - [`forward_solve`], [`backward_solve`]: `L y = b` and `L' x = y`, given
+//!   `inv_diag[j] = 1 / L[j, j]`, blocked by four columns (rows).
+//! - [`mat_vec`]: `out = M x` by column axpys.
+//! - [`tracking_columns`]: the condensed Hessian's block columns below the diagonal,
+//!   `T <- T A_{j+1}`, `H_ij = T_i B_j` over the nonzeros `(r, c, v)` of `A_{j+1}`, `B_j`
+//!   (`qp::condense`).
+//! - [`riccati_step`], [`riccati_sweep`]: the structured TVLQR step
+//!   `K_k = S^{-1} G`, `P_k = Qbar + Az' P Az - G' K` on the 6×6 blocks of
+//!   `P = [P11 P12; P21 P22]` with `S = Rbar + B' P11 B`, `G = Bz' P Az` (`crate::lqr`);
+//!   each block column is padded to eight lanes ([`Col`]).
+//!
+//! Each kernel takes the level explicitly (the tests run every level side by side, which a
+//! process-wide [`force`] could not do on parallel test threads); the solvers pass
+//! [`level`]. A level the CPU lacks is never run: the kernels assert it.
+//!
+//! # Memory
+//! Nothing here allocates.
+
+use std::fmt;
+use std::sync::OnceLock;
+use std::sync::atomic::{AtomicU8, Ordering};
+
+use nalgebra::SMatrix;
+
+#[cfg(all(target_arch = "x86_64", not(mptrack_portable)))]
+mod avx2;
+#[cfg(all(target_arch = "x86_64", not(mptrack_portable)))]
+mod avx512;
+mod portable;
+
+#[cfg(test)]
+mod tests;
+
+/// States of a stage of the Riccati kernels (the 6×6 blocks).
+pub(crate) const NX: usize = 6;
+/// Inputs of a stage of the Riccati kernels.
+pub(crate) const NU: usize = 2;
+
+/// One set of kernels (module doc).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+#[non_exhaustive]
+pub enum SimdLevel {
+    /// x86-64 with AVX-512F, AVX2 and FMA: eight-lane kernels where they pay, else AVX2.
+    #[cfg(all(target_arch = "x86_64", not(mptrack_portable)))]
+    Avx512,
+    /// x86-64 with AVX2 and FMA: four-lane kernels.
+    #[cfg(all(target_arch = "x86_64", not(mptrack_portable)))]
+    Avx2Fma,
+    /// Plain Rust, every target (fused multiply-add where the target has FMA).
+    Portable,
+}
+
+impl SimdLevel {
+    /// Every level this build has, best first (whether or not the CPU supports it).
+    pub const ALL: &'static [SimdLevel] = &[
+        #[cfg(all(target_arch = "x86_64", not(mptrack_portable)))]
+        SimdLevel::Avx512,
+        #[cfg(all(target_arch = "x86_64", not(mptrack_portable)))]
+        SimdLevel::Avx2Fma,
+        SimdLevel::Portable,
+    ];
+
+    /// The name used by `MPTRACK_SIMD` and in reports: `avx512`, `avx2`, `portable`.
+    pub fn name(self) -> &'static str {
+        match self {
+            #[cfg(all(target_arch = "x86_64", not(mptrack_portable)))]
+            SimdLevel::Avx512 => "avx512",
+            #[cfg(all(target_arch = "x86_64", not(mptrack_portable)))]
+            SimdLevel::Avx2Fma => "avx2",
+            SimdLevel::Portable => "portable",
+        }
+    }
+
+    /// The level of a name ([`SimdLevel::name`]); `Err` names the levels this build knows.
+    pub fn from_name(name: &str) -> Result<Self, SimdError> {
+        Self::ALL
+            .iter()
+            .copied()
+            .find(|l| l.name() == name)
+            .ok_or_else(|| SimdError::Unknown {
+                name: name.to_string(),
+            })
+    }
+
+    /// `true` if this CPU can run the level.
+    pub fn is_supported(self) -> bool {
+        match self {
+            #[cfg(all(target_arch = "x86_64", not(mptrack_portable)))]
+            SimdLevel::Avx512 => {
+                std::arch::is_x86_feature_detected!("avx512f")
+                    && std::arch::is_x86_feature_detected!("avx2")
+                    && std::arch::is_x86_feature_detected!("fma")
+            }
+            #[cfg(all(target_arch = "x86_64", not(mptrack_portable)))]
+            SimdLevel::Avx2Fma => {
+                std::arch::is_x86_feature_detected!("avx2")
+                    && std::arch::is_x86_feature_detected!("fma")
+            }
+            SimdLevel::Portable => true,
+        }
+    }
+
+    /// The index in [`SimdLevel::ALL`] (the declaration order; a lower index needs a
+    /// superset of the instructions of a higher one).
+    fn index(self) -> u8 {
+        self as u8
+    }
+}
+
+impl fmt::Display for SimdLevel {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for SimdLevel {
+    type Err = SimdError;
+    fn from_str(s: &str) -> Result<Self, SimdError> {
+        Self::from_name(s)
+    }
+}
+
+/// A level that cannot be used.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum SimdError {
+    /// No level of this build has the name.
+    #[error(
+        "unknown SIMD level `{name}` (this build has: {})",
+        names(SimdLevel::ALL)
+    )]
+    Unknown {
+        /// The name given.
+        name: String,
+    },
+    /// The CPU lacks the level's instructions.
+    #[error("this CPU does not support the SIMD level `{level}` (it supports: {})", names(&available()))]
+    Unsupported {
+        /// The level asked for.
+        level: SimdLevel,
+    },
+}
+
+fn names(levels: &[SimdLevel]) -> String {
+    levels
+        .iter()
+        .map(|l| l.name())
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// The best level this CPU supports, detected on the first call.
+pub fn detected() -> SimdLevel {
+    static DETECTED: OnceLock<SimdLevel> = OnceLock::new();
+    *DETECTED.get_or_init(|| {
+        SimdLevel::ALL
+            .iter()
+            .copied()
+            .find(|l| l.is_supported())
+            .unwrap_or(SimdLevel::Portable)
+    })
+}
+
+/// The levels this CPU supports, best first (always ends with [`SimdLevel::Portable`]).
+pub fn available() -> Vec<SimdLevel> {
+    SimdLevel::ALL
+        .iter()
+        .copied()
+        .filter(|l| l.is_supported())
+        .collect()
+}
+
+/// `u8::MAX` for none, else the index in [`SimdLevel::ALL`].
+static FORCED: AtomicU8 = AtomicU8::new(u8::MAX);
+
+/// The level the solvers use: the one [`force`]d, else [`detected`].
+#[inline]
+pub fn level() -> SimdLevel {
+    match FORCED.load(Ordering::Relaxed) {
+        u8::MAX => detected(),
+        i => SimdLevel::ALL[i as usize],
+    }
+}
+
+/// Makes every later solve in the process use `level` (for tests and benchmarks); refuses
+/// a level the CPU lacks. Results may differ from the detected level's in rounding.
+pub fn force(level: SimdLevel) -> Result<(), SimdError> {
+    if !level.is_supported() {
+        return Err(SimdError::Unsupported { level });
+    }
+    FORCED.store(level.index(), Ordering::Relaxed);
+    Ok(())
+}
+
+/// Undoes [`force`]: back to the [`detected`] level.
+pub fn unforce() {
+    FORCED.store(u8::MAX, Ordering::Relaxed);
+}
+
+/// The level to run, asserted supported (a kernel never runs instructions the CPU lacks):
+/// every level needs a subset of the instructions of the levels before it in
+/// [`SimdLevel::ALL`], so a level at or after the detected one is supported (one load of
+/// the cached detection, not a feature test per call).
+#[inline]
+fn checked(level: SimdLevel) -> SimdLevel {
+    assert!(
+        level.index() >= detected().index(),
+        "SIMD level {level} is not supported by this CPU"
+    );
+    level
+}
+
+/// Factorisation failure at the given pivot.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Pivot {
+    /// Index of the failing pivot.
+    pub index: usize,
+    /// Its value.
+    pub value: f64,
+}
+
+/// In-place lower Cholesky factor of the n×n column-major `data` (lower triangle read and
+/// overwritten, strict upper triangle untouched), failing on a pivot that is NaN, infinite
+/// or `<= tol`. Portable and AVX2 are bitwise the plain column-by-column form; AVX-512 fuses
+/// (module doc).
+pub(crate) fn cholesky_lower(
+    level: SimdLevel,
+    data: &mut [f64],
+    n: usize,
+    tol: f64,
+) -> Result<(), Pivot> {
+    assert_eq!(data.len(), n * n);
+    match checked(level) {
+        // SAFETY: `checked` asserted that the CPU has AVX-512F, AVX2 and FMA.
+        #[cfg(all(target_arch = "x86_64", not(mptrack_portable)))]
+        SimdLevel::Avx512 => unsafe { avx512::cholesky_lower(data, n, tol) },
+        // SAFETY: `checked` asserted that the CPU has AVX2 and FMA.
+        #[cfg(all(target_arch = "x86_64", not(mptrack_portable)))]
+        SimdLevel::Avx2Fma => unsafe { avx2::cholesky_lower(data, n, tol) },
+        SimdLevel::Portable => portable::cholesky_lower(data, n, tol),
+    }
+}
+
+/// Solves `L y = b` in place (`l` the n×n column-major lower factor, `inv_diag[j] = 1 /
+/// L[j, j]`), skipping the leading zeros of `b` below `start`. Blocked by four columns: the
+/// 4×4 diagonal block is solved, then the rows below take the four columns in one pass
+/// (`b_i -= ((L_ij y_j + L_ij+1 y_j+1) + L_ij+2 y_j+2) + L_ij+3 y_j+3`), which vectorises
+/// and leaves a dependency chain of one block instead of one column. Every level does the
+/// same operations (bitwise equal).
+pub(crate) fn forward_solve(
+    level: SimdLevel,
+    l: &[f64],
+    n: usize,
+    inv_diag: &[f64],
+    b: &mut [f64],
+    start: usize,
+) {
+    match checked(level) {
+        // SAFETY: `checked` asserted AVX2 (both levels have it).
+        #[cfg(all(target_arch = "x86_64", not(mptrack_portable)))]
+        SimdLevel::Avx512 | SimdLevel::Avx2Fma => unsafe {
+            avx2::forward_solve(l, n, inv_diag, b, start)
+        },
+        SimdLevel::Portable => portable::forward_solve(l, n, inv_diag, b, start),
+    }
+}
+
+/// Solves `L' x = y` in place (as [`forward_solve`]). Blocked by four rows from the bottom:
+/// the four dot products with the solved tail are independent (they overlap in the CPU),
+/// then the 4×4 block is solved. The AVX2 dot products fuse and sum in another order than
+/// the portable ones.
+pub(crate) fn backward_solve(
+    level: SimdLevel,
+    l: &[f64],
+    n: usize,
+    inv_diag: &[f64],
+    b: &mut [f64],
+) {
+    match checked(level) {
+        // SAFETY: `checked` asserted AVX2 and FMA (both levels have them).
+        #[cfg(all(target_arch = "x86_64", not(mptrack_portable)))]
+        SimdLevel::Avx512 | SimdLevel::Avx2Fma => unsafe {
+            avx2::backward_solve(l, n, inv_diag, b)
+        },
+        SimdLevel::Portable => portable::backward_solve(l, n, inv_diag, b),
+    }
+}
+
+/// `out = M x` for the column-major n×n `m` (column axpys; the same operations at every
+/// level).
+pub(crate) fn mat_vec(level: SimdLevel, m: &[f64], n: usize, x: &[f64], out: &mut [f64]) {
+    match checked(level) {
+        // SAFETY: `checked` asserted AVX2 (both levels have it).
+        #[cfg(all(target_arch = "x86_64", not(mptrack_portable)))]
+        SimdLevel::Avx512 | SimdLevel::Avx2Fma => unsafe { avx2::mat_vec(m, n, x, out) },
+        SimdLevel::Portable => portable::mat_vec(m, n, x, out),
+    }
+}
+
+/// The block columns of the condensed tracking Hessian below its block diagonal, for a
+/// horizon of `nn` stages of `NX` states and `NU` inputs (`n = NU nn` variables;
+/// `qp::condense`): `tc` holds the stacked
+/// rows `T_i = 2 B_i' P_{i+1} Phi(i+1, j+1)` by columns (`tc[r n + NU i + u] = T_i[u,
+/// r]`, `NX n`), updated in place by `T <- T A_{j+1}` over the nonzeros `(r, c, v)` of
+/// `a_nz[j + 1]`; then `H_ij = T_i B_j` over those of `b_nz[j]` is written into column
+/// `NU j + c` of the column-major n×n `pd` below the block diagonal and mirrored into its
+/// row. `t_next` (`NX n`) and `h_col` (`n`) are work for the portable level. Every level
+/// does the same operations (bitwise equal).
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn tracking_columns<const NX: usize, const NU: usize>(
+    level: SimdLevel,
+    nn: usize,
+    tc: &mut [f64],
+    pd: &mut [f64],
+    a_nz: &[Vec<(usize, usize, f64)>],
+    b_nz: &[Vec<(usize, usize, f64)>],
+    t_next: &mut [f64],
+    h_col: &mut [f64],
+) {
+    match checked(level) {
+        // SAFETY: `checked` asserted AVX2 (both levels have it).
+        #[cfg(all(target_arch = "x86_64", not(mptrack_portable)))]
+        SimdLevel::Avx512 | SimdLevel::Avx2Fma => {
+            let _ = (t_next, h_col);
+            unsafe { avx2::tracking_columns::<NX, NU>(nn, tc, pd, a_nz, b_nz) }
+        }
+        SimdLevel::Portable => {
+            portable::tracking_columns::<NX, NU>(nn, tc, pd, a_nz, b_nz, t_next, h_col)
+        }
+    }
+}
+
+/// A column of a 6-row block, padded to eight lanes (lanes 6 and 7 stay zero): one AVX-512
+/// register or two AVX2 registers, so that every column operation is whole vectors.
+pub(crate) type Col = [f64; 8];
+/// A 6×6 block stored as six padded columns: `m[c][r]` is entry `(r, c)`.
+pub(crate) type Block = [Col; NX];
+/// The zero column.
+pub(crate) const ZERO_COL: Col = [0.0; 8];
+/// `A = A_fb(k)` of a stage, 6×6.
+pub(crate) type StageMatrix = SMatrix<f64, NX, NX>;
+/// `K_k`, 2×12.
+pub(crate) type GainMatrix = SMatrix<f64, NU, { 2 * NX }>;
+
+/// A diagonal block `diag(d)`.
+pub(crate) fn diagonal(d: &[f64]) -> Block {
+    let mut m = [ZERO_COL; NX];
+    for (i, c) in m.iter_mut().enumerate() {
+        c[i] = d[i];
+    }
+    m
+}
+
+/// Work storage of the Riccati kernels (all fixed-size).
+#[derive(Debug, Clone)]
+pub(crate) struct RiccatiWork {
+    /// The blocks of the cost-to-go Hessian `P_{k+1}` (then `P_k`):
+    /// `P = [P11 P12; P21 P22]`, `P21 = P12'` kept as a block of its own, so that every
+    /// product is block times block by columns and nothing is transposed.
+    pub p11: Block,
+    pub p12: Block,
+    pub p21: Block,
+    pub p22: Block,
+    /// `A = A_fb(k)` by columns, and `A'` by columns (the rows of `A`).
+    pub a: Block,
+    pub at: Block,
+    /// The blocks of `Az' P Az` (`X22 = P22`) and `W11 = P11 A + P12 C`.
+    pub w11: Block,
+    pub x11: Block,
+    pub x12: Block,
+    pub x21: Block,
+    /// `P11 B`, `G1'`, `G2'`, `K1'`, `K2'`: 6×2 by columns.
+    pub pb: [Col; NU],
+    pub g1: [Col; NU],
+    pub g2: [Col; NU],
+    pub k1: [Col; NU],
+    pub k2: [Col; NU],
+}
+
+impl RiccatiWork {
+    /// All zero.
+    pub(crate) fn new() -> Self {
+        Self {
+            p11: [ZERO_COL; NX],
+            p12: [ZERO_COL; NX],
+            p21: [ZERO_COL; NX],
+            p22: [ZERO_COL; NX],
+            a: [ZERO_COL; NX],
+            at: [ZERO_COL; NX],
+            w11: [ZERO_COL; NX],
+            x11: [ZERO_COL; NX],
+            x12: [ZERO_COL; NX],
+            x21: [ZERO_COL; NX],
+            pb: [ZERO_COL; NU],
+            g1: [ZERO_COL; NU],
+            g2: [ZERO_COL; NU],
+            k1: [ZERO_COL; NU],
+            k2: [ZERO_COL; NU],
+        }
+    }
+}
+
+/// The stage-independent data of the Riccati kernels, padded.
+#[derive(Debug, Clone)]
+pub(crate) struct RiccatiFixed {
+    /// `B` by columns.
+    pub b: [Col; NU],
+    /// `diag C` as 0/1.
+    pub c: Col,
+    /// `diag Qbar` over `x~` and over `v~`, as blocks.
+    pub q_x: Block,
+    pub q_v: Block,
+    /// `diag Rbar`.
+    pub r: [f64; NU],
+}
+
+/// One structured Riccati step (module doc; `crate::lqr` states the recursion): reads
+/// `P_{k+1}` from `ws` and `A = A_fb(k)` from `a` (column-major, `a[c][r]`), writes `K_k`
+/// into `gain` (column-major 2×12, `gain[c][u]`) and `P_k` into `ws`. Returns `false` (with
+/// `ws` and `gain` unspecified) if `S` is not positive definite or `K_k` is not finite.
+/// The portable step fuses where the target has FMA; AVX2 always fuses (bitwise the fused
+/// portable step); AVX-512 fuses in another order.
+#[cfg_attr(not(test), allow(dead_code))]
+pub(crate) fn riccati_step(
+    level: SimdLevel,
+    ws: &mut RiccatiWork,
+    f: &RiccatiFixed,
+    a: &[[f64; NX]; NX],
+    gain: &mut [[f64; NU]; 2 * NX],
+) -> bool {
+    match checked(level) {
+        // SAFETY: `checked` asserted AVX-512F and FMA.
+        #[cfg(all(target_arch = "x86_64", not(mptrack_portable)))]
+        SimdLevel::Avx512 => unsafe { avx512::riccati_step(ws, f, a, gain) },
+        // SAFETY: `checked` asserted AVX2 and FMA.
+        #[cfg(all(target_arch = "x86_64", not(mptrack_portable)))]
+        SimdLevel::Avx2Fma => unsafe { avx2::riccati_step(ws, f, a, gain) },
+        SimdLevel::Portable => portable::riccati_step::<{ portable::FMA }>(ws, f, a, gain),
+    }
+}
+
+/// The backward sweep: for `k = N-1..0` (`N = gains.len()`), [`riccati_step`] with
+/// `A = a_of(k)` into `gains[k]`, from `P_N` in `ws` to `P_0`; `Err(k)` if stage `k` fails.
+/// The whole loop, `a_of` inlined, is compiled for the level's instructions.
+pub(crate) fn riccati_sweep(
+    level: SimdLevel,
+    ws: &mut RiccatiWork,
+    f: &RiccatiFixed,
+    gains: &mut [GainMatrix],
+    a_of: impl FnMut(usize) -> StageMatrix,
+) -> Result<(), usize> {
+    match checked(level) {
+        // SAFETY: `checked` asserted AVX-512F, AVX2 and FMA.
+        #[cfg(all(target_arch = "x86_64", not(mptrack_portable)))]
+        SimdLevel::Avx512 => unsafe { avx512::riccati_sweep(ws, f, gains, a_of) },
+        // SAFETY: `checked` asserted AVX2 and FMA.
+        #[cfg(all(target_arch = "x86_64", not(mptrack_portable)))]
+        SimdLevel::Avx2Fma => unsafe { avx2::riccati_sweep(ws, f, gains, a_of) },
+        SimdLevel::Portable => portable::riccati_sweep_with(
+            ws,
+            f,
+            gains,
+            a_of,
+            portable::riccati_step::<{ portable::FMA }>,
+        ),
+    }
+}

@@ -1,0 +1,571 @@
+//! The portable reference kernels: plain Rust, no intrinsics, compiled for every target.
+//!
+//! They are the [`SimdLevel::Portable`](super::SimdLevel::Portable) level, the fallback on
+//! CPUs without AVX2 and FMA, the only level under `--cfg mptrack_portable` and on targets
+//! other than x86-64, and the reference that every other level is tested against. Several
+//! of them are also the bodies that `avx2.rs` compiles with AVX2 enabled (`#[inline(always)]`
+//! bodies inside a `#[target_feature]` function): the same operations in the same order, so
+//! those levels are bitwise equal to this one.
+//!
+//! Fused multiply-add: [`madd`] is `a.mul_add(b, acc)` where the target has FMA
+//! ([`FMA`]: `target_feature = "fma"` or aarch64, whose FPU always fuses), `acc + a b`
+//! otherwise (without the instruction `mul_add` is a slow library call). The Cholesky panel
+//! and the condensed Hessian keep unfused products on every target: they are the bitwise
+//! reference of the hand-written AVX2 kernels, which do not fuse.
+
+use super::{
+    Block, Col, GainMatrix, NU, NX, Pivot, RiccatiFixed, RiccatiWork, StageMatrix, ZERO_COL,
+};
+
+/// `true` where the target has fused multiply-add in hardware (x86-64 built with
+/// `target_feature = "fma"`, for example `-C target-cpu=native`; every aarch64).
+pub(crate) const FMA: bool = cfg!(any(target_feature = "fma", target_arch = "aarch64"));
+
+/// `acc + a b`, fused when `F` (a correctly rounded `mul_add`, so the fused form gives the
+/// same bits whether the instruction or the library computes it).
+#[inline(always)]
+pub(crate) fn madd<const F: bool>(acc: f64, a: f64, b: f64) -> f64 {
+    if F { a.mul_add(b, acc) } else { acc + a * b }
+}
+
+// ---------------------------------------------------------------------------------------
+// Cholesky (`super::cholesky_lower`)
+// ---------------------------------------------------------------------------------------
+
+/// Finishes column `j` of the factor (`d = L[j, j]` after all updates): fails on a pivot
+/// that is NaN, infinite or `<= tol`, else `L[j, j] = sqrt(d)` and the entries below are
+/// multiplied by `1 / sqrt(d)`.
+#[inline(always)]
+fn finish_column(data: &mut [f64], n: usize, j: usize, tol: f64) -> Result<(), Pivot> {
+    let d = data[j * n + j];
+    if d.is_nan() || d <= tol || d.is_infinite() {
+        return Err(Pivot { index: j, value: d });
+    }
+    let s = d.sqrt();
+    let inv = 1.0 / s;
+    data[j * n + j] = s;
+    for x in &mut data[j * n + j + 1..j * n + n] {
+        *x *= inv;
+    }
+    Ok(())
+}
+
+/// The plain left-looking factorisation, column by column (the order of operations that
+/// the blocked kernels reproduce). `data` is an n×n column-major matrix; its lower
+/// triangle is read and overwritten with `L`, the strict upper triangle is untouched.
+#[cfg(test)]
+pub(crate) fn cholesky_lower_reference(data: &mut [f64], n: usize, tol: f64) -> Result<(), Pivot> {
+    for j in 0..n {
+        let (left, right) = data.split_at_mut(j * n);
+        let cj = &mut right[j..n];
+        let len = n - j;
+        let mut k = 0;
+        while k + 4 <= j {
+            let (l0, l1, l2, l3) = (
+                left[k * n + j],
+                left[(k + 1) * n + j],
+                left[(k + 2) * n + j],
+                left[(k + 3) * n + j],
+            );
+            let c0 = &left[k * n + j..k * n + j + len];
+            let c1 = &left[(k + 1) * n + j..(k + 1) * n + j + len];
+            let c2 = &left[(k + 2) * n + j..(k + 2) * n + j + len];
+            let c3 = &left[(k + 3) * n + j..(k + 3) * n + j + len];
+            for i in 0..len {
+                cj[i] -= l0 * c0[i] + l1 * c1[i] + l2 * c2[i] + l3 * c3[i];
+            }
+            k += 4;
+        }
+        while k < j {
+            let ljk = left[k * n + j];
+            let ck = &left[k * n + j..k * n + j + len];
+            for (x, y) in cj.iter_mut().zip(ck) {
+                *x -= ljk * y;
+            }
+            k += 1;
+        }
+        finish_column(data, n, j, tol)?;
+    }
+    Ok(())
+}
+
+/// Group update of one entry: `c - (((l0 c0 + l1 c1) + l2 c2) + l3 c3)`.
+#[inline(always)]
+fn group(c: f64, l: &[f64; 4], x: [f64; 4]) -> f64 {
+    c - (l[0] * x[0] + l[1] * x[1] + l[2] * x[2] + l[3] * x[3])
+}
+
+/// The panel update of columns `j0..j0+4` (all four exist) by the groups `k < j0`, rows
+/// `i0..n` (`i0 >= j0 + 4`: strictly below the panel's diagonal block), scalar.
+#[inline(always)]
+pub(crate) fn panel_rows(data: &mut [f64], n: usize, j0: usize, i0: usize) {
+    for i in i0..n {
+        for c in 0..4 {
+            let mut acc = data[(j0 + c) * n + i];
+            let mut k = 0;
+            while k + 4 <= j0 {
+                let l = [
+                    data[k * n + j0 + c],
+                    data[(k + 1) * n + j0 + c],
+                    data[(k + 2) * n + j0 + c],
+                    data[(k + 3) * n + j0 + c],
+                ];
+                let x = [
+                    data[k * n + i],
+                    data[(k + 1) * n + i],
+                    data[(k + 2) * n + i],
+                    data[(k + 3) * n + i],
+                ];
+                acc = group(acc, &l, x);
+                k += 4;
+            }
+            data[(j0 + c) * n + i] = acc;
+        }
+    }
+}
+
+/// Inside the panel `j0..j0+4`: the single updates `k = j0..j-1` of column `j`, then its
+/// pivot.
+#[inline(always)]
+fn finish_panel(data: &mut [f64], n: usize, j0: usize, tol: f64) -> Result<(), Pivot> {
+    for c in 0..4 {
+        let j = j0 + c;
+        for k in j0..j {
+            let ljk = data[k * n + j];
+            let (left, right) = data.split_at_mut(j * n);
+            let ck = &left[k * n + j..k * n + n];
+            for (x, y) in right[j..n].iter_mut().zip(ck) {
+                *x -= ljk * y;
+            }
+        }
+        finish_column(data, n, j, tol)?;
+    }
+    Ok(())
+}
+
+/// The blocked factorisation (module doc of [`super`]), generic over the panel-row kernel
+/// `rows(data, n, j0, i0)`, which updates the panel's rows from `i0` on; with
+/// `rows_from_diagonal` it also does the diagonal block (`i0 = j0`).
+#[inline(always)]
+pub(crate) fn cholesky_blocked(
+    data: &mut [f64],
+    n: usize,
+    tol: f64,
+    rows: impl Fn(&mut [f64], usize, usize, usize),
+    rows_from_diagonal: bool,
+) -> Result<(), Pivot> {
+    let mut j0 = 0;
+    while j0 < n {
+        let jb = (n - j0).min(4);
+        if jb == 4 && rows_from_diagonal {
+            rows(data, n, j0, j0);
+            finish_panel(data, n, j0, tol)?;
+        } else if jb == 4 {
+            // Rows of the diagonal block, entries on or below the diagonal only.
+            for c in 0..4 {
+                let j = j0 + c;
+                for i in j..j0 + 4 {
+                    let mut acc = data[j * n + i];
+                    let mut k = 0;
+                    while k + 4 <= j0 {
+                        let l = [
+                            data[k * n + j],
+                            data[(k + 1) * n + j],
+                            data[(k + 2) * n + j],
+                            data[(k + 3) * n + j],
+                        ];
+                        let x = [
+                            data[k * n + i],
+                            data[(k + 1) * n + i],
+                            data[(k + 2) * n + i],
+                            data[(k + 3) * n + i],
+                        ];
+                        acc = group(acc, &l, x);
+                        k += 4;
+                    }
+                    data[j * n + i] = acc;
+                }
+            }
+            rows(data, n, j0, j0 + 4);
+            finish_panel(data, n, j0, tol)?;
+        } else {
+            // The last one to three columns: the plain form.
+            for j in j0..n {
+                let (left, right) = data.split_at_mut(j * n);
+                let cj = &mut right[j..n];
+                let len = n - j;
+                let mut k = 0;
+                while k + 4 <= j {
+                    let l = [
+                        left[k * n + j],
+                        left[(k + 1) * n + j],
+                        left[(k + 2) * n + j],
+                        left[(k + 3) * n + j],
+                    ];
+                    for i in 0..len {
+                        let x = [
+                            left[k * n + j + i],
+                            left[(k + 1) * n + j + i],
+                            left[(k + 2) * n + j + i],
+                            left[(k + 3) * n + j + i],
+                        ];
+                        cj[i] = group(cj[i], &l, x);
+                    }
+                    k += 4;
+                }
+                while k < j {
+                    let ljk = left[k * n + j];
+                    for (x, y) in cj.iter_mut().zip(&left[k * n + j..k * n + n]) {
+                        *x -= ljk * y;
+                    }
+                    k += 1;
+                }
+                finish_column(data, n, j, tol)?;
+            }
+        }
+        j0 += jb;
+    }
+    Ok(())
+}
+
+/// The portable factorisation: [`cholesky_blocked`] with the scalar panel kernel.
+pub(crate) fn cholesky_lower(data: &mut [f64], n: usize, tol: f64) -> Result<(), Pivot> {
+    cholesky_blocked(data, n, tol, panel_rows, false)
+}
+
+// ---------------------------------------------------------------------------------------
+// Triangular solves (`super::forward_solve`, `super::backward_solve`)
+// ---------------------------------------------------------------------------------------
+
+/// `L y = b` in place (`super::forward_solve`); `l` is the n×n column-major factor.
+#[inline(always)]
+pub(crate) fn forward_solve(l: &[f64], n: usize, inv_diag: &[f64], b: &mut [f64], start: usize) {
+    let ld = &l[..n * n];
+    let mut j = start;
+    while j + 4 <= n {
+        let c = [
+            &ld[j * n..j * n + n],
+            &ld[(j + 1) * n..(j + 1) * n + n],
+            &ld[(j + 2) * n..(j + 2) * n + n],
+            &ld[(j + 3) * n..(j + 3) * n + n],
+        ];
+        let y0 = b[j] * inv_diag[j];
+        let y1 = (b[j + 1] - c[0][j + 1] * y0) * inv_diag[j + 1];
+        let y2 = (b[j + 2] - (c[0][j + 2] * y0 + c[1][j + 2] * y1)) * inv_diag[j + 2];
+        let y3 = (b[j + 3] - ((c[0][j + 3] * y0 + c[1][j + 3] * y1) + c[2][j + 3] * y2))
+            * inv_diag[j + 3];
+        b[j] = y0;
+        b[j + 1] = y1;
+        b[j + 2] = y2;
+        b[j + 3] = y3;
+        let lo = j + 4;
+        let (c0, c1, c2, c3) = (&c[0][lo..], &c[1][lo..], &c[2][lo..], &c[3][lo..]);
+        for (i, bi) in b[lo..n].iter_mut().enumerate() {
+            *bi -= ((c0[i] * y0 + c1[i] * y1) + c2[i] * y2) + c3[i] * y3;
+        }
+        j += 4;
+    }
+    while j < n {
+        let yj = b[j] * inv_diag[j];
+        b[j] = yj;
+        let col = &ld[j * n + j + 1..j * n + n];
+        for (bi, li) in b[j + 1..n].iter_mut().zip(col) {
+            *bi -= yj * li;
+        }
+        j += 1;
+    }
+}
+
+/// `L' x = y` in place (`super::backward_solve`), generic over the four dot products of a
+/// block with the solved tail, `dot4(c, x) = [c0 . x, c1 . x, c2 . x, c3 . x]`.
+#[inline(always)]
+pub(crate) fn backward_solve_with(
+    l: &[f64],
+    n: usize,
+    inv_diag: &[f64],
+    b: &mut [f64],
+    dot4: impl Fn([&[f64]; 4], &[f64]) -> [f64; 4],
+) {
+    let ld = &l[..n * n];
+    let mut hi = n;
+    while hi >= 4 {
+        let i = hi - 4;
+        let col = |r: usize| &ld[r * n..r * n + n];
+        let tail = &b[hi..n];
+        let d = dot4(
+            [
+                &col(i)[hi..n],
+                &col(i + 1)[hi..n],
+                &col(i + 2)[hi..n],
+                &col(i + 3)[hi..n],
+            ],
+            tail,
+        );
+        let x3 = (b[i + 3] - d[3]) * inv_diag[i + 3];
+        let x2 = (b[i + 2] - d[2] - col(i + 2)[i + 3] * x3) * inv_diag[i + 2];
+        let x1 =
+            (b[i + 1] - d[1] - (col(i + 1)[i + 2] * x2 + col(i + 1)[i + 3] * x3)) * inv_diag[i + 1];
+        let x0 = (b[i] - d[0] - ((col(i)[i + 1] * x1 + col(i)[i + 2] * x2) + col(i)[i + 3] * x3))
+            * inv_diag[i];
+        b[i] = x0;
+        b[i + 1] = x1;
+        b[i + 2] = x2;
+        b[i + 3] = x3;
+        hi = i;
+    }
+    for i in (0..hi).rev() {
+        let col = &ld[i * n + i + 1..i * n + n];
+        b[i] = (b[i] - dot(col, &b[i + 1..n])) * inv_diag[i];
+    }
+}
+
+/// The portable backward solve: [`backward_solve_with`] on four [`dot`]s.
+pub(crate) fn backward_solve(l: &[f64], n: usize, inv_diag: &[f64], b: &mut [f64]) {
+    backward_solve_with(l, n, inv_diag, b, |c, x| {
+        [dot(c[0], x), dot(c[1], x), dot(c[2], x), dot(c[3], x)]
+    })
+}
+
+/// `a . b` with eight independent partial sums (fused where the target has [`FMA`]): the
+/// backward solves are chains of dot products, and one accumulator would make them wait
+/// on the adder's latency.
+#[inline(always)]
+pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let mut acc = [0.0; 8];
+    let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        for k in 0..8 {
+            acc[k] = madd::<FMA>(acc[k], x[k], y[k]);
+        }
+    }
+    let mut tail = 0.0;
+    for (x, y) in ra.iter().zip(rb) {
+        tail = madd::<FMA>(tail, *x, *y);
+    }
+    (((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7]))) + tail
+}
+
+// ---------------------------------------------------------------------------------------
+// Matrix-vector product (`super::mat_vec`)
+// ---------------------------------------------------------------------------------------
+
+/// `out = M x` by column axpys (fused where the target has [`FMA`]).
+#[inline(always)]
+pub(crate) fn mat_vec(m: &[f64], n: usize, x: &[f64], out: &mut [f64]) {
+    let out = &mut out[..n];
+    out.fill(0.0);
+    for (col, xj) in m.chunks_exact(n).zip(x) {
+        for (o, c) in out.iter_mut().zip(col) {
+            *o = madd::<FMA>(*o, *c, *xj);
+        }
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// Condensed Hessian (`super::tracking_columns`)
+// ---------------------------------------------------------------------------------------
+
+/// The block columns of the condensed tracking Hessian below its block diagonal
+/// (`super::tracking_columns`), column by column of `A` over its nonzeros, with the work
+/// columns `t_next` (`NX n`) and `h_col` (`n`).
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn tracking_columns<const NX: usize, const NU: usize>(
+    nn: usize,
+    tc: &mut [f64],
+    pd: &mut [f64],
+    a_nz: &[Vec<(usize, usize, f64)>],
+    b_nz: &[Vec<(usize, usize, f64)>],
+    t_next: &mut [f64],
+    h_col: &mut [f64],
+) {
+    let n = NU * nn;
+    for j in (0..nn.saturating_sub(1)).rev() {
+        let lo = NU * (j + 1);
+        // T <- T A_{j+1} on the rows i > j, column by column of A over its nonzeros.
+        let tn = &mut *t_next;
+        for cc in 0..NX {
+            tn[cc * n + lo..cc * n + n].fill(0.0);
+        }
+        for &(r, cc, v) in &a_nz[j + 1] {
+            let (src, dst) = (r * n, cc * n);
+            for e in lo..n {
+                tn[dst + e] += tc[src + e] * v;
+            }
+        }
+        for cc in 0..NX {
+            tc[cc * n + lo..cc * n + n].copy_from_slice(&tn[cc * n + lo..cc * n + n]);
+        }
+        // H_ij = T_i B_j for all i > j: column NU j + c of P below the block diagonal,
+        // and its mirror in row NU j + c.
+        for c in 0..NU {
+            let h = &mut *h_col;
+            h[lo..n].fill(0.0);
+            for &(r, cc, v) in &b_nz[j] {
+                if cc == c {
+                    for e in lo..n {
+                        h[e] += tc[r * n + e] * v;
+                    }
+                }
+            }
+            let col = NU * j + c;
+            pd[col * n + lo..col * n + n].copy_from_slice(&h[lo..n]);
+            for e in lo..n {
+                pd[e * n + col] = h[e];
+            }
+        }
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// Structured Riccati step (`super::riccati_step`, `super::riccati_sweep`)
+// ---------------------------------------------------------------------------------------
+
+/// `y += a x` over the eight lanes.
+#[inline(always)]
+fn axpy<const F: bool>(y: &mut Col, a: f64, x: &Col) {
+    for (yi, xi) in y.iter_mut().zip(x) {
+        *yi = madd::<F>(*yi, a, *xi);
+    }
+}
+
+/// `y += m ⊙ x` (a 0/1 mask: a masked copy, exact).
+#[inline(always)]
+fn add_masked(y: &mut Col, m: &Col, x: &Col) {
+    for i in 0..8 {
+        y[i] += m[i] * x[i];
+    }
+}
+
+/// `out = L R` for a 6×6 block `L` and a 6×C block `R`, both by columns: column `j` is
+/// `sum_s L[:, s] R[s, j]`, accumulated in registers.
+#[inline(always)]
+fn prod<const F: bool, const C: usize>(out: &mut [Col; C], l: &Block, r: &[Col; C]) {
+    for (o, rc) in out.iter_mut().zip(r) {
+        let mut acc = ZERO_COL;
+        for s in 0..NX {
+            axpy::<F>(&mut acc, rc[s], &l[s]);
+        }
+        *o = acc;
+    }
+}
+
+/// One step of the structured recursion (`super::riccati_step`), fused when `F`: reads
+/// `P_{k+1}` from `ws` and `A = A_fb(k)` from `a` (column-major, `a[c][r]`), writes `K_k`
+/// into `gain` (column-major 2×12, `gain[c][u]`) and `P_k` into `ws`. Returns `false` (with
+/// `ws` and `gain` unspecified) if `S` is not positive definite or `K_k` is not finite.
+/// Every product is a block times a block by columns (six or two columns, padded to eight
+/// lanes); `C` is a 0/1 mask.
+#[inline(always)]
+pub(crate) fn riccati_step<const F: bool>(
+    ws: &mut RiccatiWork,
+    f: &RiccatiFixed,
+    a: &[[f64; NX]; NX],
+    gain: &mut [[f64; NU]; 2 * NX],
+) -> bool {
+    for c in 0..NX {
+        ws.a[c][..NX].copy_from_slice(&a[c]);
+        for r in 0..NX {
+            ws.at[r][c] = a[c][r];
+        }
+    }
+    let mask = &f.c;
+    prod::<F, NX>(&mut ws.w11, &ws.p11, &ws.a);
+    prod::<F, NX>(&mut ws.x21, &ws.p21, &ws.a);
+    for c in 0..NX {
+        let m = mask[c];
+        for i in 0..8 {
+            ws.w11[c][i] += m * ws.p12[c][i];
+            ws.x21[c][i] += m * ws.p22[c][i];
+        }
+    }
+    prod::<F, NX>(&mut ws.x11, &ws.at, &ws.w11);
+    prod::<F, NX>(&mut ws.x12, &ws.at, &ws.p12);
+    for j in 0..NX {
+        add_masked(&mut ws.x11[j], mask, &ws.x21[j]);
+        add_masked(&mut ws.x12[j], mask, &ws.p22[j]);
+    }
+    prod::<F, NU>(&mut ws.pb, &ws.p11, &f.b);
+    prod::<F, NU>(&mut ws.g2, &ws.p21, &f.b);
+    prod::<F, NU>(&mut ws.g1, &ws.at, &ws.pb);
+    for u in 0..NU {
+        add_masked(&mut ws.g1[u], mask, &ws.g2[u]);
+    }
+    // S = Rbar + B' P11 B.
+    let mut s = [[0.0; NU]; NU];
+    for u in 0..NU {
+        for v in 0..NU {
+            let mut acc = if u == v { f.r[u] } else { 0.0 };
+            for r in 0..NX {
+                acc = madd::<F>(acc, f.b[u][r], ws.pb[v][r]);
+            }
+            s[u][v] = acc;
+        }
+    }
+    let det = s[0][0] * s[1][1] - s[0][1] * s[1][0];
+    if !(det.is_finite() && det > 0.0 && s[0][0] > 0.0) {
+        return false;
+    }
+    let s_inv = [
+        [s[1][1] / det, -s[0][1] / det],
+        [-s[1][0] / det, s[0][0] / det],
+    ];
+    // K1' = G1' S^{-1}, K2' = G2' S^{-1} (6×2 by columns).
+    let mut finite = true;
+    for u in 0..NU {
+        for i in 0..8 {
+            let k1 = ws.g1[0][i] * s_inv[0][u] + ws.g1[1][i] * s_inv[1][u];
+            let k2 = ws.g2[0][i] * s_inv[0][u] + ws.g2[1][i] * s_inv[1][u];
+            ws.k1[u][i] = k1;
+            ws.k2[u][i] = k2;
+            finite &= k1.is_finite() & k2.is_finite();
+        }
+    }
+    if !finite {
+        return false;
+    }
+    for j in 0..NX {
+        for u in 0..NU {
+            gain[j][u] = ws.k1[u][j];
+            gain[NX + j][u] = ws.k2[u][j];
+        }
+    }
+    // P_k = Qbar + Az' P Az - G' K, block by block; column j of G1' K1 is
+    // sum_u G1'[:, u] K1'[j, u]. Each column is built in registers and stored once.
+    for j in 0..NX {
+        let (mut c11, mut c12, mut c21, mut c22) = (ws.x11[j], ws.x12[j], ws.x21[j], ws.p22[j]);
+        for u in 0..NU {
+            axpy::<F>(&mut c11, -ws.k1[u][j], &ws.g1[u]);
+            axpy::<F>(&mut c12, -ws.k2[u][j], &ws.g1[u]);
+            axpy::<F>(&mut c21, -ws.k1[u][j], &ws.g2[u]);
+            axpy::<F>(&mut c22, -ws.k2[u][j], &ws.g2[u]);
+        }
+        for i in 0..8 {
+            c11[i] += f.q_x[j][i];
+            c22[i] += f.q_v[j][i];
+        }
+        ws.p11[j] = c11;
+        ws.p12[j] = c12;
+        ws.p21[j] = c21;
+        ws.p22[j] = c22;
+    }
+    true
+}
+
+/// The backward sweep (`super::riccati_sweep`) over a step kernel `step`.
+#[inline(always)]
+pub(crate) fn riccati_sweep_with(
+    ws: &mut RiccatiWork,
+    f: &RiccatiFixed,
+    gains: &mut [GainMatrix],
+    mut a_of: impl FnMut(usize) -> StageMatrix,
+    step: impl Fn(&mut RiccatiWork, &RiccatiFixed, &[[f64; NX]; NX], &mut [[f64; NU]; 2 * NX]) -> bool,
+) -> Result<(), usize> {
+    for k in (0..gains.len()).rev() {
+        let a = a_of(k);
+        if !step(ws, f, &a.data.0, &mut gains[k].data.0) {
+            return Err(k);
+        }
+    }
+    Ok(())
+}

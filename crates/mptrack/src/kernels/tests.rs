@@ -1,0 +1,370 @@
+//! Every level the CPU has against the portable reference, with the level passed
+//! explicitly (no process-wide [`super::force`], so the tests can run on parallel threads).
+
+use super::portable;
+use super::*;
+
+fn lcg(seed: &mut u64) -> f64 {
+    *seed = seed
+        .wrapping_mul(6364136223846793005)
+        .wrapping_add(1442695040888963407);
+    ((*seed >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+}
+
+/// A random SPD matrix `G G' + n I` with a marker in the strict upper triangle.
+fn spd(n: usize, seed: &mut u64) -> Vec<f64> {
+    let g: Vec<f64> = (0..n * n).map(|_| lcg(seed)).collect();
+    let mut m = vec![0.0; n * n];
+    for j in 0..n {
+        for i in 0..n {
+            let mut s = 0.0;
+            for k in 0..n {
+                s += g[k * n + i] * g[k * n + j];
+            }
+            m[j * n + i] = if i >= j {
+                s + if i == j { n as f64 } else { 0.0 }
+            } else {
+                -7.0
+            };
+        }
+    }
+    m
+}
+
+fn bitwise(a: &[f64], b: &[f64]) -> bool {
+    a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
+}
+
+/// `true` for the levels whose Cholesky does the reference's operations in its order.
+fn cholesky_is_exact(level: SimdLevel) -> bool {
+    #[cfg(all(target_arch = "x86_64", not(mptrack_portable)))]
+    if level == SimdLevel::Avx512 {
+        return false;
+    }
+    let _ = level;
+    true
+}
+
+/// The fused kernel sums each entry's at most n products in another order with one
+/// rounding fewer per product: a relative difference of at most about `n eps` times the
+/// growth `max |L| / min diag L`, which is below 10 for these `G G' + n I` (n <= 101:
+/// 1e-13); 10× margin.
+const FUSED_TOL: f64 = 1e-12;
+
+const SIZES: [usize; 15] = [1, 2, 3, 4, 5, 7, 8, 9, 12, 13, 20, 31, 50, 100, 101];
+
+#[test]
+fn cholesky_at_every_level_is_the_reference_factor_and_keeps_the_upper_triangle() {
+    let mut seed = 3;
+    for n in SIZES {
+        let m = spd(n, &mut seed);
+        let mut reference = m.clone();
+        portable::cholesky_lower_reference(&mut reference, n, 1e-13).expect("SPD");
+        let scale = reference.iter().fold(0.0f64, |s, x| s.max(x.abs()));
+        for level in available() {
+            let mut b = m.clone();
+            cholesky_lower(level, &mut b, n, 1e-13).expect("SPD");
+            if cholesky_is_exact(level) {
+                assert!(bitwise(&reference, &b), "{level}, n = {n}");
+            }
+            for j in 0..n {
+                for i in j..n {
+                    let (x, y) = (reference[j * n + i], b[j * n + i]);
+                    assert!(
+                        (x - y).abs() <= FUSED_TOL * scale,
+                        "{level}, n = {n}, ({i}, {j})"
+                    );
+                }
+                for i in 0..j {
+                    assert_eq!(
+                        b[j * n + i],
+                        -7.0,
+                        "{level}: upper ({i}, {j}) of n = {n} changed"
+                    );
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn cholesky_at_every_level_reports_the_failing_pivot() {
+    let n = 9;
+    for level in available() {
+        let mut m = vec![0.0; n * n];
+        for i in 0..n {
+            m[i * n + i] = if i == 6 { -1.0 } else { 1.0 };
+        }
+        let e = cholesky_lower(level, &mut m, n, 1e-13).unwrap_err();
+        assert_eq!((e.index, e.value), (6, -1.0), "{level}");
+    }
+}
+
+/// A factor of `spd(n)` with `inv_diag`, and a random right-hand side.
+fn factor(n: usize, seed: &mut u64) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
+    let mut l = spd(n, seed);
+    portable::cholesky_lower(&mut l, n, 1e-13).expect("SPD");
+    let inv_diag = (0..n).map(|i| 1.0 / l[i * n + i]).collect();
+    let b = (0..n).map(|_| lcg(seed)).collect();
+    (l, inv_diag, b)
+}
+
+#[test]
+fn forward_solve_and_mat_vec_are_bitwise_the_portable_ones_at_every_level() {
+    let mut seed = 11;
+    for n in SIZES {
+        let (l, inv_diag, b) = factor(n, &mut seed);
+        for start in [0, n / 2] {
+            let mut rhs = b.clone();
+            rhs[..start].fill(0.0);
+            let mut y_ref = rhs.clone();
+            portable::forward_solve(&l, n, &inv_diag, &mut y_ref, start);
+            for level in available() {
+                let mut y = rhs.clone();
+                forward_solve(level, &l, n, &inv_diag, &mut y, start);
+                assert!(
+                    bitwise(&y_ref, &y),
+                    "forward, {level}, n = {n}, start = {start}"
+                );
+            }
+        }
+        let mut out_ref = vec![0.0; n];
+        portable::mat_vec(&l, n, &b, &mut out_ref);
+        for level in available() {
+            let mut out = vec![1.0; n];
+            mat_vec(level, &l, n, &b, &mut out);
+            assert!(bitwise(&out_ref, &out), "mat_vec, {level}, n = {n}");
+        }
+    }
+}
+
+#[test]
+fn backward_solve_agrees_with_the_portable_one_to_its_error_bound_at_every_level() {
+    // A computed solution of the triangular `T x = y` (`T = L'`, n×n) satisfies
+    // `(T + dT) x^ = y` with `|dT| <= gamma_n |T|`, `gamma_n = n eps / (1 - n eps)`, for
+    // any order of the sums and with or without fused multiply-add (Higham, Accuracy and
+    // Stability of Numerical Algorithms, Thm. 8.5), so `|x^ - x| <= gamma_n |T^-1| |T| |x|`
+    // to first order. Two levels' solutions differ by at most twice that; a factor 2 more
+    // covers the second-order terms and `x^` in place of `x`.
+    let mut seed = 17;
+    let eps = f64::EPSILON;
+    for n in SIZES {
+        let (l, inv_diag, y) = factor(n, &mut seed);
+        let mut x_ref = y.clone();
+        portable::backward_solve(&l, n, &inv_diag, &mut x_ref);
+        // |T^-1| |T| |x| with T = L' (upper): column j of T^-1 solves T c = e_j.
+        let t = nalgebra::DMatrix::from_fn(n, n, |i, j| if j >= i { l[i * n + j] } else { 0.0 });
+        let t_inv = t.clone().try_inverse().expect("nonsingular");
+        let x_abs = nalgebra::DVector::from_iterator(n, x_ref.iter().map(|v| v.abs()));
+        let bound = t_inv.abs() * (t.abs() * x_abs);
+        let gamma = n as f64 * eps / (1.0 - n as f64 * eps);
+        for level in available() {
+            let mut x = y.clone();
+            backward_solve(level, &l, n, &inv_diag, &mut x);
+            for i in 0..n {
+                let tol = 4.0 * gamma * bound[i];
+                assert!(
+                    (x[i] - x_ref[i]).abs() <= tol,
+                    "{level}, n = {n}, x[{i}]: {} vs {} (tol {tol:e})",
+                    x[i],
+                    x_ref[i]
+                );
+            }
+        }
+    }
+}
+
+/// The `(r, c, v)` nonzeros of one matrix per stage.
+type Nonzeros = Vec<Vec<(usize, usize, f64)>>;
+
+/// Random sparse stage matrices: `A_k` NX×NX, `B_k` NX×NU.
+fn sparse_stages<const NX: usize, const NU: usize>(
+    nn: usize,
+    seed: &mut u64,
+) -> (Nonzeros, Nonzeros) {
+    let mut a_nz = vec![Vec::new(); nn];
+    let mut b_nz = vec![Vec::new(); nn];
+    for k in 0..nn {
+        for cc in 0..NX {
+            for r in 0..NX {
+                if r == cc || lcg(seed) > 0.3 {
+                    a_nz[k].push((r, cc, lcg(seed)));
+                }
+            }
+            for u in 0..NU {
+                if lcg(seed) > 0.0 {
+                    b_nz[k].push((cc, u, lcg(seed)));
+                }
+            }
+        }
+    }
+    (a_nz, b_nz)
+}
+
+fn tracking_case<const NX: usize, const NU: usize>(nn: usize, seed: &mut u64) {
+    let n = NU * nn;
+    let (a_nz, b_nz) = sparse_stages::<NX, NU>(nn, seed);
+    let tc0: Vec<f64> = (0..NX * n).map(|_| lcg(seed)).collect();
+    let (mut tc_ref, mut pd_ref) = (tc0.clone(), vec![0.5; n * n]);
+    let (mut t_next, mut h_col) = (vec![0.0; NX * n], vec![0.0; n]);
+    portable::tracking_columns::<NX, NU>(
+        nn,
+        &mut tc_ref,
+        &mut pd_ref,
+        &a_nz,
+        &b_nz,
+        &mut t_next,
+        &mut h_col,
+    );
+    for level in available() {
+        let (mut tc, mut pd) = (tc0.clone(), vec![0.5; n * n]);
+        tracking_columns::<NX, NU>(
+            level,
+            nn,
+            &mut tc,
+            &mut pd,
+            &a_nz,
+            &b_nz,
+            &mut t_next,
+            &mut h_col,
+        );
+        assert!(bitwise(&tc_ref, &tc), "T, {level}, NX = {NX}, N = {nn}");
+        assert!(bitwise(&pd_ref, &pd), "H, {level}, NX = {NX}, N = {nn}");
+    }
+}
+
+#[test]
+fn condensed_hessian_columns_are_bitwise_the_portable_ones_at_every_level() {
+    let mut seed = 5;
+    for nn in [1, 2, 3, 5, 8, 50] {
+        tracking_case::<6, 2>(nn, &mut seed);
+        tracking_case::<3, 2>(nn, &mut seed);
+        tracking_case::<4, 1>(nn, &mut seed);
+    }
+}
+
+/// A random Riccati stage: `P_{k+1}` symmetric positive definite with O(1) entries,
+/// `A = I + 0.1 noise`, `B` with O(0.1) entries, `C` a 0/1 mask, `Qbar` and `Rbar >= 1`.
+fn riccati_case(seed: &mut u64) -> (RiccatiWork, RiccatiFixed, [[f64; NX]; NX]) {
+    let g = nalgebra::SMatrix::<f64, 12, 12>::from_fn(|_, _| lcg(seed));
+    let p = g * g.transpose() + nalgebra::SMatrix::<f64, 12, 12>::identity();
+    let mut ws = RiccatiWork::new();
+    for j in 0..NX {
+        for i in 0..NX {
+            ws.p11[j][i] = p[(i, j)];
+            ws.p12[j][i] = p[(i, NX + j)];
+            ws.p21[j][i] = p[(NX + i, j)];
+            ws.p22[j][i] = p[(NX + i, NX + j)];
+        }
+    }
+    let mut f = RiccatiFixed {
+        b: [ZERO_COL; NU],
+        c: ZERO_COL,
+        q_x: diagonal(&[1.0; NX]),
+        q_v: diagonal(&[0.5; NX]),
+        r: [1.0 + lcg(seed).abs(), 2.0],
+    };
+    for u in 0..NU {
+        for i in 0..NX {
+            f.b[u][i] = 0.1 * lcg(seed);
+        }
+    }
+    for i in 0..NX {
+        f.c[i] = if lcg(seed) > 0.0 { 1.0 } else { 0.0 };
+    }
+    let mut a = [[0.0; NX]; NX];
+    for (c, col) in a.iter_mut().enumerate() {
+        for (r, v) in col.iter_mut().enumerate() {
+            *v = f64::from(u8::from(r == c)) + 0.1 * lcg(seed);
+        }
+    }
+    (ws, f, a)
+}
+
+fn p_blocks(ws: &RiccatiWork) -> Vec<f64> {
+    [&ws.p11, &ws.p12, &ws.p21, &ws.p22]
+        .iter()
+        .flat_map(|b| b.iter().flat_map(|c| c[..NX].iter().copied()))
+        .collect()
+}
+
+#[test]
+fn riccati_step_agrees_with_the_portable_one_at_every_level() {
+    // Each entry of K_k and P_k passes through at most four rounded sums of at most 12
+    // products (W = P Az or G = Bz' P Az, then X = Az' W, then K = S^{-1} G, then
+    // P_k = Qbar + X - G' K) and the 2×2 inverse of S. A rounded sum of m terms, in any
+    // order, fused or not, is within gamma_m ~ m eps of the exact sum relative to the sum
+    // of the absolute terms; the inverse multiplies a relative error in S by at most
+    // cond(S), below 3 here (Rbar >= 1, |B' P11 B| < 1). So each level is within
+    // (12 + 12 + 2 + 4) eps cond(S) M of the exact step, M the largest entry of the
+    // absolute-value computation (below 50 here: |P| <= 13 I + 1, |A| <= 1.1), and two
+    // levels differ by at most twice that: 60 eps * 3 * 50 = 2e-12, taken as 1e-11.
+    const STEP_TOL: f64 = 1e-11;
+    let mut seed = 29;
+    for case in 0..200 {
+        let (ws0, f, a) = riccati_case(&mut seed);
+        let (mut ws_ref, mut g_ref) = (ws0.clone(), [[0.0; NU]; 2 * NX]);
+        let ok = portable::riccati_step::<{ portable::FMA }>(&mut ws_ref, &f, &a, &mut g_ref);
+        assert!(ok, "case {case}");
+        // The fused portable step: what the AVX2 level must equal bitwise.
+        let (mut ws_fused, mut g_fused) = (ws0.clone(), [[0.0; NU]; 2 * NX]);
+        assert!(portable::riccati_step::<true>(
+            &mut ws_fused,
+            &f,
+            &a,
+            &mut g_fused
+        ));
+        for level in available() {
+            let (mut ws, mut g) = (ws0.clone(), [[0.0; NU]; 2 * NX]);
+            assert!(
+                riccati_step(level, &mut ws, &f, &a, &mut g),
+                "{level}, case {case}"
+            );
+            let (gf, gr) = (g.as_flattened(), g_ref.as_flattened());
+            let (pf, pr) = (p_blocks(&ws), p_blocks(&ws_ref));
+            #[cfg(all(target_arch = "x86_64", not(mptrack_portable)))]
+            if level == SimdLevel::Avx2Fma {
+                assert!(
+                    bitwise(gf, g_fused.as_flattened()),
+                    "K, {level}, case {case}"
+                );
+                assert!(
+                    bitwise(&pf, &p_blocks(&ws_fused)),
+                    "P, {level}, case {case}"
+                );
+            }
+            for (x, y) in gf.iter().zip(gr).chain(pf.iter().zip(&pr)) {
+                assert!(
+                    (x - y).abs() <= STEP_TOL,
+                    "{level}, case {case}: {x} vs {y}"
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn levels_have_names_detection_and_a_refusal() {
+    assert_eq!(SimdLevel::ALL.last(), Some(&SimdLevel::Portable));
+    for &level in SimdLevel::ALL {
+        assert_eq!(SimdLevel::from_name(level.name()), Ok(level));
+        assert_eq!(level.name().parse::<SimdLevel>(), Ok(level));
+    }
+    let e = SimdLevel::from_name("sse2").unwrap_err();
+    assert!(
+        e.to_string().contains("sse2") && e.to_string().contains("portable"),
+        "{e}"
+    );
+    let avail = available();
+    assert_eq!(avail.first(), Some(&detected()));
+    assert_eq!(avail.last(), Some(&SimdLevel::Portable));
+    for &level in SimdLevel::ALL {
+        // Forcing the detected level changes nothing that parallel tests could see; a
+        // level the CPU lacks must be refused.
+        if !level.is_supported() {
+            assert_eq!(force(level), Err(SimdError::Unsupported { level }));
+        }
+    }
+    #[cfg(any(not(target_arch = "x86_64"), mptrack_portable))]
+    assert_eq!(SimdLevel::ALL, &[SimdLevel::Portable]);
+}
