@@ -242,6 +242,7 @@ pub fn run(solves: usize, as_json: bool) -> Result<()> {
             })
             .collect();
         let doc = json!({
+            "simd_level": mptrack::kernels::level().name(),
             "problem": "paper trajectory optimization (N = 50, 100 variables, 200 inequalities)",
             "cases": v,
             "tvlqr_pass": tvlqr,
@@ -253,6 +254,11 @@ pub fn run(solves: usize, as_json: bool) -> Result<()> {
         println!("{}", serde_json::to_string_pretty(&doc)?);
         return Ok(());
     }
+    println!(
+        "SIMD level: {} (detected: {}; MPTRACK_SIMD=avx512|avx2|portable forces one)",
+        mptrack::kernels::level(),
+        mptrack::kernels::detected()
+    );
     println!("paper test (N = 50: 100 variables, 200 inequalities), build+solve per call");
     println!(
         "{:<10} {:<6} {:>12} {:>12} {:>16}",

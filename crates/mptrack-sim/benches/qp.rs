@@ -11,6 +11,8 @@
 //! - `cholesky_100`: `qp::gi::cholesky_in_place` on a copy of the paper Hessian (100×100),
 //!   copy included.
 //!
+//! `MPTRACK_SIMD=avx512|avx2|portable` forces the kernels' SIMD level.
+//!
 //! Sample sizes and times are set so that the whole run takes about a minute:
 //! `cargo bench -p mptrack --bench qp`. Quick check: `cargo bench -p mptrack --bench qp --
 //! --test`.
@@ -36,6 +38,20 @@ struct Paper {
     u_prev: Vec<Input>,
 }
 
+/// `MPTRACK_SIMD=avx512|avx2|portable` forces the kernels' SIMD level (unset or empty: the
+/// detected one); a bad value ends the process with an error naming the variable.
+fn simd_from_env() {
+    match std::env::var("MPTRACK_SIMD") {
+        Ok(v) if !v.is_empty() => {
+            if let Err(e) = mptrack::kernels::force_named(&v) {
+                eprintln!("error: environment variable MPTRACK_SIMD={v}: {e}");
+                std::process::exit(2);
+            }
+        }
+        _ => {}
+    }
+}
+
 fn paper() -> Paper {
     let scenario = Scenario::paper_trajectory_optimization();
     let reference = scenario
@@ -59,6 +75,7 @@ fn optimizer(p: &Paper, kind: SolverKind) -> TrajectoryOptimizer {
 }
 
 fn bench_paper(c: &mut Criterion) {
+    simd_from_env();
     let p = paper();
     let mut g = c.benchmark_group("paper");
     g.warm_up_time(Duration::from_secs(1))
@@ -114,6 +131,7 @@ fn bench_paper(c: &mut Criterion) {
 }
 
 fn bench_cholesky(c: &mut Criterion) {
+    simd_from_env();
     let p = paper();
     let mut own = optimizer(&p, SolverKind::Own);
     own.build(&p.reference, 0.0, &p.x0, &p.u_prev)

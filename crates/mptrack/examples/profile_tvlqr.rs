@@ -6,7 +6,22 @@ use mptrack::lqr::{LqrSettings, Tvlqr};
 use mptrack::model::{Input, KinematicParams, State};
 use std::time::Instant;
 
+/// `MPTRACK_SIMD=avx512|avx2|portable` forces the kernels' SIMD level (unset or empty: the
+/// detected one); a bad value ends the process with an error naming the variable.
+fn simd_from_env() {
+    match std::env::var("MPTRACK_SIMD") {
+        Ok(v) if !v.is_empty() => {
+            if let Err(e) = mptrack::kernels::force_named(&v) {
+                eprintln!("error: environment variable MPTRACK_SIMD={v}: {e}");
+                std::process::exit(2);
+            }
+        }
+        _ => {}
+    }
+}
+
 fn main() {
+    simd_from_env();
     let settings = LqrSettings::default();
     let n = 250;
     let mut lqr = Tvlqr::new(&settings, KinematicParams::default(), n).expect("settings");

@@ -226,6 +226,14 @@ pub fn force(level: SimdLevel) -> Result<(), SimdError> {
     Ok(())
 }
 
+/// [`force`] by name ([`SimdLevel::from_name`]): what the binary, the benches and the
+/// examples do with the value of `MPTRACK_SIMD` (the library reads no environment).
+pub fn force_named(name: &str) -> Result<SimdLevel, SimdError> {
+    let level = SimdLevel::from_name(name)?;
+    force(level)?;
+    Ok(level)
+}
+
 /// Undoes [`force`]: back to the [`detected`] level.
 pub fn unforce() {
     FORCED.store(u8::MAX, Ordering::Relaxed);

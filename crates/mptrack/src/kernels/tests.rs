@@ -298,8 +298,10 @@ fn riccati_step_agrees_with_the_portable_one_at_every_level() {
     // cond(S), below 3 here (Rbar >= 1, |B' P11 B| < 1). So each level is within
     // (12 + 12 + 2 + 4) eps cond(S) M of the exact step, M the largest entry of the
     // absolute-value computation (below 50 here: |P| <= 13 I + 1, |A| <= 1.1), and two
-    // levels differ by at most twice that: 60 eps * 3 * 50 = 2e-12, taken as 1e-11.
-    const STEP_TOL: f64 = 1e-11;
+    // levels differ by at most twice that: 60 eps * 3 * 50 = 2e-12. (Measured: 7e-15
+    // between AVX2 and the unfused portable step; a relative change of 1e-10 in one
+    // product of S fails.)
+    const STEP_TOL: f64 = 60.0 * f64::EPSILON * 3.0 * 50.0;
     let mut seed = 29;
     for case in 0..200 {
         let (ws0, f, a) = riccati_case(&mut seed);
