@@ -24,24 +24,25 @@
 //!
 //! # Kernels and notation
 //!
-//! Matrices are column-major slices: entry `(i, j)` of an n×n `m` is `m[j n + i]`.
+//! The kernels are crate-internal; this is their contract. Matrices are column-major
+//! slices: entry `(i, j)` of an n×n `m` is `m[j n + i]`.
 //!
-//! - [`cholesky_lower`]: `P = L L'` in place, left-looking, blocked by panels of four
+//! - `cholesky_lower`: `P = L L'` in place, left-looking, blocked by panels of four
 //!   columns. The update of a panel by the finished columns to its left,
 //!   `L[i, j] -= sum_{k < j0} L[j, k] L[i, k]`, `j = j0..j0+3`, `i >= j`, loads each
 //!   `L[i, k]` once for the four columns. Portable and AVX2 sum over `k` in groups of four,
 //!   `c -= ((l0 c0 + l1 c1) + l2 c2) + l3 c3`, unfused (bitwise equal); AVX-512 goes
 //!   sixteen rows at a time with `c -= L[j, k] L[i, k]` fused, one `k` at a time.
-//! - [`forward_solve`], [`backward_solve`]: `L y = b` and `L' x = y`, given
+//! - `forward_solve`, `backward_solve`: `L y = b` and `L' x = y`, given
 //!   `inv_diag[j] = 1 / L[j, j]`, blocked by four columns (rows).
-//! - [`mat_vec`]: `out = M x` by column axpys.
-//! - [`tracking_columns`]: the condensed Hessian's block columns below the diagonal,
+//! - `mat_vec`: `out = M x` by column axpys (public as [`crate::qp::mat_vec`]).
+//! - `tracking_columns`: the condensed Hessian's block columns below the diagonal,
 //!   `T <- T A_{j+1}`, `H_ij = T_i B_j` over the nonzeros `(r, c, v)` of `A_{j+1}`, `B_j`
 //!   (`qp::condense`).
-//! - [`riccati_step`], [`riccati_sweep`]: the structured TVLQR step
+//! - `riccati_step`, `riccati_sweep`: the structured TVLQR step
 //!   `K_k = S^{-1} G`, `P_k = Qbar + Az' P Az - G' K` on the 6×6 blocks of
 //!   `P = [P11 P12; P21 P22]` with `S = Rbar + B' P11 B`, `G = Bz' P Az` (`crate::lqr`);
-//!   each block column is padded to eight lanes ([`Col`]).
+//!   each block column is padded to eight lanes (`Col`).
 //!
 //! Each kernel takes the level explicitly (the tests run every level side by side, which a
 //! process-wide [`force`] could not do on parallel test threads); the solvers pass
