@@ -4,7 +4,9 @@ single-track and on the kinematic plant (seed 1, default noise).
 
 Run from anywhere after `cargo build --release`; needs Python >= 3.11 (tomllib). Each
 scenario is copied next to the original (so that its reference CSV resolves) with
-`[plant] model` set, compared, and the copy removed.
+`[plant] model` set, and `[feedback] decouple_progress` set for that kind of car (false on
+the single-track plant, true on the kinematic one: docs/robustness.md, section 7), compared,
+and the copy removed.
 """
 import json
 import os
@@ -18,7 +20,7 @@ ROOT = pathlib.Path(__file__).resolve().parent.parent
 # The release binary: $MPTRACK_BIN, else target/release/mptrack.
 BIN = pathlib.Path(os.environ.get("MPTRACK_BIN", ROOT / "target" / "release" / "mptrack"))
 SCENARIOS = ["curve_r100", "iso3888_1_60kmh", "evasive_lane_change", "lane_change",
-             "double_lane_change", "slow_lead_lane_change"]
+             "double_lane_change", "slow_lead_lane_change", "curve_lane_change_r300"]
 
 
 def value(v):
@@ -57,6 +59,9 @@ def main():
         for plant in ["single_track", "kinematic"]:
             d = tomllib.loads((ROOT / "scenarios" / f"{name}.toml").read_text())
             d.setdefault("plant", {})["model"] = plant
+            # The controller is set for the kind of car (docs/robustness.md, section 7):
+            # the exact Jacobian on tyres, the decoupled design (the default) otherwise.
+            d.setdefault("feedback", {})["decouple_progress"] = plant == "kinematic"
             tmp = ROOT / "scenarios" / f".compare_{name}.toml"
             tmp.write_text(dump(d))
             with tempfile.TemporaryDirectory() as od:

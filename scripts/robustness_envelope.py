@@ -63,7 +63,9 @@ def varies(axis, value):
 def run_point(binary, scenario, plant, axis, value, schemes, extra):
     with tempfile.TemporaryDirectory() as out:
         cmd = [binary, "sweep", os.path.join(ROOT, "scenarios", scenario + ".toml"),
-               "--seeds", "1", "--jobs", "1", "--out", out, "--vary", f"plant.model={plant}"]
+               "--seeds", "1", "--jobs", "1", "--out", out, "--vary", f"plant.model={plant}",
+               # the controller set for the kind of car (docs/robustness.md, section 7)
+               "--vary", f"feedback.decouple_progress={str(plant == 'kinematic').lower()}"]
         for v in varies(axis, value) + extra:
             cmd += ["--vary", v]
         for s in schemes:

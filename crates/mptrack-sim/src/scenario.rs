@@ -359,9 +359,11 @@ impl Scenario {
         Self {
             name: Some("paper trajectory optimization (Sec. IV.A)".into()),
             vehicle: KinematicParams::default(),
-            // The paper's QP: eq. 3 in the world frame.
+            // The paper's QP: eq. 3 in the world frame, with the paper's weights.
             optimizer: OptimizerSettings {
                 frame: Frame::World,
+                state_weight: [10.0, 10.0, 10.0, 0.0, 10.0, 0.0],
+                difference_weights: vec![[1.0, 1.0]],
                 ..Default::default()
             },
             initial: InitialSettings {

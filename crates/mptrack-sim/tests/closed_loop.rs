@@ -318,6 +318,7 @@ fn dead_time_compensation_beats_the_uncompensated_loop() {
     sc.plant.steer_delay = DEAD_TIME;
     sc.plant.accel_delay = DEAD_TIME;
     let blind = run(&sc).metrics;
+    let blind_earlier = run(&with_earlier_defaults(&sc)).metrics;
     sc.vehicle.steer_delay = DEAD_TIME;
     sc.vehicle.accel_delay = DEAD_TIME;
     let compensated = run(&sc).metrics;
@@ -327,22 +328,30 @@ fn dead_time_compensation_beats_the_uncompensated_loop() {
         "compensated lateral RMS {}",
         compensated.rms.lat
     );
+    // Told, the loop is closer than untold; with the earlier defaults (the paper's
+    // optimizer weights, no rate weight) the untold loop is lost.
     assert!(
-        compensated.rms.lat * 10.0 < blind.rms.lat,
+        compensated.rms.lat < blind.rms.lat,
         "compensated {} vs uncompensated {}",
         compensated.rms.lat,
         blind.rms.lat
+    );
+    assert!(
+        compensated.rms.lat * 10.0 < blind_earlier.rms.lat,
+        "compensated {} vs uncompensated with the earlier defaults {}",
+        compensated.rms.lat,
+        blind_earlier.rms.lat
     );
 }
 
 /// Lag mismatch: the single-track plant's steering 30 % slower than the model's, as the
 /// robustness envelope counts it (time constant × 1.3: `lambda_1` = 4.0 / 1.3 1/s). The
-/// issue's bound on the ISO 3888-1 lane change is 10 cm (the defaults measure 0.082 m).
+/// issue's bound on the ISO 3888-1 lane change is 10 cm (the defaults measure 0.086 m).
 /// The paper's design (`design_lag_factor = [1, 1]`) oscillates at the steering limit
 /// there, which this test also shows (more than ten times the bound).
 const ISO_LAT_RMS_TARGET: f64 = 0.10;
 /// The same with `lambda_1` = 0.7 × 4.0 1/s, a time constant 43 % longer (outside the
-/// envelope's ±30 %): the defaults measure 0.107 m without a reset.
+/// envelope's ±30 %): the defaults measure 0.104 m without a reset.
 const ISO_SLOWER_LAT_RMS: f64 = 0.15;
 
 #[test]
@@ -362,9 +371,8 @@ fn slower_steering_than_the_model_stays_stable_on_the_single_track_plant() {
         "x1.43: lateral RMS {}",
         s.rms.lat
     );
-    let mut paper = sc.clone();
+    let mut paper = with_earlier_defaults(&sc);
     paper.feedback.design_lag_factor = [1.0, 1.0];
-    paper.feedback.steer_rate_weight = 0.0;
     let p = run(&paper).metrics;
     assert!(
         p.rms.lat > 10.0 * ISO_LAT_RMS_TARGET,
@@ -483,18 +491,22 @@ const SLOW_STEERING_RATE: f64 = 0.4;
 const RATE_WEIGHT: f64 = 0.5;
 
 /// Bound on the ISO 3888-1 lane change's lateral RMS with the steering rate limited to
-/// 0.4 rad/s: measured 0.053 m untold with the defaults and 0.062 m told with `w = 0.5`
+/// 0.4 rad/s: measured 0.058 m untold with the defaults and 0.064 m told with `w = 0.5`
 /// (docs/robustness.md), bounded here at 10 cm, the bound on the same manoeuvre
 /// with a slower lag. Pure pursuit, the best baseline there, gives 0.378 m.
 const ISO_RATE_LIMITED_LAT_RMS: f64 = 0.10;
 
-/// The TVLQR settings before docs/robustness.md section 7: the paper's `w = 0`, the
-/// design lag factor 0.7 and the heading reset at 0.1 rad.
+/// The settings before docs/robustness.md section 7: the paper's `w = 0`, the design lag
+/// factor 0.7, the heading reset at 0.1 rad, and the paper's optimizer
+/// weights (`decouple_progress` stays as the scenario sets it: `false` on the single-track
+/// plant).
 fn with_earlier_defaults(sc: &Scenario) -> Scenario {
     let mut sc = sc.clone();
     sc.feedback.steer_rate_weight = 0.0;
     sc.feedback.design_lag_factor = [0.7, 1.0];
     sc.controller.reset_heading = 0.1;
+    sc.optimizer.state_weight = [10.0, 10.0, 10.0, 0.0, 10.0, 0.0];
+    sc.optimizer.difference_weights = vec![[1.0, 1.0]];
     sc
 }
 
@@ -639,4 +651,59 @@ fn stanley_needs_its_yaw_damping_on_the_iso_lane_change() {
     sc.baseline.stanley.yaw_damping = 0.0;
     let bare = run(&sc).metrics;
     assert!(bare.rms.lat > 1.0, "without damping: {}", bare.rms.lat);
+}
+
+/// The lateral RMS and peak jerk of each baseline on `sc`.
+fn baselines(sc: &Scenario) -> Vec<(mptrack::control::Scheme, f64, f64)> {
+    use mptrack::control::Scheme;
+    [Scheme::PurePursuit, Scheme::Stanley, Scheme::LateralMpc]
+        .into_iter()
+        .map(|s| {
+            let mut b = sc.clone();
+            b.controller.scheme = s;
+            let m = run(&b).metrics;
+            (s, m.rms.lat, m.max_abs_jerk)
+        })
+        .collect()
+}
+
+/// docs/robustness.md, section 7: with the defaults (and `feedback.decouple_progress =
+/// false`, the setting for a car on tyres, on the single-track plant), the full scheme
+/// tracks closer than every baseline, at no higher peak jerk, on the evasive lane change on
+/// the kinematic plant (measured 0.0013 m against the lateral MPC's 0.0015 m; jerk 4.4
+/// against 9.5 m/s^3), and at least twice as close on ISO 3888-1 on tyres (0.050 m
+/// against Stanley's 0.200 m). Before these defaults the full scheme lost the first by
+/// 14x (0.021 m).
+#[test]
+fn the_full_scheme_is_ahead_of_every_baseline() {
+    let mut evasive = load("evasive_lane_change.toml");
+    evasive.plant.model = mptrack_sim::plant::PlantModel::Kinematic;
+    let full = run(&evasive).metrics;
+    assert_eq!(full.resets, 0);
+    for (s, lat, jerk) in baselines(&evasive) {
+        assert!(
+            full.rms.lat <= lat,
+            "evasive: full {} vs {s:?} {lat}",
+            full.rms.lat
+        );
+        assert!(
+            full.max_abs_jerk <= jerk,
+            "evasive: jerk {} vs {s:?} {jerk}",
+            full.max_abs_jerk
+        );
+    }
+    let iso = load("iso3888_1_60kmh.toml");
+    assert!(
+        !iso.feedback.decouple_progress,
+        "the file sets a car on tyres"
+    );
+    let full = run(&iso).metrics;
+    assert_eq!(full.resets, 0);
+    for (s, lat, _) in baselines(&iso) {
+        assert!(
+            2.0 * full.rms.lat <= lat,
+            "ISO: full {} vs {s:?} {lat}",
+            full.rms.lat
+        );
+    }
 }

@@ -191,9 +191,12 @@ pub struct LqrSettings {
     /// offset"). With it, a car behind its nominal in a curve is steered to the inside to
     /// catch up along the path: a steady lateral offset bought with longitudinal progress
     /// (measured on the kinematic plant: 10 cm on the R = 100 m curve, docs/robustness.md).
-    /// On the single-track plant the coupled design tracks the ISO 3888-1 lane change and the
-    /// decoupled one loses it, so the default is false (the exact Jacobian); true is for cars
-    /// close to the kinematic model.
+    /// The coupled design holds a car on tyres better (the steering it buys from the
+    /// along-track lag carries the compensation of the tyres' slip and yaw lag: on the
+    /// single-track plant the decoupled design loses the ISO 3888-1 lane change), so a car
+    /// on tyres sets it false. Default true (since 0.2; the paper's exact Jacobian was the
+    /// default before): the paper's kinematic car, the model of the default scenario
+    /// (docs/robustness.md, section 7).
     pub decouple_progress: bool,
 }
 
@@ -209,7 +212,7 @@ impl Default for LqrSettings {
             integrate: [true; NX],
             design_lag_factor: [0.4, 1.0],
             steer_rate_weight: 0.3,
-            decouple_progress: false,
+            decouple_progress: true,
         }
     }
 }

@@ -98,7 +98,8 @@ pub struct StateConstraint {
 }
 
 /// Settings of the trajectory optimization (`[optimizer]` in a scenario file). Defaults
-/// are the paper's (Sec. IV.A).
+/// are the paper's (Sec. IV.A) but for the lateral state weight and the acceleration's
+/// difference weight (see each field).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct OptimizerSettings {
@@ -116,13 +117,19 @@ pub struct OptimizerSettings {
     /// standard manoeuvres it tracks 2-100 times closer (docs/scenario.md); the paper's
     /// setting is `"world"`.
     pub frame: Frame,
-    /// `diag Q` over `s, y, theta, delta, v, alpha`. Default `[10, 10, 10, 0, 10, 0]`.
+    /// `diag Q` over `s, y, theta, delta, v, alpha`. Default `[10, 50, 10, 0, 10, 0]`: the
+    /// paper's `[10, 10, 10, 0, 10, 0]` but for the lateral weight, which keeps the nominal
+    /// on the reference in lane changes and curves (measured: 2-3 mm closer on the shipped
+    /// manoeuvres, docs/robustness.md, section 7).
     #[serde(deserialize_with = "crate::serde_len::array")]
     pub state_weight: [f64; NX],
     /// `diag R0` over `delta_in, alpha_in`. Default `[0.1, 0.1]`.
     #[serde(deserialize_with = "crate::serde_len::array")]
     pub input_weight: [f64; NU],
-    /// `diag R_1 .. diag R_M`; `M` is the number of rows (may be empty). Default `[[1, 1]]`.
+    /// `diag R_1 .. diag R_M`; `M` is the number of rows (may be empty). Default `[[1, 10]]`:
+    /// the paper's `[[1, 1]]` but for the acceleration, whose steps the acceleration lag
+    /// turns into jerk (measured: the slow-lead lane change's peak jerk falls from 12.3 to
+    /// 5.4 m/s^3, docs/robustness.md, section 7).
     #[serde(default, deserialize_with = "crate::serde_len::rows")]
     pub difference_weights: Vec<[f64; NU]>,
     /// Bounds on `delta_in` \[rad\]. Default `[-0.1, 0.1]`.
@@ -159,9 +166,9 @@ impl Default for OptimizerSettings {
             beta: 0.5,
             linearization: Linearization::Paper,
             frame: Frame::Path,
-            state_weight: [10.0, 10.0, 10.0, 0.0, 10.0, 0.0],
+            state_weight: [10.0, 50.0, 10.0, 0.0, 10.0, 0.0],
             input_weight: [0.1, 0.1],
-            difference_weights: vec![[1.0, 1.0]],
+            difference_weights: vec![[1.0, 10.0]],
             steer_input_limits: [-0.1, 0.1],
             accel_input_limits: [-4.0, 2.5],
             steer_rate_limits: None,
