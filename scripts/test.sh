@@ -17,7 +17,9 @@
 #      examples/python/closed_loop.py (headless)
 #   7. a venv in target/crenv (python3.11) with CommonRoad's tools pinned in
 #      scripts/commonroad-requirements.txt: the shipped CommonRoad scenario is regenerated and
-#      compared, and pytest on tests/commonroad checks mptrack's solutions with them
+#      compared, pytest on tests/commonroad checks mptrack's solutions with them, and
+#      scripts/commonroad_sample.py runs every real scenario of tests/commonroad/sample and
+#      checks each solution (a table with the time per scenario in target/commonroad-sample)
 #   8. the ROS 2 node against real ROS 2 (scripts/ros2_test.sh): a venv in target/ros2env
 #      (python3.11) with the ROS 2 Kilted wheels pinned in tests/ros2/requirements.txt,
 #      Autoware's message packages built from tests/ros2/msgs (cached in target/ros2msgs),
@@ -136,6 +138,15 @@ case $rc in
     5) echo "pytest collected no CommonRoad tests" >&2; exit 1 ;;
     *) echo "CommonRoad pytest failed (exit $rc)" >&2; exit "$rc" ;;
 esac
+
+echo "== CommonRoad sample (scripts/commonroad_sample.py: tests/commonroad/sample, each solution through the drivability checker)"
+# Every scenario of the sample: no crash or timeout, no goal missed silently, every refusal
+# named, every solved one valid for CommonRoad's checker (KS and ST), and at least
+# CR_MIN_SOLVED solved (the count measured when the stage was added; raise it as the
+# reader learns more). The table, with the time per scenario: $TARGET/commonroad-sample.
+CR_MIN_SOLVED=1
+"$CRENV/bin/python" scripts/commonroad_sample.py --bin "$MPTRACK_BIN" \
+    --out "$TARGET/commonroad-sample" --check --timeout 300 --min-solved "$CR_MIN_SOLVED"
 
 echo "== ROS 2 node (scripts/ros2_test.sh)"
 bash scripts/ros2_test.sh
