@@ -24,6 +24,14 @@ pub struct LoadedScenario {
 /// Reads and parses a scenario TOML file, or a CommonRoad XML file (text starting with `<`).
 /// Errors name the file and the field.
 pub fn load_scenario(path: &Path) -> Result<LoadedScenario> {
+    load_scenario_with(path, &mptrack_sim::commonroad::MapOptions::default())
+}
+
+/// [`load_scenario`] with the mapping options of a CommonRoad file.
+pub fn load_scenario_with(
+    path: &Path,
+    cr: &mptrack_sim::commonroad::MapOptions,
+) -> Result<LoadedScenario> {
     if path.is_dir() {
         anyhow::bail!(
             "cannot read scenario file {}: it is a folder; pass a scenario .toml file (or a \
@@ -35,7 +43,7 @@ pub fn load_scenario(path: &Path) -> Result<LoadedScenario> {
     let text = fs::read_to_string(path)
         .with_context(|| format!("cannot read scenario file {}", path.display()))?;
     if text.trim_start().starts_with('<') {
-        return crate::commonroad::load(path, &text);
+        return crate::commonroad::load(path, &text, cr);
     }
     let scenario = Scenario::from_toml_str(&text)
         .map_err(|e| match csv_hint(path, &text) {

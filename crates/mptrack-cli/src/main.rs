@@ -124,6 +124,9 @@ fn error_json(e: &anyhow::Error) -> serde_json::Value {
         if let Some(b) = cause.downcast_ref::<run::BadOutcome>() {
             f.kind.get_or_insert(b.outcome.outcome.as_str());
         }
+        if cause.downcast_ref::<run::GoalMissed>().is_some() {
+            f.kind.get_or_insert("goal_missed");
+        }
         if cause.downcast_ref::<std::io::Error>().is_some() {
             f.kind.get_or_insert("io");
         }
@@ -220,6 +223,15 @@ enum Command {
         /// 3 VW Vanagon. [default: 2]
         #[arg(long)]
         commonroad_vehicle: Option<u8>,
+        /// What CommonRoad obstacles do after the last state of their trajectory: `drive`
+        /// on at their last speed along their last heading, or `hold` their last pose.
+        /// [default: drive]
+        #[arg(long, value_enum)]
+        commonroad_after_trajectory: Option<commonroad::AfterTrajectoryArg>,
+        /// Drop the CommonRoad obstacles that overlap the host at the start (a warning
+        /// names each) instead of refusing the scenario.
+        #[arg(long)]
+        commonroad_drop_overlapping: bool,
     },
     /// Every scheme (the paper's three and the baselines) on the same scenario, plant and
     /// seed: one table in compare.csv, compare.json and compare.md.
@@ -335,9 +347,12 @@ fn main() -> ExitCode {
                 ErrorFormat::Text => eprintln!("error: {e:#}"),
                 ErrorFormat::Json => eprintln!("{}", error_json(&e)),
             }
-            match e.downcast_ref::<run::BadOutcome>() {
-                Some(b) => ExitCode::from(b.exit_status()),
-                None => ExitCode::FAILURE,
+            if let Some(b) = e.downcast_ref::<run::BadOutcome>() {
+                ExitCode::from(b.exit_status())
+            } else if e.downcast_ref::<run::GoalMissed>().is_some() {
+                ExitCode::from(run::EXIT_GOAL_MISSED)
+            } else {
+                ExitCode::FAILURE
             }
         }
         Err(payload) => match stdout_failure(payload.as_ref()) {
@@ -380,6 +395,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         mcap: false,
         commonroad_model: None,
         commonroad_vehicle: None,
+        commonroad_after_trajectory: None,
+        commonroad_drop_overlapping: false,
     });
     match command {
         Command::Optimize {
@@ -433,12 +450,26 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             mcap,
             commonroad_model,
             commonroad_vehicle,
+            commonroad_after_trajectory,
+            commonroad_drop_overlapping,
         } => {
-            let ls = io::scenario_or(scenario.as_deref(), Scenario::evasive_lane_change)?;
+            let map = commonroad::map_options(
+                commonroad_after_trajectory.unwrap_or_default(),
+                commonroad_drop_overlapping,
+            );
+            let ls = match scenario.as_deref() {
+                Some(p) => io::load_scenario_with(p, &map)?,
+                None => io::builtin(Scenario::evasive_lane_change()),
+            };
             if ls.commonroad.is_none() {
                 let given = [
                     ("--commonroad-model", commonroad_model.is_some()),
                     ("--commonroad-vehicle", commonroad_vehicle.is_some()),
+                    (
+                        "--commonroad-after-trajectory",
+                        commonroad_after_trajectory.is_some(),
+                    ),
+                    ("--commonroad-drop-overlapping", commonroad_drop_overlapping),
                 ];
                 if let Some((flag, _)) = given.iter().find(|(_, g)| *g) {
                     anyhow::bail!(
@@ -450,6 +481,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             let commonroad = commonroad::CommonRoadOptions::new(
                 commonroad_model.unwrap_or(commonroad::ModelArg::Ks),
                 commonroad_vehicle.unwrap_or(2),
+                map,
             )?;
             run::run(
                 &ls,

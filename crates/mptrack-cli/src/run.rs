@@ -182,7 +182,8 @@ pub fn run(ls: &LoadedScenario, o: &RunOptions) -> Result<()> {
             w.elapsed.as_secs_f64() * 1e3
         );
     }
-    let summary = RunSummary::new(&ls.scenario, &res);
+    let mut summary = RunSummary::new(&ls.scenario, &res);
+    summary.goal = crate::commonroad::goal_verdict(ls, &res, &o.commonroad);
     let metrics = serde_json::to_value(&summary).context("metrics.json")?;
     if let Some(key) = io::first_null(&metrics, "") {
         anyhow::bail!("metrics.json: `{key}` is not finite (NaN or infinite): not written");
@@ -200,6 +201,7 @@ pub fn run(ls: &LoadedScenario, o: &RunOptions) -> Result<()> {
         compare(ls, &p, &o.out)?;
     }
     let outcome = summary.outcome.clone();
+    let goal = summary.goal.clone();
     let report = o.out.join("report.html");
     crate::report::write_report(&report, &report_input(ls, o, &p, &res, summary, figures)?)?;
     println!("wrote {}; report: {}", o.out.display(), report.display());
@@ -210,8 +212,47 @@ pub fn run(ls: &LoadedScenario, o: &RunOptions) -> Result<()> {
         }
         .into());
     }
+    if let Some(g) = goal
+        && !g.reached
+    {
+        return Err(GoalMissed {
+            origin: ls.origin.clone(),
+            verdict: g,
+        }
+        .into());
+    }
     Ok(())
 }
+
+/// Exit status of a run of a CommonRoad scenario that did not reach its planning
+/// problem's goal (`goal.reached = false` in `metrics.json`).
+pub const EXIT_GOAL_MISSED: u8 = 5;
+
+/// A run of a CommonRoad scenario that finished, wrote every output and tracked its
+/// reference, but whose solution does not reach the goal: an error with its own exit
+/// status, [`EXIT_GOAL_MISSED`].
+#[derive(Debug)]
+pub struct GoalMissed {
+    /// The scenario's file.
+    pub origin: String,
+    /// The goal's verdict.
+    pub verdict: mptrack_sim::commonroad::GoalVerdict,
+}
+
+impl std::fmt::Display for GoalMissed {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "the run of {} missed the goal of its planning problem (`goal` in metrics.json): at \
+             time step {}, {}",
+            self.origin,
+            self.verdict.time_step,
+            self.verdict.missed().join(", ")
+        )
+    }
+}
+
+impl std::error::Error for GoalMissed {}
 
 /// Exit status of a run in which every trajectory optimization failed.
 pub const EXIT_OPTIMIZER_NEVER_SUCCEEDED: u8 = 3;
@@ -597,6 +638,7 @@ mod tests {
             metrics: Metrics::default(),
             safety: None,
             outcome: mptrack_sim::summary::RunOutcome::of(&Metrics::default(), None),
+            goal: None,
         };
         let v = serde_json::to_value(&s).expect("serialise");
         assert_eq!(keys(&v), KEYS);

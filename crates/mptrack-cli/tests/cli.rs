@@ -504,16 +504,17 @@ fn a_commonroad_run_writes_a_solution_on_the_time_grid() {
         "{xml}"
     );
     assert!(xml.contains("<ksTrajectory planningProblem=\"3\">"));
-    // 3 s at 0.1 s: time steps 0..=29, each once (the log's last row is at the start of
-    // the last feedback step, 0.1 s before the end).
-    for k in 0..=29 {
+    // The goal's interval ends at step 30, the run one step (0.1 s) later: time steps
+    // 0..=30, each once (the log's last row is at the start of the last feedback step,
+    // before the end of the run).
+    for k in 0..=30 {
         assert_eq!(
             xml.matches(&format!("<time>{k}</time>")).count(),
             1,
             "step {k}"
         );
     }
-    assert!(!xml.contains("<time>30</time>"));
+    assert!(!xml.contains("<time>31</time>"));
     // The first state is the planning problem's initial state (at the CoG).
     assert!(xml.contains("<x>11.42</x>"), "{xml}");
     // The unknown traffic sign reference is reported, not silently dropped.
@@ -552,6 +553,64 @@ fn a_commonroad_run_writes_a_solution_on_the_time_grid() {
         ],
     );
     assert!(!d.join("toml").exists());
+}
+
+/// The goal of a CommonRoad run gets a verdict in metrics.json; a missed goal is its own
+/// exit status (5) with the missed part on stderr, never a silent success.
+#[test]
+fn a_commonroad_goal_is_reached_or_its_miss_is_the_exit_status() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    // The goal: a circle of radius 3 m on the host's lane within steps 1..=30 (3 s), at
+    // x = 50 m (the host passes it after about 1.9 s at 20 m/s) or at x = 280 m (60 m
+    // of driving cannot reach it).
+    let at = |x: f64| {
+        commonroad_xml(30).replace(
+            "<position><lanelet ref=\"2\"/></position>",
+            &format!(
+                "<position><circle><radius>3</radius><center><x>{x}</x><y>1.75</y></center></circle></position>\
+                 <velocity><intervalStart>15</intervalStart><intervalEnd>25</intervalEnd></velocity>"
+            ),
+        )
+    };
+    let metrics = |out: &str| -> serde_json::Value {
+        serde_json::from_str(&fs::read_to_string(d.join(out).join("metrics.json")).unwrap())
+            .unwrap()
+    };
+    fs::write(d.join("near.xml"), at(50.0)).unwrap();
+    let o = mptrack(&["run", "near.xml", "--out", "near"], d);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let g = &metrics("near")["goal"];
+    assert_eq!(g["reached"], true, "{g}");
+    assert_eq!(g["position"]["distance"], 0.0, "{g}");
+    assert_eq!(g["velocity"]["interval"], serde_json::json!([15.0, 25.0]));
+    assert_eq!(g["time"]["interval"], serde_json::json!([1.0, 30.0]));
+    assert!(g.get("orientation").is_none(), "{g}");
+
+    fs::write(d.join("far.xml"), at(280.0)).unwrap();
+    let o = mptrack(&["run", "far.xml", "--out", "far"], d);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(5), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+    assert!(
+        err.contains("missed the goal") && err.contains("from the goal region"),
+        "{err}"
+    );
+    // Every output is written, the solution included.
+    assert!(d.join("far").join("solution.xml").is_file());
+    let g = &metrics("far")["goal"];
+    assert_eq!(g["reached"], false, "{g}");
+    // The host is judged at its last state, at most 3.1 s (the run) x 25 m/s (the goal's
+    // top speed, above the desired 20 m/s) past its start.
+    let dist = g["position"]["distance"].as_f64().unwrap();
+    assert!(dist > 280.0 - 3.0 - (11.42 + 3.1 * 25.0), "{g}");
+    let o = mptrack(
+        &["--error-format", "json", "run", "far.xml", "--out", "far2"],
+        d,
+    );
+    assert_eq!(o.status.code(), Some(5));
+    let v: serde_json::Value = serde_json::from_str(stderr(&o).lines().last().unwrap()).unwrap();
+    assert_eq!(v["kind"], "goal_missed");
 }
 
 #[test]

@@ -43,7 +43,7 @@ use std::fmt;
 
 use roxmltree::Node;
 
-use crate::road::{Actor, HostParams, ReferenceLine, RoadParams};
+use crate::road::{Actor, Footprint, HostParams, ReferenceLine, RoadParams};
 use crate::scenario::Scenario;
 use crate::sim::LogRow;
 use mptrack::model::idx;
@@ -63,6 +63,27 @@ pub const MAX_OBSTACLES: usize = crate::road::MAX_ACTORS;
 /// Most states of one obstacle trajectory (an hour at 0.1 s, over twice
 /// [`crate::sim::MAX_DURATION`] at the usual step).
 pub const MAX_TRAJECTORY_STATES: usize = 100_000;
+
+/// Most shapes of one obstacle's `<shape>` (the parts of a `<shapeGroup>`) or of one
+/// occupancy of a set-based prediction.
+pub const MAX_SHAPES: usize = 64;
+
+/// Most vertices of one `<polygon>`.
+pub const MAX_POLYGON_POINTS: usize = 1_000;
+
+/// Largest length, width or radius of one shape, and largest extent of a polygon (m): 1 km.
+/// The actors mptrack makes of a shape are at most [`crate::road::MAX_SIZE`] (100 m) long
+/// and wide; a longer shape (a 160 m road boundary) is cut into pieces of equal size.
+pub const MAX_SHAPE_SIZE: f64 = 1_000.0;
+
+/// Width of the strip that stands for each edge of a polygon that is not a rectangle (m):
+/// the clearance to the polygon is taken as the clearance to these strips, half this
+/// width (5 cm) less than the clearance to its edges.
+pub const POLYGON_EDGE_WIDTH: f64 = 0.1;
+
+/// Largest deviation of a four-point polygon from a rectangle for it to be read as one
+/// (m): `|e0 + e2|`, `|e1 + e3|` (opposite edges) and `|e0 . e1| / |e1|` (the right angle).
+pub const RECTANGLE_TOL: f64 = 1e-3;
 
 /// Largest `|x|`, `|y|` of a position (m), [`crate::road::MAX_POSITION`].
 pub const MAX_COORDINATE: f64 = crate::road::MAX_POSITION;
@@ -226,7 +247,45 @@ pub struct CrState {
     pub velocity: f64,
 }
 
-/// A `<staticObstacle>` or `<dynamicObstacle>` with a rectangle (or circle) shape.
+/// One shape of CommonRoad's `<shape>`: a rectangle, a circle or a polygon (a
+/// `<shapeGroup>` is a list of them). Coordinates are in the obstacle's frame (origin at its
+/// state's position, `x` along its orientation), for an occupancy of a set-based prediction
+/// in the world frame (m, rad).
+#[derive(Debug, Clone, PartialEq)]
+pub enum CrShape {
+    /// `<rectangle>`: `length` along `orientation`, `width` across it, around `center`.
+    Rectangle {
+        /// Length (m).
+        length: f64,
+        /// Width (m).
+        width: f64,
+        /// `<center>` (m); the origin when absent.
+        center: Point,
+        /// `<orientation>` (rad); 0 when absent.
+        orientation: f64,
+    },
+    /// `<circle>` of `radius` around `center`.
+    Circle {
+        /// Radius (m).
+        radius: f64,
+        /// `<center>` (m); the origin when absent.
+        center: Point,
+    },
+    /// `<polygon>`: its vertices (m), the closing repeat of the first one dropped.
+    Polygon(Vec<Point>),
+}
+
+/// One `<occupancy>` of a set-based prediction (`<occupancySet>`): the shapes the obstacle
+/// occupies over a time interval.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Occupancy {
+    /// `<time>` interval `[start, end]` (time steps; `start == end` for an exact time).
+    pub time: (i64, i64),
+    /// The occupied shapes, world coordinates.
+    pub shapes: Vec<CrShape>,
+}
+
+/// A `<staticObstacle>` or `<dynamicObstacle>`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Obstacle {
     /// `id`.
@@ -235,16 +294,53 @@ pub struct Obstacle {
     pub kind: String,
     /// Whether it is a dynamic obstacle.
     pub dynamic: bool,
-    /// Length of the rectangle along its orientation (m).
+    /// Length of the shapes' bounding box along the obstacle's orientation (m): a single
+    /// rectangle's `length`, a circle's diameter.
     pub length: f64,
-    /// Width of the rectangle (m).
+    /// Width of the shapes' bounding box across the orientation (m).
     pub width: f64,
+    /// `<shape>`: its shapes, in the obstacle's frame.
+    pub shapes: Vec<CrShape>,
     /// `<initialState>`.
     pub initial: CrState,
     /// `<trajectory>` states, in increasing time (empty for a static obstacle).
     pub trajectory: Vec<CrState>,
+    /// `<occupancySet>`: a set-based prediction, in increasing time (empty without one).
+    pub occupancies: Vec<Occupancy>,
     /// Where it is in the file.
     pub origin: Origin,
+}
+
+/// What an obstacle does after the last state of its trajectory (or set-based prediction).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum AfterTrajectory {
+    /// It drives on at its last speed along its last heading (default): a trajectory that
+    /// ends with the scenario is not a wall.
+    #[default]
+    Drive,
+    /// It holds its last pose: it stops dead there (what the reader did before `Drive`).
+    Hold,
+}
+
+impl AfterTrajectory {
+    /// The name of the choice: `drive` or `hold`.
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            Self::Drive => "drive",
+            Self::Hold => "hold",
+        }
+    }
+}
+
+/// Options of the mapping of a CommonRoad document onto a scenario
+/// ([`Document::to_scenario_with`]); the default is what [`Document::to_scenario`] does.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct MapOptions {
+    /// What obstacles do past their last state. Default [`AfterTrajectory::Drive`].
+    pub after_trajectory: AfterTrajectory,
+    /// Drop the obstacles that overlap the host at the start (with a warning each) instead
+    /// of refusing the scenario. Default `false`.
+    pub drop_overlapping: bool,
 }
 
 /// The position part of a goal state.
@@ -265,8 +361,12 @@ pub struct Goal {
     pub time: (i64, i64),
     /// `<velocity>` interval (m/s), if given.
     pub velocity: Option<(f64, f64)>,
+    /// `<orientation>` interval (rad), if given.
+    pub orientation: Option<(f64, f64)>,
     /// `<position>`.
     pub position: GoalPosition,
+    /// The shape of a [`GoalPosition::Shape`] (world coordinates), empty otherwise.
+    pub shapes: Vec<CrShape>,
     /// Where it is in the file.
     pub origin: Origin,
 }
@@ -529,85 +629,172 @@ fn state(n: Node, need_velocity: bool) -> Result<CrState> {
     })
 }
 
-/// The shape of an obstacle as `(length, width)`: a rectangle centred on the state's
-/// position; a circle as its bounding square (with a warning).
-fn shape(n: Node, id: i64, warnings: &mut Vec<String>) -> Result<(f64, f64)> {
-    let s = req_child(n, "shape")?;
-    let parts: Vec<Node> = s.children().filter(|c| c.is_element()).collect();
-    let [part] = parts[..] else {
-        return Err(error(
-            s,
-            format!(
-                "obstacle {id}: a shape of {} parts; only one rectangle (or circle) is supported",
-                parts.len()
-            ),
-        ));
-    };
-    let positive = |c: Node| -> Result<f64> {
-        let v = number(c)?;
-        if v > 0.0 && v <= crate::road::MAX_SIZE {
-            Ok(v)
+/// A length, width or radius: in `(0, MAX_SHAPE_SIZE]` m.
+fn shape_size(c: Node) -> Result<f64> {
+    let v = number(c)?;
+    if v > 0.0 && v <= MAX_SHAPE_SIZE {
+        Ok(v)
+    } else {
+        Err(error(
+            c,
+            format!("must be in (0, {MAX_SHAPE_SIZE}] m, got {v}"),
+        ))
+    }
+}
+
+/// The shapes of a `<shape>` element (or of an occupancy's): its rectangles, circles and
+/// polygons, a `<shapeGroup>`'s parts each on its own.
+fn shapes(s: Node, owner: &str) -> Result<Vec<CrShape>> {
+    let mut out = Vec::new();
+    let mut parts: Vec<Node> = Vec::new();
+    for c in s.children().filter(|c| c.is_element()) {
+        if c.tag_name().name() == "shapeGroup" {
+            parts.extend(c.children().filter(|g| g.is_element()));
         } else {
-            Err(error(
-                c,
-                format!("must be in (0, {}] m, got {v}", crate::road::MAX_SIZE),
-            ))
+            parts.push(c);
         }
-    };
-    let centred = |p: Node| -> Result<()> {
-        if let Some(c) = child(p, "center") {
-            let [x, y] = point(c)?;
-            if x != 0.0 || y != 0.0 {
-                return Err(error(
-                    c,
-                    format!("obstacle {id}: a shape off the obstacle's position is not supported"),
-                ));
+    }
+    for part in parts {
+        if out.len() == MAX_SHAPES {
+            return Err(error(s, format!("{owner}: more than {MAX_SHAPES} shapes")));
+        }
+        let center = match child(part, "center") {
+            Some(c) => point(c)?,
+            None => [0.0, 0.0],
+        };
+        out.push(match part.tag_name().name() {
+            "rectangle" => CrShape::Rectangle {
+                length: shape_size(req_child(part, "length")?)?,
+                width: shape_size(req_child(part, "width")?)?,
+                center,
+                orientation: child(part, "orientation")
+                    .map(number)
+                    .transpose()?
+                    .unwrap_or(0.0),
+            },
+            "circle" => CrShape::Circle {
+                radius: shape_size(req_child(part, "radius")?)?,
+                center,
+            },
+            "polygon" => {
+                let mut pts = Vec::new();
+                for p in children(part, "point") {
+                    if pts.len() == MAX_POLYGON_POINTS + 1 {
+                        return Err(error(
+                            part,
+                            format!("{owner}: a polygon of more than {MAX_POLYGON_POINTS} points"),
+                        ));
+                    }
+                    pts.push(point(p)?);
+                }
+                if pts.len() > 1 && pts[0] == pts[pts.len() - 1] {
+                    pts.pop();
+                }
+                if pts.len() < 3 {
+                    return Err(error(
+                        part,
+                        format!("{owner}: a polygon needs at least 3 distinct points"),
+                    ));
+                }
+                let extent = |c: usize| {
+                    let (lo, hi) = pts
+                        .iter()
+                        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
+                            (lo.min(p[c]), hi.max(p[c]))
+                        });
+                    hi - lo
+                };
+                if extent(0).max(extent(1)) > MAX_SHAPE_SIZE {
+                    return Err(error(
+                        part,
+                        format!(
+                            "{owner}: a polygon {:.1} m across, more than {MAX_SHAPE_SIZE} m",
+                            extent(0).max(extent(1))
+                        ),
+                    ));
+                }
+                CrShape::Polygon(pts)
             }
-        }
-        Ok(())
-    };
-    match part.tag_name().name() {
-        "rectangle" => {
-            centred(part)?;
-            if let Some(o) = child(part, "orientation")
-                && number(o)? != 0.0
-            {
+            other => {
                 return Err(error(
-                    o,
+                    part,
                     format!(
-                        "obstacle {id}: a rectangle turned against the obstacle's orientation is not supported"
+                        "{owner}: a <{other}> shape is not a CommonRoad shape (rectangle, \
+                         circle, polygon, shapeGroup)"
                     ),
                 ));
             }
-            Ok((
-                positive(req_child(part, "length")?)?,
-                positive(req_child(part, "width")?)?,
-            ))
-        }
-        "circle" => {
-            centred(part)?;
-            let r = positive(req_child(part, "radius")?)?;
-            warnings.push(format!(
-                "line {}: obstacle {id}: the circle of radius {r} m is taken as its bounding square ({} m)",
-                Origin::of(part).line,
-                2.0 * r
-            ));
-            Ok((2.0 * r, 2.0 * r))
-        }
-        other => Err(error(
-            part,
-            format!(
-                "obstacle {id}: a <{other}> shape is not supported (only rectangles and circles)"
-            ),
-        )),
+        });
     }
+    if out.is_empty() {
+        return Err(error(s, format!("{owner}: an empty shape")));
+    }
+    Ok(out)
+}
+
+/// The vertices of a shape (a circle's bounding square's), in its own coordinates (m).
+fn shape_vertices(sh: &CrShape) -> Vec<Point> {
+    let rect = |c: Point, o: f64, l: f64, w: f64| {
+        let (so, co) = o.sin_cos();
+        [(1.0, 1.0), (-1.0, 1.0), (-1.0, -1.0), (1.0, -1.0)]
+            .iter()
+            .map(|(a, b)| {
+                let (u, v) = (0.5 * l * a, 0.5 * w * b);
+                [c[0] + u * co - v * so, c[1] + u * so + v * co]
+            })
+            .collect()
+    };
+    match sh {
+        CrShape::Rectangle {
+            length,
+            width,
+            center,
+            orientation,
+        } => rect(*center, *orientation, *length, *width),
+        CrShape::Circle { radius, center } => rect(*center, 0.0, 2.0 * radius, 2.0 * radius),
+        CrShape::Polygon(p) => p.clone(),
+    }
+}
+
+/// The axis-aligned bounding box `(center, length, width)` of shapes, rotated by
+/// `-orientation` first: the box along `orientation` (m).
+fn bounding_box(shapes: &[CrShape], orientation: f64) -> (Point, f64, f64) {
+    let (so, co) = orientation.sin_cos();
+    let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+    for p in shapes.iter().flat_map(shape_vertices) {
+        let q = [p[0] * co + p[1] * so, -p[0] * so + p[1] * co];
+        for c in 0..2 {
+            lo[c] = lo[c].min(q[c]);
+            hi[c] = hi[c].max(q[c]);
+        }
+    }
+    let m = [0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1])];
+    (
+        [m[0] * co - m[1] * so, m[0] * so + m[1] * co],
+        hi[0] - lo[0],
+        hi[1] - lo[1],
+    )
 }
 
 fn obstacle(n: Node, dynamic: bool, warnings: &mut Vec<String>) -> Result<Obstacle> {
     let id = attr_i64(n, "id")?;
     let kind = text(req_child(n, "type")?).to_string();
-    let (length, width) = shape(n, id, warnings)?;
+    let shape_node = req_child(n, "shape")?;
+    let shapes = shapes(shape_node, &format!("obstacle {id}"))?;
+    for sh in &shapes {
+        if let CrShape::Circle { radius, .. } = sh {
+            warnings.push(format!(
+                "line {}: obstacle {id}: the circle of radius {radius} m is taken as its bounding \
+                 square ({} m; the clearance is up to {:.3} m smaller at its diagonals)",
+                Origin::of(shape_node).line,
+                2.0 * radius,
+                (std::f64::consts::SQRT_2 - 1.0) * radius
+            ));
+        }
+    }
+    let (_, length, width) = bounding_box(&shapes, 0.0);
     let initial = state(req_child(n, "initialState")?, dynamic)?;
+    let mut occupancies = Vec::new();
     let mut trajectory = Vec::new();
     if dynamic {
         if let Some(t) = child(n, "trajectory") {
@@ -652,10 +839,7 @@ fn obstacle(n: Node, dynamic: bool, warnings: &mut Vec<String>) -> Result<Obstac
                 trajectory.push(st);
             }
         } else if let Some(o) = child(n, "occupancySet") {
-            return Err(error(
-                o,
-                format!("obstacle {id}: set-based predictions (occupancySet) are not supported"),
-            ));
+            occupancies = occupancy_set(o, id, initial.time_step)?;
         } else {
             warnings.push(format!(
                 "line {}: dynamic obstacle {id} has no trajectory: it is taken to drive on at its initial speed and heading",
@@ -681,10 +865,48 @@ fn obstacle(n: Node, dynamic: bool, warnings: &mut Vec<String>) -> Result<Obstac
         dynamic,
         length,
         width,
+        shapes,
         initial,
         trajectory,
+        occupancies,
         origin: Origin::of(n),
     })
+}
+
+/// The occupancies of an `<occupancySet>`, in time order, each after the initial time
+/// step `k_init` and after the one before it (intervals may share their ends).
+fn occupancy_set(o: Node, id: i64, k_init: i64) -> Result<Vec<Occupancy>> {
+    let mut out: Vec<Occupancy> = Vec::new();
+    for oc in children(o, "occupancy") {
+        if out.len() == MAX_TRAJECTORY_STATES {
+            return Err(error(
+                o,
+                format!("obstacle {id}: more than {MAX_TRAJECTORY_STATES} occupancies"),
+            ));
+        }
+        let t = req_child(oc, "time")?;
+        let (lo, hi) = interval(t, |c| integer(c).map(|v| v as f64))?;
+        let time = (lo as i64, hi as i64);
+        let last = out.last().map_or(k_init, |p| p.time.1);
+        if time.0 < last {
+            return Err(error(
+                oc,
+                format!(
+                    "obstacle {id}: an occupancy at time steps [{}, {}] does not follow the \
+                     previous one (ending at {last})",
+                    time.0, time.1
+                ),
+            ));
+        }
+        out.push(Occupancy {
+            time,
+            shapes: shapes(req_child(oc, "shape")?, &format!("obstacle {id}"))?,
+        });
+    }
+    if out.is_empty() {
+        return Err(error(o, format!("obstacle {id}: an empty occupancySet")));
+    }
+    Ok(out)
 }
 
 fn shape_centre(n: Node) -> Result<Point> {
@@ -739,10 +961,19 @@ fn goal(n: Node) -> Result<Goal> {
             }
         }
     };
+    let orientation = child(n, "orientation")
+        .map(|v| interval(v, number))
+        .transpose()?;
+    let shapes = match (&position, child(n, "position")) {
+        (GoalPosition::Shape(_), Some(p)) => shapes(p, "the goal's position")?,
+        _ => Vec::new(),
+    };
     Ok(Goal {
         time: (lo as i64, hi as i64),
         velocity,
+        orientation,
         position,
+        shapes,
         origin: Origin::of(n),
     })
 }
@@ -754,7 +985,13 @@ fn planning_problem(n: Node) -> Result<PlanningProblem> {
         .map(goal)
         .collect::<Result<Vec<_>>>()?;
     if goals.is_empty() {
-        return Err(error(n, "missing <goalState>"));
+        return Err(error(
+            n,
+            format!(
+                "missing <goalState>: planning problem {id} has no goal, so no solution can \
+                 reach it (CommonRoad's solution checker needs a state in one of its goal states)"
+            ),
+        ));
     }
     Ok(PlanningProblem {
         id,
@@ -885,11 +1122,21 @@ pub fn parse(text: &str) -> Result<Document> {
     let Some(&first) = problems.first() else {
         return Err(error(root, "the file has no <planningProblem>"));
     };
-    if problems.len() > 1 {
-        warnings.push(format!(
-            "the file has {} planning problems; only the first (line {}) is solved",
-            problems.len(),
-            Origin::of(first).line
+    if let [_, second, ..] = problems[..] {
+        // One run drives one host: a solution for the first problem alone would leave the
+        // others unsolved, which CommonRoad's solution checker rejects.
+        return Err(error(
+            second,
+            format!(
+                "the file has {} planning problems (ids {}): mptrack solves scenarios of one \
+                 planning problem (one host per run), and a solution must solve every one",
+                problems.len(),
+                problems
+                    .iter()
+                    .map(|p| p.attribute("id").unwrap_or("?"))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ),
         ));
     }
     let planning_problem = planning_problem(first)?;
@@ -1225,9 +1472,14 @@ fn time_of(time_step: i64, k0: i64, dt: f64) -> f64 {
 }
 
 impl Document {
-    /// The scenario for the CommonRoad vehicle `vehicle` (see the module doc and
-    /// docs/commonroad.md).
+    /// The scenario for the CommonRoad vehicle `vehicle` with the default [`MapOptions`]
+    /// (see the module doc and docs/commonroad.md).
     pub fn to_scenario(&self, vehicle: &CrVehicle) -> Result<Mapped> {
+        self.to_scenario_with(vehicle, &MapOptions::default())
+    }
+
+    /// The scenario for the CommonRoad vehicle `vehicle` with the mapping options `options`.
+    pub fn to_scenario_with(&self, vehicle: &CrVehicle, options: &MapOptions) -> Result<Mapped> {
         let mut warnings = Vec::new();
         let layout = self.road_layout()?;
         let on_road: HashSet<usize> = layout.lanes.iter().flatten().copied().collect();
@@ -1299,11 +1551,14 @@ impl Document {
                 .error("the host's rear axle is off the road (between the road's lanes)")
         })?;
         let target = self.goal_lane(goal, &layout, &road, &line)?;
+        // A goal in the host's own lane: the planner keeps it, or changes lanes and comes
+        // back (`return_to_lane`), so that every candidate ends in the goal's lane.
+        let own_lane_goal = target == Some(host_lane);
         let target_lane = match target {
             Some(t) if t == host_lane => {
                 warnings.push(format!(
-                    "line {}: the goal is in the host's own lane {t}: the planner keeps it unless a \
-                     change to the lane beside it costs less",
+                    "line {}: the goal is in the host's own lane {t}: the planner keeps it, or \
+                     changes to the lane beside it and returns",
                     goal.origin.line
                 ));
                 None
@@ -1312,14 +1567,19 @@ impl Document {
         };
 
         // Obstacles.
-        let mut actors = Vec::with_capacity(self.obstacles.len());
-        for o in &self.obstacles {
-            actors.push(self.actor(o, k0, &line, &mut warnings));
-        }
+        let host_fp = Footprint {
+            center: (pp.initial.position[0], pp.initial.position[1]),
+            heading: pp.initial.orientation,
+            length: vehicle.length,
+            width: vehicle.width,
+        };
+        let actors = self.actors(k0, &line, &host_fp, options, &mut warnings)?;
 
         // Duration and horizons.
-        let duration = time_of(goal.time.1, k0, self.dt);
-        if !(duration > 0.0 && duration <= crate::sim::MAX_DURATION) {
+        // One time step past the end of the goal's interval, so that the solution (whose
+        // last state is at the run's last feedback step) holds the interval's last step.
+        let duration = time_of(goal.time.1, k0, self.dt) + self.dt;
+        if !(goal.time.1 > k0 && duration <= crate::sim::MAX_DURATION) {
             return Err(goal.origin.error(format!(
                 "the goal's time interval ends at time step {}, {duration} s after the initial \
                  state (time step {k0}): the run needs (0, {}] s",
@@ -1336,6 +1596,7 @@ impl Document {
             .horizon
             .max(duration + optimizer_horizon + PLAN_MARGIN);
         scenario.planner.target_lane = target_lane;
+        scenario.planner.return_to_lane = own_lane_goal;
         scenario.planner.wheelbase = vehicle.wheelbase();
         scenario.vehicle.wheelbase = vehicle.wheelbase();
         scenario.plant.wheelbase = vehicle.wheelbase();
@@ -1505,23 +1766,78 @@ impl Document {
         }
     }
 
-    /// The actor of an obstacle.
-    fn actor(
+    /// The actors of every obstacle; an obstacle that overlaps the host's footprint
+    /// `host` at the start is an error, or dropped with a warning
+    /// ([`MapOptions::drop_overlapping`]).
+    fn actors(
+        &self,
+        k0: i64,
+        line: &ReferenceLine,
+        host: &Footprint,
+        options: &MapOptions,
+        warnings: &mut Vec<String>,
+    ) -> Result<Vec<Actor>> {
+        let mut actors = Vec::with_capacity(self.obstacles.len());
+        let corners = host.corners();
+        for o in &self.obstacles {
+            let mine = self.obstacle_actors(o, k0, line, options, warnings);
+            let present =
+                o.initial.time_step <= k0 && o.occupancies.first().is_none_or(|oc| oc.time.0 <= k0);
+            let area: f64 = if present {
+                mine.iter()
+                    .map(|a| overlap_area(&corners, &a.footprint_at(line, 0.0).corners()))
+                    .sum()
+            } else {
+                0.0
+            };
+            if area > 0.0 {
+                let at = format!(
+                    "obstacle {} (`{}`) overlaps the host at the start (time step {k0}): their \
+                     footprints share {area:.2} m^2, the centres {:.2} m apart",
+                    o.id,
+                    mine.first().map_or("", |a| a.name.as_str()),
+                    (o.initial.position[0] - host.center.0)
+                        .hypot(o.initial.position[1] - host.center.1)
+                );
+                if !options.drop_overlapping {
+                    return Err(o.origin.error(format!(
+                        "{at}; often the recorded vehicle that the planning problem replaces. \
+                         Dropping it is an option (`MapOptions::drop_overlapping`; `mptrack run \
+                         --commonroad-drop-overlapping`)"
+                    )));
+                }
+                warnings.push(format!("line {}: {at}: dropped", o.origin.line));
+                continue;
+            }
+            actors.extend(mine);
+            if actors.len() > crate::road::MAX_ACTORS {
+                return Err(o.origin.error(format!(
+                    "the obstacles up to obstacle {} make {} actors (one per rectangle piece of \
+                     their shapes), more than the planner's {}",
+                    o.id,
+                    actors.len(),
+                    crate::road::MAX_ACTORS
+                )));
+            }
+        }
+        Ok(actors)
+    }
+
+    /// The actors of an obstacle (see the module doc, *Obstacles*): one per rectangle piece
+    /// of its shapes, or one for a set-based prediction.
+    fn obstacle_actors(
         &self,
         o: &Obstacle,
         k0: i64,
         line: &ReferenceLine,
+        options: &MapOptions,
         warnings: &mut Vec<String>,
-    ) -> Actor {
-        let name = format!(
-            "{}_{}",
-            if o.kind.is_empty() {
-                "obstacle"
-            } else {
-                &o.kind
-            },
-            o.id
-        );
+    ) -> Vec<Actor> {
+        let kind = if o.kind.is_empty() {
+            "obstacle"
+        } else {
+            &o.kind
+        };
         if o.initial.time_step > k0 {
             warnings.push(format!(
                 "line {}: obstacle {} appears at time step {}, after the initial state's {k0}: \
@@ -1529,37 +1845,132 @@ impl Document {
                 o.origin.line, o.id, o.initial.time_step
             ));
         }
-        let mut a = Actor::new(name, 0.0, 0.0, 0.0).with_size(o.length, o.width);
-        if !o.dynamic {
-            let (s, y) = line.to_frenet(o.initial.position[0], o.initial.position[1]);
-            a.s = s;
-            a.y = y;
-            a.heading = wrap(o.initial.orientation - line.heading_at(s));
-            return a;
+        if !o.occupancies.is_empty() {
+            let rows = self.occupancy_rows(o, k0, options);
+            let (l, w) = rows
+                .iter()
+                .fold((0.0f64, 0.0f64), |(l, w), r| (l.max(r.1[0]), w.max(r.1[1])));
+            let a = Actor::with_trajectory(
+                format!("{kind}_{}", o.id),
+                rows.into_iter().map(|r| r.0).collect(),
+            )
+            .with_size(l, w);
+            return vec![a];
         }
-        let row = |st: &CrState| {
-            [
-                time_of(st.time_step, k0, self.dt),
-                st.position[0],
-                st.position[1],
-                st.orientation,
-                st.velocity,
-            ]
+        let mut pieces = Vec::new();
+        for sh in &o.shapes {
+            shape_pieces(sh, &mut pieces);
+        }
+        let name = |i: usize| {
+            if pieces.len() == 1 {
+                format!("{kind}_{}", o.id)
+            } else {
+                format!("{kind}_{}.{i}", o.id)
+            }
         };
-        let mut rows: Vec<[f64; 5]> = std::iter::once(&o.initial)
-            .chain(&o.trajectory)
-            .map(row)
-            .collect();
-        if o.trajectory.is_empty() {
-            // No prediction: on at the initial speed and heading over the run.
-            let [t, x, y, h, v] = rows[0];
-            let tau = crate::sim::MAX_DURATION;
-            rows.push([t + tau, x + v * tau * h.cos(), y + v * tau * h.sin(), h, v]);
+        let states: Vec<&CrState> = std::iter::once(&o.initial).chain(&o.trajectory).collect();
+        let mut out = Vec::with_capacity(pieces.len());
+        for (i, pc) in pieces.iter().enumerate() {
+            let mut a = Actor::new(name(i), 0.0, 0.0, 0.0).with_size(pc.length, pc.width);
+            let world = |st: &CrState| {
+                let (sp, cp) = st.orientation.sin_cos();
+                [
+                    st.position[0] + pc.center[0] * cp - pc.center[1] * sp,
+                    st.position[1] + pc.center[0] * sp + pc.center[1] * cp,
+                    st.orientation + pc.orientation,
+                ]
+            };
+            if !o.dynamic {
+                let [x, y, h] = world(&o.initial);
+                let (s, yf) = line.to_frenet(x, y);
+                a.s = s;
+                a.y = yf;
+                a.heading = wrap(h - line.heading_at(s));
+                out.push(a);
+                continue;
+            }
+            let mut rows: Vec<[f64; 5]> = states
+                .iter()
+                .map(|st| {
+                    let [x, y, h] = world(st);
+                    [time_of(st.time_step, k0, self.dt), x, y, h, st.velocity]
+                })
+                .collect();
+            // Past the last state (or, without a trajectory, from the initial one): on at
+            // its last speed along its last heading, unless `hold`.
+            let last = states[states.len() - 1];
+            if o.trajectory.is_empty() || options.after_trajectory == AfterTrajectory::Drive {
+                let [t, x, y, h, _] = rows[rows.len() - 1];
+                let v = last.velocity;
+                let (sd, cd) = last.orientation.sin_cos();
+                let tau = drive_on_time(x, y, v);
+                if tau > 0.0 && v > 0.0 {
+                    rows.push([t + tau, x + v * tau * cd, y + v * tau * sd, h, v]);
+                }
+            }
+            a.s = f64::NAN;
+            a.y = f64::NAN;
+            a.trajectory = rows;
+            out.push(a);
         }
-        a.s = f64::NAN;
-        a.y = f64::NAN;
-        a.trajectory = rows;
-        a
+        out
+    }
+
+    /// The trajectory rows `[t, x, y, heading, speed]` of a set-based prediction, each with
+    /// the size `[length, width]` of its occupancy's box: the smallest rectangle around the
+    /// occupancy's shapes among those along one of their edges (or along the obstacle's
+    /// orientation), turned by a multiple of 90 degrees to lie closest to the obstacle's
+    /// orientation; a row at each end of each occupancy's interval; the speed is that
+    /// between the boxes' centres.
+    fn occupancy_rows(
+        &self,
+        o: &Obstacle,
+        k0: i64,
+        options: &MapOptions,
+    ) -> Vec<([f64; 5], [f64; 2])> {
+        let psi0 = o.initial.orientation;
+        let mut rows: Vec<([f64; 5], [f64; 2])> = Vec::new();
+        for oc in &o.occupancies {
+            let (c, h, l, w) = min_box(&oc.shapes, psi0);
+            for k in [oc.time.0, oc.time.1] {
+                let t = time_of(k, k0, self.dt);
+                match rows.last_mut() {
+                    Some(r) if r.0[0] >= t => {}
+                    _ => rows.push(([t, c[0], c[1], h, 0.0], [l, w])),
+                }
+            }
+        }
+        for i in 0..rows.len() {
+            let (a, b) = if i + 1 < rows.len() {
+                (rows[i].0, rows[i + 1].0)
+            } else if i > 0 {
+                (rows[i - 1].0, rows[i].0)
+            } else {
+                continue;
+            };
+            rows[i].0[4] = (b[1] - a[1]).hypot(b[2] - a[2]) / (b[0] - a[0]);
+        }
+        if options.after_trajectory == AfterTrajectory::Drive && rows.len() > 1 {
+            let (a, b) = (rows[rows.len() - 2].0, rows[rows.len() - 1].0);
+            let v = b[4];
+            let dir = (b[2] - a[2]).atan2(b[1] - a[1]);
+            let tau = drive_on_time(b[1], b[2], v);
+            if tau > 0.0 && v > 0.0 {
+                let (sd, cd) = dir.sin_cos();
+                let size = rows[rows.len() - 1].1;
+                rows.push((
+                    [
+                        b[0] + tau,
+                        b[1] + v * tau * cd,
+                        b[2] + v * tau * sd,
+                        b[3],
+                        v,
+                    ],
+                    size,
+                ));
+            }
+        }
+        rows
     }
 
     /// The solution parameters for a run of the planning problem.
@@ -1610,6 +2021,409 @@ fn wrap(a: f64) -> f64 {
     use std::f64::consts::{PI, TAU};
     let w = (a + PI).rem_euclid(TAU) - PI;
     if w <= -PI { w + TAU } else { w }
+}
+
+/// How long an obstacle at `(x, y)` (m) driving at `v` (m/s) is extrapolated (s): the
+/// longest run, [`crate::sim::MAX_DURATION`], or less so that it stays within
+/// [`MAX_COORDINATE`].
+fn drive_on_time(x: f64, y: f64, v: f64) -> f64 {
+    if v <= 0.0 {
+        return 0.0;
+    }
+    let room = MAX_COORDINATE - x.abs().max(y.abs());
+    crate::sim::MAX_DURATION.min(room / v).max(0.0)
+}
+
+/// A rectangle of an obstacle's footprint in the obstacle's frame (m, rad): what one actor
+/// stands for.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Piece {
+    center: Point,
+    orientation: f64,
+    length: f64,
+    width: f64,
+}
+
+/// A rectangle cut into equal pieces of at most [`crate::road::MAX_SIZE`] each way.
+fn tiles(center: Point, orientation: f64, length: f64, width: f64, out: &mut Vec<Piece>) {
+    let m = crate::road::MAX_SIZE;
+    let nl = (length / m).ceil().max(1.0) as usize;
+    let nw = (width / m).ceil().max(1.0) as usize;
+    let (pl, pw) = (length / nl as f64, width / nw as f64);
+    let (so, co) = orientation.sin_cos();
+    for i in 0..nl {
+        for j in 0..nw {
+            let u = -0.5 * length + (i as f64 + 0.5) * pl;
+            let v = -0.5 * width + (j as f64 + 0.5) * pw;
+            out.push(Piece {
+                center: [center[0] + u * co - v * so, center[1] + u * so + v * co],
+                orientation,
+                length: pl,
+                width: pw,
+            });
+        }
+    }
+}
+
+/// A four-point polygon that is a rectangle (within [`RECTANGLE_TOL`]) as
+/// `(center, orientation, length, width)`.
+fn as_rectangle(p: &[Point]) -> Option<(Point, f64, f64, f64)> {
+    let [a, b, c, d] = p else {
+        return None;
+    };
+    let e = |p: &Point, q: &Point| [q[0] - p[0], q[1] - p[1]];
+    let (e0, e1, e2, e3) = (e(a, b), e(b, c), e(c, d), e(d, a));
+    let n = |v: [f64; 2]| v[0].hypot(v[1]);
+    let (l, w) = (n(e0), n(e1));
+    if l <= RECTANGLE_TOL
+        || w <= RECTANGLE_TOL
+        || n([e0[0] + e2[0], e0[1] + e2[1]]) > RECTANGLE_TOL
+        || n([e1[0] + e3[0], e1[1] + e3[1]]) > RECTANGLE_TOL
+        || (e0[0] * e1[0] + e0[1] * e1[1]).abs() / w > RECTANGLE_TOL
+    {
+        return None;
+    }
+    let center = [
+        0.25 * (a[0] + b[0] + c[0] + d[0]),
+        0.25 * (a[1] + b[1] + c[1] + d[1]),
+    ];
+    Some((center, e0[1].atan2(e0[0]), l, w))
+}
+
+/// The rectangle pieces of one shape (see the module doc, *Obstacles*).
+fn shape_pieces(sh: &CrShape, out: &mut Vec<Piece>) {
+    match sh {
+        CrShape::Rectangle {
+            length,
+            width,
+            center,
+            orientation,
+        } => tiles(*center, *orientation, *length, *width, out),
+        CrShape::Circle { radius, center } => tiles(*center, 0.0, 2.0 * radius, 2.0 * radius, out),
+        CrShape::Polygon(p) => {
+            if let Some((c, o, l, w)) = as_rectangle(p) {
+                return tiles(c, o, l, w, out);
+            }
+            for (i, a) in p.iter().enumerate() {
+                let b = p[(i + 1) % p.len()];
+                let len = (b[0] - a[0]).hypot(b[1] - a[1]);
+                if len > 0.0 {
+                    tiles(
+                        [0.5 * (a[0] + b[0]), 0.5 * (a[1] + b[1])],
+                        (b[1] - a[1]).atan2(b[0] - a[0]),
+                        len,
+                        POLYGON_EDGE_WIDTH,
+                        out,
+                    );
+                }
+            }
+        }
+    }
+}
+
+/// The box of an occupancy (see [`Document::occupancy_rows`]): `(center, heading, length,
+/// width)`.
+fn min_box(shapes: &[CrShape], psi0: f64) -> (Point, f64, f64, f64) {
+    let mut dirs = vec![psi0];
+    for sh in shapes {
+        let v = shape_vertices(sh);
+        for (i, a) in v.iter().enumerate() {
+            let b = v[(i + 1) % v.len()];
+            if a != &b {
+                dirs.push((b[1] - a[1]).atan2(b[0] - a[0]));
+            }
+        }
+    }
+    let mut best: Option<(Point, f64, f64, f64)> = None;
+    for d in dirs {
+        let (c, l, w) = bounding_box(shapes, d);
+        if best.is_none_or(|b| l * w < b.2 * b.3 - 1e-12) {
+            best = Some((c, d, l, w));
+        }
+    }
+    let (c, d, l, w) = best.expect("at least the obstacle's orientation");
+    // The quarter turn of the box closest to the obstacle's heading.
+    let k = (wrap(psi0 - d) / std::f64::consts::FRAC_PI_2).round();
+    let h = d + k * std::f64::consts::FRAC_PI_2;
+    if (k as i64).rem_euclid(2) == 1 {
+        (c, h, w, l)
+    } else {
+        (c, h, l, w)
+    }
+}
+
+/// The area two convex polygons (counter-clockwise) share (m^2): Sutherland-Hodgman
+/// clipping of `a` by each edge of `b`, then the shoelace formula.
+fn overlap_area(a: &[(f64, f64)], b: &[(f64, f64)]) -> f64 {
+    let mut poly: Vec<(f64, f64)> = a.to_vec();
+    for i in 0..b.len() {
+        let (p, q) = (b[i], b[(i + 1) % b.len()]);
+        let side = |r: (f64, f64)| (q.0 - p.0) * (r.1 - p.1) - (q.1 - p.1) * (r.0 - p.0);
+        let input = std::mem::take(&mut poly);
+        for j in 0..input.len() {
+            let (c, d) = (input[j], input[(j + 1) % input.len()]);
+            let (sc, sd) = (side(c), side(d));
+            if sc >= 0.0 {
+                poly.push(c);
+            }
+            if (sc >= 0.0) != (sd >= 0.0) {
+                let u = sc / (sc - sd);
+                poly.push((c.0 + u * (d.0 - c.0), c.1 + u * (d.1 - c.1)));
+            }
+        }
+        if poly.is_empty() {
+            return 0.0;
+        }
+    }
+    let n = poly.len();
+    0.5 * (0..n)
+        .map(|i| {
+            let (p, q) = (poly[i], poly[(i + 1) % n]);
+            p.0 * q.1 - q.0 * p.1
+        })
+        .sum::<f64>()
+        .abs()
+}
+
+// ---------------------------------------------------------------------------------------
+// The goal
+// ---------------------------------------------------------------------------------------
+
+/// A goal's time part and how a solution state meets it.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct GoalInterval {
+    /// Whether `value` lies in `interval`.
+    pub reached: bool,
+    /// The solution state's value: a time step, a speed (m/s), an orientation (rad).
+    pub value: f64,
+    /// The goal's interval `[start, end]` (same unit; an orientation interval is met by
+    /// `value + 2 pi k` for any integer `k`).
+    pub interval: [f64; 2],
+}
+
+impl GoalInterval {
+    fn of(value: f64, (lo, hi): (f64, f64)) -> Self {
+        Self {
+            reached: (lo..=hi).contains(&value),
+            value,
+            interval: [lo, hi],
+        }
+    }
+
+    fn angle(value: f64, (lo, hi): (f64, f64)) -> Self {
+        use std::f64::consts::TAU;
+        // The turn of `value` at or after `lo`.
+        let v = lo + (value - lo).rem_euclid(TAU);
+        Self {
+            reached: v <= hi || hi - lo >= TAU,
+            value,
+            interval: [lo, hi],
+        }
+    }
+}
+
+/// A goal's position part and how a solution state meets it.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct GoalPlace {
+    /// Whether the state's position lies in the goal's region.
+    pub reached: bool,
+    /// The state's position `[x, y]` (m, the CoG).
+    pub value: [f64; 2],
+    /// Its distance from the goal's region (m), 0 inside.
+    pub distance: f64,
+    /// The goal's lanelets (empty for a shape).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub lanelets: Vec<i64>,
+}
+
+/// How a run met its planning problem's goal (`goal` in metrics.json): whether one state
+/// of the solution reaches a goal state (every part of it at once, as CommonRoad's solution
+/// checker asks), and each part's verdict at the state judged: the first state that reaches
+/// the goal, or else the last of the states that meet the most of its parts.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct GoalVerdict {
+    /// Whether the goal was reached.
+    pub reached: bool,
+    /// The goal state judged (0-based, of the planning problem's `goalState`s): the one
+    /// reached, or the one nearest to being reached.
+    pub goal_state: usize,
+    /// The solution state judged: its time step.
+    pub time_step: i64,
+    /// The time part.
+    pub time: GoalInterval,
+    /// The position part, when the goal has one.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub position: Option<GoalPlace>,
+    /// The velocity part, when the goal has one.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub velocity: Option<GoalInterval>,
+    /// The orientation part, when the goal has one.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub orientation: Option<GoalInterval>,
+}
+
+impl GoalVerdict {
+    /// The parts missed, in words (`"velocity 3.20 m/s not in [0, 0.5]"`); empty when
+    /// reached.
+    pub fn missed(&self) -> Vec<String> {
+        let mut out = Vec::new();
+        let iv = |name: &str, unit: &str, g: &GoalInterval, out: &mut Vec<String>| {
+            if !g.reached {
+                out.push(format!(
+                    "{name} {:.2}{unit} not in [{}, {}]",
+                    g.value, g.interval[0], g.interval[1]
+                ));
+            }
+        };
+        iv("time step", "", &self.time, &mut out);
+        if let Some(p) = &self.position
+            && !p.reached
+        {
+            out.push(format!(
+                "position ({:.2}, {:.2}) {:.2} m from the goal region",
+                p.value[0], p.value[1], p.distance
+            ));
+        }
+        if let Some(v) = &self.velocity {
+            iv("velocity", " m/s", v, &mut out);
+        }
+        if let Some(o) = &self.orientation {
+            iv("orientation", " rad", o, &mut out);
+        }
+        out
+    }
+
+    fn parts_met(&self) -> usize {
+        [
+            Some(self.time.reached),
+            self.position.as_ref().map(|p| p.reached),
+            self.velocity.map(|v| v.reached),
+            self.orientation.map(|o| o.reached),
+        ]
+        .iter()
+        .filter(|p| **p == Some(true))
+        .count()
+    }
+}
+
+/// Whether `p` lies in the polygon `ring` (even-odd rule).
+fn polygon_contains(ring: &[Point], p: Point) -> bool {
+    let mut inside = false;
+    let n = ring.len();
+    for i in 0..n {
+        let (a, b) = (ring[i], ring[(i + 1) % n]);
+        if (a[1] > p[1]) != (b[1] > p[1]) {
+            let x = a[0] + (p[1] - a[1]) / (b[1] - a[1]) * (b[0] - a[0]);
+            if p[0] < x {
+                inside = !inside;
+            }
+        }
+    }
+    inside
+}
+
+/// The distance from `p` to the polygon `ring` (m), 0 inside.
+fn polygon_distance(ring: &[Point], p: Point) -> f64 {
+    if polygon_contains(ring, p) {
+        return 0.0;
+    }
+    let closed: Vec<Point> = ring.iter().chain(ring.first()).copied().collect();
+    distance_to_polyline(p, &closed)
+}
+
+/// The distance from `p` to a shape (m), 0 inside (a circle exactly, the rest as polygons).
+fn shape_distance(sh: &CrShape, p: Point) -> f64 {
+    match sh {
+        CrShape::Circle { radius, center } => (dist(p, *center) - radius).max(0.0),
+        _ => polygon_distance(&shape_vertices(sh), p),
+    }
+}
+
+impl Document {
+    /// How the solution `states` meet the planning problem's goal (see [`GoalVerdict`]).
+    /// `None` when there are no states.
+    pub fn goal_verdict(&self, states: &[SolutionState]) -> Option<GoalVerdict> {
+        let index = self.index();
+        let mut best: Option<GoalVerdict> = None;
+        for (g, goal) in self.planning_problem.goals.iter().enumerate() {
+            let rings: Vec<Vec<Point>> = match &goal.position {
+                GoalPosition::Lanelets(ids) => ids
+                    .iter()
+                    .filter_map(|id| index.get(id))
+                    .map(|&k| {
+                        let l = &self.lanelets[k];
+                        l.right.iter().chain(l.left.iter().rev()).copied().collect()
+                    })
+                    .collect(),
+                _ => Vec::new(),
+            };
+            for st in states {
+                let p = [st.x, st.y];
+                let position = match &goal.position {
+                    GoalPosition::Anywhere => None,
+                    GoalPosition::Lanelets(ids) => {
+                        let d = rings
+                            .iter()
+                            .map(|r| polygon_distance(r, p))
+                            .fold(f64::INFINITY, f64::min);
+                        Some(GoalPlace {
+                            reached: d == 0.0,
+                            value: p,
+                            distance: d,
+                            lanelets: ids.clone(),
+                        })
+                    }
+                    GoalPosition::Shape(_) => {
+                        let d = goal
+                            .shapes
+                            .iter()
+                            .map(|sh| shape_distance(sh, p))
+                            .fold(f64::INFINITY, f64::min);
+                        Some(GoalPlace {
+                            reached: d == 0.0,
+                            value: p,
+                            distance: d,
+                            lanelets: Vec::new(),
+                        })
+                    }
+                };
+                let v = GoalVerdict {
+                    reached: false,
+                    goal_state: g,
+                    time_step: st.time_step,
+                    time: GoalInterval::of(
+                        st.time_step as f64,
+                        (goal.time.0 as f64, goal.time.1 as f64),
+                    ),
+                    position,
+                    velocity: goal.velocity.map(|iv| GoalInterval::of(st.velocity, iv)),
+                    orientation: goal
+                        .orientation
+                        .map(|iv| GoalInterval::angle(st.orientation, iv)),
+                };
+                let all = v.missed().is_empty();
+                if all {
+                    return Some(GoalVerdict { reached: true, ..v });
+                }
+                if best.as_ref().is_none_or(|b| v.parts_met() >= b.parts_met()) {
+                    best = Some(v);
+                }
+            }
+        }
+        best
+    }
+
+    /// [`Document::goal_verdict`] of a run of `scenario` with the log `log`, on the
+    /// solution's time grid (the states `solution.xml` holds).
+    pub fn goal_verdict_of_log(
+        &self,
+        scenario: &Scenario,
+        log: &[LogRow],
+        vehicle: &CrVehicle,
+    ) -> Option<GoalVerdict> {
+        let spec = self.solution_spec(CrModel::Ks, vehicle, scenario.plant.wheelbase);
+        self.goal_verdict(&solution_states(&world_samples(log), &spec))
+    }
 }
 
 /// The plant's states of a log as world samples (the closed loop runs in world coordinates:
@@ -2207,7 +3021,7 @@ mod tests {
                     <orientation><exact>0</exact></orientation></initialState></staticObstacle>\n";
         let e = err(&two_lanes(poly, GOAL_LANELET_4));
         assert_eq!(e.element, "polygon");
-        assert!(e.message.contains("not supported"), "{e}");
+        assert!(e.message.contains("at least 3 distinct points"), "{e}");
         // Format 2018b.
         let e = err(&ok.replace("2020a", "2018b"));
         assert_eq!(e.element, "commonRoad");
@@ -2422,9 +3236,10 @@ mod tests {
         assert_eq!(sc.plant.wheelbase, DEFAULT_VEHICLE.wheelbase());
         assert_eq!(sc.planner.wheelbase, DEFAULT_VEHICLE.wheelbase());
         assert_eq!(sc.plant.max_steer_rate, 0.4);
-        // The goal: lanelet 4 is lane 1; its time interval ends at step 80 = 8 s.
+        // The goal: lanelet 4 is lane 1; its time interval ends at step 80 = 8 s, the run
+        // one step later.
         assert_eq!(sc.planner.target_lane, Some(1));
-        assert!((sc.simulation.duration - 8.0).abs() < FRAME_TOL);
+        assert!((sc.simulation.duration - 8.1).abs() < FRAME_TOL);
         assert!(sc.planner.horizon >= 8.0 + 5.0);
         // The obstacles.
         let (van, car) = (&sc.actors[0], &sc.actors[1]);
@@ -2434,9 +3249,15 @@ mod tests {
         assert_eq!((van.speed, van.length, van.width), (0.0, 5.0, 2.0));
         assert!(van.trajectory.is_empty());
         assert_eq!(car.name, "car_31");
+        // Its two states, then on at 15 m/s along its heading (0) for the longest run.
+        let tau = crate::sim::MAX_DURATION;
         assert_eq!(
             car.trajectory,
-            [[0.0, 30.0, 5.25, 0.0, 15.0], [0.1, 31.5, 5.25, 0.0, 15.0]]
+            [
+                [0.0, 30.0, 5.25, 0.0, 15.0],
+                [0.1, 31.5, 5.25, 0.0, 15.0],
+                [0.1 + tau, 31.5 + 15.0 * tau, 5.25, 0.0, 15.0]
+            ]
         );
         assert!(m.warnings.is_empty(), "{:?}", m.warnings);
 
@@ -2598,15 +3419,17 @@ mod tests {
         assert!((host.state[1] - 1.75).abs() < SHIPPED_FRAME_TOL);
         assert!(host.state[2].abs() < SHIPPED_FRAME_TOL);
         assert_eq!(sc.planner.target_lane, Some(1));
-        assert!((sc.simulation.duration - 15.0).abs() < FRAME_TOL);
+        assert!((sc.simulation.duration - 15.1).abs() < FRAME_TOL);
         let van = &sc.actors[0];
         assert!(
             (van.s - 150.0).abs() < SHIPPED_FRAME_TOL && (van.y - 1.2).abs() < SHIPPED_FRAME_TOL
         );
         assert!(van.heading.abs() < SHIPPED_FRAME_TOL);
+        // The car's 251 states, then one row that drives it on past its last state.
         let car = &sc.actors[1];
-        assert_eq!(car.trajectory.len(), 251);
+        assert_eq!(car.trajectory.len(), 252);
         assert!((car.trajectory[250][0] - 25.0).abs() < FRAME_TOL);
+        assert!((car.trajectory[251][0] - (25.0 + crate::sim::MAX_DURATION)).abs() < FRAME_TOL);
     }
 
     proptest::proptest! {
@@ -2637,5 +3460,361 @@ mod tests {
                 }
             }
         }
+    }
+
+    // -----------------------------------------------------------------------------------
+    // Obstacles as CommonRoad defines them
+
+    /// Positions computed by hand agree with the mapping to this (m).
+    const GEOM_TOL: f64 = 1e-9;
+
+    fn static_xml(id: i64, shape: &str, x: f64, y: f64, psi: f64) -> String {
+        format!(
+            "<staticObstacle id=\"{id}\"><type>unknown</type><shape>{shape}</shape>\
+             <initialState><time><exact>0</exact></time><position><point><x>{x}</x><y>{y}</y></point></position>\
+             <orientation><exact>{psi}</exact></orientation></initialState></staticObstacle>\n"
+        )
+    }
+
+    fn mapped(obstacles: &str, options: &MapOptions) -> Result<Mapped> {
+        parse(&two_lanes(obstacles, GOAL_LANELET_4))?.to_scenario_with(&DEFAULT_VEHICLE, options)
+    }
+
+    fn pts(p: &[(f64, f64)]) -> String {
+        p.iter()
+            .map(|(x, y)| format!("<point><x>{x}</x><y>{y}</y></point>"))
+            .collect()
+    }
+
+    /// The world centre of an actor at time t on the straight two-lane road (where road and
+    /// world frames agree).
+    fn centre(m: &Mapped, i: usize, t: f64) -> Footprint {
+        let line = m
+            .scenario
+            .road
+            .as_ref()
+            .unwrap()
+            .try_reference_line()
+            .unwrap();
+        m.scenario.actors[i].footprint_at(&line, t)
+    }
+
+    #[test]
+    fn every_shape_keeps_its_own_geometry() {
+        // A rectangle off the obstacle's position and turned against it: obstacle at
+        // (80, 1.2) heading 0.5, rectangle centred at (1, 0.5) of its frame, turned 0.25.
+        let rect = "<rectangle><length>4</length><width>2</width><orientation>0.25</orientation>\
+                    <center><x>1</x><y>0.5</y></center></rectangle>";
+        let m = mapped(
+            &static_xml(40, rect, 80.0, 1.2, 0.5),
+            &MapOptions::default(),
+        )
+        .unwrap();
+        let fp = centre(&m, 0, 0.0);
+        let (s5, c5) = 0.5f64.sin_cos();
+        let want = (80.0 + 1.0 * c5 - 0.5 * s5, 1.2 + 1.0 * s5 + 0.5 * c5);
+        assert!(
+            (fp.center.0 - want.0).abs() < GEOM_TOL && (fp.center.1 - want.1).abs() < GEOM_TOL,
+            "{fp:?}"
+        );
+        assert!((fp.heading - 0.75).abs() < GEOM_TOL);
+        assert_eq!((fp.length, fp.width), (4.0, 2.0));
+
+        // A four-point polygon that is a rectangle: one actor, exactly it. The square
+        // (70..74) x (0.5..2.5), closed (first point repeated).
+        let sq = format!(
+            "<polygon>{}</polygon>",
+            pts(&[
+                (70.0, 0.5),
+                (74.0, 0.5),
+                (74.0, 2.5),
+                (70.0, 2.5),
+                (70.0, 0.5)
+            ])
+        );
+        let m = mapped(&static_xml(41, &sq, 0.0, 0.0, 0.0), &MapOptions::default()).unwrap();
+        assert_eq!(m.scenario.actors.len(), 1);
+        let fp = centre(&m, 0, 0.0);
+        assert!((fp.center.0 - 72.0).abs() < GEOM_TOL && (fp.center.1 - 1.5).abs() < GEOM_TOL);
+        assert!((fp.length - 4.0).abs() < GEOM_TOL && (fp.width - 2.0).abs() < GEOM_TOL);
+
+        // A triangle: one strip per edge. The clearance of a point to the strips is its
+        // distance to the nearest edge less half the strip width.
+        let tri = format!(
+            "<polygon>{}</polygon>",
+            pts(&[(60.0, 1.0), (66.0, 1.0), (60.0, 3.0)])
+        );
+        let m = mapped(&static_xml(42, &tri, 0.0, 0.0, 0.0), &MapOptions::default()).unwrap();
+        let names: Vec<&str> = m.scenario.actors.iter().map(|a| a.name.as_str()).collect();
+        assert_eq!(names, ["unknown_42.0", "unknown_42.1", "unknown_42.2"]);
+        // A 1 mm square at (63, 4): its distance to the hypotenuse (60,3)-(66,1), by hand:
+        // the line x + 3y = 69 is |63 + 12 - 69| / sqrt(10) away.
+        let probe = Footprint {
+            center: (63.0, 4.0),
+            heading: 0.0,
+            length: 1e-3,
+            width: 1e-3,
+        };
+        let d = (0..3)
+            .map(|i| crate::road::distance(&probe, &centre(&m, i, 0.0)))
+            .fold(f64::INFINITY, f64::min);
+        let want = 6.0 / 10f64.sqrt() - 0.5 * POLYGON_EDGE_WIDTH;
+        // The probe's half diagonal bounds what its size changes.
+        assert!((d - want).abs() <= 1e-3, "{d} vs {want}");
+
+        // A shape group: a rectangle and a circle, each its own actor; the circle is its
+        // bounding square, with a warning.
+        let group = "<shapeGroup><rectangle><length>2</length><width>1</width></rectangle>\
+                     <circle><radius>0.5</radius><center><x>3</x><y>0</y></center></circle></shapeGroup>";
+        let text = two_lanes(&static_xml(43, group, 90.0, 1.75, 0.0), GOAL_LANELET_4);
+        let d = parse(&text).unwrap();
+        assert!(
+            d.warnings.iter().any(|w| w.contains("bounding square")),
+            "{:?}",
+            d.warnings
+        );
+        let m = d.to_scenario(&DEFAULT_VEHICLE).unwrap();
+        assert_eq!(m.scenario.actors.len(), 2);
+        let c = centre(&m, 1, 0.0);
+        assert!((c.center.0 - 93.0).abs() < GEOM_TOL && (c.length, c.width) == (1.0, 1.0));
+
+        // A 160 m road boundary: two pieces of 80 m, end to end, under the 100 m cap.
+        let long = "<rectangle><length>160</length><width>0.5</width></rectangle>";
+        let m = mapped(
+            &static_xml(44, long, 100.0, -1.0, 0.0),
+            &MapOptions::default(),
+        )
+        .unwrap();
+        assert_eq!(m.scenario.actors.len(), 2);
+        let (a, b) = (centre(&m, 0, 0.0), centre(&m, 1, 0.0));
+        assert!((a.center.0 - 60.0).abs() < GEOM_TOL && (b.center.0 - 140.0).abs() < GEOM_TOL);
+        assert!((a.length - 80.0).abs() < GEOM_TOL && (a.width - 0.5).abs() < GEOM_TOL);
+        // Beyond the shape cap: an error naming it.
+        let huge = format!(
+            "<rectangle><length>{}</length><width>1</width></rectangle>",
+            2.0 * MAX_SHAPE_SIZE
+        );
+        let e = mapped(
+            &static_xml(45, &huge, 100.0, -1.0, 0.0),
+            &MapOptions::default(),
+        )
+        .unwrap_err();
+        assert_eq!(e.element, "length");
+    }
+
+    /// A car whose trajectory ends at time step 2 (0.2 s) at (33, 5.25), heading 0.1 rad,
+    /// 15 m/s.
+    fn ending_car() -> String {
+        format!(
+            "<dynamicObstacle id=\"31\"><type>car</type><shape><rectangle><length>4</length><width>1.8</width></rectangle></shape>\
+             <initialState>{}</initialState><trajectory><state>{}</state><state>{}</state></trajectory></dynamicObstacle>\n",
+            state_xml(0, 30.0, 5.25, 0.1, 15.0),
+            state_xml(1, 31.5, 5.25, 0.1, 15.0),
+            state_xml(2, 33.0, 5.25, 0.1, 15.0)
+        )
+    }
+
+    #[test]
+    fn a_trajectory_that_ends_drives_on_or_holds() {
+        let m = mapped(&ending_car(), &MapOptions::default()).unwrap();
+        // 3 s after its last state it is 45 m further along its heading.
+        let fp = centre(&m, 0, 3.2);
+        let want = (33.0 + 45.0 * 0.1f64.cos(), 5.25 + 45.0 * 0.1f64.sin());
+        assert!(
+            (fp.center.0 - want.0).abs() < 1e-6 && (fp.center.1 - want.1).abs() < 1e-6,
+            "{fp:?}"
+        );
+        assert!((fp.heading - 0.1).abs() < GEOM_TOL);
+        let hold = MapOptions {
+            after_trajectory: AfterTrajectory::Hold,
+            ..MapOptions::default()
+        };
+        let m = mapped(&ending_car(), &hold).unwrap();
+        let fp = centre(&m, 0, 3.2);
+        assert_eq!(fp.center, (33.0, 5.25));
+        assert_eq!(m.scenario.actors[0].trajectory.len(), 3);
+    }
+
+    #[test]
+    fn a_set_based_prediction_is_an_actor_through_its_occupancies() {
+        // Two occupancies: at step 1 the box (60..66) x (4..6), over steps [2, 3] the box
+        // (62..70) x (3.8..6.2), as polygons. The actor is the larger box size (8 x 2.4)
+        // through their centres.
+        let occ = |t: &str, x0: f64, x1: f64, y0: f64, y1: f64| {
+            format!(
+                "<occupancy><shape><polygon>{}</polygon></shape><time>{t}</time></occupancy>",
+                pts(&[(x0, y0), (x1, y0), (x1, y1), (x0, y1)])
+            )
+        };
+        let text = format!(
+            "<dynamicObstacle id=\"99\"><type>car</type><shape><rectangle><length>4.5</length><width>2</width></rectangle></shape>\
+             <initialState>{}</initialState><occupancySet>{}{}</occupancySet></dynamicObstacle>\n",
+            state_xml(0, 62.0, 5.0, 0.0, 10.0),
+            occ("<exact>1</exact>", 60.0, 66.0, 4.0, 6.0),
+            occ(
+                "<intervalStart>2</intervalStart><intervalEnd>3</intervalEnd>",
+                62.0,
+                70.0,
+                3.8,
+                6.2
+            ),
+        );
+        let hold = MapOptions {
+            after_trajectory: AfterTrajectory::Hold,
+            ..MapOptions::default()
+        };
+        let m = mapped(&text, &hold).unwrap();
+        let a = &m.scenario.actors[0];
+        assert_eq!(a.name, "car_99");
+        assert!((a.length - 8.0).abs() < GEOM_TOL && (a.width - 2.4).abs() < GEOM_TOL);
+        let t: Vec<f64> = a.trajectory.iter().map(|r| r[0]).collect();
+        assert_eq!(t.len(), 3);
+        for (got, want) in t.iter().zip([0.1, 0.2, 0.3]) {
+            assert!((got - want).abs() < GEOM_TOL);
+        }
+        for (r, (x, y)) in a
+            .trajectory
+            .iter()
+            .zip([(63.0, 5.0), (66.0, 5.0), (66.0, 5.0)])
+        {
+            assert!(
+                (r[1] - x).abs() < GEOM_TOL && (r[2] - y).abs() < GEOM_TOL,
+                "{r:?}"
+            );
+            assert!(r[3].abs() < GEOM_TOL);
+        }
+        // Driving on: from the last centre at the last speed between centres (0 here,
+        // standing over [2, 3]), so no row is added.
+        let m = mapped(&text, &MapOptions::default()).unwrap();
+        assert_eq!(m.scenario.actors[0].trajectory.len(), 3);
+    }
+
+    #[test]
+    fn an_obstacle_on_the_host_at_the_start_is_named_or_dropped() {
+        // The host's CoG is at (11.42, 1.75); a car of 4 x 1.8 centred 1 m ahead of it.
+        let car = format!(
+            "<dynamicObstacle id=\"77\"><type>car</type><shape><rectangle><length>4</length><width>1.8</width></rectangle></shape>\
+             <initialState>{}</initialState><trajectory><state>{}</state></trajectory></dynamicObstacle>\n",
+            state_xml(0, 12.42, 1.75, 0.0, 20.0),
+            state_xml(1, 14.42, 1.75, 0.0, 20.0)
+        );
+        let e = mapped(&car, &MapOptions::default()).unwrap_err();
+        assert_eq!(e.element, "dynamicObstacle");
+        assert!(
+            e.message
+                .contains("obstacle 77 (`car_77`) overlaps the host at the start"),
+            "{e}"
+        );
+        // The shared area by hand: along x the host spans 11.42 -+ 2.254, the car
+        // 12.42 -+ 2; across, 1.61 and 1.8 wide, both centred on 1.75.
+        let dx = (11.42f64 + 2.254).min(14.42) - (11.42f64 - 2.254).max(10.42);
+        let area = dx * 1.61;
+        assert!(e.message.contains(&format!("share {area:.2} m^2")), "{e}");
+        let drop = MapOptions {
+            drop_overlapping: true,
+            ..MapOptions::default()
+        };
+        let m = mapped(&car, &drop).unwrap();
+        assert!(m.scenario.actors.is_empty());
+        assert!(
+            m.warnings
+                .iter()
+                .any(|w| w.contains("obstacle 77") && w.contains("dropped")),
+            "{:?}",
+            m.warnings
+        );
+        // One that only appears later is no overlap at the start.
+        let later = car
+            .replace("<time><exact>0</exact>", "<time><exact>5</exact>")
+            .replace("<time><exact>1</exact>", "<time><exact>6</exact>");
+        assert_eq!(
+            mapped(&later, &MapOptions::default())
+                .unwrap()
+                .scenario
+                .actors
+                .len(),
+            1
+        );
+    }
+
+    #[test]
+    fn several_planning_problems_are_refused_by_name() {
+        let text = two_lanes("", GOAL_LANELET_4).replace(
+            "</commonRoad>",
+            &format!(
+                "<planningProblem id=\"8\"><initialState>{}</initialState>{GOAL_LANELET_4}</planningProblem>\n</commonRoad>",
+                state_xml(0, 20.0, 1.75, 0.0, 20.0)
+            ),
+        );
+        let e = parse(&text).unwrap_err();
+        assert_eq!(e.element, "planningProblem");
+        assert!(e.message.contains("2 planning problems (ids 7, 8)"), "{e}");
+    }
+
+    // -----------------------------------------------------------------------------------
+    // The goal
+
+    fn state_at(k: i64, x: f64, y: f64, v: f64, psi: f64) -> SolutionState {
+        SolutionState {
+            time_step: k,
+            x,
+            y,
+            steering_angle: 0.0,
+            velocity: v,
+            orientation: psi,
+            yaw_rate: 0.0,
+            slip_angle: 0.0,
+        }
+    }
+
+    #[test]
+    fn goal_parts_each_get_a_verdict() {
+        // Lanelet 4 (x 100..200, y 3.5..7), steps 20..80, 10..30 m/s, orientation -0.2..0.2.
+        let goal = "<goalState><time><intervalStart>20</intervalStart><intervalEnd>80</intervalEnd></time>\
+            <position><lanelet ref=\"4\"/></position><velocity><intervalStart>10</intervalStart><intervalEnd>30</intervalEnd></velocity>\
+            <orientation><intervalStart>-0.2</intervalStart><intervalEnd>0.2</intervalEnd></orientation></goalState>";
+        let d = parse(&two_lanes("", goal)).unwrap();
+        // Reached at step 60, in lanelet 4 at 20 m/s heading 0.1 (and 2 pi later, the
+        // same angle).
+        let states = [
+            state_at(10, 50.0, 1.75, 20.0, 0.0),
+            state_at(60, 150.0, 5.0, 20.0, 0.1 + std::f64::consts::TAU),
+        ];
+        let v = d.goal_verdict(&states).unwrap();
+        assert!(v.reached && v.missed().is_empty(), "{v:?}");
+        assert_eq!(v.time_step, 60);
+        let p = v.position.as_ref().unwrap();
+        assert_eq!(
+            (p.reached, p.distance, p.lanelets.as_slice()),
+            (true, 0.0, &[4][..])
+        );
+        // Missed: in time and place but at 35 m/s; and one in the right lane at 20 m/s,
+        // 1.5 m right of lanelet 4 (y = 2 vs its right bound 3.5).
+        let states = [
+            state_at(60, 150.0, 5.0, 35.0, 0.0),
+            state_at(61, 150.0, 2.0, 20.0, 0.0),
+        ];
+        let v = d.goal_verdict(&states).unwrap();
+        assert!(!v.reached);
+        // Both states meet three of four parts: the later one is judged.
+        assert_eq!(v.time_step, 61);
+        let p = v.position.as_ref().unwrap();
+        assert!(!p.reached && (p.distance - 1.5).abs() < GEOM_TOL, "{p:?}");
+        assert!(v.velocity.unwrap().reached && v.orientation.unwrap().reached);
+        assert_eq!(v.missed().len(), 1, "{:?}", v.missed());
+        // A shape goal: the circle of radius 2 around (150, 5.25), speed 0..0.5.
+        let circle = "<goalState><time><intervalStart>20</intervalStart><intervalEnd>80</intervalEnd></time>\
+            <position><circle><radius>2</radius><center><x>150</x><y>5.25</y></center></circle></position>\
+            <velocity><intervalStart>0</intervalStart><intervalEnd>0.5</intervalEnd></velocity></goalState>";
+        let d = parse(&two_lanes("", circle)).unwrap();
+        let v = d
+            .goal_verdict(&[state_at(30, 155.0, 5.25, 3.0, 0.0)])
+            .unwrap();
+        assert!(!v.reached);
+        assert!((v.position.as_ref().unwrap().distance - 3.0).abs() < GEOM_TOL);
+        assert_eq!(v.velocity.unwrap().value, 3.0);
+        assert!(v.orientation.is_none());
+        assert_eq!(v.velocity.unwrap().interval, [0.0, 0.5]);
+        assert!(d.goal_verdict(&[]).is_none());
     }
 }

@@ -27,6 +27,11 @@ pub struct RunSummary {
     /// `"final_distance"` at the top level).
     #[serde(flatten)]
     pub outcome: RunOutcome,
+    /// How the run met the goal of its CommonRoad planning problem (`"goal"`); `None` (the
+    /// key left out) for other scenarios. Set by the caller: [`RunSummary::new`] leaves it
+    /// `None`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub goal: Option<crate::commonroad::GoalVerdict>,
 }
 
 /// Farthest the plant may end from its reference for a run to count as tracked \[m\]:
@@ -124,6 +129,7 @@ impl RunSummary {
             metrics: result.metrics,
             safety: safety_of(scenario, result),
             outcome: RunOutcome::of(&result.metrics, last),
+            goal: None,
         }
     }
 }

@@ -125,6 +125,7 @@ pub(super) fn results(
         metrics,
         safety,
         outcome,
+        goal,
     } = summary;
     let mptrack_sim::summary::RunOutcome {
         outcome,
@@ -138,6 +139,20 @@ pub(super) fn results(
         esc(verdict),
         fmt_sig(*final_distance)
     )?;
+    if let Some(g) = goal {
+        let missed = g.missed();
+        writeln!(
+            h,
+            "<p class=\"outcome\">CommonRoad goal: {} (time step {}{})</p>",
+            if g.reached { "reached" } else { "missed" },
+            g.time_step,
+            if missed.is_empty() {
+                String::new()
+            } else {
+                format!(": {}", esc(&missed.join(", ")))
+            }
+        )?;
+    }
     let Metrics {
         faults,
         rms,

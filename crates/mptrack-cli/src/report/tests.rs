@@ -167,6 +167,7 @@ fn full_summary() -> RunSummary {
             overlap: true,
         }),
         outcome: mptrack_sim::summary::RunOutcome::of(&Metrics::default(), Some((0.01, 0.02))),
+        goal: None,
     }
 }
 
