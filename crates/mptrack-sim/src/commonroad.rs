@@ -33,6 +33,33 @@
 //!
 //! and the solution shifts the executed trajectory back by `+ l_r (cos psi, sin psi)`.
 //!
+//! # Obstacles
+//!
+//! Each obstacle becomes one [`Actor`] per rectangle *piece* of its shape, so that every
+//! shape keeps its geometry for the clearance: a rectangle (its `center` and
+//! `orientation` in the obstacle's frame) is one piece; a circle its bounding square; a
+//! four-point polygon that is a rectangle (within [`RECTANGLE_TOL`]) that rectangle, any
+//! other polygon one strip of width [`POLYGON_EDGE_WIDTH`] per edge; a `shapeGroup` its
+//! shapes. A piece longer or wider than [`crate::road::MAX_SIZE`] is cut into equal pieces
+//! under it. A piece at offset `(u, v)` and turn `o` of an obstacle at `(x, y, psi)` is at
+//!
+//! ```text
+//! (x, y) + R(psi) (u, v),   heading psi + o
+//! ```
+//!
+//! A dynamic obstacle's pieces follow its states as world trajectories; past the last state
+//! they drive on at its speed `v` along its heading, `(x, y) + v tau (cos psi, sin psi)`
+//! ([`AfterTrajectory::Drive`]), or hold ([`AfterTrajectory::Hold`]). A set-based
+//! prediction is one actor through the boxes of its occupancies ([`Obstacle::occupancies`]).
+//! An obstacle that overlaps the host's footprint at the start is an error, or dropped
+//! ([`MapOptions::drop_overlapping`]).
+//!
+//! # The goal
+//!
+//! [`Document::goal_verdict`] checks the solution states against the goal states as
+//! CommonRoad's solution checker does (one state meeting every part of one goal state) and
+//! gives each part's verdict ([`GoalVerdict`]).
+//!
 //! # Errors
 //!
 //! Every error names the element and its line in the file ([`CommonRoadError`]); nothing
