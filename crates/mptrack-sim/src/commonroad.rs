@@ -1632,6 +1632,18 @@ impl Document {
         scenario.road = Some(road);
         scenario.host = Some(host);
         scenario.actors = actors;
+        if own_lane_goal && scenario.planner.check_work(scenario.actors.len()).is_err() {
+            // Returning multiplies the candidates by the return holds: with many actors
+            // that exceeds the planner's work cap, so the plan may end in the other lane.
+            scenario.planner.return_to_lane = false;
+            warnings.push(format!(
+                "line {}: the planner does not plan returns to the goal's lane (with {} actors \
+                 they exceed planner::MAX_PLANNER_WORK): a change to the lane beside may end \
+                 the run off the goal",
+                goal.origin.line,
+                scenario.actors.len()
+            ));
+        }
         scenario
             .validate()
             .map_err(|e| pp.origin.error(format!("the mapped scenario: {e}")))?;
@@ -3843,5 +3855,42 @@ mod tests {
         assert!(v.orientation.is_none());
         assert_eq!(v.velocity.unwrap().interval, [0.0, 0.5]);
         assert!(d.goal_verdict(&[]).is_none());
+    }
+
+    #[test]
+    fn a_goal_in_the_host_lane_makes_the_plan_return_to_it() {
+        let own = GOAL_LANELET_4.replace("ref=\"4\"", "ref=\"2\"");
+        let m = parse(&two_lanes("", &own))
+            .unwrap()
+            .to_scenario(&DEFAULT_VEHICLE)
+            .unwrap();
+        assert_eq!(m.scenario.planner.target_lane, None);
+        assert!(m.scenario.planner.return_to_lane);
+        // With 60 parked cars (beside the road, y = -20 m) the returns would exceed the
+        // planner's work cap: the plan keeps the single changes, and says so.
+        let many: String = (0..60)
+            .map(|k| {
+                static_xml(
+                    500 + k,
+                    "<rectangle><length>4</length><width>2</width></rectangle>",
+                    3.0 * k as f64,
+                    -20.0,
+                    0.0,
+                )
+            })
+            .collect();
+        let m = parse(&two_lanes(&many, &own))
+            .unwrap()
+            .to_scenario(&DEFAULT_VEHICLE)
+            .unwrap();
+        assert!(!m.scenario.planner.return_to_lane);
+        let mut with_return = m.scenario.planner.clone();
+        with_return.return_to_lane = true;
+        assert!(with_return.check_work(60).is_err());
+        assert!(
+            m.warnings.iter().any(|w| w.contains("MAX_PLANNER_WORK")),
+            "{:?}",
+            m.warnings
+        );
     }
 }
