@@ -3884,7 +3884,7 @@ mod tests {
             .to_scenario(&DEFAULT_VEHICLE)
             .unwrap();
         assert!(!m.scenario.planner.return_to_lane);
-        let mut with_return = m.scenario.planner.clone();
+        let mut with_return = m.scenario.planner;
         with_return.return_to_lane = true;
         assert!(with_return.check_work(60).is_err());
         assert!(
