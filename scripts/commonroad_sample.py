@@ -136,9 +136,12 @@ def run_one(binary: str, xml: Path, out: Path, model: str, timeout: float) -> Ru
         except json.JSONDecodeError as e:
             return Run(str(rc), "crash", f"metrics.json is not JSON: {e}", seconds, out)
     if rc < 0:
-        name = signal.Signals(-rc).name if -rc in signal.Signals._value2member_map_ else ""
-        return Run(f"signal {-rc}", "crash", f"killed by {name or -rc}: {reason}", seconds,
-                   out, metrics)
+        try:
+            name = signal.Signals(-rc).name
+        except ValueError:
+            name = str(-rc)
+        return Run(f"signal {-rc}", "crash", f"killed by {name}: {reason}", seconds, out,
+                   metrics)
     if rc == 0:
         sol = out / "solution.xml"
         if not sol.is_file():
