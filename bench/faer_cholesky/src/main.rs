@@ -1,7 +1,7 @@
 //! Issue 10: would faer's dense Cholesky beat ours? Times, on the condensed Hessian `P` of
 //! the paper test (Sec. IV.A) at horizons N = 25, 50, 100, 200 (n = 2N = 50 ... 400):
 //!
-//! - ours: `mptrack::qp::gi::cholesky_in_place` (the solver's factorisation);
+//! - ours: `mptrack::qp::hessian::cholesky_in_place` (the solver's factorisation);
 //! - faer: `faer::linalg::cholesky::llt::factor::cholesky_in_place`, single thread
 //!   (`Par::Seq`), scratch allocated once before the loop, on the same column-major buffer;
 //! - nalgebra: `Cholesky::new` (the matrix is moved in and recycled, so no allocation);

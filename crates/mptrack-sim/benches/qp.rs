@@ -8,7 +8,7 @@
 //! - `paper/clarabel/cold`: build + the Clarabel backend (which ignores warm starts).
 //! - `paper/build_only`: `TrajectoryOptimizer::build` (reference window, eq. 3 stages,
 //!   condensing), no solve.
-//! - `cholesky_100`: `qp::gi::cholesky_in_place` on a copy of the paper Hessian (100×100),
+//! - `cholesky_100`: `qp::hessian::cholesky_in_place` on a copy of the paper Hessian (100×100),
 //!   copy included.
 //!
 //! `MPTRACK_SIMD=avx512|avx2|portable` forces the kernels' SIMD level.
@@ -24,7 +24,7 @@ use criterion::{Criterion, criterion_group, criterion_main};
 use mptrack::model::{Input, State};
 use mptrack::optimizer::TrajectoryOptimizer;
 use mptrack::qp::SolverKind;
-use mptrack::qp::gi::cholesky_in_place;
+use mptrack::qp::hessian::cholesky_in_place;
 use mptrack::reference::Reference;
 use mptrack_sim::scenario::Scenario;
 

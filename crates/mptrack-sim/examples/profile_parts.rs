@@ -4,7 +4,8 @@
 //! `cargo run --release -p mptrack --example profile_parts`
 use mptrack::optimizer::TrajectoryOptimizer;
 use mptrack::qp::QpSolver;
-use mptrack::qp::gi::{GoldfarbIdnani, cholesky_in_place};
+use mptrack::qp::gi::GoldfarbIdnani;
+use mptrack::qp::hessian::cholesky_in_place;
 use mptrack_sim::scenario::Scenario;
 use std::time::Instant;
 

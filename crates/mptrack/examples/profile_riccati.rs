@@ -11,7 +11,7 @@ use mptrack::linearize::Frame;
 use mptrack::model::{KinematicParams, NU, NX};
 use mptrack::optimizer::{OptimizerSettings, TrajectoryOptimizer};
 use mptrack::qp::condense::{CondenseSpec, Condenser};
-use mptrack::qp::gi::DenseCholesky;
+use mptrack::qp::hessian::DenseCholesky;
 use mptrack::qp::mat_vec;
 use mptrack::qp::riccati::RiccatiHessian;
 use mptrack::reference::{Reference, Segment};

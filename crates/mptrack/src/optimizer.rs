@@ -41,7 +41,8 @@ use crate::model::{
 };
 use crate::path::Path;
 use crate::qp::condense::{CondenseSpec, Condenser, MixedRow, StateRow};
-use crate::qp::gi::{GiSettings, GoldfarbIdnani, check_positive_definite};
+use crate::qp::gi::{GiSettings, GoldfarbIdnani};
+use crate::qp::hessian::check_positive_definite;
 use crate::qp::riccati::RiccatiHessian;
 use crate::qp::{ActiveSet, DenseQp, QpSolver, SolveInfo, SolveStatus, SolverKind};
 use crate::reference::Reference;

@@ -20,7 +20,9 @@
 pub mod clarabel;
 pub mod condense;
 pub mod gi;
+pub mod hessian;
 pub mod riccati;
+mod triangular;
 
 use std::time::Duration;
 
@@ -137,7 +139,7 @@ impl DenseQp {
     }
 
     /// [`DenseQp::kkt_residual_into`] with the product `P x` given in `work_n` on entry
-    /// (from a Hessian operator that does not form `P`: `gi::HessianOperator`); `self.p`
+    /// (from a Hessian operator that does not form `P`: `hessian::HessianOperator`); `self.p`
     /// is not read.
     pub fn kkt_residual_px_into(
         &self,

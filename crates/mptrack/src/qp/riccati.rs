@@ -68,7 +68,7 @@
 use nalgebra::{SMatrix, SVector};
 
 use super::condense::CondenseSpec;
-use super::gi::NotPositiveDefinite;
+use super::hessian::NotPositiveDefinite;
 
 /// Relative pivot tolerance of [`RiccatiHessian::factor`]: a pivot of `Rbar_k` at or below
 /// this fraction of its diagonal entry before elimination is rejected (the same relative
@@ -568,7 +568,7 @@ impl<const NX: usize, const NU: usize> RiccatiHessian<NX, NU> {
     }
 }
 
-impl<const NX: usize, const NU: usize> super::gi::HessianOperator for RiccatiHessian<NX, NU> {
+impl<const NX: usize, const NU: usize> super::hessian::HessianOperator for RiccatiHessian<NX, NU> {
     fn name(&self) -> &'static str {
         "riccati"
     }
@@ -608,7 +608,7 @@ impl<const NX: usize, const NU: usize> super::gi::HessianOperator for RiccatiHes
 mod tests {
     use super::*;
     use crate::qp::condense::Condenser;
-    use crate::qp::gi::cholesky_in_place;
+    use crate::qp::hessian::cholesky_in_place;
     use nalgebra::{DMatrix, DVector};
     use proptest::prelude::*;
 
