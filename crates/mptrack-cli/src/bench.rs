@@ -7,13 +7,12 @@
 use std::time::Instant;
 
 use anyhow::Result;
-use mptrack::control::Controller;
 use mptrack::lqr::Tvlqr;
 use mptrack::model::Input;
 use mptrack::optimizer::TrajectoryOptimizer;
 use mptrack::qp::{SolveStatus, SolverKind};
 use mptrack_sim::scenario::Scenario;
-use mptrack_sim::sim::{ClosedLoop, TimeStats, percentile};
+use mptrack_sim::sim::{ClosedLoop, Tick, TimeStats, percentile};
 use serde_json::json;
 
 /// One measured case.
@@ -116,15 +115,14 @@ fn measure_closed_loop(
     let mut factors = Vec::new();
     for _ in 0..runs {
         let mut cl = ClosedLoop::new(&settings, &plan.reference)?;
-        let dt = cl.controller.dt();
-        let steps = (cl.duration / dt + 1e-9).floor() as usize;
         let start = Instant::now();
-        for k in 0..steps {
-            let t = cl.t0 + k as f64 * dt;
-            let y = cl.sensor.measure(&cl.plant.state());
-            let t_step = Instant::now();
-            let out = cl.controller.step(t, &y);
-            let us = t_step.elapsed().as_secs_f64() * 1e6;
+        for k in 0..cl.steps() {
+            let Tick {
+                out,
+                controller_time,
+                ..
+            } = cl.step(k);
+            let us = controller_time.as_secs_f64() * 1e6;
             if let Some(info) = out.solve {
                 replan.push(us);
                 qp.push(info.solve_time.as_secs_f64() * 1e6);
@@ -134,7 +132,6 @@ fn measure_closed_loop(
             } else {
                 plain.push(us);
             }
-            cl.plant.advance(&out.u_cmd, dt);
         }
         factors.push(cl.duration / start.elapsed().as_secs_f64());
     }

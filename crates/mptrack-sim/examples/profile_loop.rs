@@ -2,9 +2,8 @@
 //! prints the realtime factor of the fastest run and the per-part times of the replans.
 //!
 //! `cargo run --release -p mptrack --example profile_loop [runs]`
-use mptrack::control::Controller;
 use mptrack_sim::scenario::Scenario;
-use mptrack_sim::sim::ClosedLoop;
+use mptrack_sim::sim::{ClosedLoop, Tick};
 use std::time::Instant;
 
 /// `MPTRACK_SIMD=avx512|avx2|portable` forces the kernels' SIMD level (unset or empty: the
@@ -37,13 +36,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut prev_b = Vec::new();
     for _ in 0..runs {
         let mut cl = ClosedLoop::new(&settings, &plan.reference)?;
-        let dt = cl.controller.dt();
-        let steps = (cl.duration / dt + 1e-9).floor() as usize;
         let start = Instant::now();
-        for k in 0..steps {
-            let t = cl.t0 + k as f64 * dt;
-            let y = cl.sensor.measure(&cl.plant.state());
-            let out = cl.controller.step(t, &y);
+        for k in 0..cl.steps() {
+            let Tick { t, out, .. } = cl.step(k);
             if let Some(s) = out.solve {
                 qp_us.push(s.solve_time.as_secs_f64() * 1e6);
                 if stats && let mptrack_sim::sim::LoopController::Tracking(c) = &cl.controller {
@@ -62,7 +57,6 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                     );
                 }
             }
-            cl.plant.advance(&out.u_cmd, dt);
         }
         best = best.min(start.elapsed().as_secs_f64());
     }

@@ -389,9 +389,12 @@ pub fn run(
     let start = Instant::now();
     for k in 0..steps {
         let t = t0 + k as f64 * dt;
-        let x = plant.state();
-        let y = faults.measurement(t, sensor.measure(&x));
-        let out = controller.step(t, &y);
+        let Tick {
+            plant: x,
+            out,
+            lateral_acceleration,
+            ..
+        } = tick(controller, plant, sensor, faults, t, dt);
         if let Some(info) = out.solve {
             m.qp.solves += 1;
             if info.status != mptrack::qp::SolveStatus::Solved {
@@ -425,9 +428,7 @@ pub fn run(
             _ => {}
         }
         m.input_limit_violations += usize::from(out.saturated);
-        m.max_abs_lateral_accel = m
-            .max_abs_lateral_accel
-            .max(plant.lateral_acceleration().abs());
+        m.max_abs_lateral_accel = m.max_abs_lateral_accel.max(lateral_acceleration.abs());
         let r = reference.sample(t);
         log.push(LogRow {
             t,
@@ -448,7 +449,6 @@ pub fn run(
             }),
             reset: out.reset,
         });
-        plant.advance(&faults.actuation(t, out.u_cmd), dt);
         if k % 50 == 0 {
             progress(k as f64 / steps as f64);
         }
@@ -501,6 +501,49 @@ pub fn run(
         metrics: m,
         solve_time_us: step_solve_us,
         wall_time: wall,
+    }
+}
+
+/// One step of a closed loop, what [`ClosedLoop::step`] reports.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Tick {
+    /// Time of the step \[s\].
+    pub t: f64,
+    /// The plant's state at `t`, before the step's command acts.
+    pub plant: State,
+    /// What the controller did.
+    pub out: StepOutput,
+    /// The plant's lateral acceleration at `t` \[m/s^2\].
+    pub lateral_acceleration: f64,
+    /// Wall time of the controller's step alone (not the sensor, the faults or the plant).
+    pub controller_time: Duration,
+}
+
+/// One step of the loop at time `t`: the sensor measures the plant (through the
+/// measurement faults), the controller steps, and the plant advances by `dt` under the
+/// command (through the actuation faults). The one loop body of [`run`] and
+/// [`ClosedLoop::step`].
+fn tick(
+    controller: &mut dyn Controller,
+    plant: &mut Plant,
+    sensor: &mut Sensor,
+    faults: &mut FaultState,
+    t: f64,
+    dt: f64,
+) -> Tick {
+    let x = plant.state();
+    let y = faults.measurement(t, sensor.measure(&x));
+    let started = Instant::now();
+    let out = controller.step(t, &y);
+    let controller_time = started.elapsed();
+    let lateral_acceleration = plant.lateral_acceleration();
+    plant.advance(&faults.actuation(t, out.u_cmd), dt);
+    Tick {
+        t,
+        plant: x,
+        out,
+        lateral_acceleration,
+        controller_time,
     }
 }
 
@@ -707,6 +750,27 @@ impl ClosedLoop {
             duration: s.simulation.duration,
             faults: FaultState::new(s.faults),
         })
+    }
+
+    /// Number of steps of the run, `floor(duration / dt)` (as [`ClosedLoop::run`] runs).
+    pub fn steps(&self) -> usize {
+        (self.duration / self.controller.dt() + 1e-9).floor() as usize
+    }
+
+    /// Step `k` of the run (time `t0 + k dt`) for a caller's own loop (benchmarks,
+    /// profiling): the same step as [`ClosedLoop::run`]'s, without its log and metrics.
+    /// Call it for `k = 0, 1, ..., steps() - 1` in order.
+    pub fn step(&mut self, k: usize) -> Tick {
+        let dt = self.controller.dt();
+        let t = self.t0 + k as f64 * dt;
+        tick(
+            &mut self.controller,
+            &mut self.plant,
+            &mut self.sensor,
+            &mut self.faults,
+            t,
+            dt,
+        )
     }
 
     /// Runs the loop.
