@@ -342,20 +342,7 @@ impl Scenario {
     /// segments of (speed, steer) = (20, 0), (22, 0.02), (22, -0.02), (20, 0), (18, 0.01)
     /// from s = y = theta = 0; x(t) = [0, 0, 0, 0, 20, 0]; u(t-1) = 0.
     pub fn paper_trajectory_optimization() -> Self {
-        let segments = [
-            (20.0, 0.0),
-            (22.0, 0.02),
-            (22.0, -0.02),
-            (20.0, 0.0),
-            (18.0, 0.01),
-        ]
-        .iter()
-        .map(|&(speed, steer)| Segment {
-            duration: 1.0,
-            speed,
-            steer,
-        })
-        .collect();
+        let segments = mptrack::reference::PAPER_SEGMENTS.to_vec();
         Self {
             name: Some("paper trajectory optimization (Sec. IV.A)".into()),
             vehicle: KinematicParams::default(),

@@ -3,7 +3,8 @@
 //!
 //! `cargo run --release -p mptrack --example profile_tvlqr`
 use mptrack::lqr::{LqrSettings, Tvlqr};
-use mptrack::model::{Input, KinematicParams, State};
+use mptrack::model::KinematicParams;
+use mptrack::test_support::curving_nominal;
 use std::time::Instant;
 
 /// `MPTRACK_SIMD=avx512|avx2|portable` forces the kernels' SIMD level (unset or empty: the
@@ -25,21 +26,7 @@ fn main() {
     let settings = LqrSettings::default();
     let n = 250;
     let mut lqr = Tvlqr::new(&settings, KinematicParams::default(), n).expect("settings");
-    let x: Vec<State> = (0..=n)
-        .map(|k| {
-            let t = k as f64 * settings.dt;
-            State::new(
-                15.0 * t,
-                0.5 * (0.7 * t).sin(),
-                0.05 * (0.7 * t).cos(),
-                0.02 * (0.5 * t).sin(),
-                15.0 + 0.3 * t,
-                0.1,
-            )
-        })
-        .collect();
-    let u = vec![Input::new(0.01, 0.1); n];
-    let curv: Vec<(f64, f64)> = (0..n).map(|k| (0.01 + 1e-4 * k as f64, 1e-4)).collect();
+    let (x, u, curv) = curving_nominal(settings.dt, n);
     // `profile_tvlqr N` runs N batches (1 for `valgrind --tool=callgrind`).
     let batches: usize = std::env::args()
         .nth(1)

@@ -125,6 +125,8 @@ pub mod path;
 pub mod qp;
 pub mod reference;
 pub mod serde_len;
+#[doc(hidden)]
+pub mod test_support;
 
 pub use control::{
     Controller, ControllerConfig, ControllerSettings, FeedbackFeedforward, Scheme, StepOutput,

@@ -47,6 +47,27 @@ pub struct Segment {
     pub steer: f64,
 }
 
+/// The test trajectory of the paper (Sec. IV.A): five 1 s segments of (speed \[m/s\],
+/// steering \[rad\]) = (20, 0), (22, 0.02), (22, -0.02), (20, 0), (18, 0.01), driven from
+/// `s = y = theta = 0` ([`Reference::from_segments`]). The one copy that the paper's
+/// scenario, the tests, the benchmarks and the examples use.
+pub const PAPER_SEGMENTS: [Segment; 5] = [
+    paper_segment(20.0, 0.0),
+    paper_segment(22.0, 0.02),
+    paper_segment(22.0, -0.02),
+    paper_segment(20.0, 0.0),
+    paper_segment(18.0, 0.01),
+];
+
+/// One 1 s segment of [`PAPER_SEGMENTS`].
+const fn paper_segment(speed: f64, steer: f64) -> Segment {
+    Segment {
+        duration: 1.0,
+        speed,
+        steer,
+    }
+}
+
 /// The path-frame errors of a state against a reference pose.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct PathErrors {
@@ -410,20 +431,7 @@ mod tests {
     const ARC_TOL: f64 = 1e-8;
 
     fn paper_segments() -> Vec<Segment> {
-        [
-            (20.0, 0.0),
-            (22.0, 0.02),
-            (22.0, -0.02),
-            (20.0, 0.0),
-            (18.0, 0.01),
-        ]
-        .iter()
-        .map(|&(speed, steer)| Segment {
-            duration: 1.0,
-            speed,
-            steer,
-        })
-        .collect()
+        PAPER_SEGMENTS.to_vec()
     }
 
     #[test]

@@ -4,28 +4,15 @@
 
 use mptrack::kernels::{self, SimdLevel};
 use mptrack::lqr::{Gain, LqrSettings, Tvlqr};
-use mptrack::model::{Input, KinematicParams, State};
+use mptrack::model::KinematicParams;
+use mptrack::test_support::curving_nominal;
 
 /// The gains of one TVLQR pass about a curving nominal in the path frame (250 steps).
 fn gains() -> Vec<Gain> {
     let settings = LqrSettings::default();
     let n = 250;
     let mut lqr = Tvlqr::new(&settings, KinematicParams::default(), n).expect("settings");
-    let x: Vec<State> = (0..=n)
-        .map(|k| {
-            let t = k as f64 * settings.dt;
-            State::new(
-                15.0 * t,
-                0.5 * (0.7 * t).sin(),
-                0.05 * (0.7 * t).cos(),
-                0.02 * (0.5 * t).sin(),
-                15.0 + 0.3 * t,
-                0.1,
-            )
-        })
-        .collect();
-    let u = vec![Input::new(0.01, 0.1); n];
-    let curv: Vec<(f64, f64)> = (0..n).map(|k| (0.01 + 1e-4 * k as f64, 1e-4)).collect();
+    let (x, u, curv) = curving_nominal(settings.dt, n);
     assert!(lqr.update_on_path(&x, &u, Some(&curv)).is_updated());
     lqr.gains().to_vec()
 }

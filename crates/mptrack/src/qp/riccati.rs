@@ -670,22 +670,9 @@ mod tests {
         use crate::linearize::Frame;
         use crate::model::KinematicParams;
         use crate::optimizer::{OptimizerSettings, TrajectoryOptimizer};
-        use crate::reference::{Reference, Segment};
+        use crate::reference::{PAPER_SEGMENTS, Reference};
         let p = KinematicParams::default();
-        let segs: Vec<Segment> = [
-            (20.0, 0.0),
-            (22.0, 0.02),
-            (22.0, -0.02),
-            (20.0, 0.0),
-            (18.0, 0.01),
-        ]
-        .iter()
-        .map(|&(speed, steer)| Segment {
-            duration: 1.0,
-            speed,
-            steer,
-        })
-        .collect();
+        let segs = PAPER_SEGMENTS.to_vec();
         let settings = OptimizerSettings {
             frame: Frame::World,
             ..Default::default()
