@@ -351,21 +351,11 @@ fn main() -> ExitCode {
     }
 }
 
-/// The environment variable that forces the kernels' SIMD level for the whole run.
-const SIMD_VAR: &str = "MPTRACK_SIMD";
-
 /// Applies `MPTRACK_SIMD=avx512|avx2|portable` (unset or empty: the detected level); an
 /// unknown name or a level this CPU lacks is an error that names the variable.
 fn apply_simd_env() -> anyhow::Result<()> {
-    use anyhow::Context as _;
-    match std::env::var(SIMD_VAR) {
-        Ok(v) if v.is_empty() => Ok(()),
-        Ok(v) => mptrack::kernels::force_named(&v)
-            .map(|_| ())
-            .with_context(|| format!("environment variable {SIMD_VAR}={v}")),
-        Err(std::env::VarError::NotPresent) => Ok(()),
-        Err(e) => Err(e).with_context(|| format!("environment variable {SIMD_VAR}")),
-    }
+    mptrack::kernels::force_from_env(std::env::var_os)?;
+    Ok(())
 }
 
 fn run(cli: Cli) -> anyhow::Result<()> {

@@ -38,21 +38,14 @@ struct Paper {
     u_prev: Vec<Input>,
 }
 
-/// `MPTRACK_SIMD=avx512|avx2|portable` forces the kernels' SIMD level (unset or empty: the
-/// detected one); a bad value ends the process with an error naming the variable.
-fn simd_from_env() {
-    match std::env::var("MPTRACK_SIMD") {
-        Ok(v) if !v.is_empty() => {
-            if let Err(e) = mptrack::kernels::force_named(&v) {
-                eprintln!("error: environment variable MPTRACK_SIMD={v}: {e}");
-                std::process::exit(2);
-            }
-        }
-        _ => {}
-    }
-}
-
+/// The paper problem, after `MPTRACK_SIMD=avx512|avx2|portable` has forced the kernels'
+/// SIMD level (every benchmark starts here).
 fn paper() -> Paper {
+    // `MPTRACK_SIMD=avx512|avx2|portable` forces the kernels' SIMD level.
+    if let Err(e) = mptrack::kernels::force_from_env(std::env::var_os) {
+        eprintln!("error: {e}");
+        std::process::exit(2);
+    }
     let scenario = Scenario::paper_trajectory_optimization();
     let reference = scenario
         .segment_reference()
@@ -75,7 +68,6 @@ fn optimizer(p: &Paper, kind: SolverKind) -> TrajectoryOptimizer {
 }
 
 fn bench_paper(c: &mut Criterion) {
-    simd_from_env();
     let p = paper();
     let mut g = c.benchmark_group("paper");
     g.warm_up_time(Duration::from_secs(1))
@@ -131,7 +123,6 @@ fn bench_paper(c: &mut Criterion) {
 }
 
 fn bench_cholesky(c: &mut Criterion) {
-    simd_from_env();
     let p = paper();
     let mut own = optimizer(&p, SolverKind::Own);
     own.build(&p.reference, 0.0, &p.x0, &p.u_prev)

@@ -6,22 +6,12 @@ use mptrack_sim::scenario::Scenario;
 use mptrack_sim::sim::{ClosedLoop, Tick};
 use std::time::Instant;
 
-/// `MPTRACK_SIMD=avx512|avx2|portable` forces the kernels' SIMD level (unset or empty: the
-/// detected one); a bad value ends the process with an error naming the variable.
-fn simd_from_env() {
-    match std::env::var("MPTRACK_SIMD") {
-        Ok(v) if !v.is_empty() => {
-            if let Err(e) = mptrack::kernels::force_named(&v) {
-                eprintln!("error: environment variable MPTRACK_SIMD={v}: {e}");
-                std::process::exit(2);
-            }
-        }
-        _ => {}
-    }
-}
-
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    simd_from_env();
+    // `MPTRACK_SIMD=avx512|avx2|portable` forces the kernels' SIMD level.
+    if let Err(e) = mptrack::kernels::force_from_env(std::env::var_os) {
+        eprintln!("error: {e}");
+        std::process::exit(2);
+    }
     let runs: usize = std::env::args()
         .nth(1)
         .and_then(|s| s.parse().ok())

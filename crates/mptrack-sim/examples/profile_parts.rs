@@ -21,22 +21,12 @@ fn best_us(mut f: impl FnMut()) -> f64 {
     best
 }
 
-/// `MPTRACK_SIMD=avx512|avx2|portable` forces the kernels' SIMD level (unset or empty: the
-/// detected one); a bad value ends the process with an error naming the variable.
-fn simd_from_env() {
-    match std::env::var("MPTRACK_SIMD") {
-        Ok(v) if !v.is_empty() => {
-            if let Err(e) = mptrack::kernels::force_named(&v) {
-                eprintln!("error: environment variable MPTRACK_SIMD={v}: {e}");
-                std::process::exit(2);
-            }
-        }
-        _ => {}
-    }
-}
-
 fn main() -> Result<(), mptrack::Error> {
-    simd_from_env();
+    // `MPTRACK_SIMD=avx512|avx2|portable` forces the kernels' SIMD level.
+    if let Err(e) = mptrack::kernels::force_from_env(std::env::var_os) {
+        eprintln!("error: {e}");
+        std::process::exit(2);
+    }
     let sc = Scenario::paper_trajectory_optimization();
     let reference = sc.segment_reference().expect("segments")?;
     let x0 = sc.initial_state(&reference, 0.0);

@@ -10,22 +10,12 @@ use mptrack::lqr::{LqrSettings, Tvlqr, augmented};
 use mptrack::margins::steering_margins;
 use mptrack::model::{Input, KinematicModel, KinematicParams, State, StateMatrix, VehicleModel};
 
-/// `MPTRACK_SIMD=avx512|avx2|portable` forces the kernels' SIMD level (unset or empty: the
-/// detected one); a bad value ends the process with an error naming the variable.
-fn simd_from_env() {
-    match std::env::var("MPTRACK_SIMD") {
-        Ok(v) if !v.is_empty() => {
-            if let Err(e) = mptrack::kernels::force_named(&v) {
-                eprintln!("error: environment variable MPTRACK_SIMD={v}: {e}");
-                std::process::exit(2);
-            }
-        }
-        _ => {}
-    }
-}
-
 fn main() {
-    simd_from_env();
+    // `MPTRACK_SIMD=avx512|avx2|portable` forces the kernels' SIMD level.
+    if let Err(e) = mptrack::kernels::force_from_env(std::env::var_os) {
+        eprintln!("error: {e}");
+        std::process::exit(2);
+    }
     let vehicle = KinematicParams::default();
     println!(
         "| v [m/s] | steer_rate_weight | crossover [rad/s] | phase margin [deg] | delay margin [ms] | gain margin [dB] |"

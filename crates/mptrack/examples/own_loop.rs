@@ -97,22 +97,12 @@ fn run(print: bool) -> (f64, f64, usize) {
     (worst, car.x[idx::Y], odd)
 }
 
-/// `MPTRACK_SIMD=avx512|avx2|portable` forces the kernels' SIMD level (unset or empty: the
-/// detected one); a bad value ends the process with an error naming the variable.
-fn simd_from_env() {
-    match std::env::var("MPTRACK_SIMD") {
-        Ok(v) if !v.is_empty() => {
-            if let Err(e) = mptrack::kernels::force_named(&v) {
-                eprintln!("error: environment variable MPTRACK_SIMD={v}: {e}");
-                std::process::exit(2);
-            }
-        }
-        _ => {}
-    }
-}
-
 fn main() {
-    simd_from_env();
+    // `MPTRACK_SIMD=avx512|avx2|portable` forces the kernels' SIMD level.
+    if let Err(e) = mptrack::kernels::force_from_env(std::env::var_os) {
+        eprintln!("error: {e}");
+        std::process::exit(2);
+    }
     let (worst, y, odd) = run(true);
     println!("largest lateral error: {worst:.4} m; final y: {y:.3} m; unusual steps: {odd}");
 }

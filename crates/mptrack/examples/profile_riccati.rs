@@ -132,22 +132,12 @@ fn riccati_mul_flops(nn: usize, order: usize) -> f64 {
         + 2.0 * nu * (m + 1.0) * (m + 1.0)) // W
 }
 
-/// `MPTRACK_SIMD=avx512|avx2|portable` forces the kernels' SIMD level (unset or empty: the
-/// detected one); a bad value ends the process with an error naming the variable.
-fn simd_from_env() {
-    match std::env::var("MPTRACK_SIMD") {
-        Ok(v) if !v.is_empty() => {
-            if let Err(e) = mptrack::kernels::force_named(&v) {
-                eprintln!("error: environment variable MPTRACK_SIMD={v}: {e}");
-                std::process::exit(2);
-            }
-        }
-        _ => {}
-    }
-}
-
 fn main() {
-    simd_from_env();
+    // `MPTRACK_SIMD=avx512|avx2|portable` forces the kernels' SIMD level.
+    if let Err(e) = mptrack::kernels::force_from_env(std::env::var_os) {
+        eprintln!("error: {e}");
+        std::process::exit(2);
+    }
     let batches: usize = std::env::args()
         .nth(1)
         .and_then(|a| a.parse().ok())

@@ -62,4 +62,9 @@ fn force_switches_the_solvers_level_and_refuses_what_the_cpu_lacks() {
     }
     assert!(kernels::force_named("sse2").is_err());
     assert_eq!(kernels::level(), detected);
+    // The value of `MPTRACK_SIMD` as a program hands it over.
+    let forced = kernels::force_from_env(|_| Some("portable".into()));
+    assert_eq!(forced, Ok(Some(SimdLevel::Portable)));
+    assert_eq!(kernels::level(), SimdLevel::Portable);
+    kernels::unforce();
 }

@@ -51,6 +51,7 @@
 //! # Memory
 //! Nothing here allocates.
 
+use std::ffi::OsString;
 use std::fmt;
 use std::sync::OnceLock;
 use std::sync::atomic::{AtomicU8, Ordering};
@@ -233,6 +234,51 @@ pub fn force_named(name: &str) -> Result<SimdLevel, SimdError> {
     let level = SimdLevel::from_name(name)?;
     force(level)?;
     Ok(level)
+}
+
+/// The environment variable with which the binary, the benches and the examples force a
+/// level, `avx512|avx2|portable`. The library reads no environment: a program hands its
+/// reader to [`force_from_env`].
+pub const SIMD_ENV_VAR: &str = "MPTRACK_SIMD";
+
+/// [`force_named`] with the value of [`SIMD_ENV_VAR`] that `read` returns (a program
+/// passes `std::env::var_os`; the library reads no environment itself): unset or empty
+/// keeps the level and returns `Ok(None)`; a name forces its level and returns it. The
+/// error names the variable and the value.
+pub fn force_from_env(
+    read: impl FnOnce(&'static str) -> Option<OsString>,
+) -> Result<Option<SimdLevel>, SimdEnvError> {
+    let Some(value) = read(SIMD_ENV_VAR).filter(|v| !v.is_empty()) else {
+        return Ok(None);
+    };
+    let name = value.to_str().ok_or_else(|| SimdEnvError::NotUnicode {
+        value: value.to_string_lossy().into_owned(),
+    })?;
+    force_named(name)
+        .map(Some)
+        .map_err(|error| SimdEnvError::Level {
+            value: name.to_string(),
+            error,
+        })
+}
+
+/// A value of [`SIMD_ENV_VAR`] that cannot be applied.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum SimdEnvError {
+    /// The value names no level, or one this CPU lacks.
+    #[error("environment variable {SIMD_ENV_VAR}={value}: {error}")]
+    Level {
+        /// The value.
+        value: String,
+        /// Why its level cannot be used.
+        error: SimdError,
+    },
+    /// The value is not valid Unicode.
+    #[error("environment variable {SIMD_ENV_VAR}={value:?} is not valid Unicode")]
+    NotUnicode {
+        /// The value, with its invalid bytes replaced.
+        value: String,
+    },
 }
 
 /// Undoes [`force`]: back to the [`detected`] level.

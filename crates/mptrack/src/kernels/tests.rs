@@ -370,3 +370,34 @@ fn levels_have_names_detection_and_a_refusal() {
     #[cfg(any(not(target_arch = "x86_64"), mptrack_portable))]
     assert_eq!(SimdLevel::ALL, &[SimdLevel::Portable]);
 }
+
+/// The paths of [`force_from_env`] that leave the level alone (the forcing path is in
+/// `tests/simd_force.rs`, its own process): unset, empty, an unknown name, bad Unicode.
+#[test]
+fn env_values_that_force_nothing() {
+    use std::ffi::OsString;
+    assert_eq!(force_from_env(|_| None), Ok(None));
+    assert_eq!(force_from_env(|_| Some(OsString::new())), Ok(None));
+    let mut asked = String::new();
+    let e = force_from_env(|name| {
+        asked = name.to_string();
+        Some("sse2".into())
+    })
+    .unwrap_err();
+    assert_eq!(asked, SIMD_ENV_VAR);
+    assert_eq!(
+        e.to_string(),
+        format!(
+            "environment variable MPTRACK_SIMD=sse2: {}",
+            SimdLevel::from_name("sse2").unwrap_err()
+        )
+    );
+    #[cfg(unix)]
+    {
+        use std::os::unix::ffi::OsStringExt;
+        let e = force_from_env(|_| Some(OsString::from_vec(vec![b'a', 0xff]))).unwrap_err();
+        assert!(matches!(e, SimdEnvError::NotUnicode { .. }), "{e}");
+        assert!(e.to_string().contains("MPTRACK_SIMD"), "{e}");
+    }
+    assert_eq!(level(), detected());
+}
