@@ -20,7 +20,6 @@ use super::stats::{
 use crate::io::{self, LoadedScenario};
 use crate::run::{self, Prepared};
 
-
 /// Options of a sweep (the flags of `mptrack sweep`).
 pub struct SweepOptions {
     /// Seeds.
@@ -36,7 +35,6 @@ pub struct SweepOptions {
     /// The slice to run.
     pub shard: Shard,
 }
-
 
 /// The sections the reference depends on: a varied key in one of them makes every run
 /// compute its own reference. Planned scenarios: the planner's inputs (`road`, `host`,

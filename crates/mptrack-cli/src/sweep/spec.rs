@@ -11,7 +11,6 @@ use rand_distr::{Distribution, StandardNormal};
 
 use crate::io;
 
-
 /// An inclusive range of seeds, `A..B`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct SeedRange {
@@ -320,7 +319,11 @@ fn parse_segment(part: &str) -> Result<(&str, Option<usize>), String> {
 
 /// Sets the dotted `key` in `root`, creating tables as needed. An integer written over a
 /// float becomes a float (`plant.steer_lag=4`).
-pub(super) fn set_dotted(root: &mut toml::Table, key: &str, value: toml::Value) -> Result<(), String> {
+pub(super) fn set_dotted(
+    root: &mut toml::Table,
+    key: &str,
+    value: toml::Value,
+) -> Result<(), String> {
     let parts: Vec<&str> = key.split('.').collect();
     let mut table = root;
     for (k, part) in parts.iter().enumerate() {

@@ -112,7 +112,11 @@ pub(super) fn columns(vary_keys: &[&str]) -> Vec<String> {
 }
 
 /// Sorts the rows and writes every output; returns the summary.
-pub(super) fn write_outputs(out: &Path, m: &Manifest, mut rows: Vec<Row>) -> Result<serde_json::Value> {
+pub(super) fn write_outputs(
+    out: &Path,
+    m: &Manifest,
+    mut rows: Vec<Row>,
+) -> Result<serde_json::Value> {
     let order: BTreeMap<&str, usize> = m
         .schemes
         .iter()

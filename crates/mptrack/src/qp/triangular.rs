@@ -44,16 +44,14 @@ mod tests {
     #[test]
     fn both_solves_invert_l_l_transpose_on_the_leading_block() {
         // 3×3 leading block of a 4×4 storage; the last row and column must not be read.
-        let l = DMatrix::from_row_slice(
-            4,
-            4,
-            &[
-                2.0, 0.0, 0.0, 0.0, //
-                1.0, 3.0, 0.0, 0.0, //
-                -1.0, 2.0, 4.0, 0.0, //
-                f64::NAN, f64::NAN, f64::NAN, f64::NAN,
-            ],
-        );
+        #[rustfmt::skip]
+        let rows = [
+            2.0, 0.0, 0.0, 0.0,
+            1.0, 3.0, 0.0, 0.0,
+            -1.0, 2.0, 4.0, 0.0,
+            f64::NAN, f64::NAN, f64::NAN, f64::NAN,
+        ];
+        let l = DMatrix::from_row_slice(4, 4, &rows);
         let x = [1.0, -2.0, 0.5];
         let lt_x: Vec<f64> = (0..3)
             .map(|i| (i..3).map(|k| l[(k, i)] * x[k]).sum())
