@@ -308,6 +308,9 @@ fn solve_status_code(s: SolveStatus) -> MptrackSolveStatus {
         SolveStatus::MaxIterations => MPTRACK_SOLVE_MAX_ITERATIONS,
         SolveStatus::Infeasible => MPTRACK_SOLVE_INFEASIBLE,
         SolveStatus::NumericalError => MPTRACK_SOLVE_NUMERICAL_ERROR,
+        // A status newer than this API (`SolveStatus` is non-exhaustive): a failed solve
+        // without a code of its own.
+        _ => MPTRACK_SOLVE_NUMERICAL_ERROR,
     }
 }
 

@@ -11,8 +11,7 @@ use mptrack::linearize::Frame;
 use mptrack::model::{KinematicParams, NU, NX};
 use mptrack::optimizer::{OptimizerSettings, TrajectoryOptimizer};
 use mptrack::qp::condense::{CondenseSpec, Condenser};
-use mptrack::qp::hessian::DenseCholesky;
-use mptrack::qp::mat_vec;
+use mptrack::qp::hessian::{DenseCholesky, HessianOperator};
 use mptrack::qp::riccati::RiccatiHessian;
 use mptrack::reference::{Reference, Segment};
 use nalgebra::{SMatrix, SVector};
@@ -203,7 +202,7 @@ fn main() {
             });
             let mut out = vec![0.0; n];
             let t_dmul = best_us(batches, 20 * calls, || {
-                mat_vec(qp.p.as_slice(), n, black_box(&rhs), &mut out);
+                HessianOperator::mul(&mut chol, &qp, black_box(&rhs), &mut out);
             });
             let t_rmul = best_us(batches, 20 * calls, || {
                 rh.mul(black_box(&rhs), &mut out);

@@ -328,6 +328,7 @@ pub fn augmented(
 
 /// Outcome of [`Tvlqr::update`]. Every outcome but `Updated` keeps the previous gains.
 #[must_use]
+#[non_exhaustive]
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum LqrStatus {
     /// All `N` gains were recomputed.

@@ -212,8 +212,8 @@ impl DenseQp {
 
 /// `out = M x` for the column-major n×n `m` (column axpys, [`crate::kernels`] at the
 /// current [`crate::kernels::level`]; the same operations at every level): the product
-/// `P x` of the KKT residual (public for benchmarks: `examples/profile_riccati.rs`).
-pub fn mat_vec(m: &[f64], n: usize, x: &[f64], out: &mut [f64]) {
+/// `P x` of the KKT residual and of [`hessian::DenseCholesky`].
+pub(crate) fn mat_vec(m: &[f64], n: usize, x: &[f64], out: &mut [f64]) {
     crate::kernels::mat_vec(crate::kernels::level(), m, n, x, out)
 }
 
@@ -241,6 +241,7 @@ impl KktResidual {
 }
 
 /// Outcome of a solve.
+#[non_exhaustive]
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum SolveStatus {
