@@ -183,10 +183,7 @@ impl Follower {
 
     /// Whether `scheme` runs here (the baselines run in the simulator only).
     pub fn scheme_supported(scheme: Scheme) -> bool {
-        matches!(
-            scheme,
-            Scheme::Full | Scheme::Feedforward | Scheme::Feedback
-        )
+        scheme.layers().is_some()
     }
 
     /// The feedback interval `feedback.dt` \[s\].

@@ -15,8 +15,7 @@ use crate::faults::{FaultCounts, FaultSettings, FaultState};
 use crate::plant::{Plant, PlantParams, Sensor};
 use mptrack::baseline::{Baseline, BaselineSettings, Setup};
 use mptrack::control::{
-    Controller, ControllerConfig, ControllerSettings, FeedbackFeedforward, Scheme, StepOutput,
-    StepStatus,
+    Controller, ControllerConfig, ControllerSettings, FeedbackFeedforward, StepOutput, StepStatus,
 };
 use mptrack::error::{Error, SettingsError};
 use mptrack::estimate::FilterParams;
@@ -705,8 +704,8 @@ impl ClosedLoop {
         };
         let plant = Plant::new(s.plant, &x0)?;
         let sensor = Sensor::new(s.plant.noise, s.simulation.seed)?;
-        let controller = match s.controller.scheme {
-            Scheme::Full | Scheme::Feedforward | Scheme::Feedback => {
+        let controller = match s.controller.scheme.baseline() {
+            None => {
                 let mut c =
                     FeedbackFeedforward::new(&config, reference.clone(), &s.previous_inputs)?;
                 if let Some(f) = s.faults.solve_faults(s.simulation.seed) {
@@ -717,7 +716,7 @@ impl ClosedLoop {
                 }
                 LoopController::Tracking(Box::new(c))
             }
-            scheme @ (Scheme::PurePursuit | Scheme::Stanley | Scheme::LateralMpc) => {
+            Some(kind) => {
                 s.feedback.validate()?;
                 let setup = Setup {
                     vehicle: s.vehicle,
@@ -733,7 +732,7 @@ impl ClosedLoop {
                     dt: s.feedback.dt,
                 };
                 LoopController::Baseline(Box::new(Baseline::new(
-                    scheme,
+                    kind,
                     &s.baseline,
                     &setup,
                     reference.clone(),

@@ -153,6 +153,73 @@ impl Scheme {
             Scheme::LateralMpc => "lateral_mpc",
         }
     }
+
+    /// The layers of the paper's scheme that run ([`FeedbackFeedforward`]), or `None` when
+    /// a baseline replaces it.
+    pub fn layers(self) -> Option<Layers> {
+        match self {
+            Scheme::Full => Some(Layers::Full),
+            Scheme::Feedforward => Some(Layers::Feedforward),
+            Scheme::Feedback => Some(Layers::Feedback),
+            Scheme::PurePursuit | Scheme::Stanley | Scheme::LateralMpc => None,
+        }
+    }
+
+    /// The baseline controller that runs ([`crate::baseline::Baseline`]), or `None` for
+    /// the paper's scheme.
+    pub fn baseline(self) -> Option<BaselineKind> {
+        match self {
+            Scheme::PurePursuit => Some(BaselineKind::PurePursuit),
+            Scheme::Stanley => Some(BaselineKind::Stanley),
+            Scheme::LateralMpc => Some(BaselineKind::LateralMpc),
+            Scheme::Full | Scheme::Feedforward | Scheme::Feedback => None,
+        }
+    }
+}
+
+/// Which layers of the paper's scheme (Fig. 1) [`FeedbackFeedforward`] runs: the part of
+/// [`Scheme`] that is not a baseline.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Layers {
+    /// Trajectory optimization + TVLQR.
+    Full,
+    /// The feedforward alone: no feedback and no resets.
+    Feedforward,
+    /// The TVLQR alone about the raw reference, with the reference-derived input as
+    /// feedforward; no trajectory optimization.
+    Feedback,
+}
+
+/// The baseline controller that replaces the paper's scheme: the part of [`Scheme`] that
+/// [`crate::baseline::Baseline`] runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BaselineKind {
+    /// Pure pursuit + PI speed loop ([`crate::baseline::pure_pursuit`]).
+    PurePursuit,
+    /// Stanley + PI speed loop ([`crate::baseline::stanley`]).
+    Stanley,
+    /// Autoware-style lateral linear MPC + PID speed loop ([`crate::baseline::lateral_mpc`]).
+    LateralMpc,
+}
+
+impl From<Layers> for Scheme {
+    fn from(l: Layers) -> Self {
+        match l {
+            Layers::Full => Scheme::Full,
+            Layers::Feedforward => Scheme::Feedforward,
+            Layers::Feedback => Scheme::Feedback,
+        }
+    }
+}
+
+impl From<BaselineKind> for Scheme {
+    fn from(b: BaselineKind) -> Self {
+        match b {
+            BaselineKind::PurePursuit => Scheme::PurePursuit,
+            BaselineKind::Stanley => Scheme::Stanley,
+            BaselineKind::LateralMpc => Scheme::LateralMpc,
+        }
+    }
 }
 
 /// `[controller]`: how the two layers are combined.
@@ -651,6 +718,8 @@ pub struct FeedbackFeedforward {
     solve_faults: Option<FaultPredicate>,
     /// Trajectory optimizations attempted.
     solves: u64,
+    /// The layers that run (`settings.scheme` without the baselines).
+    layers: Layers,
 }
 
 /// A clock for the solve deadline \[s since an arbitrary origin\].
@@ -698,6 +767,16 @@ impl FeedbackFeedforward {
     ) -> Result<Self, Error> {
         config.validate()?;
         let settings = config.controller;
+        let layers = settings.scheme.layers().ok_or_else(|| {
+            SettingsError::new(
+                "controller.scheme",
+                format!(
+                    "`{}` is a baseline controller (crate::baseline::Baseline runs it); the \
+                     feedback-feedforward controller runs \"full\", \"feedforward\" or \"feedback\"",
+                    settings.scheme.as_str()
+                ),
+            )
+        })?;
         let params = config.vehicle;
         let lqr_settings = &config.feedback;
         let filter_params = config.filter;
@@ -798,6 +877,7 @@ impl FeedbackFeedforward {
             clock: wall_clock(),
             solve_faults: None,
             solves: 0,
+            layers,
         })
     }
 
@@ -1074,15 +1154,14 @@ impl FeedbackFeedforward {
         let mut reset = false;
         let mut new_nominal = false;
         let mut status = StepStatus::Solved;
-        let solve = match self.settings.scheme {
-            // The baselines are built by `crate::baseline`, never with this scheme.
-            Scheme::Feedback | Scheme::PurePursuit | Scheme::Stanley | Scheme::LateralMpc => {
+        let solve = match self.layers {
+            Layers::Feedback => {
                 self.load_reference_nominal(t);
                 new_nominal = true;
                 status = StepStatus::ReferenceLoaded;
                 None
             }
-            Scheme::Full | Scheme::Feedforward => {
+            Layers::Full | Layers::Feedforward => {
                 let mut x0 = *x_loc;
                 if self.has_nominal {
                     let nom = self.nominal_at(t);
@@ -1090,8 +1169,8 @@ impl FeedbackFeedforward {
                     let far = e.lon.hypot(e.lat) > self.settings.reset_position
                         || e.heading.abs() > self.settings.reset_heading
                         || e.speed.abs() > self.settings.reset_speed;
-                    let use_nominal = match self.settings.scheme {
-                        Scheme::Feedforward => true,
+                    let use_nominal = match self.layers {
+                        Layers::Feedforward => true,
                         _ => self.settings.initial_state == InitialStateMode::Nominal && !far,
                     };
                     if use_nominal {
@@ -1194,7 +1273,7 @@ impl FeedbackFeedforward {
                 info
             }
         };
-        if self.settings.scheme == Scheme::Feedforward {
+        if self.layers == Layers::Feedforward {
             return (solve, None, reset, status);
         }
         let lqr_time = if new_nominal {
@@ -1220,7 +1299,7 @@ impl Controller for FeedbackFeedforward {
     }
 
     fn steering_margins(&self) -> Option<crate::margins::Margins> {
-        if self.settings.scheme == Scheme::Feedforward {
+        if self.layers == Layers::Feedforward {
             return None;
         }
         crate::margins::first_stage(&self.lqr)
@@ -1287,7 +1366,7 @@ impl FeedbackFeedforward {
         for i in 0..NU {
             let ti = t + self.delay[i];
             u_ff[i] = self.feedforward_at(ti)[i];
-            if self.settings.scheme != Scheme::Feedforward {
+            if self.layers != Layers::Feedforward {
                 let nom = self.nominal_at(ti);
                 let mut x_err = x_pred[i] - nom;
                 x_err[idx::THETA] = wrap_angle(x_err[idx::THETA] - self.slip_heading(&nom));
@@ -1322,7 +1401,7 @@ impl FeedbackFeedforward {
             saturated |= u_cmd[i] != raw[i];
             excess[i] = v - u_cmd[i];
         }
-        if self.settings.scheme != Scheme::Feedforward {
+        if self.layers != Layers::Feedforward {
             let mut dv = State::zeros();
             for i in 0..6 {
                 if self.c_mask[i] {
@@ -1438,7 +1517,38 @@ mod tests {
         }
         let ok = ControllerConfig::default();
         ok.validate().expect("the defaults");
-        FeedbackFeedforward::new(&ok, reference, &[]).expect("the defaults");
+        FeedbackFeedforward::new(&ok, reference.clone(), &[]).expect("the defaults");
+        // A baseline scheme is refused by name (it ran silently as `feedback` before).
+        for scheme in [Scheme::PurePursuit, Scheme::Stanley, Scheme::LateralMpc] {
+            let mut c = ControllerConfig::default();
+            c.controller.scheme = scheme;
+            let Err(Error::Settings(e)) = FeedbackFeedforward::new(&c, reference.clone(), &[])
+            else {
+                panic!("{}: the controller is refused", scheme.as_str());
+            };
+            assert_eq!(e.field, "controller.scheme");
+            assert!(e.to_string().contains(scheme.as_str()), "{e}");
+        }
+    }
+
+    /// Every scheme is either layers of the paper's scheme or a baseline, never both, and
+    /// comes back from its part.
+    #[test]
+    fn every_scheme_is_layers_or_a_baseline() {
+        for s in [
+            Scheme::Full,
+            Scheme::Feedforward,
+            Scheme::Feedback,
+            Scheme::PurePursuit,
+            Scheme::Stanley,
+            Scheme::LateralMpc,
+        ] {
+            match (s.layers(), s.baseline()) {
+                (Some(l), None) => assert_eq!(Scheme::from(l), s),
+                (None, Some(b)) => assert_eq!(Scheme::from(b), s),
+                other => panic!("{}: {other:?}", s.as_str()),
+            }
+        }
     }
 
     #[test]

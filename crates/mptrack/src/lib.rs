@@ -129,8 +129,8 @@ pub mod serde_len;
 pub mod test_support;
 
 pub use control::{
-    Controller, ControllerConfig, ControllerSettings, FeedbackFeedforward, Scheme, StepOutput,
-    StepStatus,
+    BaselineKind, Controller, ControllerConfig, ControllerSettings, FeedbackFeedforward, Layers,
+    Scheme, StepOutput, StepStatus,
 };
 pub use error::{ConvexityError, Error, ReferenceError, SettingsError};
 pub use estimate::FilterParams;

@@ -36,7 +36,7 @@ pub mod stanley;
 
 use serde::{Deserialize, Serialize};
 
-use crate::control::{Controller, Scheme, StepOutput, StepStatus};
+use crate::control::{BaselineKind, Controller, StepOutput, StepStatus};
 use crate::error::{Error, SettingsError};
 use crate::estimate::{Filter, FilterParams};
 use crate::model::{Input, KinematicParams, NU, State, idx};
@@ -235,7 +235,7 @@ impl Common {
     }
 }
 
-/// One of the baselines, chosen by [`Scheme`].
+/// One of the baselines, chosen by [`crate::control::Scheme`].
 #[derive(Debug)]
 pub enum Baseline {
     /// Pure pursuit + PI.
@@ -247,27 +247,20 @@ pub enum Baseline {
 }
 
 impl Baseline {
-    /// The baseline of `scheme`; an error for the paper's schemes.
+    /// The baseline `kind` ([`crate::control::Scheme::baseline`] of `controller.scheme`).
     pub fn new(
-        scheme: Scheme,
+        kind: BaselineKind,
         settings: &BaselineSettings,
         setup: &Setup,
         reference: Reference,
     ) -> Result<Self, Error> {
-        Ok(match scheme {
-            Scheme::PurePursuit => {
+        Ok(match kind {
+            BaselineKind::PurePursuit => {
                 Baseline::PurePursuit(PurePursuit::new(settings, setup, reference)?)
             }
-            Scheme::Stanley => Baseline::Stanley(Stanley::new(settings, setup, reference)?),
-            Scheme::LateralMpc => {
+            BaselineKind::Stanley => Baseline::Stanley(Stanley::new(settings, setup, reference)?),
+            BaselineKind::LateralMpc => {
                 Baseline::LateralMpc(Box::new(LateralMpc::new(settings, setup, reference)?))
-            }
-            other => {
-                return Err(SettingsError::new(
-                    "controller.scheme",
-                    format!("`{}` is not a baseline controller", other.as_str()),
-                )
-                .into());
             }
         })
     }
