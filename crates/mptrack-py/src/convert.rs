@@ -17,6 +17,8 @@ use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyList, PyString, PyTuple};
 use serde::de::DeserializeOwned;
 
+use crate::world::SCENARIO_SECTIONS;
+
 /// A `ValueError` with `message`.
 pub fn value_error(message: impl Into<String>) -> PyErr {
     PyValueError::new_err(message.into())
@@ -292,25 +294,6 @@ pub fn config_source(obj: Option<&Bound<'_, PyAny>>, arg: &str) -> PyResult<Conf
     }
     Ok(ConfigSource::Table(table, origin))
 }
-
-/// The top-level keys of a scenario file.
-const SCENARIO_SECTIONS: [&str; 15] = [
-    "name",
-    "vehicle",
-    "optimizer",
-    "initial",
-    "reference",
-    "feedback",
-    "controller",
-    "baseline",
-    "plant",
-    "filter",
-    "simulation",
-    "road",
-    "host",
-    "actors",
-    "planner",
-];
 
 /// Deserializes `T` (whose fields are TOML sections) from the sections of `source` that
 /// `T` has; the error names the section and serde's field. `sections` are `T`'s sections.

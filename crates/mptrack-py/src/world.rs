@@ -2,7 +2,7 @@
 //! closed loop, scenarios, safety, the reference CSV parser), in one place.
 
 pub use mptrack_sim::plant::{Plant, PlantParams, Sensor};
-pub use mptrack_sim::scenario::{ReferenceSource, Scenario};
+pub use mptrack_sim::scenario::{ReferenceSource, SCENARIO_SECTIONS, Scenario};
 pub use mptrack_sim::sim::{
     ClosedLoop, ClosedLoopSettings, LOG_COLUMNS, SimResult, SimulationSettings,
 };

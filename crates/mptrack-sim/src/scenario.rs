@@ -53,6 +53,28 @@ pub struct ReferenceSettings {
     pub start: [f64; 3],
 }
 
+/// The top-level keys of a scenario file: the fields of [`Scenario`], in order (a test
+/// checks them against serde's). The bindings accept a scenario file as their
+/// configuration and refuse any other key as a misspelt section.
+pub const SCENARIO_SECTIONS: [&str; 16] = [
+    "name",
+    "vehicle",
+    "optimizer",
+    "initial",
+    "reference",
+    "feedback",
+    "controller",
+    "baseline",
+    "plant",
+    "filter",
+    "simulation",
+    "road",
+    "host",
+    "actors",
+    "planner",
+    "faults",
+];
+
 /// A scenario.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -440,6 +462,22 @@ mod tests {
             Scenario::from_toml_str(text).unwrap(),
             Scenario::evasive_lane_change()
         );
+    }
+
+    /// The list is serde's: the error for an unknown key names every field of `Scenario`.
+    #[test]
+    fn scenario_sections_are_the_fields_of_scenario() {
+        let e = toml::from_str::<Scenario>("[no_such_section]").unwrap_err();
+        let msg = e.message().to_string();
+        let expected = msg
+            .split_once("expected one of ")
+            .map(|(_, list)| list)
+            .unwrap_or_else(|| panic!("{msg}"));
+        let fields: Vec<&str> = expected
+            .split(", ")
+            .map(|f| f.trim().trim_matches('`'))
+            .collect();
+        assert_eq!(fields, SCENARIO_SECTIONS, "{msg}");
     }
 
     #[test]
