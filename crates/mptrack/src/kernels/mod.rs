@@ -35,7 +35,8 @@
 //!   sixteen rows at a time with `c -= L[j, k] L[i, k]` fused, one `k` at a time.
 //! - `forward_solve`, `backward_solve`: `L y = b` and `L' x = y`, given
 //!   `inv_diag[j] = 1 / L[j, j]`, blocked by four columns (rows).
-//! - `mat_vec`: `out = M x` by column axpys (public as [`crate::qp::mat_vec`]).
+//! - `mat_vec`: `out = M x` by column axpys (`P x` of the KKT residual and of
+//!   [`crate::qp::hessian::DenseCholesky`]).
 //! - `tracking_columns`: the condensed Hessian's block columns below the diagonal,
 //!   `T <- T A_{j+1}`, `H_ij = T_i B_j` over the nonzeros `(r, c, v)` of `A_{j+1}`, `B_j`
 //!   (`qp::condense`).
