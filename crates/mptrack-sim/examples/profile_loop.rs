@@ -2,27 +2,16 @@
 //! prints the realtime factor of the fastest run and the per-part times of the replans.
 //!
 //! `cargo run --release -p mptrack --example profile_loop [runs]`
-use mptrack::control::Controller;
 use mptrack_sim::scenario::Scenario;
-use mptrack_sim::sim::ClosedLoop;
+use mptrack_sim::sim::{ClosedLoop, Tick};
 use std::time::Instant;
 
-/// `MPTRACK_SIMD=avx512|avx2|portable` forces the kernels' SIMD level (unset or empty: the
-/// detected one); a bad value ends the process with an error naming the variable.
-fn simd_from_env() {
-    match std::env::var("MPTRACK_SIMD") {
-        Ok(v) if !v.is_empty() => {
-            if let Err(e) = mptrack::kernels::force_named(&v) {
-                eprintln!("error: environment variable MPTRACK_SIMD={v}: {e}");
-                std::process::exit(2);
-            }
-        }
-        _ => {}
-    }
-}
-
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    simd_from_env();
+    // `MPTRACK_SIMD=avx512|avx2|portable` forces the kernels' SIMD level.
+    if let Err(e) = mptrack::kernels::force_from_env(std::env::var_os) {
+        eprintln!("error: {e}");
+        std::process::exit(2);
+    }
     let runs: usize = std::env::args()
         .nth(1)
         .and_then(|s| s.parse().ok())
@@ -37,13 +26,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut prev_b = Vec::new();
     for _ in 0..runs {
         let mut cl = ClosedLoop::new(&settings, &plan.reference)?;
-        let dt = cl.controller.dt();
-        let steps = (cl.duration / dt + 1e-9).floor() as usize;
         let start = Instant::now();
-        for k in 0..steps {
-            let t = cl.t0 + k as f64 * dt;
-            let y = cl.sensor.measure(&cl.plant.state());
-            let out = cl.controller.step(t, &y);
+        for k in 0..cl.steps() {
+            let Tick { t, out, .. } = cl.step(k);
             if let Some(s) = out.solve {
                 qp_us.push(s.solve_time.as_secs_f64() * 1e6);
                 if stats && let mptrack_sim::sim::LoopController::Tracking(c) = &cl.controller {
@@ -62,7 +47,6 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                     );
                 }
             }
-            cl.plant.advance(&out.u_cmd, dt);
         }
         best = best.min(start.elapsed().as_secs_f64());
     }

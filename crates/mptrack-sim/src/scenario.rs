@@ -53,6 +53,28 @@ pub struct ReferenceSettings {
     pub start: [f64; 3],
 }
 
+/// The top-level keys of a scenario file: the fields of [`Scenario`], in order (a test
+/// checks them against serde's). The bindings accept a scenario file as their
+/// configuration and refuse any other key as a misspelt section.
+pub const SCENARIO_SECTIONS: [&str; 16] = [
+    "name",
+    "vehicle",
+    "optimizer",
+    "initial",
+    "reference",
+    "feedback",
+    "controller",
+    "baseline",
+    "plant",
+    "filter",
+    "simulation",
+    "road",
+    "host",
+    "actors",
+    "planner",
+    "faults",
+];
+
 /// A scenario.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -342,20 +364,7 @@ impl Scenario {
     /// segments of (speed, steer) = (20, 0), (22, 0.02), (22, -0.02), (20, 0), (18, 0.01)
     /// from s = y = theta = 0; x(t) = [0, 0, 0, 0, 20, 0]; u(t-1) = 0.
     pub fn paper_trajectory_optimization() -> Self {
-        let segments = [
-            (20.0, 0.0),
-            (22.0, 0.02),
-            (22.0, -0.02),
-            (20.0, 0.0),
-            (18.0, 0.01),
-        ]
-        .iter()
-        .map(|&(speed, steer)| Segment {
-            duration: 1.0,
-            speed,
-            steer,
-        })
-        .collect();
+        let segments = mptrack::reference::PAPER_SEGMENTS.to_vec();
         Self {
             name: Some("paper trajectory optimization (Sec. IV.A)".into()),
             vehicle: KinematicParams::default(),
@@ -455,6 +464,22 @@ mod tests {
             Scenario::from_toml_str(text).unwrap(),
             Scenario::evasive_lane_change()
         );
+    }
+
+    /// The list is serde's: the error for an unknown key names every field of `Scenario`.
+    #[test]
+    fn scenario_sections_are_the_fields_of_scenario() {
+        let e = toml::from_str::<Scenario>("[no_such_section]").unwrap_err();
+        let msg = e.message().to_string();
+        let expected = msg
+            .split_once("expected one of ")
+            .map(|(_, list)| list)
+            .unwrap_or_else(|| panic!("{msg}"));
+        let fields: Vec<&str> = expected
+            .split(", ")
+            .map(|f| f.trim().trim_matches('`'))
+            .collect();
+        assert_eq!(fields, SCENARIO_SECTIONS, "{msg}");
     }
 
     #[test]

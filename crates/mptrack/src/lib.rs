@@ -125,10 +125,12 @@ pub mod path;
 pub mod qp;
 pub mod reference;
 pub mod serde_len;
+#[doc(hidden)]
+pub mod test_support;
 
 pub use control::{
-    Controller, ControllerConfig, ControllerSettings, FeedbackFeedforward, Scheme, StepOutput,
-    StepStatus,
+    BaselineKind, Controller, ControllerConfig, ControllerSettings, FeedbackFeedforward, Layers,
+    Scheme, StepOutput, StepStatus,
 };
 pub use error::{ConvexityError, Error, ReferenceError, SettingsError};
 pub use estimate::FilterParams;

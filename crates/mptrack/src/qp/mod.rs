@@ -20,7 +20,9 @@
 pub mod clarabel;
 pub mod condense;
 pub mod gi;
+pub mod hessian;
 pub mod riccati;
+mod triangular;
 
 use std::time::Duration;
 
@@ -137,7 +139,7 @@ impl DenseQp {
     }
 
     /// [`DenseQp::kkt_residual_into`] with the product `P x` given in `work_n` on entry
-    /// (from a Hessian operator that does not form `P`: `gi::HessianOperator`); `self.p`
+    /// (from a Hessian operator that does not form `P`: `hessian::HessianOperator`); `self.p`
     /// is not read.
     pub fn kkt_residual_px_into(
         &self,
@@ -210,8 +212,8 @@ impl DenseQp {
 
 /// `out = M x` for the column-major n×n `m` (column axpys, [`crate::kernels`] at the
 /// current [`crate::kernels::level`]; the same operations at every level): the product
-/// `P x` of the KKT residual (public for benchmarks: `examples/profile_riccati.rs`).
-pub fn mat_vec(m: &[f64], n: usize, x: &[f64], out: &mut [f64]) {
+/// `P x` of the KKT residual and of [`hessian::DenseCholesky`].
+pub(crate) fn mat_vec(m: &[f64], n: usize, x: &[f64], out: &mut [f64]) {
     crate::kernels::mat_vec(crate::kernels::level(), m, n, x, out)
 }
 
@@ -239,6 +241,7 @@ impl KktResidual {
 }
 
 /// Outcome of a solve.
+#[non_exhaustive]
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum SolveStatus {

@@ -68,7 +68,7 @@
 use nalgebra::{SMatrix, SVector};
 
 use super::condense::CondenseSpec;
-use super::gi::NotPositiveDefinite;
+use super::hessian::NotPositiveDefinite;
 
 /// Relative pivot tolerance of [`RiccatiHessian::factor`]: a pivot of `Rbar_k` at or below
 /// this fraction of its diagonal entry before elimination is rejected (the same relative
@@ -568,7 +568,7 @@ impl<const NX: usize, const NU: usize> RiccatiHessian<NX, NU> {
     }
 }
 
-impl<const NX: usize, const NU: usize> super::gi::HessianOperator for RiccatiHessian<NX, NU> {
+impl<const NX: usize, const NU: usize> super::hessian::HessianOperator for RiccatiHessian<NX, NU> {
     fn name(&self) -> &'static str {
         "riccati"
     }
@@ -608,7 +608,7 @@ impl<const NX: usize, const NU: usize> super::gi::HessianOperator for RiccatiHes
 mod tests {
     use super::*;
     use crate::qp::condense::Condenser;
-    use crate::qp::gi::cholesky_in_place;
+    use crate::qp::hessian::cholesky_in_place;
     use nalgebra::{DMatrix, DVector};
     use proptest::prelude::*;
 
@@ -670,22 +670,9 @@ mod tests {
         use crate::linearize::Frame;
         use crate::model::KinematicParams;
         use crate::optimizer::{OptimizerSettings, TrajectoryOptimizer};
-        use crate::reference::{Reference, Segment};
+        use crate::reference::{PAPER_SEGMENTS, Reference};
         let p = KinematicParams::default();
-        let segs: Vec<Segment> = [
-            (20.0, 0.0),
-            (22.0, 0.02),
-            (22.0, -0.02),
-            (20.0, 0.0),
-            (18.0, 0.01),
-        ]
-        .iter()
-        .map(|&(speed, steer)| Segment {
-            duration: 1.0,
-            speed,
-            steer,
-        })
-        .collect();
+        let segs = PAPER_SEGMENTS.to_vec();
         let settings = OptimizerSettings {
             frame: Frame::World,
             ..Default::default()
