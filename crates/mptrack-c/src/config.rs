@@ -15,10 +15,29 @@ use toml::de::{DeTable, DeValue};
 
 use crate::error::{Failure, line_u32};
 
-/// The top-level keys of a scenario file, defined with `mptrack_sim::scenario::Scenario`:
-/// a scenario file is also a controller configuration, so these are accepted (and all but
-/// the controller's five sections ignored); any other key is a typo and an error.
-pub use mptrack_sim::scenario::SCENARIO_SECTIONS;
+/// The top-level keys of a scenario file (`mptrack_sim::scenario::SCENARIO_SECTIONS`, the
+/// one list, defined with `Scenario`; a test checks that this copy equals it, so that the
+/// C library need not link the simulator): a scenario file is also a controller
+/// configuration, so these are accepted (and all but the controller's five sections
+/// ignored); any other key is a typo and an error.
+pub const SCENARIO_SECTIONS: [&str; 16] = [
+    "name",
+    "vehicle",
+    "optimizer",
+    "initial",
+    "reference",
+    "feedback",
+    "controller",
+    "baseline",
+    "plant",
+    "filter",
+    "simulation",
+    "road",
+    "host",
+    "actors",
+    "planner",
+    "faults",
+];
 
 /// Why a configuration was refused: the dotted field (`feedback.dt`, "" when the text as a
 /// whole is at fault), its 1-based line in the text (0 when it is not written there) and a

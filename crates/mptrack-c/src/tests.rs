@@ -478,3 +478,12 @@ fn the_clarabel_solver_setting_is_accepted_and_solves() {
     assert_eq!((out.status, out.has_solve), (MPTRACK_STEP_SOLVED, true));
     free(ctl);
 }
+
+#[test]
+fn scenario_sections_are_the_simulators_list() {
+    // The C library keeps its own copy so that it links no simulator; this is the one list.
+    assert_eq!(
+        crate::config::SCENARIO_SECTIONS,
+        mptrack_sim::scenario::SCENARIO_SECTIONS
+    );
+}
