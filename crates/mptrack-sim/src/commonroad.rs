@@ -21,6 +21,12 @@
 //! differs from `w` by more than [`LANE_WIDTH_TOL`], a goal on a lane of the opposite
 //! direction.
 //!
+//! A map that is not one such chain (branching, lanes of other widths, lane-count changes,
+//! stop lines or intersections on it) maps onto the route's corridor instead
+//! ([`Document::route_road`]): the [`crate::lanelet_graph`] of all lanelets, a
+//! [`crate::route`] from the host's lanelet to the goal, and one lane, as wide as the
+//! narrowest route lanelet, around the route's smoothed centreline.
+//!
 //! # Positions
 //!
 //! CommonRoad positions are world coordinates (m) of the shape's centre; a vehicle's state
@@ -43,7 +49,9 @@ use std::fmt;
 
 use roxmltree::Node;
 
+use crate::lanelet_graph::{LaneletGraph, LaneletSpec};
 use crate::road::{Actor, HostParams, ReferenceLine, RoadParams};
+use crate::route::{Route, RouteGoal, RouteSettings, SmoothSettings, host_lanelet, route, smooth};
 use crate::scenario::Scenario;
 use crate::sim::LogRow;
 use mptrack::model::idx;
@@ -177,14 +185,7 @@ fn error(n: Node, message: impl Into<String>) -> CommonRoadError {
 /// A point (m), world coordinates.
 pub type Point = [f64; 2];
 
-/// The driving direction of a neighbour lanelet.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum DrivingDir {
-    /// Same direction.
-    Same,
-    /// Opposite direction.
-    Opposite,
-}
+pub use crate::lanelet_graph::DrivingDir;
 
 /// A `<lanelet>`.
 #[derive(Debug, Clone, PartialEq)]
@@ -1190,6 +1191,148 @@ impl Document {
     }
 }
 
+/// Lateral acceleration that sets the curvature the route's reference line is smoothed to,
+/// `kappa <= ROUTE_LATERAL_ACCEL / v^2` at the desired speed `v` (m/s^2).
+pub const ROUTE_LATERAL_ACCEL: f64 = 2.0;
+
+/// Largest curvature the route's reference line is smoothed to at any speed (1/m): a
+/// radius of 8 m, inside the cars' turning circles.
+pub const ROUTE_MAX_CURVATURE: f64 = 0.125;
+
+/// Largest distance the smoothing moves the route's centreline (m): a sixth of a 3 m
+/// lane, so that the host stays inside its lanelets.
+pub const ROUTE_MAX_SHIFT: f64 = 0.5;
+
+/// Length of the route beyond the distance the host covers at the desired speed within
+/// the goal's time interval (m).
+pub const ROUTE_MARGIN: f64 = 100.0;
+
+/// The road of the route corridor (see docs/commonroad.md, "The route").
+#[derive(Debug, Clone, PartialEq)]
+pub struct RouteRoad {
+    /// The lanelet graph.
+    pub graph: LaneletGraph,
+    /// The route through it.
+    pub route: Route,
+    /// The smoothed centreline of the route (m).
+    pub centre: Vec<Point>,
+    /// The corridor width `w`: the smallest mean width of the route's lanelets (m).
+    pub width: f64,
+    /// The road: one lane of width `w` whose centre is `centre`.
+    pub road: RoadParams,
+}
+
+impl Document {
+    /// The lanelet graph of the document; a reference to a lanelet that does not exist is
+    /// an error naming the lanelet and its line.
+    pub fn lanelet_graph(&self) -> Result<LaneletGraph> {
+        let specs: Vec<LaneletSpec> = self
+            .lanelets
+            .iter()
+            .map(|l| LaneletSpec {
+                id: l.id,
+                line: l.origin.line,
+                left: &l.left,
+                right: &l.right,
+                predecessors: &l.predecessors,
+                successors: &l.successors,
+                adjacent_left: l.adjacent_left,
+                adjacent_right: l.adjacent_right,
+            })
+            .collect();
+        LaneletGraph::new(&specs).map_err(|e| CommonRoadError {
+            line: e.line,
+            element: "lanelet".into(),
+            message: format!("lanelet {}: {}", e.lanelet, e.message),
+        })
+    }
+
+    /// The route corridor as the road: the route from the host's lanelet to the goal, its
+    /// centreline smoothed for the desired speed `speed` (m/s), the road one lane wide
+    /// around it, long enough for `duration` s at `speed` (see docs/commonroad.md).
+    pub fn route_road(&self, speed: f64, duration: f64) -> Result<RouteRoad> {
+        let graph = self.lanelet_graph()?;
+        let pp = &self.planning_problem;
+        let p0 = pp.initial.position;
+        let Some(start) = host_lanelet(&graph, p0, pp.initial.orientation) else {
+            return Err(pp.origin.error(format!(
+                "the initial position ({}, {}) is on no lanelet",
+                p0[0], p0[1]
+            )));
+        };
+        let goal = &pp.goals[0];
+        let target = match &goal.position {
+            GoalPosition::Anywhere => RouteGoal::Anywhere,
+            GoalPosition::Shape(c) => RouteGoal::Position(*c),
+            GoalPosition::Lanelets(ids) => {
+                let mut v = Vec::with_capacity(ids.len());
+                for id in ids {
+                    v.push(graph.index_of(*id).ok_or_else(|| {
+                        goal.origin
+                            .error(format!("goal lanelet {id} does not exist"))
+                    })?);
+                }
+                RouteGoal::Lanelets(v)
+            }
+        };
+        let settings = RouteSettings {
+            min_length: speed * duration.max(0.0) + ROUTE_MARGIN,
+            ..RouteSettings::default()
+        };
+        let route = route(&graph, start, p0, &target, &settings)
+            .map_err(|e| goal.origin.error(e.message))?;
+        let raw = route.raw_path(&graph);
+        let smooth_settings = SmoothSettings {
+            max_curvature: (ROUTE_LATERAL_ACCEL / (speed * speed)).min(ROUTE_MAX_CURVATURE),
+            max_shift: ROUTE_MAX_SHIFT,
+            ..SmoothSettings::default()
+        };
+        let centre = smooth(&raw, &smooth_settings);
+        // The corridor width: the narrowest route lanelet's mean width.
+        let width = route
+            .lanelets
+            .iter()
+            .map(|&k| {
+                let n = &graph.nodes[k];
+                let w = n.widths(n.centre.len());
+                w.iter().sum::<f64>() / w.len() as f64
+            })
+            .fold(f64::INFINITY, f64::min);
+        let first = &self.lanelets[route.lanelets[0]];
+        if !(width > 0.0 && width <= 10.0) {
+            return Err(first.origin.error(format!(
+                "the route's lanelets are {width:.3} m wide at the narrowest: the road needs a \
+                 width in (0, 10] m"
+            )));
+        }
+        // The reference line is the corridor's right edge, w/2 right of the centre.
+        let m = centre.len();
+        let points: Vec<[f64; 2]> = (0..m)
+            .map(|i| {
+                let (a, b) = (centre[i.saturating_sub(1)], centre[(i + 1).min(m - 1)]);
+                let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+                let l = dx.hypot(dy).max(f64::MIN_POSITIVE);
+                let c = centre[i];
+                [c[0] + 0.5 * width * dy / l, c[1] - 0.5 * width * dx / l]
+            })
+            .collect();
+        let road = RoadParams {
+            lanes: 1,
+            lane_width: width,
+            speed_limit: speed,
+            points,
+            ..RoadParams::default()
+        };
+        Ok(RouteRoad {
+            graph,
+            route,
+            centre,
+            width,
+            road,
+        })
+    }
+}
+
 // ---------------------------------------------------------------------------------------
 // The mapping onto a Scenario
 // ---------------------------------------------------------------------------------------
@@ -1229,11 +1372,6 @@ impl Document {
     /// docs/commonroad.md).
     pub fn to_scenario(&self, vehicle: &CrVehicle) -> Result<Mapped> {
         let mut warnings = Vec::new();
-        let layout = self.road_layout()?;
-        let on_road: HashSet<usize> = layout.lanes.iter().flatten().copied().collect();
-        let road_ids: HashSet<i64> = on_road.iter().map(|&k| self.lanelets[k].id).collect();
-        self.check_road_elements(&layout, &road_ids, &mut warnings)?;
-
         let pp = &self.planning_problem;
         let k0 = pp.initial.time_step;
         let goal = &pp.goals[0];
@@ -1259,24 +1397,44 @@ impl Document {
                 crate::road::MAX_SPEED
             )));
         }
-        let road = RoadParams {
-            lanes: layout.lanes.len(),
-            lane_width: layout.lane_width,
-            speed_limit,
-            points: layout.reference.clone(),
-            ..RoadParams::default()
+        // The road: the lanes of one straight chain of lanelets when the map is one,
+        // otherwise the route's corridor.
+        let (road, line, layout) = match self.chain_road(speed_limit) {
+            Ok((layout, road, line, road_warnings)) => {
+                warnings.splice(0..0, road_warnings);
+                (road, line, Some(layout))
+            }
+            Err(chain) => {
+                let duration = time_of(goal.time.1, k0, self.dt);
+                let rr = self.route_road(speed_limit, duration)?;
+                let ids: Vec<i64> = rr
+                    .route
+                    .lanelets
+                    .iter()
+                    .map(|&k| rr.graph.nodes[k].id)
+                    .collect();
+                warnings.push(format!(
+                    "the lanelets are not one chain of parallel lanes ({}): the road is the route's \
+                     corridor, one lane {:.2} m wide along lanelets {} ({} lane changes)",
+                    chain.message,
+                    rr.width,
+                    id_list(&ids),
+                    rr.route.lane_changes()
+                ));
+                let line = rr.road.try_reference_line().map_err(|e| {
+                    self.lanelets[rr.route.lanelets[0]].origin.error(format!(
+                        "the route's corridor is not a usable reference line: {e}"
+                    ))
+                })?;
+                rr.road.validate().map_err(|e| {
+                    self.lanelets[rr.route.lanelets[0]]
+                        .origin
+                        .error(format!("the route's corridor: {e}"))
+                })?;
+                self.check_route_elements(&rr.route.lanelets, &mut warnings)?;
+                (rr.road, line, None)
+            }
         };
-        let line = road.try_reference_line().map_err(|e| {
-            self.lanelets[layout.lanes[0][0]].origin.error(format!(
-                "the right bound of the rightmost lane is not a usable reference line: {e}"
-            ))
-        })?;
-        road.validate().map_err(|e| {
-            self.lanelets[layout.lanes[0][0]]
-                .origin
-                .error(format!("the road: {e}"))
-        })?;
-        self.check_lane_offsets(&layout, &line)?;
 
         // The host, at the rear axle, in the road frame.
         let (sp, cp) = pp.initial.orientation.sin_cos();
@@ -1298,7 +1456,10 @@ impl Document {
             pp.origin
                 .error("the host's rear axle is off the road (between the road's lanes)")
         })?;
-        let target = self.goal_lane(goal, &layout, &road, &line)?;
+        let target = match &layout {
+            Some(layout) => self.goal_lane(goal, layout, &road, &line)?,
+            None => None,
+        };
         let target_lane = match target {
             Some(t) if t == host_lane => {
                 warnings.push(format!(
@@ -1348,6 +1509,106 @@ impl Document {
             .validate()
             .map_err(|e| pp.origin.error(format!("the mapped scenario: {e}")))?;
         Ok(Mapped { scenario, warnings })
+    }
+
+    /// The road of one straight chain of parallel lanes ([`Document::road_layout`]), its
+    /// reference line checked; the error says why the map is not one.
+    fn chain_road(
+        &self,
+        speed_limit: f64,
+    ) -> Result<(RoadLayout, RoadParams, ReferenceLine, Vec<String>)> {
+        let layout = self.road_layout()?;
+        let mut warnings = Vec::new();
+        let on_road: HashSet<usize> = layout.lanes.iter().flatten().copied().collect();
+        let road_ids: HashSet<i64> = on_road.iter().map(|&k| self.lanelets[k].id).collect();
+        self.check_road_elements(&layout, &road_ids, &mut warnings)?;
+        let road = RoadParams {
+            lanes: layout.lanes.len(),
+            lane_width: layout.lane_width,
+            speed_limit,
+            points: layout.reference.clone(),
+            ..RoadParams::default()
+        };
+        let line = road.try_reference_line().map_err(|e| {
+            self.lanelets[layout.lanes[0][0]].origin.error(format!(
+                "the right bound of the rightmost lane is not a usable reference line: {e}"
+            ))
+        })?;
+        road.validate().map_err(|e| {
+            self.lanelets[layout.lanes[0][0]]
+                .origin
+                .error(format!("the road: {e}"))
+        })?;
+        self.check_lane_offsets(&layout, &line)?;
+        Ok((layout, road, line, warnings))
+    }
+
+    /// Errors for traffic lights on the route's lanelets; warnings for stop lines on them
+    /// and for what is ignored (the intersections the route crosses, the lanelets off it).
+    fn check_route_elements(&self, route: &[usize], warnings: &mut Vec<String>) -> Result<()> {
+        let on: HashSet<i64> = route.iter().map(|&k| self.lanelets[k].id).collect();
+        let mut stops = Vec::new();
+        for &k in route {
+            let l = &self.lanelets[k];
+            if let Some(t) = l.traffic_lights.first() {
+                return Err(l.origin.error(format!(
+                    "lanelet {} of the route has traffic light {t}: traffic lights are not supported",
+                    l.id
+                )));
+            }
+            if l.stop_line {
+                stops.push(l.id);
+            }
+        }
+        if !stops.is_empty() {
+            warnings.push(format!(
+                "the route's lanelets {} have stop lines: the host does not stop at them",
+                id_list(&stops)
+            ));
+        }
+        for (id, refs, origin) in &self.intersections {
+            let crossed: Vec<i64> = refs.iter().copied().filter(|r| on.contains(r)).collect();
+            warnings.push(if crossed.is_empty() {
+                format!(
+                    "line {}: intersection {id} is off the route and ignored",
+                    origin.line
+                )
+            } else {
+                format!(
+                    "line {}: the route crosses intersection {id} on lanelets {}; its other \
+                     lanelets are not part of the road (obstacles on them still count)",
+                    origin.line,
+                    id_list(&crossed)
+                )
+            });
+        }
+        if !self.traffic_lights.is_empty() {
+            let ids: Vec<i64> = self.traffic_lights.iter().map(|t| t.0).collect();
+            warnings.push(format!(
+                "traffic lights {} are off the route and ignored",
+                id_list(&ids)
+            ));
+        }
+        if !self.traffic_signs.is_empty() {
+            let ids: Vec<i64> = self.traffic_signs.iter().map(|t| t.id).collect();
+            warnings.push(format!(
+                "traffic signs {} are ignored (the desired speed comes from the planning problem)",
+                id_list(&ids)
+            ));
+        }
+        let off: Vec<i64> = self
+            .lanelets
+            .iter()
+            .filter(|l| !on.contains(&l.id))
+            .map(|l| l.id)
+            .collect();
+        if !off.is_empty() {
+            warnings.push(format!(
+                "lanelets {} are not on the route and are not part of the road",
+                id_list(&off)
+            ));
+        }
+        Ok(())
     }
 
     /// Errors for traffic lights, stop lines and intersections on the road; warnings for
@@ -2553,25 +2814,79 @@ mod tests {
             "<successor ref=\"2\"/>",
             "<successor ref=\"2\"/><stopLine><point><x>90</x><y>0</y></point><point><x>90</x><y>3.5</y></point><lineMarking>solid</lineMarking></stopLine>",
         );
+        // ... is not on the chain road: the road becomes the route's corridor, and a
+        // warning says that the host does not stop at it.
+        let m = parse(&stop).unwrap().to_scenario(&DEFAULT_VEHICLE).unwrap();
         assert!(
-            parse(&stop)
-                .unwrap()
-                .to_scenario(&DEFAULT_VEHICLE)
-                .unwrap_err()
-                .message
-                .contains("stop line")
+            m.warnings
+                .iter()
+                .any(|w| w.contains("stop line") && w.contains("route's corridor")),
+            "{:?}",
+            m.warnings
         );
-        // An intersection over a road lanelet.
+        assert!(
+            m.warnings
+                .iter()
+                .any(|w| w.contains("lanelets 1 have stop lines")),
+            "{:?}",
+            m.warnings
+        );
+        // An intersection over a road lanelet: the route crosses it, with a warning.
         let inter = ok.replace(
             "<planningProblem",
-            "<intersection id=\"60\"><incoming id=\"61\"><incomingLanelet ref=\"2\"/></incoming></intersection>\n<planningProblem",
+            "<intersection id=\"60\"><incoming id=\"61\"><incomingLanelet ref=\"4\"/></incoming></intersection>\n<planningProblem",
         );
-        let e = parse(&inter)
+        let m = parse(&inter)
             .unwrap()
             .to_scenario(&DEFAULT_VEHICLE)
-            .unwrap_err();
-        assert_eq!(e.element, "intersection");
-        assert!(e.message.contains("lanelet 2"), "{e}");
+            .unwrap();
+        assert!(
+            m.warnings
+                .iter()
+                .any(|w| w.contains("crosses intersection 60 on lanelets 4")),
+            "{:?}",
+            m.warnings
+        );
+    }
+
+    #[test]
+    fn branching_networks_map_onto_the_route_corridor() {
+        // Lanelet 1 also leads to 5, an exit turning right from x = 100: the chain is
+        // refused, the route to the goal lanelet 4 changes lanes once (1 -> 3 -> 4 or
+        // 1 -> 2 -> 4) and the corridor is one lane of 3.5 m.
+        let exit = lanelet_xml(5, 100.0, 160.0, -20.0, -16.5, "<predecessor ref=\"1\"/>");
+        let text = two_lanes("", GOAL_LANELET_4)
+            .replace(
+                "<successor ref=\"2\"/>",
+                "<successor ref=\"2\"/><successor ref=\"5\"/>",
+            )
+            .replace("<planningProblem", &format!("{exit}<planningProblem"));
+        let d = parse(&text).unwrap();
+        assert!(d.road_layout().unwrap_err().message.contains("branching"));
+        let rr = d.route_road(20.0, 8.0).unwrap();
+        let ids: Vec<i64> = rr
+            .route
+            .lanelets
+            .iter()
+            .map(|&k| d.lanelets[k].id)
+            .collect();
+        assert_eq!(rr.route.lane_changes(), 1, "{ids:?}");
+        assert_eq!(ids[0], 1);
+        assert_eq!(*ids.last().unwrap(), 4);
+        assert!((rr.width - 3.5).abs() < 1e-9);
+        let m = d.to_scenario(&DEFAULT_VEHICLE).unwrap();
+        let road = m.scenario.road.as_ref().unwrap();
+        assert_eq!((road.lanes, road.lane_width), (1, rr.width));
+        assert_eq!(m.scenario.planner.target_lane, None);
+        // The host starts on the corridor's centre line, 1.75 m left of its right edge.
+        let host = m.scenario.host.as_ref().unwrap();
+        assert!((host.state[1] - 1.75).abs() < 0.05, "{:?}", host.state);
+        // A goal on the exit: the route takes the branch.
+        let e = parse(&text.replace("<lanelet ref=\"4\"/>", "<lanelet ref=\"5\"/>"))
+            .unwrap()
+            .route_road(20.0, 8.0)
+            .map(|r| r.route.lanelets.len());
+        assert_eq!(e, Ok(2));
     }
 
     /// The shipped scenario through the biarc reference line: its vertices are on the exact

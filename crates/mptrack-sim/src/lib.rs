@@ -12,12 +12,14 @@
 pub mod commonroad;
 pub mod error;
 pub mod faults;
+pub mod lanelet_graph;
 pub mod model_check;
 pub mod planner;
 pub mod plant;
 pub mod reference_csv;
 pub mod reference_line;
 pub mod road;
+pub mod route;
 pub mod safety;
 pub mod scenario;
 pub mod sim;

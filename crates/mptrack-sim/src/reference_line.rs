@@ -68,6 +68,11 @@ use mptrack::error::SettingsError;
 /// Most points of a polyline reference line.
 pub const MAX_POINTS: usize = 10_000;
 
+/// Largest `|x|`, `|y|` of a reference-line point and largest length of a line \[m\]
+/// (1000 km); also the bound of host and actor positions (re-exported as
+/// `crate::road::MAX_POSITION`).
+pub const MAX_POSITION: f64 = 1e6;
+
 /// Most segments of a reference line.
 pub const MAX_SEGMENTS: usize = 10_000;
 
@@ -192,7 +197,7 @@ impl RoadSegment {
         let length = |name: &str, l: f64| -> Result<f64, SettingsError> {
             let f = format!("{field}.{name}");
             mptrack::error::positive(&f, l)?;
-            mptrack::error::in_range(&f, l, 0.0, crate::road::MAX_POSITION)?;
+            mptrack::error::in_range(&f, l, 0.0, MAX_POSITION)?;
             Ok(l)
         };
         if let Some(l) = self.line {
@@ -355,12 +360,7 @@ impl ReferenceLine {
         segments: &[RoadSegment],
     ) -> Result<Self, SettingsError> {
         for (i, v) in origin.iter().enumerate() {
-            mptrack::error::in_range(
-                format!("road.origin[{i}]"),
-                *v,
-                -crate::road::MAX_POSITION,
-                crate::road::MAX_POSITION,
-            )?;
+            mptrack::error::in_range(format!("road.origin[{i}]"), *v, -MAX_POSITION, MAX_POSITION)?;
         }
         if segments.len() > MAX_SEGMENTS {
             return Err(SettingsError::new(
@@ -375,13 +375,10 @@ impl ReferenceLine {
             total += span.0;
             spans.push(span);
         }
-        if total > crate::road::MAX_POSITION {
+        if total > MAX_POSITION {
             return Err(SettingsError::new(
                 "road.segments",
-                format!(
-                    "total length {total} m exceeds {} m",
-                    crate::road::MAX_POSITION
-                ),
+                format!("total length {total} m exceeds {} m", MAX_POSITION),
             ));
         }
         let mut line = Self::straight((origin[0], origin[1], origin[2]));
@@ -408,8 +405,8 @@ impl ReferenceLine {
                 mptrack::error::in_range(
                     format!("road.points[{i}][{c}]"),
                     *v,
-                    -crate::road::MAX_POSITION,
-                    crate::road::MAX_POSITION,
+                    -MAX_POSITION,
+                    MAX_POSITION,
                 )?;
             }
             if let Some(&(px, py)) = kept.last()

@@ -103,8 +103,9 @@ pub const MAX_LANES: usize = 16;
 /// Most actors of a scene (the planner checks every candidate against each).
 pub const MAX_ACTORS: usize = 256;
 
-/// Largest `|s|`, `|y|` of a host or actor position \[m\] (1000 km).
-pub const MAX_POSITION: f64 = 1e6;
+/// Largest `|s|`, `|y|` of a host or actor position \[m\] (1000 km); defined with the
+/// reference line, whose coordinates it also bounds.
+pub use crate::reference_line::MAX_POSITION;
 
 /// Largest `|heading|` of a host or actor relative to the road \[rad\] (the bound of
 /// `host.state[2]`).
