@@ -1502,6 +1502,18 @@ impl Document {
         scenario.plant.wheelbase = vehicle.wheelbase();
         scenario.plant.max_steer_rate = scenario.plant.max_steer_rate.min(vehicle.max_steer_rate);
         scenario.plant.max_steer = scenario.plant.max_steer.min(vehicle.max_steer);
+        if layout.is_none() {
+            // The corridor follows the route's turns: the steering bounds of the planner and
+            // the optimizer cover twice the steering of its tightest turn (at the lane
+            // centre, `kappa / (1 - kappa w / 2)`), within the vehicle's.
+            let k = line.max_abs_curvature(0.0, line.length());
+            let k_centre = k / (1.0 - 0.5 * k * road.lane_width).max(0.1);
+            let need = 2.0 * (vehicle.wheelbase() * k_centre).atan();
+            let limit = need.clamp(scenario.planner.max_steer, vehicle.max_steer);
+            scenario.planner.max_steer = limit;
+            let [lo, hi] = scenario.optimizer.steer_input_limits;
+            scenario.optimizer.steer_input_limits = [lo.min(-limit), hi.max(limit)];
+        }
         scenario.road = Some(road);
         scenario.host = Some(host);
         scenario.actors = actors;

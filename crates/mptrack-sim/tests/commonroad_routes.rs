@@ -149,10 +149,32 @@ fn us101_corridor_takes_the_kinks_out() {
     };
     let g = rr.route.goal.expect("a goal");
     assert!(inside(by_id(&d, ids[g]), c));
-    // The raw host lanelet's right bound through biarcs turns tightly (uneven vertices, the
-    // "6.6 m radius"); the corridor's reference line is within the smoothing target.
-    let raw = &by_id(&d, ids[rr.route.host]).right;
-    let pts: Vec<(f64, f64)> = raw.iter().map(|p| (p[0], p[1])).collect();
+    // The old reader's reference line, the right bound of the rightmost lane's chain
+    // joined, through biarcs turns tightly (uneven vertices and joins: the "6.6 m
+    // radius"); the corridor's reference line is within the smoothing target.
+    let mut k = by_id(&d, ids[rr.route.host]);
+    while let Some((r, DrivingDir::Same)) = k.adjacent_right {
+        k = by_id(&d, r);
+    }
+    while let [p] = k.predecessors[..] {
+        k = by_id(&d, p);
+    }
+    let mut chain = vec![k];
+    while let [n] = k.successors[..] {
+        k = by_id(&d, n);
+        chain.push(k);
+    }
+    let mut pts: Vec<(f64, f64)> = Vec::new();
+    for l in &chain {
+        for p in &l.right {
+            if pts
+                .last()
+                .is_none_or(|q| (q.0 - p[0]).hypot(q.1 - p[1]) > 0.01)
+            {
+                pts.push((p[0], p[1]));
+            }
+        }
+    }
     let raw_line = ReferenceLine::from_points(&pts).unwrap();
     let k_raw = raw_line.max_abs_curvature(0.0, raw_line.length());
     let line = ReferenceLine::from_points(
@@ -167,11 +189,21 @@ fn us101_corridor_takes_the_kinks_out() {
     let k_centre = discrete_curvature(&rr.centre)
         .iter()
         .fold(0.0f64, |a, x| a.max(x.abs()));
-    assert!(k_raw > 0.1, "raw {k_raw}");
-    assert!(k < 0.05, "corridor {k}, centre {k_centre}, raw {k_raw}");
+    // Resampled evenly (every 1 m, out every 2 m) and smoothed to at most
+    // min(ROUTE_LATERAL_ACCEL / v^2, ROUTE_MAX_CURVATURE), the centre's discrete
+    // curvature is within that target; the right edge w/2 to its right within
+    // kappa / (1 - kappa w / 2) of it (the biarcs through the evenly spaced points add no
+    // more than the points' own turn, checked against the raw line's).
+    let v_des = d.to_scenario(&DEFAULT_VEHICLE).unwrap().scenario.road.unwrap().speed_limit;
+    let target = (commonroad::ROUTE_LATERAL_ACCEL / (v_des * v_des)).min(commonroad::ROUTE_MAX_CURVATURE);
+    assert!(k_centre <= target, "centre {k_centre} > {target}");
+    let k_edge_bound = target / (1.0 - 0.5 * target * rr.width);
+    assert!(k <= k_edge_bound, "edge {k} > {k_edge_bound}");
+    assert!(k_raw > 2.0 * k, "raw {k_raw}, corridor {k}");
     // The smoothed centre stays within ROUTE_MAX_SHIFT of the route lanelets' centrelines:
     // every point lies inside one of the route's lanelets.
-    for p in &rr.centre {
+    // (The two ends lie on the outline, where the even-odd test may go either way.)
+    for p in &rr.centre[1..rr.centre.len() - 1] {
         assert!(
             ids.iter().any(|&id| inside(by_id(&d, id), *p)),
             "{p:?} off the route"
