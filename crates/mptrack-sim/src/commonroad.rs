@@ -1196,8 +1196,10 @@ impl Document {
 pub const ROUTE_LATERAL_ACCEL: f64 = 2.0;
 
 /// Largest curvature the route's reference line is smoothed to at any speed (1/m): a
-/// radius of 8 m, inside the cars' turning circles.
-pub const ROUTE_MAX_CURVATURE: f64 = 0.125;
+/// radius of 100 m. Recorded maps' kinks (curvature flipping sign every few metres, a few
+/// centimetres across) go within it; real turns are smoothed only until the path has moved
+/// `ROUTE_MAX_SHIFT`.
+pub const ROUTE_MAX_CURVATURE: f64 = 0.01;
 
 /// Largest distance the smoothing moves the route's centreline (m): a sixth of a 3 m
 /// lane, so that the host stays inside its lanelets.

@@ -194,8 +194,15 @@ fn us101_corridor_takes_the_kinks_out() {
     // curvature is within that target; the right edge w/2 to its right within
     // kappa / (1 - kappa w / 2) of it (the biarcs through the evenly spaced points add no
     // more than the points' own turn, checked against the raw line's).
-    let v_des = d.to_scenario(&DEFAULT_VEHICLE).unwrap().scenario.road.unwrap().speed_limit;
-    let target = (commonroad::ROUTE_LATERAL_ACCEL / (v_des * v_des)).min(commonroad::ROUTE_MAX_CURVATURE);
+    let v_des = d
+        .to_scenario(&DEFAULT_VEHICLE)
+        .unwrap()
+        .scenario
+        .road
+        .unwrap()
+        .speed_limit;
+    let target =
+        (commonroad::ROUTE_LATERAL_ACCEL / (v_des * v_des)).min(commonroad::ROUTE_MAX_CURVATURE);
     assert!(k_centre <= target, "centre {k_centre} > {target}");
     let k_edge_bound = target / (1.0 - 0.5 * target * rr.width);
     assert!(k <= k_edge_bound, "edge {k} > {k_edge_bound}");
