@@ -1218,7 +1218,8 @@ pub struct RouteRoad {
     pub route: Route,
     /// The smoothed centreline of the route (m).
     pub centre: Vec<Point>,
-    /// The corridor width `w`: the smallest mean width of the route's lanelets (m).
+    /// The corridor width `w`: the smallest mean width of the route's lanelets from the
+    /// host's lanelet on (m).
     pub width: f64,
     /// The road: one lane of width `w` whose centre is `centre`.
     pub road: RoadParams,
@@ -1290,9 +1291,9 @@ impl Document {
             ..SmoothSettings::default()
         };
         let centre = smooth(&raw, &smooth_settings);
-        // The corridor width: the narrowest route lanelet's mean width.
-        let width = route
-            .lanelets
+        // The corridor width: the narrowest mean width of the route's lanelets from the
+        // host's on (those behind it are only the frame of obstacles behind).
+        let width = route.lanelets[route.host..]
             .iter()
             .map(|&k| {
                 let n = &graph.nodes[k];
