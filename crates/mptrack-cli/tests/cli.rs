@@ -558,15 +558,24 @@ fn a_commonroad_run_writes_a_solution_on_the_time_grid() {
 fn a_commonroad_file_mptrack_cannot_express_names_element_and_line() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
-    // Lanelet 1 branches (a second successor).
+    // Lanelet 1 names a successor that does not exist (branching is no error: the road is
+    // then the route's corridor).
     let text = commonroad_xml(30).replacen(
         "<adjacentLeft ref=\"2\"",
-        "<successor ref=\"2\"/><successor ref=\"1\"/><adjacentLeft ref=\"2\"",
+        "<successor ref=\"99\"/><adjacentLeft ref=\"2\"",
         1,
     );
     fs::write(d.join("branch.xml"), text).unwrap();
     let o = mptrack(&["run", "branch.xml", "--out", "o"], d);
-    expect_error(&o, &["branch.xml", "line 3, <lanelet>", "branching"]);
+    expect_error(
+        &o,
+        &[
+            "branch.xml",
+            "line 3, <lanelet>",
+            "lanelet 99",
+            "does not exist",
+        ],
+    );
     let o = mptrack(&["--error-format", "json", "optimize", "branch.xml"], d);
     let v: serde_json::Value = serde_json::from_str(stderr(&o).trim()).unwrap();
     assert_eq!(
