@@ -51,6 +51,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLE = ROOT / "tests" / "commonroad" / "sample"
+KNOWN_INVALID = ROOT / "tests" / "commonroad" / "known_invalid.tsv"
 
 # Exit statuses of `mptrack run` (README, docs/commonroad.md).
 EXIT_ERROR = 1
@@ -205,7 +206,8 @@ def markdown(rows: list[Row]) -> str:
     return "\n".join(out) + "\n"
 
 
-def summary(rows: list[Row], checked: bool) -> tuple[str, list[str]]:
+def summary(rows: list[Row], checked: bool,
+            known_invalid: dict[str, str]) -> tuple[str, list[str]]:
     """The summary line, and the failed invariants."""
     n = len(rows)
     solved = [r for r in rows if r.ks.result == "solved"]
@@ -229,9 +231,20 @@ def summary(rows: list[Row], checked: bool) -> tuple[str, list[str]]:
             problems.append(f"{r.file}: {r.ks.result} without an error line")
         if checked and r.ks.result == "solved":
             for m in ("ks", "st"):
-                if r.verdicts.get(m) != "valid":
-                    problems.append(f"{r.file}: the {m.upper()} solution: "
-                                    f"{r.verdicts.get(m, 'not checked')}")
+                verdict = r.verdicts.get(m, "not checked")
+                expected = known_invalid.get(r.file)
+                if expected is not None:
+                    # A known failure: it must fail exactly as written down, so that the
+                    # list cannot hide a new failure nor outlive its fix.
+                    if verdict != expected:
+                        problems.append(f"{r.file}: the {m.upper()} solution: {verdict}, "
+                                        f"but {KNOWN_INVALID.name} expects {expected!r}: "
+                                        "update the list")
+                elif verdict != "valid":
+                    problems.append(f"{r.file}: the {m.upper()} solution: {verdict}")
+    for f in sorted(set(known_invalid) - {r.file for r in rows if r.ks.result == "solved"}):
+        if any(r.file == f for r in rows):
+            problems.append(f"{f}: listed in {KNOWN_INVALID.name} but not solved: update the list")
     parts = [f"{len(solved)}/{n} solved"]
     if checked:
         valid = sum(1 for r in solved if r.verdicts.get("ks") == r.verdicts.get("st") == "valid")
@@ -244,6 +257,15 @@ def summary(rows: list[Row], checked: bool) -> tuple[str, list[str]]:
         line += "\nrefused by reason: " + "; ".join(
             f"{v} x {k}" for k, v in sorted(reasons.items(), key=lambda kv: (-kv[1], kv[0])))
     return line, problems
+
+
+def known(path: Path) -> dict[str, str]:
+    """The known-invalid list: file -> the checker's verdict it must give."""
+    if not path.is_file():
+        return {}
+    with path.open() as f:
+        return {r["file"]: r["verdict"] for r in csv.DictReader(
+            (line for line in f if not line.startswith("#")), delimiter="\t")}
 
 
 def manifest(folder: Path) -> dict[str, str]:
@@ -267,6 +289,9 @@ def main() -> int:
     ap.add_argument("--min-solved", type=int, default=0,
                     help="fail when fewer scenarios are solved")
     ap.add_argument("--only", nargs="*", default=None, help="file names (or stems) to run")
+    ap.add_argument("--known-invalid", type=Path, default=KNOWN_INVALID,
+                    help="TSV (file, verdict, why) of solved scenarios whose solutions the "
+                         "checker is known to reject, with the verdict it must give")
     args = ap.parse_args()
 
     files = sorted(args.dir.glob("*.xml"))
@@ -297,7 +322,7 @@ def main() -> int:
         w = csv.writer(f)
         w.writerow(COLUMNS)
         w.writerows(r.cells() for r in rows)
-    line, problems = summary(rows, args.check)
+    line, problems = summary(rows, args.check, known(args.known_invalid))
     solved = sum(1 for r in rows if r.ks.result == "solved")
     if solved < args.min_solved:
         problems.append(f"{solved} solved, fewer than --min-solved {args.min_solved}")

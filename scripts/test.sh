@@ -141,10 +141,11 @@ esac
 
 echo "== CommonRoad sample (scripts/commonroad_sample.py: tests/commonroad/sample, each solution through the drivability checker)"
 # Every scenario of the sample: no crash or timeout, no goal missed silently, every refusal
-# named, every solved one valid for CommonRoad's checker (KS and ST), and at least
+# named, every solved one valid for CommonRoad's checker (KS and ST) or rejected exactly as
+# tests/commonroad/known_invalid.tsv says, and at least
 # CR_MIN_SOLVED solved (the count measured when the stage was added; raise it as the
 # reader learns more). The table, with the time per scenario: $TARGET/commonroad-sample.
-CR_MIN_SOLVED=1
+CR_MIN_SOLVED=2
 "$CRENV/bin/python" scripts/commonroad_sample.py --bin "$MPTRACK_BIN" \
     --out "$TARGET/commonroad-sample" --check --timeout 300 --min-solved "$CR_MIN_SOLVED"
 

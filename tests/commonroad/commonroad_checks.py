@@ -45,6 +45,12 @@ def ego_occupancy(pps):
     return create_collision_object(TrajectoryPrediction(pps.trajectory, dyn.shape))
 
 
+def shoelace(v) -> float:
+    """The signed area of the polygon with vertices `v` (n x 2) [m^2]."""
+    x, y = v[:, 0], v[:, 1]
+    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
+
+
 def boundary_collides(scenario_obj, pps) -> bool:
     """The road-boundary check of commonroad_dc's solution checker (`boundary_collision`):
     the area around the road, cut into triangles, as one static obstacle of polygons, against
@@ -60,6 +66,10 @@ def boundary_collides(scenario_obj, pps) -> bool:
     parts = triangles.unpack()
     vertices = [np.array([[float(c) for c in v] for v in t.vertices()], dtype=float)
                 for t in parts]
+    # Degenerate triangles (three collinear or repeated vertices, found on ITA_Foggia-6_1)
+    # crash the collision object's polygon triangulation (SIGSEGV): they cover no area, so
+    # leaving them out changes no verdict.
+    vertices = [v for v in vertices if len(v) >= 3 and abs(shoelace(v)) > 1e-9]
     road_bound = StaticObstacle(
         obstacle_id=scenario_obj.generate_object_id(), obstacle_type=ObstacleType.ROAD_BOUNDARY,
         obstacle_shape=ShapeGroup([Polygon(v) for v in vertices]),

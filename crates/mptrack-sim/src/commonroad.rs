@@ -2317,11 +2317,23 @@ impl Document {
     ) -> Result<String> {
         let spec = self.solution_spec(model, vehicle, scenario.plant.wheelbase);
         let samples = world_samples(log);
-        let states = solution_states(&samples, &spec);
-        if states.is_empty() {
+        let mut states = solution_states(&samples, &spec);
+        let Some(first) = states.first() else {
             return Err(whole_file(
                 "the run's log is empty or not increasing in time: no solution",
             ));
+        };
+        // The plant's heading is continuous from the road's direction, which may differ
+        // from the planning problem's initial orientation by whole turns (found on
+        // ITA_Foggia-6_1: 3.308 against -2.975 rad); CommonRoad's checker compares the first
+        // state's orientation as a number, so every state is shifted by those turns.
+        let turns = ((self.planning_problem.initial.orientation - first.orientation)
+            / std::f64::consts::TAU)
+            .round();
+        if turns != 0.0 {
+            for st in &mut states {
+                st.orientation += turns * std::f64::consts::TAU;
+            }
         }
         Ok(solution_xml(&states, &spec))
     }
