@@ -76,7 +76,7 @@ use std::fmt;
 
 use roxmltree::Node;
 
-use crate::lanelet_graph::{LaneletGraph, LaneletSpec};
+use crate::lanelet_graph::{LaneletGraph, LaneletSpec, polygon_contains};
 use crate::road::{Actor, Footprint, HostParams, ReferenceLine, RoadParams};
 use crate::route::{Route, RouteGoal, RouteSettings, SmoothSettings, host_lanelet, route, smooth};
 use crate::scenario::Scenario;
@@ -1230,18 +1230,7 @@ fn distance_to_polyline(p: Point, line: &[Point]) -> f64 {
 /// by the even-odd rule.
 fn lanelet_contains(l: &Lanelet, p: Point) -> bool {
     let ring: Vec<Point> = l.right.iter().chain(l.left.iter().rev()).copied().collect();
-    let mut inside = false;
-    let n = ring.len();
-    for i in 0..n {
-        let (a, b) = (ring[i], ring[(i + 1) % n]);
-        if (a[1] > p[1]) != (b[1] > p[1]) {
-            let x = a[0] + (p[1] - a[1]) / (b[1] - a[1]) * (b[0] - a[0]);
-            if p[0] < x {
-                inside = !inside;
-            }
-        }
-    }
-    inside
+    polygon_contains(&ring, p)
 }
 
 // ---------------------------------------------------------------------------------------
@@ -2631,22 +2620,6 @@ impl GoalVerdict {
         .filter(|p| **p == Some(true))
         .count()
     }
-}
-
-/// Whether `p` lies in the polygon `ring` (even-odd rule).
-fn polygon_contains(ring: &[Point], p: Point) -> bool {
-    let mut inside = false;
-    let n = ring.len();
-    for i in 0..n {
-        let (a, b) = (ring[i], ring[(i + 1) % n]);
-        if (a[1] > p[1]) != (b[1] > p[1]) {
-            let x = a[0] + (p[1] - a[1]) / (b[1] - a[1]) * (b[0] - a[0]);
-            if p[0] < x {
-                inside = !inside;
-            }
-        }
-    }
-    inside
 }
 
 /// The distance from `p` to the polygon `ring` (m), 0 inside.

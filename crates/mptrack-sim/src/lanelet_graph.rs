@@ -185,6 +185,23 @@ pub fn project(p: Point, line: &[Point]) -> (f64, f64) {
     best
 }
 
+/// Whether `p` lies in the polygon `ring` (even-odd rule; a point on an edge may count
+/// either way).
+pub(crate) fn polygon_contains(ring: &[Point], p: Point) -> bool {
+    let mut inside = false;
+    let n = ring.len();
+    for i in 0..n {
+        let (a, b) = (ring[i], ring[(i + 1) % n]);
+        if (a[1] > p[1]) != (b[1] > p[1]) {
+            let x = a[0] + (p[1] - a[1]) / (b[1] - a[1]) * (b[0] - a[0]);
+            if p[0] < x {
+                inside = !inside;
+            }
+        }
+    }
+    inside
+}
+
 impl Node {
     /// Whether `p` lies in the lanelet's polygon (right bound forward, left bound back), by
     /// the even-odd rule.
@@ -195,18 +212,7 @@ impl Node {
             .chain(self.left.iter().rev())
             .copied()
             .collect();
-        let mut inside = false;
-        let n = ring.len();
-        for i in 0..n {
-            let (a, b) = (ring[i], ring[(i + 1) % n]);
-            if (a[1] > p[1]) != (b[1] > p[1]) {
-                let x = a[0] + (p[1] - a[1]) / (b[1] - a[1]) * (b[0] - a[0]);
-                if p[0] < x {
-                    inside = !inside;
-                }
-            }
-        }
-        inside
+        polygon_contains(&ring, p)
     }
 
     /// The centreline heading (rad) at the arc length `s` (m) along it, clamped to the
