@@ -1777,6 +1777,12 @@ impl Document {
             .max(duration + optimizer_horizon + PLAN_MARGIN);
         scenario.planner.target_lane = target_lane;
         scenario.planner.return_to_lane = own_lane_goal;
+        // The TVLQR with the exact path-frame Jacobian, the setting for a car on tyres
+        // (docs/robustness.md, section 3): CommonRoad's solutions are checked on the
+        // single-track model as well, and with the decoupled design (the default) the host
+        // of an own-lane goal left its lane early and missed the goal (the CLI test
+        // `a_commonroad_goal_is_reached_or_its_miss_is_the_exit_status`; cause not yet found).
+        scenario.feedback.decouple_progress = false;
         scenario.planner.wheelbase = vehicle.wheelbase();
         scenario.vehicle.wheelbase = vehicle.wheelbase();
         scenario.plant.wheelbase = vehicle.wheelbase();
