@@ -97,6 +97,10 @@ const PREDICT_DT: f64 = 5e-3;
 /// of the next instant replans (grid times are sums of dt).
 const SCHEDULE_SLACK: f64 = 1e-6;
 
+/// A time this close to a feedback-grid point, as a fraction of `dt_fb`, is on it (grid
+/// times are sums of dt): the feedforward there is the grid value, bit for bit.
+const GRID_FRACTION_TOL: f64 = 1e-6;
+
 /// Where the optimizer's initial state comes from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -644,6 +648,46 @@ impl CommandHistory {
             self.at(tau - delay[1])[idx::ALPHA_IN],
         )
     }
+
+    /// Channel `i`'s time average over `[a, b]` of the commands sent (`b > a`). A command is
+    /// in force from its send time to the next one's (the times compare with the slack of
+    /// [`Self::at`]); when one command covers the interval, it is returned bit for bit.
+    fn mean(&self, a: f64, b: f64, i: usize) -> f64 {
+        let cap = self.ring.len();
+        let (mut sum, mut end) = (0.0, b);
+        for j in (0..self.len).rev() {
+            let (ts, u) = self.ring[(self.head + j) % cap];
+            let start = (ts - 1e-9).max(a);
+            if start < end {
+                if start <= a && end >= b {
+                    return u[i];
+                }
+                sum += u[i] * (end - start);
+                end = start;
+            }
+            if end <= a {
+                return sum / (b - a);
+            }
+        }
+        if end >= b {
+            return self.initial[i];
+        }
+        (sum + self.initial[i] * (end - a)) / (b - a)
+    }
+
+    /// The input that acted over `[t0, t1]` through the dead times, averaged per channel:
+    /// with a dead time that is not a multiple of the command interval, a command's switch
+    /// falls inside the interval, and `acting(t0)` would hold the older command for all
+    /// of it.
+    fn acting_over(&self, t0: f64, t1: f64, delay: &[f64; NU]) -> Input {
+        if t1 <= t0 {
+            return self.acting(t0, delay);
+        }
+        Input::new(
+            self.mean(t0 - delay[0], t1 - delay[0], idx::DELTA_IN),
+            self.mean(t0 - delay[1], t1 - delay[1], idx::ALPHA_IN),
+        )
+    }
 }
 
 /// The paper's feedback-feedforward controller (module doc).
@@ -1080,6 +1124,21 @@ impl FeedbackFeedforward {
         self.u_ff[self.grid_index(t).min(self.u_ff.len() - 1)]
     }
 
+    /// The plan's feedforward averaged over `[t, t + dt_fb]`, the interval a command that
+    /// acts at `t` is held for. The plan's input is constant on each feedback-grid interval;
+    /// when `t` falls between grid points (a dead time that is not a multiple of `dt_fb`)
+    /// the held command straddles two of them, and its best constant value (least squares)
+    /// is their average weighted by the overlap. On the grid it is `feedforward_at(t)`.
+    fn feedforward_over(&self, t: f64) -> Input {
+        let k = self.grid_index(t);
+        let last = self.u_ff.len() - 1;
+        let w = (t - self.t_nom) / self.dt_fb - k as f64;
+        if k >= last || w <= GRID_FRACTION_TOL {
+            return self.u_ff[k.min(last)];
+        }
+        self.u_ff[k] * (1.0 - w) + self.u_ff[k + 1] * w
+    }
+
     /// Curvature of the path at each nominal state (path frame).
     fn update_nominal_curvature(&mut self) {
         if let Some(p) = &self.path {
@@ -1313,7 +1372,7 @@ impl Controller for FeedbackFeedforward {
             return out;
         }
         // The filter is driven by what acted on the plant over the step that just ended.
-        let acting = self.history.acting(t - self.dt_fb, &self.delay);
+        let acting = self.history.acting_over(t - self.dt_fb, t, &self.delay);
         let x_est = self.filter.update(y, &acting);
         self.control(t, x_est)
     }
@@ -1365,7 +1424,7 @@ impl FeedbackFeedforward {
         let mut k_int = 0;
         for i in 0..NU {
             let ti = t + self.delay[i];
-            u_ff[i] = self.feedforward_at(ti)[i];
+            u_ff[i] = self.feedforward_over(ti)[i];
             if self.layers != Layers::Feedforward {
                 let nom = self.nominal_at(ti);
                 let mut x_err = x_pred[i] - nom;

@@ -28,6 +28,28 @@
 //! resistance and powertrain saturation (`alpha` there is the actual acceleration, which
 //! differs from the lagged command by up to ~0.3 m/s^2 at highway speed).
 //!
+//! # The steering lag identified
+//! A real steering's lag differs from the model's by ±30 % with speed and load, and the
+//! scalar filter, which trusts the model (`K ≈ 0.08`), then lags the true steering angle:
+//! with a steering 30 % slower its estimate runs ahead of the measurement by the model's
+//! error, and the TVLQR acts on a steering angle the car does not have (docs/robustness.md,
+//! section 8). With `filter.steer_lag_std = sigma_l > 0` (the default) the steering filter
+//! is an extended Kalman filter on `[delta, lambda_1]` that identifies the coefficient on
+//! line ([`LagKalman`]):
+//!
+//! ```text
+//! delta(k+1)    = a delta(k) + (1 - a) u(k) + w(k),   a = exp(-lambda_1(k) dt)
+//! lambda_1(k+1) = lambda_1(k) + w_l(k),               w_l(k) ~ N(0, sigma_l^2 dt)
+//! F = [[a, dt a (u - delta)], [0, 1]]
+//! ```
+//!
+//! `lambda_1` is seen only while the steering moves (`u != delta`); at rest its variance
+//! grows by `sigma_l^2 dt` a step and the estimate stays where it was. It starts at
+//! `vehicle.steer_lag` with a prior std dev of 30 % ([`LAG_PRIOR_FRACTION`]) and is kept
+//! within a factor [`LAG_RANGE`] of it. An untold dead time looks to the filter like a
+//! slower lag, and the identified coefficient absorbs part of it. [`Filter::steer_lag`]
+//! reports the value.
+//!
 //! **Low-pass** ([`FilterKind::Lowpass`]): `tau y' = z - y` per actuator state, discretized
 //! exactly with the measurement held over the step: `y(k) = y(k-1) + (1 - exp(-dt/tau))
 //! (z(k) - y(k-1))`, so a step in `z` gives `y(k) = 1 - exp(-k dt / tau)` exactly.
@@ -80,6 +102,14 @@ pub struct FilterParams {
     /// `dt = 0.02 s`, `K ≈ 0.31`, so a constant 0.2 m/s^2 model error biases the estimate
     /// by only ~0.02 m/s^2.
     pub alpha_process_std: f64,
+    /// Random-walk intensity `sigma_l` of the steering lag's response coefficient
+    /// `lambda_1` [1/s/sqrt(s)] in the Kalman mode; 0 keeps `lambda_1` at
+    /// `vehicle.steer_lag` (the scalar filter). With `sigma_l > 0` the steering filter
+    /// identifies `lambda_1` on line (module doc, "The steering lag identified").
+    /// Default 0.5: over 4 s of steering the coefficient may wander by
+    /// `0.5 sqrt(4) = 1 1/s`, a quarter of the default `lambda_1 = 4`, the ±30 % a real
+    /// steering's lag varies by with speed and load.
+    pub steer_lag_std: f64,
     /// Measurement noise `sigma_v` on `delta` \[rad\]. Default 0.002, the default
     /// `mptrack_sim::plant::NoiseParams::delta_std`.
     pub delta_measurement_std: f64,
@@ -95,6 +125,7 @@ impl Default for FilterParams {
             lowpass_tau: 0.05,
             delta_process_std: 0.002,
             alpha_process_std: 0.3,
+            steer_lag_std: 0.5,
             delta_measurement_std: 0.002,
             alpha_measurement_std: 0.1,
         }
@@ -108,6 +139,7 @@ impl FilterParams {
         positive("filter.lowpass_tau", self.lowpass_tau)?;
         non_negative("filter.delta_process_std", self.delta_process_std)?;
         non_negative("filter.alpha_process_std", self.alpha_process_std)?;
+        crate::error::in_range("filter.steer_lag_std", self.steer_lag_std, 0.0, MAX_LAG_STD)?;
         positive("filter.delta_measurement_std", self.delta_measurement_std)?;
         positive("filter.alpha_measurement_std", self.alpha_measurement_std)?;
         // The measurement variance is the Kalman gain's denominator when the prior variance
@@ -207,6 +239,119 @@ impl ScalarKalman {
     }
 }
 
+/// The steering filter with its lag identified: an extended Kalman filter on
+/// `[delta, lambda_1]` (module doc, "The steering lag identified").
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LagKalman {
+    /// The model's `lambda_1` \[1/s\]: the prior, and the centre of the clamp.
+    lambda_model: f64,
+    /// Feedback step `dt` \[s\].
+    dt: f64,
+    /// `sigma_w`, the process noise of the lag [rad/sqrt(s)].
+    sigma_w: f64,
+    /// `q_l = sigma_l^2 dt`, the random walk of `lambda_1` per step [1/s^2].
+    q_l: f64,
+    /// `r`, the measurement noise variance [rad^2].
+    r: f64,
+    /// The estimates `delta` \[rad\] and `lambda_1` \[1/s\].
+    x: f64,
+    lambda: f64,
+    /// The posterior covariance `[[p11, p12], [p12, p22]]`.
+    p11: f64,
+    p12: f64,
+    p22: f64,
+}
+
+/// The identified `lambda_1` stays within this factor of the model's either way: the EKF
+/// linearizes in `lambda_1`, and a coefficient 3x off is no longer a lag the model's
+/// structure explains (a rate limit, a dead time).
+pub const LAG_RANGE: f64 = 3.0;
+
+/// The prior standard deviation of `lambda_1`, as a fraction of the model's value: the
+/// ±30 % a real steering's lag varies by with speed and load.
+pub const LAG_PRIOR_FRACTION: f64 = 0.3;
+
+/// Largest `filter.steer_lag_std` [1/s/sqrt(s)]: a random walk this fast lets `lambda_1`
+/// cross its whole [`LAG_RANGE`] within a step, which identifies nothing.
+pub const MAX_LAG_STD: f64 = 100.0;
+
+impl LagKalman {
+    /// The filter for the lag of the model coefficient `lambda` \[1/s\] sampled every `dt`
+    /// \[s\]; `sigma_w`, `sigma_v` as for [`ScalarKalman::for_lag`], `sigma_l` the random
+    /// walk of `lambda_1` [1/s/sqrt(s)]. Initialized at `delta = 0`, `lambda_1 = lambda`.
+    pub fn new(lambda: f64, dt: f64, sigma_w: f64, sigma_v: f64, sigma_l: f64) -> Self {
+        let r = sigma_v * sigma_v;
+        let prior = LAG_PRIOR_FRACTION * lambda;
+        Self {
+            lambda_model: lambda,
+            dt,
+            sigma_w,
+            q_l: sigma_l * sigma_l * dt,
+            r,
+            x: 0.0,
+            lambda,
+            p11: r,
+            p12: 0.0,
+            p22: prior * prior,
+        }
+    }
+
+    /// Re-initializes `delta = z`, `P11 = r`; the identified `lambda_1` and its variance
+    /// are kept (the steering has not changed), their correlation with `delta` dropped.
+    pub fn init(&mut self, z: f64) {
+        self.x = z;
+        self.p11 = self.r;
+        self.p12 = 0.0;
+    }
+
+    /// Predicts over one step with the command `u` held, then updates with the measurement
+    /// `z`; returns the posterior `delta`.
+    ///
+    /// ```text
+    /// a = exp(-lambda dt),   delta- = a delta + (1 - a) u,   lambda- = lambda
+    /// F = [[a, dt a (u - delta)], [0, 1]],   Q = diag(q(lambda), sigma_l^2 dt)
+    /// P- = F P F' + Q,   K = P- H' / (P-_11 + r),  H = [1, 0]
+    /// ```
+    pub fn step(&mut self, z: f64, u: f64) -> f64 {
+        let l = self.lambda;
+        let a = (-l * self.dt).exp();
+        let x_pred = a * self.x + (1.0 - a) * u;
+        let f12 = self.dt * a * (u - self.x);
+        let q_x = self.sigma_w * self.sigma_w * (1.0 - a * a) / (2.0 * l);
+        // P- = F P F' + Q with F = [[a, f12], [0, 1]].
+        let p11 = a * a * self.p11 + 2.0 * a * f12 * self.p12 + f12 * f12 * self.p22 + q_x;
+        let p12 = a * self.p12 + f12 * self.p22;
+        let p22 = self.p22 + self.q_l;
+        let s = p11 + self.r;
+        let (k1, k2) = (p11 / s, p12 / s);
+        let innovation = z - x_pred;
+        self.x = x_pred + k1 * innovation;
+        self.lambda = (l + k2 * innovation).clamp(
+            self.lambda_model / LAG_RANGE,
+            self.lambda_model * LAG_RANGE,
+        );
+        self.p11 = (1.0 - k1) * p11;
+        self.p12 = (1.0 - k1) * p12;
+        self.p22 = p22 - k2 * p12;
+        self.x
+    }
+
+    /// The posterior `delta` \[rad\].
+    pub fn estimate(&self) -> f64 {
+        self.x
+    }
+
+    /// The identified `lambda_1` \[1/s\].
+    pub fn lambda(&self) -> f64 {
+        self.lambda
+    }
+
+    /// The posterior variances of `delta` [rad^2] and `lambda_1` [1/s^2].
+    pub fn variances(&self) -> (f64, f64) {
+        (self.p11, self.p22)
+    }
+}
+
 /// The filtering block (module doc), called once per feedback step.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Filter {
@@ -215,8 +360,10 @@ pub struct Filter {
     dt: f64,
     /// `1 - exp(-dt / tau)`, the low-pass gain per step.
     lowpass_gain: f64,
-    /// Kalman filter of `delta`.
+    /// Kalman filter of `delta` (with `filter.steer_lag_std = 0`).
     delta: ScalarKalman,
+    /// Kalman filter of `delta` identifying `lambda_1` (with `filter.steer_lag_std > 0`).
+    delta_lag: Option<LagKalman>,
     /// Kalman filter of `alpha`.
     alpha: ScalarKalman,
     /// The last output.
@@ -251,6 +398,15 @@ impl Filter {
                 params.delta_process_std,
                 params.delta_measurement_std,
             ),
+            delta_lag: (params.steer_lag_std > 0.0).then(|| {
+                LagKalman::new(
+                    steer_lag,
+                    dt,
+                    params.delta_process_std,
+                    params.delta_measurement_std,
+                    params.steer_lag_std,
+                )
+            }),
             alpha: ScalarKalman::for_lag(
                 accel_lag,
                 dt,
@@ -277,6 +433,22 @@ impl Filter {
         &self.delta
     }
 
+    /// The steering filter identifying `lambda_1` (`filter.steer_lag_std > 0`; advanced
+    /// only in [`FilterKind::Kalman`] mode).
+    pub fn delta_lag_filter(&self) -> Option<&LagKalman> {
+        self.delta_lag.as_ref()
+    }
+
+    /// The steering lag's response coefficient `lambda_1` \[1/s\] the steering filter
+    /// holds: identified with `filter.steer_lag_std > 0` in the Kalman mode, else the
+    /// model's.
+    pub fn steer_lag(&self) -> f64 {
+        match (&self.delta_lag, self.params.kind) {
+            (Some(f), FilterKind::Kalman) => f.lambda(),
+            _ => -(self.delta.a().ln()) / self.dt,
+        }
+    }
+
     /// The Kalman filter of `alpha` (advanced only in [`FilterKind::Kalman`] mode).
     pub fn alpha_filter(&self) -> &ScalarKalman {
         &self.alpha
@@ -290,6 +462,9 @@ impl Filter {
     /// Re-initializes from `x` (as if `x` were the first measurement).
     pub fn reset(&mut self, x: &State) {
         self.delta.init(x[idx::DELTA]);
+        if let Some(f) = &mut self.delta_lag {
+            f.init(x[idx::DELTA]);
+        }
         self.alpha.init(x[idx::ALPHA]);
         self.x_hat = *x;
         self.initialized = true;
@@ -310,7 +485,11 @@ impl Filter {
         let mut x = *measured;
         match self.params.kind {
             FilterKind::Kalman => {
-                x[idx::DELTA] = self.delta.step(measured[idx::DELTA], u_cmd[idx::DELTA_IN]);
+                let (z, u) = (measured[idx::DELTA], u_cmd[idx::DELTA_IN]);
+                x[idx::DELTA] = match &mut self.delta_lag {
+                    Some(f) => f.step(z, u),
+                    None => self.delta.step(z, u),
+                };
                 x[idx::ALPHA] = self.alpha.step(measured[idx::ALPHA], u_cmd[idx::ALPHA_IN]);
             }
             FilterKind::Lowpass => {
@@ -362,6 +541,15 @@ mod tests {
         Filter::new(p, STEER_LAG, ACCEL_LAG, DT).unwrap()
     }
 
+    /// The Kalman mode with the scalar steering filter (`lambda_1` not identified).
+    fn scalar_filter() -> Filter {
+        let p = FilterParams {
+            steer_lag_std: 0.0,
+            ..Default::default()
+        };
+        Filter::new(p, STEER_LAG, ACCEL_LAG, DT).unwrap()
+    }
+
     /// Posterior steady-state variance of the scalar filter from the closed-form root of
     /// the scalar DARE `P- = a^2 P- r / (P- + r) + q`.
     fn dare_posterior(lambda: f64, sigma_w: f64, sigma_v: f64) -> f64 {
@@ -377,23 +565,79 @@ mod tests {
     #[test]
     fn kalman_steady_state_variance_solves_scalar_dare() {
         let p = FilterParams::default();
-        let mut f = filter(FilterKind::Kalman);
+        let pd = dare_posterior(STEER_LAG, p.delta_process_std, p.delta_measurement_std);
+        let pa = dare_posterior(ACCEL_LAG, p.alpha_process_std, p.alpha_measurement_std);
+        // At rest (u = delta) the lag's coefficient does not enter the prediction
+        // (F_12 = dt a (u - delta) = 0), so the identifying filter's delta variance obeys
+        // the same scalar DARE, and lambda_1 stays the model's exactly.
+        let (mut f, mut g) = (scalar_filter(), filter(FilterKind::Kalman));
         let x = State::new(0.0, 0.0, 0.0, 0.01, 10.0, 0.2);
         for _ in 0..2000 {
             f.update(&x, &Input::new(0.01, 0.2));
+            g.update(&x, &Input::new(0.01, 0.2));
         }
-        let pd = dare_posterior(STEER_LAG, p.delta_process_std, p.delta_measurement_std);
-        let pa = dare_posterior(ACCEL_LAG, p.alpha_process_std, p.alpha_measurement_std);
         let vd = f.delta_filter().variance();
         let va = f.alpha_filter().variance();
+        let vg = g.delta_lag_filter().unwrap().variances().0;
         assert!((vd / pd - 1.0).abs() < RICCATI_REL_TOL, "{vd} vs {pd}");
         assert!((va / pa - 1.0).abs() < RICCATI_REL_TOL, "{va} vs {pa}");
+        assert!((vg / pd - 1.0).abs() < RICCATI_REL_TOL, "{vg} vs {pd}");
+        assert_eq!(g.steer_lag(), STEER_LAG);
+        assert!((f.steer_lag() / STEER_LAG - 1.0).abs() < 1e-12);
+    }
+
+    /// A steering `factor` times slower than the model (`lambda_true = lambda / factor`),
+    /// driven by steps of +-0.03 rad every second and measured with the default noise:
+    /// the identified coefficient after `seconds`, and its posterior std dev.
+    fn identify(factor: f64, seconds: f64, seed: u64) -> (f64, f64) {
+        let mut f = filter(FilterKind::Kalman);
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let sv = FilterParams::default().delta_measurement_std;
+        let a = (-STEER_LAG / factor * DT).exp();
+        let mut x = State::new(0.0, 0.0, 0.0, 0.0, 20.0, 0.0);
+        let mut u = Input::zeros();
+        for k in 0..(seconds / DT) as usize {
+            let mut z = x;
+            z[idx::DELTA] += sv * Distribution::<f64>::sample(&StandardNormal, &mut rng);
+            f.update(&z, &u);
+            u[0] = if (k / 50) % 2 == 0 { 0.03 } else { -0.03 };
+            x[idx::DELTA] = a * x[idx::DELTA] + (1.0 - a) * u[0];
+        }
+        let lag = f.delta_lag_filter().unwrap();
+        (lag.lambda(), lag.variances().1.sqrt())
+    }
+
+    #[test]
+    fn the_steering_filter_identifies_a_slower_or_faster_lag() {
+        // The random walk of sigma_l = 0.5 1/s/sqrt(s) keeps the posterior std dev near
+        // sqrt(sigma_l^2 T_mem) ~ 0.4 1/s (the filter forgets over a few seconds, as it
+        // must to follow a lag that changes with speed and load), so the filter's own
+        // 2 sigma is the consistency bound. The identification must also tell a 30 % slower
+        // or faster steering from the model's: within a third of that, 10 % of the truth.
+        for (factor, seed) in [(1.3, 1), (0.7, 2), (1.0, 3)] {
+            let truth = STEER_LAG / factor;
+            let (lambda, sd) = identify(factor, 30.0, seed);
+            let err = (lambda - truth).abs();
+            assert!(
+                err < 2.0 * sd && err < 0.1 * truth,
+                "factor {factor}: identified {lambda}, truth {truth}, std {sd}"
+            );
+        }
+    }
+
+    #[test]
+    fn the_identified_lag_stays_within_its_range() {
+        // A steering 10x slower than the model is beyond what a lag mismatch explains:
+        // the coefficient stops at the range's edge, and the estimate stays finite.
+        let (lambda, sd) = identify(10.0, 30.0, 4);
+        assert!(lambda >= STEER_LAG / LAG_RANGE && lambda.is_finite() && sd.is_finite());
+        assert!(lambda < STEER_LAG / 1.5, "{lambda}");
     }
 
     #[test]
     fn kalman_error_variance_matches_riccati_on_a_simulated_lag() {
         let p = FilterParams::default();
-        let mut f = filter(FilterKind::Kalman);
+        let mut f = scalar_filter();
         let mut rng = ChaCha8Rng::seed_from_u64(3);
         let mut normal = || -> f64 { StandardNormal.sample(&mut rng) };
         // Truth: the exact discretization of the lags with the process noise the filter
