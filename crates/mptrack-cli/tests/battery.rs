@@ -200,6 +200,7 @@ const KEYS: &[(&str, Kind)] = &[
     ("filter.lowpass_tau", Num(&[-1.0])),
     ("filter.delta_process_std", Num(&[-1.0])),
     ("filter.alpha_process_std", Num(&[-1.0])),
+    ("filter.steer_lag_std", Num(&[-1.0, 1000.0])),
     ("filter.delta_measurement_std", Num(&[0.0, -1.0, 1000.0])),
     ("filter.alpha_measurement_std", Num(&[0.0, -1.0, 1000.0])),
     // [simulation]

@@ -33,7 +33,7 @@
 //! scalar filter, which trusts the model (`K ≈ 0.08`), then lags the true steering angle:
 //! with a steering 30 % slower its estimate runs ahead of the measurement by the model's
 //! error, and the TVLQR acts on a steering angle the car does not have (docs/robustness.md,
-//! section 8). With `filter.steer_lag_std = sigma_l > 0` (the default) the steering filter
+//! section 8). With `filter.steer_lag_std = sigma_l > 0` the steering filter
 //! is an extended Kalman filter on `[delta, lambda_1]` that identifies the coefficient on
 //! line ([`LagKalman`]):
 //!
@@ -50,14 +50,31 @@
 //! slower lag, and the identified coefficient absorbs part of it. [`Filter::steer_lag`]
 //! reports the value.
 //!
+//! It is off by default (`sigma_l = 0`): the scalar filter's trust in the model is also what
+//! holds an untold dead time. Its estimate follows the model's response to the commands as
+//! sent, so it runs ahead of a delayed steering by about the delay, a phase lead the loop
+//! needs past its delay margin. The identifying filter follows the true, delayed steering
+//! and takes that lead away: with 100 ms untold, ISO 3888-1 on the kinematic plant goes from
+//! 0.069 m to 3.2 m (35 resets) at `sigma_l = 0.1`, while a 30 % slower steering gains
+//! (0.0175 to 0.0073 m; docs/robustness.md, section 8).
+//!
 //! **Low-pass** ([`FilterKind::Lowpass`]): `tau y' = z - y` per actuator state, discretized
 //! exactly with the measurement held over the step: `y(k) = y(k-1) + (1 - exp(-dt/tau))
 //! (z(k) - y(k-1))`, so a step in `z` gives `y(k) = 1 - exp(-k dt / tau)` exactly.
 //!
 //! **None**: the measurement is returned unchanged.
 //!
-//! The first [`Filter::update`] (and [`Filter::reset`]) initializes from the given state
-//! (`P = r`) and returns it unchanged.
+//! # The first step
+//! [`Filter::reset`] initializes from the given state (`P = r`). The first
+//! [`Filter::update`] does the same in the low-pass and no-filter modes and returns the
+//! measurement. In the Kalman mode it takes the actuators to have been at rest at the
+//! command acting (the controller's previous inputs) with the filter's steady-state
+//! variance `P-` (the root of the scalar DARE), and updates that prior with the
+//! measurement: `x = u + K (z - u)`, `K = P- / (P- + r)`. A measurement more than
+//! [`REST_GATE`] innovation std devs from `u` rejects the prior (the actuator was not at
+//! rest there), and the estimate starts at the measurement. So the first plan does not start
+//! from one raw sample of the acceleration sensor (std dev 0.1 m/s^2), which put its first
+//! command `lambda_2 |alpha_in - alpha|` of jerk off (docs/robustness.md, section 8).
 //!
 //! # Memory
 //! [`Filter`] holds scalars only; [`Filter::update`] allocates nothing.
@@ -103,12 +120,12 @@ pub struct FilterParams {
     /// by only ~0.02 m/s^2.
     pub alpha_process_std: f64,
     /// Random-walk intensity `sigma_l` of the steering lag's response coefficient
-    /// `lambda_1` [1/s/sqrt(s)] in the Kalman mode; 0 keeps `lambda_1` at
+    /// `lambda_1` [1/s/sqrt(s)] in the Kalman mode; 0 (the default) keeps `lambda_1` at
     /// `vehicle.steer_lag` (the scalar filter). With `sigma_l > 0` the steering filter
-    /// identifies `lambda_1` on line (module doc, "The steering lag identified").
-    /// Default 0.5: over 4 s of steering the coefficient may wander by
-    /// `0.5 sqrt(4) = 1 1/s`, a quarter of the default `lambda_1 = 4`, the ±30 % a real
-    /// steering's lag varies by with speed and load.
+    /// identifies `lambda_1` on line (module doc, "The steering lag identified"); 0.5 lets
+    /// the coefficient wander by `0.5 sqrt(4) = 1 1/s` over 4 s of steering, a quarter of
+    /// the default `lambda_1 = 4`, the ±30 % a real steering's lag varies by. It is off by
+    /// default because it costs untold dead time its margin (module doc).
     pub steer_lag_std: f64,
     /// Measurement noise `sigma_v` on `delta` \[rad\]. Default 0.002, the default
     /// `mptrack_sim::plant::NoiseParams::delta_std`.
@@ -125,7 +142,7 @@ impl Default for FilterParams {
             lowpass_tau: 0.05,
             delta_process_std: 0.002,
             alpha_process_std: 0.3,
-            steer_lag_std: 0.5,
+            steer_lag_std: 0.0,
             delta_measurement_std: 0.002,
             alpha_measurement_std: 0.1,
         }
@@ -202,6 +219,25 @@ impl ScalarKalman {
         self.p = self.r;
     }
 
+    /// The steady-state prior variance `P-`: the positive root of the scalar DARE
+    /// `P-^2 + (r (1 - a^2) - q) P- - q r = 0`.
+    pub fn steady_prior(&self) -> f64 {
+        steady_prior(self.a, self.q, self.r)
+    }
+
+    /// Initializes from the first measurement `z` with the actuator at rest at its command
+    /// `u` (module doc, "The first step"); returns the estimate.
+    pub fn init_at_rest(&mut self, z: f64, u: f64) -> f64 {
+        match at_rest(z, u, self.steady_prior(), self.r) {
+            Some((x, p)) => {
+                self.x = x;
+                self.p = p;
+            }
+            None => self.init(z),
+        }
+        self.x
+    }
+
     /// Predicts over one step with the command `u` held, then updates with the measurement
     /// `z`; returns the posterior estimate.
     pub fn step(&mut self, z: f64, u: f64) -> f64 {
@@ -237,6 +273,28 @@ impl ScalarKalman {
     pub fn r(&self) -> f64 {
         self.r
     }
+}
+
+/// The positive root of `P^2 + (r (1 - a^2) - q) P - q r = 0`, the steady prior variance
+/// of the scalar filter `x(k+1) = a x(k) + ... + w`, `w ~ N(0, q)`, `z = x + v`, `v ~ N(0, r)`.
+fn steady_prior(a: f64, q: f64, r: f64) -> f64 {
+    let c = r * (1.0 - a * a) - q;
+    0.5 * (-c + (c * c + 4.0 * q * r).sqrt())
+}
+
+/// A first measurement further from the prior than this many of its innovation's standard
+/// deviations rejects the prior (the actuator was not at rest at its command).
+pub const REST_GATE: f64 = 3.0;
+
+/// The Kalman update of the prior `x- = u`, `P-` with the measurement `z` (noise variance
+/// `r`): `(x, P)`, or `None` when `z` fails the [`REST_GATE`].
+fn at_rest(z: f64, u: f64, p_prior: f64, r: f64) -> Option<(f64, f64)> {
+    let s = p_prior + r;
+    let innovation = z - u;
+    (innovation * innovation <= REST_GATE * REST_GATE * s).then(|| {
+        let k = p_prior / s;
+        (u + k * innovation, (1.0 - k) * p_prior)
+    })
 }
 
 /// The steering filter with its lag identified: an extended Kalman filter on
@@ -304,6 +362,22 @@ impl LagKalman {
         self.p12 = 0.0;
     }
 
+    /// [`ScalarKalman::init_at_rest`] for `delta`, with the model's `lambda_1`; the
+    /// coefficient and its variance are kept.
+    pub fn init_at_rest(&mut self, z: f64, u: f64) -> f64 {
+        let a = (-self.lambda_model * self.dt).exp();
+        let q = self.sigma_w * self.sigma_w * (1.0 - a * a) / (2.0 * self.lambda_model);
+        match at_rest(z, u, steady_prior(a, q, self.r), self.r) {
+            Some((x, p)) => {
+                self.x = x;
+                self.p11 = p;
+                self.p12 = 0.0;
+            }
+            None => self.init(z),
+        }
+        self.x
+    }
+
     /// Predicts over one step with the command `u` held, then updates with the measurement
     /// `z`; returns the posterior `delta`.
     ///
@@ -326,10 +400,8 @@ impl LagKalman {
         let (k1, k2) = (p11 / s, p12 / s);
         let innovation = z - x_pred;
         self.x = x_pred + k1 * innovation;
-        self.lambda = (l + k2 * innovation).clamp(
-            self.lambda_model / LAG_RANGE,
-            self.lambda_model * LAG_RANGE,
-        );
+        self.lambda = (l + k2 * innovation)
+            .clamp(self.lambda_model / LAG_RANGE, self.lambda_model * LAG_RANGE);
         self.p11 = (1.0 - k1) * p11;
         self.p12 = (1.0 - k1) * p12;
         self.p22 = p22 - k2 * p12;
@@ -472,15 +544,25 @@ impl Filter {
 
     /// The filtered 6-state from the measurement `measured` taken at the end of a feedback
     /// step, during which the command `u_cmd` was held (the input applied over the step
-    /// that just ended, *not* the one about to be computed). The first call initializes from
-    /// `measured` and returns it unchanged.
+    /// that just ended, *not* the one about to be computed). The first call initializes
+    /// (module doc, "The first step").
     ///
     /// # Memory
     /// Allocates nothing.
     pub fn update(&mut self, measured: &State, u_cmd: &Input) -> State {
         if !self.initialized {
             self.reset(measured);
-            return *measured;
+            if self.params.kind == FilterKind::Kalman {
+                let (z, u) = (measured[idx::DELTA], u_cmd[idx::DELTA_IN]);
+                self.x_hat[idx::DELTA] = match &mut self.delta_lag {
+                    Some(f) => f.init_at_rest(z, u),
+                    None => self.delta.init_at_rest(z, u),
+                };
+                self.x_hat[idx::ALPHA] = self
+                    .alpha
+                    .init_at_rest(measured[idx::ALPHA], u_cmd[idx::ALPHA_IN]);
+            }
+            return self.x_hat;
         }
         let mut x = *measured;
         match self.params.kind {
@@ -550,6 +632,18 @@ mod tests {
         Filter::new(p, STEER_LAG, ACCEL_LAG, DT).unwrap()
     }
 
+    /// `sigma_l` of the identifying filter's tests [1/s/sqrt(s)].
+    const SIGMA_L: f64 = 0.5;
+
+    /// The Kalman mode identifying `lambda_1` with `sigma_l = SIGMA_L`.
+    fn lag_filter() -> Filter {
+        let p = FilterParams {
+            steer_lag_std: SIGMA_L,
+            ..Default::default()
+        };
+        Filter::new(p, STEER_LAG, ACCEL_LAG, DT).unwrap()
+    }
+
     /// Posterior steady-state variance of the scalar filter from the closed-form root of
     /// the scalar DARE `P- = a^2 P- r / (P- + r) + q`.
     fn dare_posterior(lambda: f64, sigma_w: f64, sigma_v: f64) -> f64 {
@@ -570,7 +664,7 @@ mod tests {
         // At rest (u = delta) the lag's coefficient does not enter the prediction
         // (F_12 = dt a (u - delta) = 0), so the identifying filter's delta variance obeys
         // the same scalar DARE, and lambda_1 stays the model's exactly.
-        let (mut f, mut g) = (scalar_filter(), filter(FilterKind::Kalman));
+        let (mut f, mut g) = (scalar_filter(), lag_filter());
         let x = State::new(0.0, 0.0, 0.0, 0.01, 10.0, 0.2);
         for _ in 0..2000 {
             f.update(&x, &Input::new(0.01, 0.2));
@@ -590,7 +684,7 @@ mod tests {
     /// driven by steps of +-0.03 rad every second and measured with the default noise:
     /// the identified coefficient after `seconds`, and its posterior std dev.
     fn identify(factor: f64, seconds: f64, seed: u64) -> (f64, f64) {
-        let mut f = filter(FilterKind::Kalman);
+        let mut f = lag_filter();
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let sv = FilterParams::default().delta_measurement_std;
         let a = (-STEER_LAG / factor * DT).exp();
@@ -609,7 +703,7 @@ mod tests {
 
     #[test]
     fn the_steering_filter_identifies_a_slower_or_faster_lag() {
-        // The random walk of sigma_l = 0.5 1/s/sqrt(s) keeps the posterior std dev near
+        // The random walk of SIGMA_L = 0.5 1/s/sqrt(s) keeps the posterior std dev near
         // sqrt(sigma_l^2 T_mem) ~ 0.4 1/s (the filter forgets over a few seconds, as it
         // must to follow a lag that changes with speed and load), so the filter's own
         // 2 sigma is the consistency bound. The identification must also tell a 30 % slower
@@ -721,6 +815,53 @@ mod tests {
                 f.delta_filter().variance(),
                 FilterParams::default().delta_measurement_std.powi(2)
             );
+        }
+    }
+
+    #[test]
+    fn the_first_kalman_step_updates_the_rest_prior_or_rejects_it() {
+        let p = FilterParams::default();
+        // The steady prior of the scalar DARE, from the posterior computed independently:
+        // P = P- r / (P- + r)  <=>  P- = P r / (r - P).
+        let prior = |lambda: f64, sw: f64, sv: f64| {
+            let post = dare_posterior(lambda, sw, sv);
+            post * sv * sv / (sv * sv - post)
+        };
+        let (pd, pa) = (
+            prior(STEER_LAG, p.delta_process_std, p.delta_measurement_std),
+            prior(ACCEL_LAG, p.alpha_process_std, p.alpha_measurement_std),
+        );
+        let (rd, ra) = (
+            p.delta_measurement_std.powi(2),
+            p.alpha_measurement_std.powi(2),
+        );
+        let u = Input::new(0.01, 0.2);
+        // Within the gate: one noise sigma off the command on both channels.
+        let z = State::new(1.0, 2.0, 0.1, 0.01 + 0.002, 10.0, 0.2 - 0.1);
+        for mut f in [scalar_filter(), lag_filter()] {
+            let x = f.update(&z, &u);
+            let want_d = 0.01 + pd / (pd + rd) * 0.002;
+            let want_a = 0.2 - pa / (pa + ra) * 0.1;
+            assert!(
+                (x[idx::DELTA] - want_d).abs() < 1e-15,
+                "{} vs {want_d}",
+                x[idx::DELTA]
+            );
+            assert!(
+                (x[idx::ALPHA] - want_a).abs() < 1e-15,
+                "{} vs {want_a}",
+                x[idx::ALPHA]
+            );
+            for i in [idx::S, idx::Y, idx::THETA, idx::V] {
+                assert_eq!(x[i], z[i]);
+            }
+        }
+        // Beyond the gate (a car already steering 0.05 rad): the measurement.
+        let z = State::new(1.0, 2.0, 0.1, 0.05, 10.0, 0.2);
+        for mut f in [scalar_filter(), lag_filter()] {
+            let x = f.update(&z, &u);
+            assert_eq!(x[idx::DELTA], 0.05);
+            assert!((x[idx::ALPHA] - 0.2).abs() < 1e-15);
         }
     }
 
