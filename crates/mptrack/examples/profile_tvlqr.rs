@@ -1,7 +1,8 @@
 //! Times the TVLQR pass alone (development aid, no simulator needed): 250 steps about a
-//! curving nominal in the path frame, fastest of 200 batches of 20 passes.
+//! curving nominal, in the path frame (as the controller runs it) and in the world frame
+//! (as `mptrack bench` times it); fastest and median of 200 batches of 20 passes.
 //!
-//! `cargo run --release -p mptrack --example profile_tvlqr`
+//! `cargo run --release -p mptrack --example profile_tvlqr [BATCHES]`
 use mptrack::lqr::{LqrSettings, Tvlqr};
 use mptrack::model::KinematicParams;
 use mptrack::test_support::curving_nominal;
@@ -22,13 +23,21 @@ fn main() {
         .nth(1)
         .and_then(|a| a.parse().ok())
         .unwrap_or(200);
-    let mut best = f64::INFINITY;
-    for _ in 0..batches {
-        let t = Instant::now();
-        for _ in 0..20 {
-            assert!(lqr.update_on_path(&x, &u, Some(&curv)).is_updated());
+    for (frame, curvature) in [("path", Some(&curv[..])), ("world", None)] {
+        let mut per_pass = Vec::with_capacity(batches);
+        for _ in 0..batches {
+            let t = Instant::now();
+            for _ in 0..20 {
+                assert!(lqr.update_on_path(&x, &u, curvature).is_updated());
+            }
+            per_pass.push(t.elapsed().as_secs_f64() / 20.0 * 1e6);
         }
-        best = best.min(t.elapsed().as_secs_f64() / 20.0 * 1e6);
+        per_pass.sort_by(f64::total_cmp);
+        println!(
+            "TVLQR pass, {n} steps, {frame} frame, {}: fastest {:.1} us, median {:.1} us",
+            mptrack::kernels::level(),
+            per_pass[0],
+            per_pass[per_pass.len() / 2]
+        );
     }
-    println!("TVLQR pass, {n} steps, path frame: fastest {best:.1} us");
 }

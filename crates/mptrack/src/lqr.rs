@@ -362,7 +362,7 @@ impl LqrStatus {
     }
 }
 
-use crate::kernels::{Col, RiccatiFixed, RiccatiWork, ZERO_COL, diagonal};
+use crate::kernels::{Col, RiccatiFixed, RiccatiWork, StageRows, ZERO_COL, diagonal};
 
 // The Riccati kernels work on this module's block sizes.
 const _: () = assert!(NX == crate::kernels::NX && NU == crate::kernels::NU);
@@ -379,13 +379,26 @@ fn padded(v: &State) -> Col {
 #[derive(Debug, Clone)]
 struct Fixed {
     /// `B`, `diag C`, `diag Qbar` and `diag Rbar` (with the steering-rate weight folded
-    /// in, `R_1 + rho`), as the kernels take them.
+    /// in, `R_1 + rho`) and the lag rows of `A_fb` (with the change of variables' `lambda_1
+    /// dt c` on `a33`), as the kernels take them.
     k: RiccatiFixed,
     /// `c = rho / (R_1 + rho)`, `rho = w lambda_1^2`: the steering-rate cost's change of
     /// variables `u_fb,1 = v_1 + c x~_delta` (module doc); 0 without it.
     rate_c: f64,
-    /// `lambda_1 dt c`, added to `A_fb(k)[delta, delta]` by the change of variables.
-    rate_a: f64,
+}
+
+/// Whether `A = A_fb(k)` (before the steering-rate term) has the structure the kernels
+/// assume (`crate::kernels`' Riccati step): rows `delta, v, alpha` the lags of `params` at
+/// `dt`, the same at every stage, and column `alpha` zero in rows `s, y, theta`.
+fn has_kernel_structure(a: &StateMatrix, params: &KinematicParams, dt: f64) -> bool {
+    use crate::model::idx::{ALPHA, DELTA, V};
+    let mut lag_rows = StateMatrix::zeros();
+    lag_rows[(DELTA, DELTA)] = 1.0 + dt * -params.steer_lag;
+    lag_rows[(V, V)] = 1.0;
+    lag_rows[(V, ALPHA)] = dt;
+    lag_rows[(ALPHA, ALPHA)] = 1.0 + dt * -params.accel_lag;
+    let rows_ok = (DELTA..NX).all(|r| (0..NX).all(|j| a[(r, j)] == lag_rows[(r, j)]));
+    rows_ok && (0..DELTA).all(|r| a[(r, ALPHA)] == 0.0)
 }
 
 /// The TVLQR with integral action and its workspace (module doc).
@@ -409,6 +422,9 @@ pub struct Tvlqr {
     a_first_work: StateMatrix,
     has_gains: bool,
     ws: RiccatiWork,
+    /// The rows `s, y, theta` of `A_fb(k)`, `k = 0..N-1`, padded (the kernels' input; the
+    /// lag rows are in `fixed`).
+    stages: Vec<StageRows>,
 }
 
 impl std::fmt::Debug for Tvlqr {
@@ -445,19 +461,24 @@ impl Tvlqr {
         let rate_c = rho / (r[0] + rho);
         q[crate::model::idx::DELTA] += rho * (1.0 - rate_c);
         r[0] += rho;
+        // The lag rows of A_fb(k) = I + dt df/dx, formed as `a_of` forms every entry
+        // (`1 + dt (-lambda)`), the rate term added to a33 as in the recursion.
+        let (da, delta) = (settings.dt, crate::model::idx::DELTA);
+        let rate_a = lambda * da * rate_c;
         let fixed = Fixed {
             k: RiccatiFixed {
-                b: [
-                    padded(&b.column(0).into_owned()),
-                    padded(&b.column(1).into_owned()),
-                ],
+                b: [b[(delta, 0)], b[(crate::model::idx::ALPHA, 1)]],
                 c: padded(&c),
                 q_x: diagonal(&q.as_slice()[..NX]),
                 q_v: diagonal(&q.as_slice()[NX..]),
                 r: [r[0], r[1]],
+                lags: [
+                    (1.0 + da * -params.steer_lag) + rate_a,
+                    da,
+                    1.0 + da * -params.accel_lag,
+                ],
             },
             rate_c,
-            rate_a: lambda * settings.dt * rate_c,
         };
         Ok(Self {
             settings: settings.clone(),
@@ -472,6 +493,7 @@ impl Tvlqr {
             a_first_work: StateMatrix::identity(),
             has_gains: false,
             ws: RiccatiWork::new(),
+            stages: vec![[ZERO_COL; 3]; horizon_steps],
         })
     }
 
@@ -595,9 +617,8 @@ impl Tvlqr {
         ws.p12 = [ZERO_COL; NX];
         ws.p21 = [ZERO_COL; NX];
         ws.p22 = diagonal(&self.p_bar.as_slice()[NX..]);
-        let (model, settings, rate_a) = (&self.model, &self.settings, self.fixed.rate_a);
-        let a_first = &mut self.a_first_work;
-        let a_of = |k: usize| {
+        let (model, settings) = (&self.model, &self.settings);
+        for (k, st) in self.stages.iter_mut().enumerate() {
             // A_fb(k) = I + dt df/dx, as `jacobian_stage` forms it (its B and affine term
             // are not needed here).
             let jx = match curvature {
@@ -617,13 +638,22 @@ impl Tvlqr {
                 a[(crate::model::idx::S, crate::model::idx::Y)] = 0.0;
             }
             if k == 0 {
-                *a_first = a;
+                self.a_first_work = a;
             }
-            let delta = crate::model::idx::DELTA;
-            a[(delta, delta)] += rate_a;
-            a
-        };
-        crate::kernels::riccati_sweep(level, ws, &self.fixed.k, &mut self.gains_work, a_of)?;
+            debug_assert!(has_kernel_structure(&a, &model.params, dt));
+            for (r, row) in st.iter_mut().enumerate() {
+                for (j, v) in row[..NX].iter_mut().enumerate() {
+                    *v = a[(r, j)];
+                }
+            }
+        }
+        crate::kernels::riccati_sweep(
+            level,
+            &mut self.ws,
+            &self.fixed.k,
+            &self.stages,
+            &mut self.gains_work,
+        )?;
         // Back from v_1 to u_1 = v_1 + c x~_delta.
         for gain in &mut self.gains_work {
             gain[(0, crate::model::idx::DELTA)] -= self.fixed.rate_c;

@@ -5,13 +5,14 @@
 //! [`super`]) must have checked that the CPU has AVX2 and FMA, which the level's detection
 //! does once. The Cholesky panel, the forward solve, the matrix-vector product and the
 //! condensed Hessian do exactly the operations of the portable reference in its order (no
-//! fused multiply-add): bitwise equal to it. The backward solve's dot products and the
-//! Riccati step fuse (differ from the unfused reference in rounding only).
+//! fused multiply-add): bitwise equal to it. The backward solve's dot products fuse
+//! (differ from the unfused reference in rounding only). The Riccati step is
+//! `riccati.rs`'s, on this file's four-lane vectors: bitwise the fused portable step.
 
 use std::arch::x86_64::*;
 
-use super::portable;
-use super::{GainMatrix, NU, NX, Pivot, RiccatiFixed, RiccatiWork, StageMatrix};
+use super::riccati::{self, V4};
+use super::{GainMatrix, NU, NX, Pivot, RiccatiFixed, RiccatiWork, StageRows, portable};
 
 /// [`portable::panel_rows`] for the rows `i0..i0 + 4 m` with AVX2, four rows per vector;
 /// the four accumulators (one per panel column) stay in registers over the whole sum. With
@@ -254,9 +255,61 @@ pub(crate) unsafe fn tracking_columns<const NX: usize, const NU: usize>(
     }
 }
 
-/// One structured Riccati step: [`portable::riccati_step`] fused, compiled for AVX2 and
-/// FMA (LLVM vectorises the padded eight-lane columns as two AVX2 registers). Bitwise equal
-/// to the portable step with `F = true` (`mul_add` is correctly rounded either way).
+/// Four f64 lanes in an AVX2 register: the [`V4`] of this level (fused multiply-add).
+///
+/// A value of this type exists only inside [`riccati_step`] and [`riccati_sweep`] below
+/// (the type is private to this file), which require AVX2 and FMA: that is what makes the
+/// intrinsics in its methods sound. The methods are `#[inline(always)]` so that they are
+/// compiled into those functions, with their features.
+#[derive(Clone, Copy)]
+struct Avx2(__m256d);
+
+impl V4 for Avx2 {
+    const FUSED: bool = true;
+    #[inline(always)]
+    fn splat(x: f64) -> Self {
+        // SAFETY (this and every method below): AVX2 and FMA, see the type's doc.
+        Self(unsafe { _mm256_set1_pd(x) })
+    }
+    #[inline(always)]
+    fn load(p: &[f64; 4]) -> Self {
+        // SAFETY: `p` holds four f64; unaligned load.
+        Self(unsafe { _mm256_loadu_pd(p.as_ptr()) })
+    }
+    #[inline(always)]
+    fn store(self, p: &mut [f64; 4]) {
+        // SAFETY: `p` holds four f64; unaligned store.
+        unsafe { _mm256_storeu_pd(p.as_mut_ptr(), self.0) }
+    }
+    #[inline(always)]
+    fn add(self, b: Self) -> Self {
+        Self(unsafe { _mm256_add_pd(self.0, b.0) })
+    }
+    #[inline(always)]
+    fn mul(self, b: Self) -> Self {
+        Self(unsafe { _mm256_mul_pd(self.0, b.0) })
+    }
+    #[inline(always)]
+    fn madd(self, a: Self, b: Self) -> Self {
+        Self(unsafe { _mm256_fmadd_pd(a.0, b.0, self.0) })
+    }
+    #[inline(always)]
+    fn nmadd(self, a: Self, b: Self) -> Self {
+        Self(unsafe { _mm256_fnmadd_pd(a.0, b.0, self.0) })
+    }
+    #[inline(always)]
+    fn finite(self) -> bool {
+        // `x - x` is 0 for finite x and NaN otherwise; NaN compares unordered.
+        unsafe {
+            let d = _mm256_sub_pd(self.0, self.0);
+            _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_EQ_OQ>(d, _mm256_setzero_pd())) == 0xf
+        }
+    }
+}
+
+/// One structured Riccati step ([`riccati::step`]) in AVX2 registers with fused
+/// multiply-add: bitwise the portable step with `F = true` (the same operations in the same
+/// order; `mul_add` is correctly rounded either way).
 ///
 /// # Safety
 /// The CPU must support AVX2 and FMA.
@@ -264,14 +317,13 @@ pub(crate) unsafe fn tracking_columns<const NX: usize, const NU: usize>(
 pub(crate) unsafe fn riccati_step(
     ws: &mut RiccatiWork,
     f: &RiccatiFixed,
-    a: &[[f64; NX]; NX],
+    st: &StageRows,
     gain: &mut [[f64; NU]; 2 * NX],
 ) -> bool {
-    portable::riccati_step::<true>(ws, f, a, gain)
+    riccati::step::<Avx2>(ws, f, st, gain)
 }
 
-/// The backward sweep with [`riccati_step`], the whole loop (and `a_of`, inlined) compiled
-/// for AVX2 and FMA.
+/// The backward sweep ([`riccati::sweep`]), the whole loop compiled for AVX2 and FMA.
 ///
 /// # Safety
 /// The CPU must support AVX2 and FMA.
@@ -279,8 +331,8 @@ pub(crate) unsafe fn riccati_step(
 pub(crate) unsafe fn riccati_sweep(
     ws: &mut RiccatiWork,
     f: &RiccatiFixed,
+    stages: &[StageRows],
     gains: &mut [GainMatrix],
-    a_of: impl FnMut(usize) -> StageMatrix,
 ) -> Result<(), usize> {
-    portable::riccati_sweep_with(ws, f, gains, a_of, portable::riccati_step::<true>)
+    riccati::sweep::<Avx2>(ws, f, stages, gains)
 }

@@ -11,7 +11,7 @@
 //!
 //! | level | kernels | requires |
 //! |---|---|---|
-//! | [`SimdLevel::Avx512`] | `avx512.rs` (Cholesky panel, Riccati step), else `avx2.rs` | AVX-512F, AVX2, FMA |
+//! | [`SimdLevel::Avx512`] | `avx512.rs` (Cholesky panel), else `avx2.rs` | AVX-512F, AVX2, FMA |
 //! | [`SimdLevel::Avx2Fma`] | `avx2.rs` | AVX2, FMA |
 //! | [`SimdLevel::Portable`] | `portable.rs`, plain Rust | nothing |
 //!
@@ -42,8 +42,10 @@
 //!   (`qp::condense`).
 //! - `riccati_step`, `riccati_sweep`: the structured TVLQR step
 //!   `K_k = S^{-1} G`, `P_k = Qbar + Az' P Az - G' K` on the 6×6 blocks of
-//!   `P = [P11 P12; P21 P22]` with `S = Rbar + B' P11 B`, `G = Bz' P Az` (`crate::lqr`);
-//!   each block column is padded to eight lanes (`Col`).
+//!   `P = [P11 P12; P21 P22]` with `S = Rbar + B' P11 B`, `G = Bz' P Az` (`crate::lqr`),
+//!   over the known zeros of `A`, `B` and `C`; each block column is padded to eight lanes
+//!   (`Col`). Written once (`riccati.rs`) over four-lane vectors, which `portable.rs`
+//!   implements with arrays and `avx2.rs` with registers.
 //!
 //! Each kernel takes the level explicitly (the tests run every level side by side, which a
 //! process-wide [`force`] could not do on parallel test threads); the solvers pass
@@ -64,6 +66,7 @@ mod avx2;
 #[cfg(all(target_arch = "x86_64", not(mptrack_portable)))]
 mod avx512;
 mod portable;
+mod riccati;
 
 #[cfg(test)]
 mod tests;
@@ -427,10 +430,10 @@ pub(crate) type Col = [f64; 8];
 pub(crate) type Block = [Col; NX];
 /// The zero column.
 pub(crate) const ZERO_COL: Col = [0.0; 8];
-/// `A = A_fb(k)` of a stage, 6×6.
-pub(crate) type StageMatrix = SMatrix<f64, NX, NX>;
 /// `K_k`, 2×12.
 pub(crate) type GainMatrix = SMatrix<f64, NU, { 2 * NX }>;
+
+pub(crate) use riccati::{RiccatiFixed, RiccatiWork, StageRows};
 
 /// A diagonal block `diag(d)`.
 pub(crate) fn diagonal(d: &[f64]) -> Block {
@@ -441,117 +444,47 @@ pub(crate) fn diagonal(d: &[f64]) -> Block {
     m
 }
 
-/// Work storage of the Riccati kernels (all fixed-size).
-#[derive(Debug, Clone)]
-pub(crate) struct RiccatiWork {
-    /// The blocks of the cost-to-go Hessian `P_{k+1}` (then `P_k`):
-    /// `P = [P11 P12; P21 P22]`, `P21 = P12'` kept as a block of its own, so that every
-    /// product is block times block by columns and nothing is transposed.
-    pub p11: Block,
-    pub p12: Block,
-    pub p21: Block,
-    pub p22: Block,
-    /// `A = A_fb(k)` by columns, and `A'` by columns (the rows of `A`).
-    pub a: Block,
-    pub at: Block,
-    /// The blocks of `Az' P Az` (`X22 = P22`) and `W11 = P11 A + P12 C`.
-    pub w11: Block,
-    pub x11: Block,
-    pub x12: Block,
-    pub x21: Block,
-    /// `P11 B`, `G1'`, `G2'`, `K1'`, `K2'`: 6×2 by columns.
-    pub pb: [Col; NU],
-    pub g1: [Col; NU],
-    pub g2: [Col; NU],
-    pub k1: [Col; NU],
-    pub k2: [Col; NU],
-}
-
-impl RiccatiWork {
-    /// All zero.
-    pub(crate) fn new() -> Self {
-        Self {
-            p11: [ZERO_COL; NX],
-            p12: [ZERO_COL; NX],
-            p21: [ZERO_COL; NX],
-            p22: [ZERO_COL; NX],
-            a: [ZERO_COL; NX],
-            at: [ZERO_COL; NX],
-            w11: [ZERO_COL; NX],
-            x11: [ZERO_COL; NX],
-            x12: [ZERO_COL; NX],
-            x21: [ZERO_COL; NX],
-            pb: [ZERO_COL; NU],
-            g1: [ZERO_COL; NU],
-            g2: [ZERO_COL; NU],
-            k1: [ZERO_COL; NU],
-            k2: [ZERO_COL; NU],
-        }
-    }
-}
-
-/// The stage-independent data of the Riccati kernels, padded.
-#[derive(Debug, Clone)]
-pub(crate) struct RiccatiFixed {
-    /// `B` by columns.
-    pub b: [Col; NU],
-    /// `diag C` as 0/1.
-    pub c: Col,
-    /// `diag Qbar` over `x~` and over `v~`, as blocks.
-    pub q_x: Block,
-    pub q_v: Block,
-    /// `diag Rbar`.
-    pub r: [f64; NU],
-}
-
-/// One structured Riccati step (module doc; `crate::lqr` states the recursion): reads
-/// `P_{k+1}` from `ws` and `A = A_fb(k)` from `a` (column-major, `a[c][r]`), writes `K_k`
-/// into `gain` (column-major 2×12, `gain[c][u]`) and `P_k` into `ws`. Returns `false` (with
-/// `ws` and `gain` unspecified) if `S` is not positive definite or `K_k` is not finite.
-/// The portable step fuses where the target has FMA; AVX2 always fuses (bitwise the fused
-/// portable step); AVX-512 fuses in another order.
+/// One structured Riccati step (`riccati.rs` states it and the structure of `A`, `B`, `C`
+/// it uses; `crate::lqr` the recursion): reads `P_{k+1}` from `ws` and the stage's rows
+/// `s, y, theta` of `A = A_fb(k)`, writes `K_k` into `gain` (column-major 2×12,
+/// `gain[c][u]`) and `P_k` into `ws`. Returns `false` (with `ws` and `gain` unspecified) if
+/// `S` is not positive definite or `K_k` is not finite. The portable step fuses where the
+/// target has FMA; AVX2 (also the AVX-512 level's) fuses and is bitwise the fused portable
+/// step.
 #[cfg_attr(not(test), allow(dead_code))]
 pub(crate) fn riccati_step(
     level: SimdLevel,
     ws: &mut RiccatiWork,
     f: &RiccatiFixed,
-    a: &[[f64; NX]; NX],
+    st: &StageRows,
     gain: &mut [[f64; NU]; 2 * NX],
 ) -> bool {
     match checked(level) {
-        // SAFETY: `checked` asserted AVX-512F and FMA.
+        // SAFETY: `checked` asserted AVX2 and FMA (both levels have them).
         #[cfg(all(target_arch = "x86_64", not(mptrack_portable)))]
-        SimdLevel::Avx512 => unsafe { avx512::riccati_step(ws, f, a, gain) },
-        // SAFETY: `checked` asserted AVX2 and FMA.
-        #[cfg(all(target_arch = "x86_64", not(mptrack_portable)))]
-        SimdLevel::Avx2Fma => unsafe { avx2::riccati_step(ws, f, a, gain) },
-        SimdLevel::Portable => portable::riccati_step::<{ portable::FMA }>(ws, f, a, gain),
+        SimdLevel::Avx512 | SimdLevel::Avx2Fma => unsafe { avx2::riccati_step(ws, f, st, gain) },
+        SimdLevel::Portable => riccati::step::<portable::Lanes<{ portable::FMA }>>(ws, f, st, gain),
     }
 }
 
-/// The backward sweep: for `k = N-1..0` (`N = gains.len()`), [`riccati_step`] with
-/// `A = a_of(k)` into `gains[k]`, from `P_N` in `ws` to `P_0`; `Err(k)` if stage `k` fails.
-/// The whole loop, `a_of` inlined, is compiled for the level's instructions.
+/// The backward sweep: for `k = N-1..0` (`N = gains.len() = stages.len()`),
+/// [`riccati_step`] with `stages[k]` into `gains[k]`, from `P_N` in `ws` to `P_0`; `Err(k)`
+/// if stage `k` fails. The whole loop is compiled for the level's instructions.
 pub(crate) fn riccati_sweep(
     level: SimdLevel,
     ws: &mut RiccatiWork,
     f: &RiccatiFixed,
+    stages: &[StageRows],
     gains: &mut [GainMatrix],
-    a_of: impl FnMut(usize) -> StageMatrix,
 ) -> Result<(), usize> {
     match checked(level) {
-        // SAFETY: `checked` asserted AVX-512F, AVX2 and FMA.
+        // SAFETY: `checked` asserted AVX2 and FMA (both levels have them).
         #[cfg(all(target_arch = "x86_64", not(mptrack_portable)))]
-        SimdLevel::Avx512 => unsafe { avx512::riccati_sweep(ws, f, gains, a_of) },
-        // SAFETY: `checked` asserted AVX2 and FMA.
-        #[cfg(all(target_arch = "x86_64", not(mptrack_portable)))]
-        SimdLevel::Avx2Fma => unsafe { avx2::riccati_sweep(ws, f, gains, a_of) },
-        SimdLevel::Portable => portable::riccati_sweep_with(
-            ws,
-            f,
-            gains,
-            a_of,
-            portable::riccati_step::<{ portable::FMA }>,
-        ),
+        SimdLevel::Avx512 | SimdLevel::Avx2Fma => unsafe {
+            avx2::riccati_sweep(ws, f, stages, gains)
+        },
+        SimdLevel::Portable => {
+            riccati::sweep::<portable::Lanes<{ portable::FMA }>>(ws, f, stages, gains)
+        }
     }
 }

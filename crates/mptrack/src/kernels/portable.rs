@@ -13,9 +13,8 @@
 //! and the condensed Hessian keep unfused products on every target: they are the bitwise
 //! reference of the hand-written AVX2 kernels, which do not fuse.
 
-use super::{
-    Block, Col, GainMatrix, NU, NX, Pivot, RiccatiFixed, RiccatiWork, StageMatrix, ZERO_COL,
-};
+use super::Pivot;
+use super::riccati::V4;
 
 /// `true` where the target has fused multiply-add in hardware (x86-64 built with
 /// `target_feature = "fma"`, for example `-C target-cpu=native`; every aarch64).
@@ -418,154 +417,57 @@ pub(crate) fn tracking_columns<const NX: usize, const NU: usize>(
 }
 
 // ---------------------------------------------------------------------------------------
-// Structured Riccati step (`super::riccati_step`, `super::riccati_sweep`)
+// Structured Riccati step (`super::riccati`): its four-lane vectors
 // ---------------------------------------------------------------------------------------
 
-/// `y += a x` over the eight lanes.
-#[inline(always)]
-fn axpy<const F: bool>(y: &mut Col, a: f64, x: &Col) {
-    for (yi, xi) in y.iter_mut().zip(x) {
-        *yi = madd::<F>(*yi, a, *xi);
+/// Four lanes in an array: the portable [`V4`], fused when `F`.
+#[derive(Clone, Copy)]
+pub(crate) struct Lanes<const F: bool>([f64; 4]);
+
+impl<const F: bool> Lanes<F> {
+    #[inline(always)]
+    fn map(a: Self, b: Self, op: impl Fn(f64, f64) -> f64) -> Self {
+        Self(std::array::from_fn(|i| op(a.0[i], b.0[i])))
     }
 }
 
-/// `y += m ⊙ x` (a 0/1 mask: a masked copy, exact).
-#[inline(always)]
-fn add_masked(y: &mut Col, m: &Col, x: &Col) {
-    for i in 0..8 {
-        y[i] += m[i] * x[i];
+impl<const F: bool> V4 for Lanes<F> {
+    const FUSED: bool = F;
+    #[inline(always)]
+    fn splat(x: f64) -> Self {
+        Self([x; 4])
     }
-}
-
-/// `out = L R` for a 6×6 block `L` and a 6×C block `R`, both by columns: column `j` is
-/// `sum_s L[:, s] R[s, j]`, accumulated in registers.
-#[inline(always)]
-fn prod<const F: bool, const C: usize>(out: &mut [Col; C], l: &Block, r: &[Col; C]) {
-    for (o, rc) in out.iter_mut().zip(r) {
-        let mut acc = ZERO_COL;
-        for s in 0..NX {
-            axpy::<F>(&mut acc, rc[s], &l[s]);
-        }
-        *o = acc;
+    #[inline(always)]
+    fn load(p: &[f64; 4]) -> Self {
+        Self(*p)
     }
-}
-
-/// One step of the structured recursion (`super::riccati_step`), fused when `F`: reads
-/// `P_{k+1}` from `ws` and `A = A_fb(k)` from `a` (column-major, `a[c][r]`), writes `K_k`
-/// into `gain` (column-major 2×12, `gain[c][u]`) and `P_k` into `ws`. Returns `false` (with
-/// `ws` and `gain` unspecified) if `S` is not positive definite or `K_k` is not finite.
-/// Every product is a block times a block by columns (six or two columns, padded to eight
-/// lanes); `C` is a 0/1 mask.
-#[inline(always)]
-pub(crate) fn riccati_step<const F: bool>(
-    ws: &mut RiccatiWork,
-    f: &RiccatiFixed,
-    a: &[[f64; NX]; NX],
-    gain: &mut [[f64; NU]; 2 * NX],
-) -> bool {
-    for c in 0..NX {
-        ws.a[c][..NX].copy_from_slice(&a[c]);
-        for r in 0..NX {
-            ws.at[r][c] = a[c][r];
-        }
+    #[inline(always)]
+    fn store(self, p: &mut [f64; 4]) {
+        *p = self.0;
     }
-    let mask = &f.c;
-    prod::<F, NX>(&mut ws.w11, &ws.p11, &ws.a);
-    prod::<F, NX>(&mut ws.x21, &ws.p21, &ws.a);
-    for c in 0..NX {
-        let m = mask[c];
-        for i in 0..8 {
-            ws.w11[c][i] += m * ws.p12[c][i];
-            ws.x21[c][i] += m * ws.p22[c][i];
-        }
+    #[inline(always)]
+    fn add(self, b: Self) -> Self {
+        Self::map(self, b, |x, y| x + y)
     }
-    prod::<F, NX>(&mut ws.x11, &ws.at, &ws.w11);
-    prod::<F, NX>(&mut ws.x12, &ws.at, &ws.p12);
-    for j in 0..NX {
-        add_masked(&mut ws.x11[j], mask, &ws.x21[j]);
-        add_masked(&mut ws.x12[j], mask, &ws.p22[j]);
+    #[inline(always)]
+    fn mul(self, b: Self) -> Self {
+        Self::map(self, b, |x, y| x * y)
     }
-    prod::<F, NU>(&mut ws.pb, &ws.p11, &f.b);
-    prod::<F, NU>(&mut ws.g2, &ws.p21, &f.b);
-    prod::<F, NU>(&mut ws.g1, &ws.at, &ws.pb);
-    for u in 0..NU {
-        add_masked(&mut ws.g1[u], mask, &ws.g2[u]);
+    #[inline(always)]
+    fn madd(self, a: Self, b: Self) -> Self {
+        Self(std::array::from_fn(|i| {
+            madd::<F>(self.0[i], a.0[i], b.0[i])
+        }))
     }
-    // S = Rbar + B' P11 B.
-    let mut s = [[0.0; NU]; NU];
-    for u in 0..NU {
-        for v in 0..NU {
-            let mut acc = if u == v { f.r[u] } else { 0.0 };
-            for r in 0..NX {
-                acc = madd::<F>(acc, f.b[u][r], ws.pb[v][r]);
-            }
-            s[u][v] = acc;
-        }
+    #[inline(always)]
+    fn nmadd(self, a: Self, b: Self) -> Self {
+        // acc + (-a) b: exactly acc - a b, unfused or fused.
+        Self(std::array::from_fn(|i| {
+            madd::<F>(self.0[i], -a.0[i], b.0[i])
+        }))
     }
-    let det = s[0][0] * s[1][1] - s[0][1] * s[1][0];
-    if !(det.is_finite() && det > 0.0 && s[0][0] > 0.0) {
-        return false;
+    #[inline(always)]
+    fn finite(self) -> bool {
+        self.0.iter().all(|x| x.is_finite())
     }
-    let s_inv = [
-        [s[1][1] / det, -s[0][1] / det],
-        [-s[1][0] / det, s[0][0] / det],
-    ];
-    // K1' = G1' S^{-1}, K2' = G2' S^{-1} (6×2 by columns).
-    let mut finite = true;
-    for u in 0..NU {
-        for i in 0..8 {
-            let k1 = ws.g1[0][i] * s_inv[0][u] + ws.g1[1][i] * s_inv[1][u];
-            let k2 = ws.g2[0][i] * s_inv[0][u] + ws.g2[1][i] * s_inv[1][u];
-            ws.k1[u][i] = k1;
-            ws.k2[u][i] = k2;
-            finite &= k1.is_finite() & k2.is_finite();
-        }
-    }
-    if !finite {
-        return false;
-    }
-    for j in 0..NX {
-        for u in 0..NU {
-            gain[j][u] = ws.k1[u][j];
-            gain[NX + j][u] = ws.k2[u][j];
-        }
-    }
-    // P_k = Qbar + Az' P Az - G' K, block by block; column j of G1' K1 is
-    // sum_u G1'[:, u] K1'[j, u]. Each column is built in registers and stored once.
-    for j in 0..NX {
-        let (mut c11, mut c12, mut c21, mut c22) = (ws.x11[j], ws.x12[j], ws.x21[j], ws.p22[j]);
-        for u in 0..NU {
-            axpy::<F>(&mut c11, -ws.k1[u][j], &ws.g1[u]);
-            axpy::<F>(&mut c12, -ws.k2[u][j], &ws.g1[u]);
-            axpy::<F>(&mut c21, -ws.k1[u][j], &ws.g2[u]);
-            axpy::<F>(&mut c22, -ws.k2[u][j], &ws.g2[u]);
-        }
-        for i in 0..8 {
-            c11[i] += f.q_x[j][i];
-            c22[i] += f.q_v[j][i];
-        }
-        ws.p11[j] = c11;
-        ws.p12[j] = c12;
-        ws.p21[j] = c21;
-        ws.p22[j] = c22;
-    }
-    true
-}
-
-/// The backward sweep (`super::riccati_sweep`) over a step kernel `step`.
-#[inline(always)]
-pub(crate) fn riccati_sweep_with(
-    ws: &mut RiccatiWork,
-    f: &RiccatiFixed,
-    gains: &mut [GainMatrix],
-    mut a_of: impl FnMut(usize) -> StageMatrix,
-    step: impl Fn(&mut RiccatiWork, &RiccatiFixed, &[[f64; NX]; NX], &mut [[f64; NU]; 2 * NX]) -> bool,
-) -> Result<(), usize> {
-    for k in (0..gains.len()).rev() {
-        let a = a_of(k);
-        if !step(ws, f, &a.data.0, &mut gains[k].data.0) {
-            return Err(k);
-        }
-    }
-    Ok(())
 }

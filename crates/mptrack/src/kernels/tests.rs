@@ -243,89 +243,179 @@ fn condensed_hessian_columns_are_bitwise_the_portable_ones_at_every_level() {
     }
 }
 
-/// A random Riccati stage: `P_{k+1}` symmetric positive definite with O(1) entries,
-/// `A = I + 0.1 noise`, `B` with O(0.1) entries, `C` a 0/1 mask, `Qbar` and `Rbar >= 1`.
-fn riccati_case(seed: &mut u64) -> (RiccatiWork, RiccatiFixed, [[f64; NX]; NX]) {
+/// A random Riccati stage: `P_{k+1}` symmetric positive definite with O(1) entries
+/// (`P12 = P21'` exactly, as the step keeps it), rows `s, y, theta` of `A` equal to those of
+/// `I + 0.1 noise` in the columns 0-4 (the column `alpha` zero), lags in (0.9, 1.1) and
+/// `a45` O(0.1), `b` O(0.1), `C` a 0/1 mask, `Qbar >= 0`, `Rbar >= 1`.
+fn riccati_case(seed: &mut u64) -> (RiccatiWork, RiccatiFixed, StageRows) {
     let g = nalgebra::SMatrix::<f64, 12, 12>::from_fn(|_, _| lcg(seed));
     let p = g * g.transpose() + nalgebra::SMatrix::<f64, 12, 12>::identity();
     let mut ws = RiccatiWork::new();
     for j in 0..NX {
         for i in 0..NX {
             ws.p11[j][i] = p[(i, j)];
-            ws.p12[j][i] = p[(i, NX + j)];
+            ws.p12[j][i] = p[(NX + j, i)];
             ws.p21[j][i] = p[(NX + i, j)];
             ws.p22[j][i] = p[(NX + i, NX + j)];
         }
     }
-    let mut f = RiccatiFixed {
-        b: [ZERO_COL; NU],
-        c: ZERO_COL,
-        q_x: diagonal(&[1.0; NX]),
-        q_v: diagonal(&[0.5; NX]),
-        r: [1.0 + lcg(seed).abs(), 2.0],
-    };
-    for u in 0..NU {
-        for i in 0..NX {
-            f.b[u][i] = 0.1 * lcg(seed);
-        }
+    let mut q = [0.0; 2 * NX];
+    for v in &mut q {
+        *v = lcg(seed).abs();
     }
+    let mut f = RiccatiFixed {
+        b: [0.1 * lcg(seed), 0.1 * lcg(seed)],
+        c: ZERO_COL,
+        q_x: diagonal(&q[..NX]),
+        q_v: diagonal(&q[NX..]),
+        r: [1.0 + lcg(seed).abs(), 2.0],
+        lags: [
+            1.0 + 0.1 * lcg(seed),
+            0.1 * lcg(seed),
+            1.0 + 0.1 * lcg(seed),
+        ],
+    };
     for i in 0..NX {
         f.c[i] = if lcg(seed) > 0.0 { 1.0 } else { 0.0 };
     }
-    let mut a = [[0.0; NX]; NX];
-    for (c, col) in a.iter_mut().enumerate() {
-        for (r, v) in col.iter_mut().enumerate() {
-            *v = f64::from(u8::from(r == c)) + 0.1 * lcg(seed);
+    let mut st = [ZERO_COL; 3];
+    for (r, row) in st.iter_mut().enumerate() {
+        for (j, v) in row[..5].iter_mut().enumerate() {
+            *v = f64::from(u8::from(r == j)) + 0.1 * lcg(seed);
         }
     }
-    (ws, f, a)
+    (ws, f, st)
 }
 
 fn p_blocks(ws: &RiccatiWork) -> Vec<f64> {
     [&ws.p11, &ws.p12, &ws.p21, &ws.p22]
         .iter()
-        .flat_map(|b| b.iter().flat_map(|c| c[..NX].iter().copied()))
+        .flat_map(|b| b.iter().flat_map(|c| c.iter().copied()))
         .collect()
+}
+
+/// The 12×12 `Az` and 12×2 `Bz` of a case, dense.
+fn dense_stage(
+    f: &RiccatiFixed,
+    st: &StageRows,
+) -> (
+    nalgebra::SMatrix<f64, 12, 12>,
+    nalgebra::SMatrix<f64, 12, 2>,
+) {
+    let mut az = nalgebra::SMatrix::<f64, 12, 12>::zeros();
+    for r in 0..3 {
+        for j in 0..NX {
+            az[(r, j)] = st[r][j];
+        }
+    }
+    az[(3, 3)] = f.lags[0];
+    az[(4, 4)] = 1.0;
+    az[(4, 5)] = f.lags[1];
+    az[(5, 5)] = f.lags[2];
+    for i in 0..NX {
+        az[(NX + i, i)] = f.c[i];
+        az[(NX + i, NX + i)] = 1.0;
+    }
+    let mut bz = nalgebra::SMatrix::<f64, 12, 2>::zeros();
+    bz[(3, 0)] = f.b[0];
+    bz[(5, 1)] = f.b[1];
+    (az, bz)
+}
+
+/// `P` of the work storage, 12×12 dense.
+fn dense_p(ws: &RiccatiWork) -> nalgebra::SMatrix<f64, 12, 12> {
+    nalgebra::SMatrix::<f64, 12, 12>::from_fn(|i, j| match (i < NX, j < NX) {
+        (true, true) => ws.p11[j][i],
+        (true, false) => ws.p12[j - NX][i],
+        (false, true) => ws.p21[j][i - NX],
+        (false, false) => ws.p22[j - NX][i - NX],
+    })
+}
+
+/// Each entry of K_k and P_k passes through at most four rounded sums of at most 12
+/// products (W = P Az or G = Bz' P Az, then X = Az' W, then K = S^{-1} G, then
+/// P_k = Qbar + X - G' K) and the 2×2 inverse of S. A rounded sum of m terms, in any
+/// order, fused or not, is within gamma_m ~ m eps of the exact sum relative to the sum
+/// of the absolute terms; the inverse multiplies a relative error in S by at most
+/// cond(S), below 3 here (Rbar >= 1, |B' P11 B| < 1). So each computation is within
+/// (12 + 12 + 2 + 4) eps cond(S) M of the exact step, M the largest entry of the
+/// absolute-value computation (below 50 here: |P| <= 13 I + 1, |A| <= 1.1), and two
+/// computations differ by at most twice that: 60 eps * 3 * 50 = 2e-12. (Measured: 1e-14
+/// between the structured step and the dense one; a relative change of 1e-10 in one
+/// product of S fails.)
+const STEP_TOL: f64 = 60.0 * f64::EPSILON * 3.0 * 50.0;
+
+#[test]
+fn riccati_step_equals_the_dense_step() {
+    let mut seed = 31;
+    let mut worst: f64 = 0.0;
+    for case in 0..200 {
+        let (mut ws, f, st) = riccati_case(&mut seed);
+        let p = dense_p(&ws);
+        let (az, bz) = dense_stage(&f, &st);
+        let q = nalgebra::SMatrix::<f64, 12, 12>::from_fn(|i, j| {
+            if i != j {
+                0.0
+            } else if i < NX {
+                f.q_x[i][i]
+            } else {
+                f.q_v[i - NX][i - NX]
+            }
+        });
+        let r = nalgebra::Matrix2::new(f.r[0], 0.0, 0.0, f.r[1]);
+        let s = r + bz.transpose() * p * bz;
+        let k = s.try_inverse().unwrap() * bz.transpose() * p * az;
+        let p_next = q + az.transpose() * p * az - az.transpose() * p * bz * k;
+        let mut g = [[0.0; NU]; 2 * NX];
+        assert!(riccati::step::<portable::Lanes<{ portable::FMA }>>(
+            &mut ws, &f, &st, &mut g
+        ));
+        for c in 0..2 * NX {
+            for u in 0..NU {
+                let e = (g[c][u] - k[(u, c)]).abs();
+                worst = worst.max(e);
+                assert!(
+                    e <= STEP_TOL,
+                    "K[{u},{c}], case {case}: {} vs {}",
+                    g[c][u],
+                    k[(u, c)]
+                );
+            }
+        }
+        let e = (dense_p(&ws) - p_next).amax();
+        worst = worst.max(e);
+        assert!(e <= STEP_TOL, "P_k, case {case}: {e}");
+    }
+    assert!(worst > 0.0, "the comparison saw no rounding at all");
 }
 
 #[test]
 fn riccati_step_agrees_with_the_portable_one_at_every_level() {
-    // Each entry of K_k and P_k passes through at most four rounded sums of at most 12
-    // products (W = P Az or G = Bz' P Az, then X = Az' W, then K = S^{-1} G, then
-    // P_k = Qbar + X - G' K) and the 2×2 inverse of S. A rounded sum of m terms, in any
-    // order, fused or not, is within gamma_m ~ m eps of the exact sum relative to the sum
-    // of the absolute terms; the inverse multiplies a relative error in S by at most
-    // cond(S), below 3 here (Rbar >= 1, |B' P11 B| < 1). So each level is within
-    // (12 + 12 + 2 + 4) eps cond(S) M of the exact step, M the largest entry of the
-    // absolute-value computation (below 50 here: |P| <= 13 I + 1, |A| <= 1.1), and two
-    // levels differ by at most twice that: 60 eps * 3 * 50 = 2e-12. (Measured: 7e-15
-    // between AVX2 and the unfused portable step; a relative change of 1e-10 in one
-    // product of S fails.)
-    const STEP_TOL: f64 = 60.0 * f64::EPSILON * 3.0 * 50.0;
     let mut seed = 29;
     for case in 0..200 {
-        let (ws0, f, a) = riccati_case(&mut seed);
+        let (ws0, f, st) = riccati_case(&mut seed);
         let (mut ws_ref, mut g_ref) = (ws0.clone(), [[0.0; NU]; 2 * NX]);
-        let ok = portable::riccati_step::<{ portable::FMA }>(&mut ws_ref, &f, &a, &mut g_ref);
+        let ok =
+            riccati::step::<portable::Lanes<{ portable::FMA }>>(&mut ws_ref, &f, &st, &mut g_ref);
         assert!(ok, "case {case}");
-        // The fused portable step: what the AVX2 level must equal bitwise.
+        // The fused portable step: what the x86 levels (AVX2 registers) must equal bitwise.
         let (mut ws_fused, mut g_fused) = (ws0.clone(), [[0.0; NU]; 2 * NX]);
-        assert!(portable::riccati_step::<true>(
+        assert!(riccati::step::<portable::Lanes<true>>(
             &mut ws_fused,
             &f,
-            &a,
+            &st,
             &mut g_fused
         ));
         for level in available() {
             let (mut ws, mut g) = (ws0.clone(), [[0.0; NU]; 2 * NX]);
             assert!(
-                riccati_step(level, &mut ws, &f, &a, &mut g),
+                riccati_step(level, &mut ws, &f, &st, &mut g),
                 "{level}, case {case}"
             );
             let (gf, gr) = (g.as_flattened(), g_ref.as_flattened());
             let (pf, pr) = (p_blocks(&ws), p_blocks(&ws_ref));
             #[cfg(all(target_arch = "x86_64", not(mptrack_portable)))]
-            if level == SimdLevel::Avx2Fma {
+            if level != SimdLevel::Portable {
                 assert!(
                     bitwise(gf, g_fused.as_flattened()),
                     "K, {level}, case {case}"
@@ -343,6 +433,32 @@ fn riccati_step_agrees_with_the_portable_one_at_every_level() {
             }
         }
     }
+}
+
+#[test]
+fn riccati_step_refuses_an_indefinite_s_and_a_non_finite_gain() {
+    let mut seed = 3;
+    let (ws0, mut f, st) = riccati_case(&mut seed);
+    for level in available() {
+        let mut g = [[0.0; NU]; 2 * NX];
+        let mut bad = f.clone();
+        bad.r = [-10.0, 1.0];
+        assert!(
+            !riccati_step(level, &mut ws0.clone(), &bad, &st, &mut g),
+            "{level}"
+        );
+        let mut ws = ws0.clone();
+        ws.p21[3][0] = f64::INFINITY;
+        assert!(!riccati_step(level, &mut ws, &f, &st, &mut g), "{level}");
+    }
+    f.b = [0.0, 0.0];
+    assert!(riccati_step(
+        SimdLevel::Portable,
+        &mut ws0.clone(),
+        &f,
+        &st,
+        &mut [[0.0; NU]; 2 * NX]
+    ));
 }
 
 #[test]

@@ -1,0 +1,381 @@
+//! The structured TVLQR step and sweep (`super::riccati_sweep`), written once over
+//! four-lane vectors ([`V4`]): `portable.rs` implements [`V4`] with arrays (fused where
+//! the target has FMA), `avx2.rs` with AVX2 registers and fused multiply-add. Both run
+//! exactly the operations below in the same order, so the AVX2 level is bitwise the fused
+//! portable one. This file holds no intrinsics.
+//!
+//! # The step
+//!
+//! `P = [P11 P12; P21 P22]` (6×6 blocks, each column padded to eight lanes, two vectors),
+//! `Az = [A 0; C I]`, `Bz = [B; 0]` (`crate::lqr`). The structure used:
+//!
+//! - `A = A_fb(k)`: its rows `delta, v, alpha` are the lags, the same at every stage
+//!   (`a33 = 1 - lambda_1 dt` plus the steering-rate term, `a44 = 1`, `a45 = dt`,
+//!   `a55 = 1 - lambda_2 dt`); its rows `s, y, theta` ([`StageRows`]) are zero in the
+//!   column `alpha`. So `A' x` needs rows 0-3 in the low half and rows 0-2, 4, 5 in the
+//!   high half (9 of 12 vector multiply-adds), and column `j` of `P A` three (`j < 3`),
+//!   four (`j = 3, 4`) or two (`j = 5`) columns of `P`.
+//! - `B = b_1 e_delta e_1' + b_2 e_alpha e_2'` (eq. 3): `P11 B` is two columns of `P11`
+//!   scaled, `S = Rbar + B' P11 B` three entries of it.
+//! - `C` is a 0/1 diagonal: `C x` is a masked copy, `P C` adds chosen columns.
+//! - `P` is symmetric: `P12 = P21'` is copied, not computed.
+//!
+//! With `i = (delta, alpha) = (3, 5)`, `W11 = P11 A + P12 C`, `X21 = P21 A + P22 C`:
+//!
+//! ```text
+//! S        = Rbar + [b_1^2 P11[3,3], b_1 b_2 P11[3,5]; ., b_2^2 P11[5,5]]
+//! G2'[:,u] = b_u P21[:, i_u],   G1'[:,u] = b_u (A' P11[:, i_u] + C P21[:, i_u])
+//! K1' = G1' S^-1,  K2' = G2' S^-1                      (K_k = [K1 K2])
+//! P11 <- Qx + A' W11 + C X21 - G1' K1,   P21 <- X21 - G2' K1
+//! P22 <- P22 + Qv - G2' K2,              P12 <- P21'
+//! ```
+//!
+//! `S`, `G` and `K` come first: they are the recursion's dependency chain (`P_{k+1}` →
+//! `S` → `S^-1` → `K` → `P_k`); the products `W11`, `X21` do not wait for them, and the
+//! columns 3 and 5 of the new blocks, which the next step's chain reads, are written
+//! first.
+
+use super::{Block, Col, GainMatrix, NU, NX};
+
+/// Rows `s, y, theta` of `A = A_fb(k)` (lane `j` holds column `j`; lanes 5-7 are zero):
+/// what a stage contributes to the step.
+pub(crate) type StageRows = [Col; 3];
+
+/// Four f64 lanes with the operations of the step. `madd`/`nmadd` fuse when `FUSED`.
+pub(crate) trait V4: Copy {
+    /// Whether `madd`/`nmadd` round once (also chosen for the step's scalar operations).
+    const FUSED: bool;
+    /// All lanes `x`.
+    fn splat(x: f64) -> Self;
+    /// Four consecutive values.
+    fn load(p: &[f64; 4]) -> Self;
+    /// Stores the four lanes.
+    fn store(self, p: &mut [f64; 4]);
+    /// `self + b`.
+    fn add(self, b: Self) -> Self;
+    /// `self * b`.
+    fn mul(self, b: Self) -> Self;
+    /// `self + a b`.
+    fn madd(self, a: Self, b: Self) -> Self;
+    /// `self - a b`.
+    fn nmadd(self, a: Self, b: Self) -> Self;
+    /// `true` if every lane is finite.
+    fn finite(self) -> bool;
+}
+
+/// `acc + a b` on scalars, fused as `V`'s vectors are (as `portable::madd`).
+#[inline(always)]
+fn smadd<V: V4>(acc: f64, a: f64, b: f64) -> f64 {
+    if V::FUSED {
+        super::portable::madd::<true>(acc, a, b)
+    } else {
+        super::portable::madd::<false>(acc, a, b)
+    }
+}
+
+/// Half `h` (lanes `4h..4h + 4`) of a padded column.
+#[inline(always)]
+fn half(c: &Col, h: usize) -> &[f64; 4] {
+    c[4 * h..4 * h + 4].try_into().expect("a Col has 8 lanes")
+}
+
+#[inline(always)]
+fn half_mut(c: &mut Col, h: usize) -> &mut [f64; 4] {
+    (&mut c[4 * h..4 * h + 4])
+        .try_into()
+        .expect("a Col has 8 lanes")
+}
+
+/// A padded column as two vectors.
+#[derive(Clone, Copy)]
+struct C2<V> {
+    lo: V,
+    hi: V,
+}
+
+impl<V: V4> C2<V> {
+    #[inline(always)]
+    fn load(c: &Col) -> Self {
+        Self {
+            lo: V::load(half(c, 0)),
+            hi: V::load(half(c, 1)),
+        }
+    }
+    #[inline(always)]
+    fn store(self, c: &mut Col) {
+        self.lo.store(half_mut(c, 0));
+        self.hi.store(half_mut(c, 1));
+    }
+    #[inline(always)]
+    fn add(self, b: Self) -> Self {
+        Self {
+            lo: self.lo.add(b.lo),
+            hi: self.hi.add(b.hi),
+        }
+    }
+    /// `self * x` (a scalar).
+    #[inline(always)]
+    fn scale(self, x: f64) -> Self {
+        let x = V::splat(x);
+        Self {
+            lo: self.lo.mul(x),
+            hi: self.hi.mul(x),
+        }
+    }
+    /// Lane-wise product.
+    #[inline(always)]
+    fn mul(self, b: Self) -> Self {
+        Self {
+            lo: self.lo.mul(b.lo),
+            hi: self.hi.mul(b.hi),
+        }
+    }
+    /// `self + a x` (a scalar `x`).
+    #[inline(always)]
+    fn madd(self, a: Self, x: f64) -> Self {
+        let x = V::splat(x);
+        Self {
+            lo: self.lo.madd(a.lo, x),
+            hi: self.hi.madd(a.hi, x),
+        }
+    }
+    /// `self - a x` (a scalar `x`).
+    #[inline(always)]
+    fn nmadd(self, a: Self, x: f64) -> Self {
+        let x = V::splat(x);
+        Self {
+            lo: self.lo.nmadd(a.lo, x),
+            hi: self.hi.nmadd(a.hi, x),
+        }
+    }
+    #[inline(always)]
+    fn finite(self) -> bool {
+        self.lo.finite() & self.hi.finite()
+    }
+}
+
+/// The stage-independent data of the step, padded.
+#[derive(Debug, Clone)]
+pub(crate) struct RiccatiFixed {
+    /// `b_1 = B[delta, 0]`, `b_2 = B[alpha, 1]`, the only nonzeros of `B`.
+    pub b: [f64; NU],
+    /// `diag C` as 0/1.
+    pub c: Col,
+    /// `diag Qbar` over `x~` and over `v~`, as blocks.
+    pub q_x: Block,
+    pub q_v: Block,
+    /// `diag Rbar`.
+    pub r: [f64; NU],
+    /// The lag entries of `A`, the same at every stage: `[a33, a45, a55]` (module doc).
+    pub lags: [f64; 3],
+}
+
+/// Work storage of the step (all fixed-size).
+#[derive(Debug, Clone)]
+pub(crate) struct RiccatiWork {
+    /// The blocks of the cost-to-go Hessian `P_{k+1}` (then `P_k`), `P12 = P21'` kept as
+    /// a block of its own so that every product is a block times a block by columns.
+    pub p11: Block,
+    pub p12: Block,
+    pub p21: Block,
+    pub p22: Block,
+    /// `W11 = P11 A + P12 C` and `X21 = P21 A + P22 C`, 6×6.
+    pub w11: Block,
+    pub x21: Block,
+    /// `K1'`, `K2'`: 6×2 by columns.
+    pub k1: [Col; NU],
+    pub k2: [Col; NU],
+}
+
+impl RiccatiWork {
+    /// All zero.
+    pub(crate) fn new() -> Self {
+        let z = [[0.0; 8]; NX];
+        Self {
+            p11: z,
+            p12: z,
+            p21: z,
+            p22: z,
+            w11: z,
+            x21: z,
+            k1: [[0.0; 8]; NU],
+            k2: [[0.0; 8]; NU],
+        }
+    }
+}
+
+/// What the step reads of `A`: the stage's rows `s, y, theta` as vectors, and the lag rows
+/// (`a33 e3` in the low half, `e4 + a45 e5` and `a55 e5` in the high half).
+struct Rows<V> {
+    r: [C2<V>; 3],
+    r3_lo: V,
+    r4_hi: V,
+    r5_hi: V,
+}
+
+/// `init + A' x` for a padded column `x` (module doc: 9 of 12 vector multiply-adds).
+#[inline(always)]
+fn left<V: V4>(a: &Rows<V>, x: &Col, init: C2<V>) -> C2<V> {
+    let s = |i: usize| V::splat(x[i]);
+    let lo = init
+        .lo
+        .madd(a.r[0].lo, s(0))
+        .madd(a.r[1].lo, s(1))
+        .madd(a.r[2].lo, s(2))
+        .madd(a.r3_lo, s(3));
+    let hi = init
+        .hi
+        .madd(a.r[0].hi, s(0))
+        .madd(a.r[1].hi, s(1))
+        .madd(a.r[2].hi, s(2))
+        .madd(a.r4_hi, s(4))
+        .madd(a.r5_hi, s(5));
+    C2 { lo, hi }
+}
+
+/// Column `j` of `P A + Q C` (`st` the stage's rows, `lags` as in [`RiccatiFixed`], `c`
+/// the mask of `C`).
+#[inline(always)]
+fn right<V: V4>(p: &Block, q: &Block, st: &StageRows, lags: &[f64; 3], c: &Col, j: usize) -> C2<V> {
+    let col = |s: usize| C2::<V>::load(&p[s]);
+    let mut acc = if j < 5 {
+        let acc = col(0)
+            .scale(st[0][j])
+            .madd(col(1), st[1][j])
+            .madd(col(2), st[2][j]);
+        match j {
+            3 => acc.madd(col(3), lags[0]),
+            4 => acc.add(col(4)),
+            _ => acc,
+        }
+    } else {
+        col(4).scale(lags[1]).madd(col(5), lags[2])
+    };
+    if c[j] != 0.0 {
+        // c_j = 1: the masked term is the column itself.
+        acc = acc.add(C2::load(&q[j]));
+    }
+    acc
+}
+
+/// `S^-1` of `S = Rbar + B' P11 B` as `[s00, s01, s11]`, or `None` unless `S` is positive
+/// definite with a finite determinant.
+#[inline(always)]
+fn s_inverse<V: V4>(p11: &Block, f: &RiccatiFixed) -> Option<[f64; 3]> {
+    let [b1, b2] = f.b;
+    let s00 = smadd::<V>(f.r[0], b1, b1 * p11[3][3]);
+    let s01 = b1 * (b2 * p11[5][3]);
+    let s11 = smadd::<V>(f.r[1], b2, b2 * p11[5][5]);
+    let det = s00 * s11 - s01 * s01;
+    if !(det.is_finite() && det > 0.0 && s00 > 0.0) {
+        return None;
+    }
+    let inv = 1.0 / det;
+    Some([s11 * inv, -s01 * inv, s00 * inv])
+}
+
+/// The order in which the new columns are written: 3 and 5 (`delta`, `alpha`), which the
+/// next step's `S` and `G` read, first.
+const COLUMN_ORDER: [usize; NX] = [3, 5, 0, 1, 2, 4];
+
+/// One step (module doc): reads `P_{k+1}` from `ws` and the stage's rows of `A`, writes
+/// `K_k` into `gain` (column-major 2×12, `gain[c][u]`) and `P_k` into `ws`. Returns `false`
+/// (with `ws` and `gain` unspecified) if `S` is not positive definite or `K_k` is not
+/// finite.
+#[inline(always)]
+pub(crate) fn step<V: V4>(
+    ws: &mut RiccatiWork,
+    f: &RiccatiFixed,
+    st: &StageRows,
+    gain: &mut [[f64; NU]; 2 * NX],
+) -> bool {
+    let rows = Rows {
+        r: [C2::load(&st[0]), C2::load(&st[1]), C2::load(&st[2])],
+        r3_lo: V::load(&[0.0, 0.0, 0.0, f.lags[0]]),
+        r4_hi: V::load(&[1.0, f.lags[1], 0.0, 0.0]),
+        r5_hi: V::load(&[0.0, f.lags[2], 0.0, 0.0]),
+    };
+    let Some(s_inv) = s_inverse::<V>(&ws.p11, f) else {
+        return false;
+    };
+    let mask = C2::<V>::load(&f.c);
+    // G2' = P21 B, G1' = A' P11 B + C P21 B.
+    let idx = [3, 5];
+    let mut g1 = [mask; NU];
+    let mut g2 = [mask; NU];
+    for u in 0..NU {
+        let p21 = C2::<V>::load(&ws.p21[idx[u]]);
+        g2[u] = p21.scale(f.b[u]);
+        g1[u] = left(&rows, &ws.p11[idx[u]], mask.mul(p21)).scale(f.b[u]);
+    }
+    // K1' = G1' S^-1, K2' = G2' S^-1 (S^-1 symmetric: [s00 s01; s01 s11]).
+    let [i00, i01, i11] = s_inv;
+    let k1 = [
+        g1[0].scale(i00).madd(g1[1], i01),
+        g1[0].scale(i01).madd(g1[1], i11),
+    ];
+    let k2 = [
+        g2[0].scale(i00).madd(g2[1], i01),
+        g2[0].scale(i01).madd(g2[1], i11),
+    ];
+    if !(k1[0].finite() & k1[1].finite() & k2[0].finite() & k2[1].finite()) {
+        return false;
+    }
+    for u in 0..NU {
+        k1[u].store(&mut ws.k1[u]);
+        k2[u].store(&mut ws.k2[u]);
+    }
+    // W11 = P11 A + P12 C, X21 = P21 A + P22 C, from P_{k+1}.
+    for j in 0..NX {
+        right::<V>(&ws.p11, &ws.p12, st, &f.lags, &f.c, j).store(&mut ws.w11[j]);
+        right::<V>(&ws.p21, &ws.p22, st, &f.lags, &f.c, j).store(&mut ws.x21[j]);
+    }
+    // P_k, column by column (each new column j reads only column j of W11, X21, P22).
+    for j in COLUMN_ORDER {
+        let (k10, k11, k20, k21) = (ws.k1[0][j], ws.k1[1][j], ws.k2[0][j], ws.k2[1][j]);
+        let x21 = C2::<V>::load(&ws.x21[j]);
+        let init = C2::<V>::load(&f.q_x[j]).add(mask.mul(x21));
+        left(&rows, &ws.w11[j], init)
+            .nmadd(g1[0], k10)
+            .nmadd(g1[1], k11)
+            .store(&mut ws.p11[j]);
+        x21.nmadd(g2[0], k10)
+            .nmadd(g2[1], k11)
+            .store(&mut ws.p21[j]);
+        C2::<V>::load(&ws.p22[j])
+            .add(C2::load(&f.q_v[j]))
+            .nmadd(g2[0], k20)
+            .nmadd(g2[1], k21)
+            .store(&mut ws.p22[j]);
+    }
+    for j in 0..NX {
+        for i in 0..NX {
+            ws.p12[j][i] = ws.p21[i][j];
+        }
+    }
+    for j in 0..NX {
+        for u in 0..NU {
+            gain[j][u] = ws.k1[u][j];
+            gain[NX + j][u] = ws.k2[u][j];
+        }
+    }
+    true
+}
+
+/// The backward sweep: for `k = N-1..0` (`N = gains.len() = stages.len()`), [`step`] with
+/// `stages[k]` into `gains[k]`, from `P_N` in `ws` to `P_0`; `Err(k)` if stage `k` fails.
+#[inline(always)]
+pub(crate) fn sweep<V: V4>(
+    ws: &mut RiccatiWork,
+    f: &RiccatiFixed,
+    stages: &[StageRows],
+    gains: &mut [GainMatrix],
+) -> Result<(), usize> {
+    assert_eq!(stages.len(), gains.len());
+    for k in (0..gains.len()).rev() {
+        if !step::<V>(ws, f, &stages[k], &mut gains[k].data.0) {
+            return Err(k);
+        }
+    }
+    Ok(())
+}
