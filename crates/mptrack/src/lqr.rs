@@ -104,9 +104,9 @@ use nalgebra::{SMatrix, SVector};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{SettingsError, non_negative, positive};
-use crate::linearize::{FrenetModel, paper_b};
+use crate::linearize::paper_b;
 use crate::model::{
-    Input, InputMatrix, KinematicModel, KinematicParams, NU, NX, State, StateMatrix, VehicleModel,
+    Input, InputMatrix, KinematicModel, KinematicParams, NU, NX, State, StateMatrix,
 };
 
 /// Number of augmented states, `dim(z) = 2 dim(x)`.
@@ -390,6 +390,7 @@ struct Fixed {
 /// Whether `A = A_fb(k)` (before the steering-rate term) has the structure the kernels
 /// assume (`crate::kernels`' Riccati step): rows `delta, v, alpha` the lags of `params` at
 /// `dt`, the same at every stage, and column `alpha` zero in rows `s, y, theta`.
+#[cfg(test)]
 fn has_kernel_structure(a: &StateMatrix, params: &KinematicParams, dt: f64) -> bool {
     use crate::model::idx::{ALPHA, DELTA, V};
     let mut lag_rows = StateMatrix::zeros();
@@ -425,6 +426,16 @@ pub struct Tvlqr {
     /// The rows `s, y, theta` of `A_fb(k)`, `k = 0..N-1`, padded (the kernels' input; the
     /// lag rows are in `fixed`).
     stages: Vec<StageRows>,
+    trig: Trig,
+}
+
+/// The angles of the stages and their sines and cosines, `2N` each: `theta_k` at `k`,
+/// `delta_k` at `N + k` (one vectorised pass, [`Tvlqr::form_stages`]).
+#[derive(Clone)]
+struct Trig {
+    angle: Vec<f64>,
+    sin: Vec<f64>,
+    cos: Vec<f64>,
 }
 
 impl std::fmt::Debug for Tvlqr {
@@ -494,6 +505,11 @@ impl Tvlqr {
             has_gains: false,
             ws: RiccatiWork::new(),
             stages: vec![[ZERO_COL; 3]; horizon_steps],
+            trig: Trig {
+                angle: vec![0.0; 2 * horizon_steps],
+                sin: vec![0.0; 2 * horizon_steps],
+                cos: vec![0.0; 2 * horizon_steps],
+            },
         })
     }
 
@@ -537,7 +553,7 @@ impl Tvlqr {
 
     /// [`Tvlqr::update`] in the path frame ([`crate::path`]): `x_nom` and `u_ff` are in path
     /// coordinates and `curvature[k] = (kappa, d kappa / d sigma)` of the path at
-    /// `x_nom[k]`; `A_fb(k)` is then the Jacobian of [`FrenetModel`]. `None` is the world
+    /// `x_nom[k]`; `A_fb(k)` is then the Jacobian of [`FrenetModel`](crate::linearize::FrenetModel). `None` is the world
     /// frame ([`Tvlqr::update`]). A curvature slice shorter than `N` is
     /// [`LqrStatus::ShortInput`].
     ///
@@ -566,7 +582,7 @@ impl Tvlqr {
                 return LqrStatus::NonFinite { stage: k };
             }
         }
-        if let Err(stage) = self.backward_pass(x_nom, u_ff, curvature) {
+        if let Err(stage) = self.backward_pass(x_nom, curvature) {
             return LqrStatus::NonFinite { stage };
         }
         let ws = &self.ws;
@@ -597,10 +613,9 @@ impl Tvlqr {
     fn backward_pass(
         &mut self,
         x_nom: &[State],
-        u_ff: &[Input],
         curvature: Option<&[(f64, f64)]>,
     ) -> Result<(), usize> {
-        self.backward_pass_at(crate::kernels::level(), x_nom, u_ff, curvature)
+        self.backward_pass_at(crate::kernels::level(), x_nom, curvature)
     }
 
     /// [`Tvlqr::backward_pass`] with the kernels of `level` (the tests run every level).
@@ -608,45 +623,14 @@ impl Tvlqr {
         &mut self,
         level: crate::kernels::SimdLevel,
         x_nom: &[State],
-        u_ff: &[Input],
         curvature: Option<&[(f64, f64)]>,
     ) -> Result<(), usize> {
-        let dt = self.settings.dt;
         let ws = &mut self.ws;
         ws.p11 = diagonal(&self.p_bar.as_slice()[..NX]);
         ws.p12 = [ZERO_COL; NX];
         ws.p21 = [ZERO_COL; NX];
         ws.p22 = diagonal(&self.p_bar.as_slice()[NX..]);
-        let (model, settings) = (&self.model, &self.settings);
-        for (k, st) in self.stages.iter_mut().enumerate() {
-            // A_fb(k) = I + dt df/dx, as `jacobian_stage` forms it (its B and affine term
-            // are not needed here).
-            let jx = match curvature {
-                None => model.jacobian_x(&x_nom[k], &u_ff[k]),
-                Some(c) => {
-                    let m = FrenetModel {
-                        params: model.params,
-                        kappa: c[k].0,
-                        dkappa: c[k].1,
-                        sigma_0: x_nom[k][crate::model::idx::S],
-                    };
-                    m.jacobian_x(&x_nom[k], &u_ff[k])
-                }
-            };
-            let mut a = StateMatrix::identity() + jx * dt;
-            if curvature.is_some() && settings.decouple_progress {
-                a[(crate::model::idx::S, crate::model::idx::Y)] = 0.0;
-            }
-            if k == 0 {
-                self.a_first_work = a;
-            }
-            debug_assert!(has_kernel_structure(&a, &model.params, dt));
-            for (r, row) in st.iter_mut().enumerate() {
-                for (j, v) in row[..NX].iter_mut().enumerate() {
-                    *v = a[(r, j)];
-                }
-            }
-        }
+        self.form_stages(level, x_nom, curvature);
         crate::kernels::riccati_sweep(
             level,
             &mut self.ws,
@@ -659,6 +643,84 @@ impl Tvlqr {
             gain[(0, crate::model::idx::DELTA)] -= self.fixed.rate_c;
         }
         Ok(())
+    }
+
+    /// The rows `s, y, theta` of `A_fb(k) = I + dt df/dx`, `k = 0..N-1`, into `stages`
+    /// (the Jacobian of [`KinematicModel`] or, with `curvature`, of [`FrenetModel`](crate::linearize::FrenetModel), written
+    /// out over its nonzeros; the lag rows are the kernels' fixed data), and `A_fb(0)` into
+    /// `a_first_work`. The sines and cosines of all headings and steering angles come
+    /// first, in one vectorised pass (`crate::kernels::sin_cos`, within a few ulp of the
+    /// library's; `tan(delta) = sin / cos`). Allocates nothing.
+    fn form_stages(
+        &mut self,
+        level: crate::kernels::SimdLevel,
+        x_nom: &[State],
+        curvature: Option<&[(f64, f64)]>,
+    ) {
+        use crate::model::idx::{ALPHA, DELTA, S, THETA, V, Y};
+        let n = self.stages.len();
+        let trig = &mut self.trig;
+        for (k, x) in x_nom[..n].iter().enumerate() {
+            trig.angle[k] = x[THETA];
+            trig.angle[n + k] = x[DELTA];
+        }
+        crate::kernels::sin_cos(level, &trig.angle, &mut trig.sin, &mut trig.cos);
+        let (l, dt) = (self.model.params.wheelbase, self.settings.dt);
+        let decouple = self.settings.decouple_progress;
+        for (k, (st, x)) in self.stages.iter_mut().zip(x_nom).enumerate() {
+            let (sth, cth) = (trig.sin[k], trig.cos[k]);
+            let (sd, cd) = (trig.sin[n + k], trig.cos[n + k]);
+            let v = x[V];
+            // Rows s, y, theta of df/dx over the columns s..v (the column alpha is zero).
+            let mut j = [[0.0; 5]; 3];
+            j[1][2] = v * cth;
+            j[1][4] = sth;
+            j[2][3] = v / (l * cd * cd);
+            match curvature {
+                None => {
+                    j[0][2] = -v * sth;
+                    j[0][4] = cth;
+                    j[2][4] = sd / cd / l;
+                }
+                Some(c) => {
+                    // FrenetModel::jacobian_x about sigma_0 = x[S].
+                    let (kappa, dkappa) = c[k];
+                    let d = x[Y];
+                    let kk = kappa + dkappa * (x[S] - x[S]);
+                    let g = 1.0 / (1.0 - kk * d);
+                    let sigma_dot = v * cth * g;
+                    let ds_dsigma = sigma_dot * g * d * dkappa;
+                    let ds_dd = sigma_dot * g * kk;
+                    let ds_dth = -v * sth * g;
+                    let ds_dv = cth * g;
+                    j[0] = [ds_dsigma, ds_dd, ds_dth, 0.0, ds_dv];
+                    j[2][0] = -dkappa * sigma_dot - kk * ds_dsigma;
+                    j[2][1] = -kk * ds_dd;
+                    j[2][2] = -kk * ds_dth;
+                    j[2][4] = sd / cd / l - kk * ds_dv;
+                }
+            }
+            for (r, row) in st.iter_mut().enumerate() {
+                for (c, a) in row[..5].iter_mut().enumerate() {
+                    *a = f64::from(u8::from(r == c)) + j[r][c] * dt;
+                }
+            }
+            if curvature.is_some() && decouple {
+                st[0][Y] = 0.0;
+            }
+        }
+        let a = &mut self.a_first_work;
+        *a = StateMatrix::zeros();
+        for r in 0..3 {
+            for c in 0..5 {
+                a[(r, c)] = self.stages[0][r][c];
+            }
+        }
+        let p = &self.model.params;
+        a[(DELTA, DELTA)] = 1.0 + dt * -p.steer_lag;
+        a[(V, V)] = 1.0;
+        a[(V, ALPHA)] = dt;
+        a[(ALPHA, ALPHA)] = 1.0 + dt * -p.accel_lag;
     }
 
     /// `K_k`, 2×12; `k` is clamped to the last gain `N - 1`.
@@ -1000,16 +1062,45 @@ mod tests {
         }
     }
 
+    /// `A_fb(k) = I + dt df/dx` from the models' own Jacobians (`jacobian_x` of
+    /// [`KinematicModel`], or of [`FrenetModel`] with `curvature`, the progress entry
+    /// dropped when `decouple_progress`), dense.
+    fn model_a(
+        settings: &LqrSettings,
+        p: &KinematicParams,
+        x: &State,
+        u: &Input,
+        curvature: Option<(f64, f64)>,
+    ) -> DMatrix<f64> {
+        let jx = match curvature {
+            None => KinematicModel::new(*p).jacobian_x(x, u),
+            Some((kappa, dkappa)) => crate::linearize::FrenetModel {
+                params: *p,
+                kappa,
+                dkappa,
+                sigma_0: x[idx::S],
+            }
+            .jacobian_x(x, u),
+        };
+        let mut a = DMatrix::from_fn(NX, NX, |i, j| {
+            f64::from(u8::from(i == j)) + settings.dt * jx[(i, j)]
+        });
+        if curvature.is_some() && settings.decouple_progress {
+            a[(idx::S, idx::Y)] = 0.0;
+        }
+        a
+    }
+
     /// A plain dense Riccati recursion over 12×12 `DMatrix` (module doc, first form),
-    /// with `Az(k)` assembled entry by entry.
+    /// with `Az(k)` assembled entry by entry from [`model_a`]; also returns `P_0`.
     fn dense_gains(
         settings: &LqrSettings,
         p: &KinematicParams,
         x_nom: &[State],
         u_ff: &[Input],
-    ) -> Vec<DMatrix<f64>> {
+        curvature: Option<&[(f64, f64)]>,
+    ) -> (Vec<DMatrix<f64>>, DMatrix<f64>) {
         let n = u_ff.len();
-        let model = KinematicModel::new(*p);
         let dt = settings.dt;
         let bz = DMatrix::from_fn(
             NZ,
@@ -1037,9 +1128,9 @@ mod tests {
         ));
         let mut gains = vec![DMatrix::zeros(NU, NZ); n];
         for k in (0..n).rev() {
-            let jx = model.jacobian_x(&x_nom[k], &u_ff[k]);
+            let a = model_a(settings, p, &x_nom[k], &u_ff[k], curvature.map(|c| c[k]));
             let az = DMatrix::from_fn(NZ, NZ, |i, j| match (i < NX, j < NX) {
-                (true, true) => f64::from(u8::from(i == j)) + dt * jx[(i, j)],
+                (true, true) => a[(i, j)],
                 (true, false) => 0.0,
                 (false, true) => f64::from(u8::from(i - NX == j && settings.integrate[j])),
                 (false, false) => f64::from(u8::from(i == j)),
@@ -1053,7 +1144,7 @@ mod tests {
             pk = (&next + next.transpose()) * 0.5;
             gains[k] = kk;
         }
-        gains
+        (gains, pk)
     }
 
     /// A random time-varying nominal: pose, steering, speed and acceleration drawn per
@@ -1129,28 +1220,86 @@ mod tests {
         #[test]
         fn structured_pass_equals_dense_riccati(seed in any::<u64>()) {
             let mut rng = ChaCha8Rng::seed_from_u64(seed);
-            let settings = random_settings(&mut rng);
+            let mut settings = random_settings(&mut rng);
+            settings.decouple_progress = rng.random_bool(0.5);
             let p = KinematicParams::default();
             let n = 250;
             let (x_nom, u_ff) = random_nominal(&mut rng, n);
+            // Half the cases in the path frame, about a random curvature.
+            let curvature: Option<Vec<(f64, f64)>> = rng.random_bool(0.5).then(|| {
+                (0..n)
+                    .map(|_| (rng.random_range(-0.05..0.05), rng.random_range(-1e-3..1e-3)))
+                    .collect()
+            });
+            let curvature = curvature.as_deref();
             let mut lqr = Tvlqr::new(&settings, p, n).unwrap();
-            prop_assert!(lqr.update(&x_nom, &u_ff).is_updated());
-            let dense = dense_gains(&settings, &p, &x_nom, &u_ff);
+            prop_assert!(lqr.update_on_path(&x_nom, &u_ff, curvature).is_updated());
+            let (dense, p0) = dense_gains(&settings, &p, &x_nom, &u_ff, curvature);
             let scale = dense.iter().map(|k| k.amax()).fold(0.0, f64::max);
             for (k, kd) in dense.iter().enumerate() {
                 let kf = DMatrix::from_fn(NU, NZ, |i, j| lqr.gain(k)[(i, j)]);
                 let err = (kf - kd).amax() / scale;
                 prop_assert!(err < EQUIVALENCE_TOL, "stage {}: relative error {}", k, err);
             }
+            let pf = DMatrix::from_fn(NZ, NZ, |i, j| lqr.cost_to_go()[(i, j)]);
+            let err = (pf - &p0).amax() / p0.amax();
+            prop_assert!(err < EQUIVALENCE_TOL, "P_0: relative error {}", err);
             // Every level the CPU has (the portable one, the fallback elsewhere, included)
             // against the dense recursion, into the work buffer.
             for level in crate::kernels::available() {
-                prop_assert!(lqr.backward_pass_at(level, &x_nom, &u_ff, None).is_ok());
+                prop_assert!(lqr.backward_pass_at(level, &x_nom, curvature).is_ok());
                 for (k, kd) in dense.iter().enumerate() {
                     let kp = &lqr.gains_work[k];
                     let kf = DMatrix::from_fn(NU, NZ, |i, j| kp[(i, j)]);
                     let err = (kf - kd).amax() / scale;
                     prop_assert!(err < EQUIVALENCE_TOL, "{}, stage {}: relative error {}", level, k, err);
+                }
+            }
+        }
+    }
+
+    /// The stages' rows against the models' own Jacobians: they differ only by the
+    /// vectorised sines and cosines (a few ulp of the library's, relative to 1) and
+    /// `tan = sin / cos` (2 ulp), carried through products of at most four factors and
+    /// scaled by `dt`: 64 eps absolute on entries of magnitude up to 1 (the diagonal)
+    /// is a bound with room, a wrong sign or index is off by 1e-3 or more.
+    const STAGE_TOL: f64 = 64.0 * f64::EPSILON;
+
+    #[test]
+    fn stages_equal_the_model_jacobians_and_have_the_kernel_structure() {
+        let mut rng = ChaCha8Rng::seed_from_u64(17);
+        let p = KinematicParams::default();
+        let n = 200;
+        let (x_nom, u_ff) = random_nominal(&mut rng, n);
+        let curv: Vec<(f64, f64)> = (0..n)
+            .map(|_| (rng.random_range(-0.05..0.05), rng.random_range(-1e-3..1e-3)))
+            .collect();
+        for (curvature, decouple) in [(None, true), (Some(&curv[..]), true), (Some(&curv[..]), false)] {
+            let settings = LqrSettings {
+                decouple_progress: decouple,
+                ..LqrSettings::default()
+            };
+            let mut lqr = Tvlqr::new(&settings, p, n).unwrap();
+            for level in crate::kernels::available() {
+                lqr.form_stages(level, &x_nom, curvature);
+                for k in 0..n {
+                    let a = model_a(&settings, &p, &x_nom[k], &u_ff[k], curvature.map(|c| c[k]));
+                    let sa = StateMatrix::from_fn(|i, j| a[(i, j)]);
+                    assert!(has_kernel_structure(&sa, &p, settings.dt), "stage {k}");
+                    for r in 0..3 {
+                        for c in 0..8 {
+                            let want = if c < NX { a[(r, c)] } else { 0.0 };
+                            let got = lqr.stages[k][r][c];
+                            assert!(
+                                (got - want).abs() <= STAGE_TOL,
+                                "{level}, stage {k}, A[{r},{c}]: {got} vs {want}"
+                            );
+                        }
+                    }
+                    if k == 0 {
+                        let d = (lqr.a_first_work - sa).amax();
+                        assert!(d <= STAGE_TOL, "A_fb(0): {d}");
+                    }
                 }
             }
         }

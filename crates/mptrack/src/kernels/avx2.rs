@@ -336,3 +336,14 @@ pub(crate) unsafe fn riccati_sweep(
 ) -> Result<(), usize> {
     riccati::sweep::<Avx2>(ws, f, stages, gains)
 }
+
+/// [`portable::sin_cos_into`] fused, compiled for AVX2 and FMA (LLVM vectorises the
+/// straight-line polynomial four angles at a time): bitwise the portable one with `F =
+/// true`.
+///
+/// # Safety
+/// The CPU must support AVX2 and FMA.
+#[target_feature(enable = "avx2,fma")]
+pub(crate) unsafe fn sin_cos(x: &[f64], s: &mut [f64], c: &mut [f64]) {
+    portable::sin_cos_into::<true>(x, s, c)
+}

@@ -46,6 +46,8 @@
 //!   over the known zeros of `A`, `B` and `C`; each block column is padded to eight lanes
 //!   (`Col`). Written once (`riccati.rs`) over four-lane vectors, which `portable.rs`
 //!   implements with arrays and `avx2.rs` with registers.
+//! - `sin_cos`: sines and cosines of a slice of angles in one vectorised pass (the
+//!   TVLQR's stages).
 //!
 //! Each kernel takes the level explicitly (the tests run every level side by side, which a
 //! process-wide [`force`] could not do on parallel test threads); the solvers pass
@@ -486,5 +488,18 @@ pub(crate) fn riccati_sweep(
         SimdLevel::Portable => {
             riccati::sweep::<portable::Lanes<{ portable::FMA }>>(ws, f, stages, gains)
         }
+    }
+}
+
+/// `s[i] = sin x[i]`, `c[i] = cos x[i]` for all `i` (the slices of equal length): a
+/// polynomial within a few ulp of the library's `sin_cos` (`portable::sin_cos_one`), in
+/// one vectorised pass; the library's for `|x| > 1e5` and non-finite `x`. Every level does
+/// the same operations (bitwise equal where the target fuses; the AVX2 level always does).
+pub(crate) fn sin_cos(level: SimdLevel, x: &[f64], s: &mut [f64], c: &mut [f64]) {
+    match checked(level) {
+        // SAFETY: `checked` asserted AVX2 and FMA (both levels have them).
+        #[cfg(all(target_arch = "x86_64", not(mptrack_portable)))]
+        SimdLevel::Avx512 | SimdLevel::Avx2Fma => unsafe { avx2::sin_cos(x, s, c) },
+        SimdLevel::Portable => portable::sin_cos_into::<{ portable::FMA }>(x, s, c),
     }
 }

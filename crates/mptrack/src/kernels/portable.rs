@@ -471,3 +471,88 @@ impl<const F: bool> V4 for Lanes<F> {
         self.0.iter().all(|x| x.is_finite())
     }
 }
+
+// ---------------------------------------------------------------------------------------
+// Sines and cosines of many angles (`super::sin_cos`)
+// ---------------------------------------------------------------------------------------
+
+/// Largest `|x|` the polynomial path takes; beyond it (and for non-finite `x`) the library's
+/// `sin_cos` (the quadrant `n` must stay below `2^20` for the exact reduction).
+pub(crate) const SIN_COS_POLY_MAX: f64 = 1e5;
+
+/// `(sin x, cos x)`: `x = n pi/2 + r`, `|r| <= pi/4`, `n` the nearest integer to
+/// `x 2/pi`, by a three-part (Cody-Waite) reduction whose first two products are exact
+/// (`PIO2_1`, `PIO2_2` have 33 significant bits and `|n| < 2^20`); then the Taylor series
+/// of `sin r` to `r^15` and of `cos r` to `r^16` (truncation below 0.3 eps on `|r| <=
+/// pi/4`), and the quadrant `n mod 4` from the low bits of the rounding sum. Within a few
+/// ulp of the library's (tested); straight-line code that vectorises, fused when `F`.
+#[inline(always)]
+pub(crate) fn sin_cos_one<const F: bool>(x: f64) -> (f64, f64) {
+    // pi/2 = PIO2_1 + PIO2_2 + PIO2_3 (66 bits in the first two, exact products with n).
+    const PIO2_1: f64 = 1.570_796_326_734_125_6;
+    const PIO2_2: f64 = 6.077_100_506_303_966e-11;
+    const PIO2_3: f64 = 2.022_266_248_795_950_6e-21;
+    const TWO_OVER_PI: f64 = 0.636_619_772_367_581_4;
+    // 1.5 2^52: adding it rounds to an integer (ties to even) for |t| < 2^51.
+    const ROUND: f64 = 6_755_399_441_055_744.0;
+    // 1/n! for the series.
+    const S: [f64; 7] = [
+        -0.166_666_666_666_666_66,
+        0.008_333_333_333_333_333,
+        -0.000_198_412_698_412_698_4,
+        2.755_731_922_398_589_3e-6,
+        -2.505_210_838_544_172e-8,
+        1.605_904_383_682_161_3e-10,
+        -7.647_163_731_819_816e-13,
+    ];
+    const C: [f64; 8] = [
+        -0.5,
+        0.041_666_666_666_666_664,
+        -0.001_388_888_888_888_889,
+        2.480_158_730_158_73e-5,
+        -2.755_731_922_398_589e-7,
+        2.087_675_698_786_81e-9,
+        -1.147_074_559_772_972_5e-11,
+        4.779_477_332_387_385e-14,
+    ];
+    let t = madd::<F>(ROUND, x, TWO_OVER_PI);
+    let n = t - ROUND;
+    let q = t.to_bits() & 3;
+    let r = madd::<F>(madd::<F>(madd::<F>(x, -n, PIO2_1), -n, PIO2_2), -n, PIO2_3);
+    let r2 = r * r;
+    let mut ps = S[6];
+    for &c in S[..6].iter().rev() {
+        ps = madd::<F>(c, ps, r2);
+    }
+    let sin_r = madd::<F>(r, r * r2, ps);
+    let mut pc = C[7];
+    for &c in C[..7].iter().rev() {
+        pc = madd::<F>(c, pc, r2);
+    }
+    let cos_r = madd::<F>(1.0, r2, pc);
+    // Quadrant q: (sin, cos) = (S, C), (C, -S), (-S, -C), (-C, S).
+    let (s0, c0) = if q & 1 == 0 {
+        (sin_r, cos_r)
+    } else {
+        (cos_r, sin_r)
+    };
+    let s = f64::from_bits(s0.to_bits() ^ ((q & 2) << 62));
+    let c = f64::from_bits(c0.to_bits() ^ (((q + 1) & 2) << 62));
+    (s, c)
+}
+
+/// `s[i] = sin x[i]`, `c[i] = cos x[i]` ([`sin_cos_one`], the library beyond
+/// [`SIN_COS_POLY_MAX`]).
+#[inline(always)]
+pub(crate) fn sin_cos_into<const F: bool>(x: &[f64], s: &mut [f64], c: &mut [f64]) {
+    assert!(s.len() == x.len() && c.len() == x.len());
+    for ((xi, si), ci) in x.iter().zip(s.iter_mut()).zip(c.iter_mut()) {
+        (*si, *ci) = sin_cos_one::<F>(*xi);
+    }
+    // Rare: a second pass keeps the first one branch-free.
+    for ((xi, si), ci) in x.iter().zip(s.iter_mut()).zip(c.iter_mut()) {
+        if !(xi.abs() <= SIN_COS_POLY_MAX) {
+            (*si, *ci) = xi.sin_cos();
+        }
+    }
+}

@@ -461,6 +461,52 @@ fn riccati_step_refuses_an_indefinite_s_and_a_non_finite_gain() {
     ));
 }
 
+/// The polynomial sine and cosine against the library's: the reduction is exact to about
+/// 2^-119 relative, the series' truncation below 0.3 eps and Horner's rounding about 1 ulp
+/// for each, so within 4 ulp of the library's (itself within 1 ulp) relative to
+/// max(|value|, 2^-30): near the zeros of sin and cos the error is absolute, ~eps |r|.
+#[test]
+fn sin_cos_agrees_with_the_library_and_is_bitwise_the_same_at_every_level() {
+    let mut seed = 41;
+    let mut x: Vec<f64> = (0..4000).map(|i| {
+        let scale = [1.0, 4.0, 100.0, 1e4][i % 4];
+        scale * lcg(&mut seed)
+    }).collect();
+    // Quadrant boundaries, zeros, and the library's domain beyond the polynomial's.
+    for k in -8..=8 {
+        let b = f64::from(k) * std::f64::consts::FRAC_PI_4;
+        x.extend([b, b.next_up(), b.next_down()]);
+    }
+    x.extend([0.0, -0.0, 1e-300, 2e5, -3e7, f64::NAN, f64::INFINITY]);
+    let (mut s_ref, mut c_ref) = (vec![0.0; x.len()], vec![0.0; x.len()]);
+    portable::sin_cos_into::<true>(&x, &mut s_ref, &mut c_ref);
+    let ulp = |v: f64| v.abs().max(2f64.powi(-30)) * f64::EPSILON;
+    for (i, xi) in x.iter().enumerate() {
+        let (s, c) = xi.sin_cos();
+        if xi.is_finite() {
+            assert!((s_ref[i] - s).abs() <= 4.0 * ulp(s), "sin({xi}): {} vs {s}", s_ref[i]);
+            assert!((c_ref[i] - c).abs() <= 4.0 * ulp(c), "cos({xi}): {} vs {c}", c_ref[i]);
+        } else {
+            assert!(s_ref[i].is_nan() && c_ref[i].is_nan(), "{xi}");
+        }
+    }
+    for level in available() {
+        let (mut s, mut c) = (vec![0.0; x.len()], vec![0.0; x.len()]);
+        sin_cos(level, &x, &mut s, &mut c);
+        if level == SimdLevel::Portable && !portable::FMA {
+            // Unfused: the same accuracy, other bits.
+            for i in 0..x.len() {
+                if x[i].is_finite() {
+                    assert!((s[i] - s_ref[i]).abs() <= 8.0 * ulp(s_ref[i]), "{level}, sin({})", x[i]);
+                    assert!((c[i] - c_ref[i]).abs() <= 8.0 * ulp(c_ref[i]), "{level}, cos({})", x[i]);
+                }
+            }
+        } else {
+            assert!(bitwise(&s, &s_ref) && bitwise(&c, &c_ref), "{level}");
+        }
+    }
+}
+
 #[test]
 fn levels_have_names_detection_and_a_refusal() {
     assert_eq!(SimdLevel::ALL.last(), Some(&SimdLevel::Portable));
