@@ -389,7 +389,8 @@ struct Fixed {
 
 /// Whether `A = A_fb(k)` (before the steering-rate term) has the structure the kernels
 /// assume (`crate::kernels`' Riccati step): rows `delta, v, alpha` the lags of `params` at
-/// `dt`, the same at every stage, and column `alpha` zero in rows `s, y, theta`.
+/// `dt`, the same at every stage, column `alpha` zero in rows `s, y, theta`, `A[y, s] =
+/// A[s, delta] = A[y, delta] = 0` and `A[y, y] = 1`.
 #[cfg(test)]
 fn has_kernel_structure(a: &StateMatrix, params: &KinematicParams, dt: f64) -> bool {
     use crate::model::idx::{ALPHA, DELTA, V};
@@ -399,7 +400,10 @@ fn has_kernel_structure(a: &StateMatrix, params: &KinematicParams, dt: f64) -> b
     lag_rows[(V, ALPHA)] = dt;
     lag_rows[(ALPHA, ALPHA)] = 1.0 + dt * -params.accel_lag;
     let rows_ok = (DELTA..NX).all(|r| (0..NX).all(|j| a[(r, j)] == lag_rows[(r, j)]));
-    rows_ok && (0..DELTA).all(|r| a[(r, ALPHA)] == 0.0)
+    // The kinematic rows' zeros and unit entry.
+    let (s, y) = (crate::model::idx::S, crate::model::idx::Y);
+    let kinematic = a[(y, s)] == 0.0 && a[(s, DELTA)] == 0.0 && a[(y, DELTA)] == 0.0;
+    rows_ok && kinematic && a[(y, y)] == 1.0 && (0..DELTA).all(|r| a[(r, ALPHA)] == 0.0)
 }
 
 /// The TVLQR with integral action and its workspace (module doc).

@@ -286,6 +286,10 @@ impl V4 for Avx2 {
         Self(unsafe { _mm256_add_pd(self.0, b.0) })
     }
     #[inline(always)]
+    fn sub(self, b: Self) -> Self {
+        Self(unsafe { _mm256_sub_pd(self.0, b.0) })
+    }
+    #[inline(always)]
     fn mul(self, b: Self) -> Self {
         Self(unsafe { _mm256_mul_pd(self.0, b.0) })
     }
@@ -303,6 +307,18 @@ impl V4 for Avx2 {
         unsafe {
             let d = _mm256_sub_pd(self.0, self.0);
             _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_EQ_OQ>(d, _mm256_setzero_pd())) == 0xf
+        }
+    }
+    #[inline(always)]
+    fn zip(self, b: Self) -> (Self, Self) {
+        unsafe {
+            // [a0 b0 a2 b2], [a1 b1 a3 b3], then the 128-bit halves recombined.
+            let lo = _mm256_unpacklo_pd(self.0, b.0);
+            let hi = _mm256_unpackhi_pd(self.0, b.0);
+            (
+                Self(_mm256_permute2f128_pd::<0x20>(lo, hi)),
+                Self(_mm256_permute2f128_pd::<0x31>(lo, hi)),
+            )
         }
     }
 }

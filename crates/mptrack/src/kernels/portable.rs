@@ -450,6 +450,10 @@ impl<const F: bool> V4 for Lanes<F> {
         Self::map(self, b, |x, y| x + y)
     }
     #[inline(always)]
+    fn sub(self, b: Self) -> Self {
+        Self::map(self, b, |x, y| x - y)
+    }
+    #[inline(always)]
     fn mul(self, b: Self) -> Self {
         Self::map(self, b, |x, y| x * y)
     }
@@ -469,6 +473,11 @@ impl<const F: bool> V4 for Lanes<F> {
     #[inline(always)]
     fn finite(self) -> bool {
         self.0.iter().all(|x| x.is_finite())
+    }
+    #[inline(always)]
+    fn zip(self, b: Self) -> (Self, Self) {
+        let (a, b) = (self.0, b.0);
+        (Self([a[0], b[0], a[1], b[1]]), Self([a[2], b[2], a[3], b[3]]))
     }
 }
 

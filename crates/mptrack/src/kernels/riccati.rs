@@ -12,12 +12,15 @@
 //! - `A = A_fb(k)`: its rows `delta, v, alpha` are the lags, the same at every stage
 //!   (`a33 = 1 - lambda_1 dt` plus the steering-rate term, `a44 = 1`, `a45 = dt`,
 //!   `a55 = 1 - lambda_2 dt`); its rows `s, y, theta` ([`StageRows`]) are zero in the
-//!   column `alpha`. So `A' x` needs rows 0-3 in the low half and rows 0-2, 4, 5 in the
-//!   high half (9 of 12 vector multiply-adds), and column `j` of `P A` three (`j < 3`),
-//!   four (`j = 3, 4`) or two (`j = 5`) columns of `P`.
+//!   column `alpha`, and `A[y, s] = A[s, delta] = A[y, delta] = 0`, `A[y, y] = 1`
+//!   (16 nonzeros, 4 of them constant). So `A' x` needs rows 0-3 in the low half and rows
+//!   0-2, 4, 5 in the high half (9 of 12 vector multiply-adds), and column `j` of `P A`
+//!   two (`j = 0, 3, 5`), three (`j = 1, 2`; in column 1 one is an addition) or four
+//!   (`j = 4`, one an addition) columns of `P`.
 //! - `B = b_1 e_delta e_1' + b_2 e_alpha e_2'` (eq. 3): `P11 B` is two columns of `P11`
 //!   scaled, `S = Rbar + B' P11 B` three entries of it.
-//! - `C` is a 0/1 diagonal: `C x` is a masked copy, `P C` adds chosen columns.
+//! - `C` is a 0/1 diagonal: `C x` is a masked copy (`x` itself when `C = I`, the
+//!   default), `P C` adds chosen columns.
 //! - `P` is symmetric: `P12 = P21'` is copied, not computed.
 //!
 //! With `i = (delta, alpha) = (3, 5)`, `W11 = P11 A + P12 C`, `X21 = P21 A + P22 C`:
@@ -53,6 +56,8 @@ pub(crate) trait V4: Copy {
     fn store(self, p: &mut [f64; 4]);
     /// `self + b`.
     fn add(self, b: Self) -> Self;
+    /// `self - b`.
+    fn sub(self, b: Self) -> Self;
     /// `self * b`.
     fn mul(self, b: Self) -> Self;
     /// `self + a b`.
@@ -61,6 +66,8 @@ pub(crate) trait V4: Copy {
     fn nmadd(self, a: Self, b: Self) -> Self;
     /// `true` if every lane is finite.
     fn finite(self) -> bool;
+    /// The lanes of `self` and `b` interleaved: `([a0, b0, a1, b1], [a2, b2, a3, b3])`.
+    fn zip(self, b: Self) -> (Self, Self);
 }
 
 /// `acc + a b` on scalars, fused as `V`'s vectors are (as `portable::madd`).
@@ -148,9 +155,14 @@ impl<V: V4> C2<V> {
             hi: self.hi.nmadd(a.hi, x),
         }
     }
+    /// `self - self`: zero where finite, NaN elsewhere (a sum of these is finite iff every
+    /// term is).
     #[inline(always)]
-    fn finite(self) -> bool {
-        self.lo.finite() & self.hi.finite()
+    fn nan_unless_finite(self) -> Self {
+        Self {
+            lo: self.lo.sub(self.lo),
+            hi: self.hi.sub(self.hi),
+        }
     }
 }
 
@@ -182,9 +194,6 @@ pub(crate) struct RiccatiWork {
     /// `W11 = P11 A + P12 C` and `X21 = P21 A + P22 C`, 6×6.
     pub w11: Block,
     pub x21: Block,
-    /// `K1'`, `K2'`: 6×2 by columns.
-    pub k1: [Col; NU],
-    pub k2: [Col; NU],
 }
 
 impl RiccatiWork {
@@ -198,8 +207,6 @@ impl RiccatiWork {
             p22: z,
             w11: z,
             x21: z,
-            k1: [[0.0; 8]; NU],
-            k2: [[0.0; 8]; NU],
         }
     }
 }
@@ -234,22 +241,23 @@ fn left<V: V4>(a: &Rows<V>, x: &Col, init: C2<V>) -> C2<V> {
 }
 
 /// Column `j` of `P A + Q C` (`st` the stage's rows, `lags` as in [`RiccatiFixed`], `c`
-/// the mask of `C`).
+/// the mask of `C`), over the nonzeros of `A`'s column `j`: the kinematic rows have
+/// `A[y, s] = A[s, delta] = A[y, delta] = 0` and `A[y, y] = 1` (`crate::lqr` checks them).
 #[inline(always)]
 fn right<V: V4>(p: &Block, q: &Block, st: &StageRows, lags: &[f64; 3], c: &Col, j: usize) -> C2<V> {
     let col = |s: usize| C2::<V>::load(&p[s]);
-    let mut acc = if j < 5 {
-        let acc = col(0)
-            .scale(st[0][j])
-            .madd(col(1), st[1][j])
-            .madd(col(2), st[2][j]);
-        match j {
-            3 => acc.madd(col(3), lags[0]),
-            4 => acc.add(col(4)),
-            _ => acc,
+    let mut acc = match j {
+        0 => col(0).scale(st[0][0]).madd(col(2), st[2][0]),
+        1 => col(0).scale(st[0][1]).add(col(1)).madd(col(2), st[2][1]),
+        2 | 4 => {
+            let acc = col(0)
+                .scale(st[0][j])
+                .madd(col(1), st[1][j])
+                .madd(col(2), st[2][j]);
+            if j == 4 { acc.add(col(4)) } else { acc }
         }
-    } else {
-        col(4).scale(lags[1]).madd(col(5), lags[2])
+        3 => col(2).scale(st[2][3]).madd(col(3), lags[0]),
+        _ => col(4).scale(lags[1]).madd(col(5), lags[2]),
     };
     if c[j] != 0.0 {
         // c_j = 1: the masked term is the column itself.
@@ -289,6 +297,24 @@ pub(crate) fn step<V: V4>(
     st: &StageRows,
     gain: &mut [[f64; NU]; 2 * NX],
 ) -> bool {
+    step_with::<V>(ws, f, st, gain, all_on(f))
+}
+
+/// Whether every integrator is on (`C = I`): `C x` is then `x`, no product.
+#[inline(always)]
+fn all_on(f: &RiccatiFixed) -> bool {
+    f.c[..NX].iter().all(|&c| c == 1.0)
+}
+
+/// [`step`] with `c_is_identity = all_on(f)` given.
+#[inline(always)]
+fn step_with<V: V4>(
+    ws: &mut RiccatiWork,
+    f: &RiccatiFixed,
+    st: &StageRows,
+    gain: &mut [[f64; NU]; 2 * NX],
+    c_is_identity: bool,
+) -> bool {
     let rows = Rows {
         r: [C2::load(&st[0]), C2::load(&st[1]), C2::load(&st[2])],
         r3_lo: V::load(&[0.0, 0.0, 0.0, f.lags[0]]),
@@ -299,6 +325,7 @@ pub(crate) fn step<V: V4>(
         return false;
     };
     let mask = C2::<V>::load(&f.c);
+    let masked = |x: C2<V>| if c_is_identity { x } else { mask.mul(x) };
     // G2' = P21 B, G1' = A' P11 B + C P21 B.
     let idx = [3, 5];
     let mut g1 = [mask; NU];
@@ -306,7 +333,7 @@ pub(crate) fn step<V: V4>(
     for u in 0..NU {
         let p21 = C2::<V>::load(&ws.p21[idx[u]]);
         g2[u] = p21.scale(f.b[u]);
-        g1[u] = left(&rows, &ws.p11[idx[u]], mask.mul(p21)).scale(f.b[u]);
+        g1[u] = left(&rows, &ws.p11[idx[u]], masked(p21)).scale(f.b[u]);
     }
     // K1' = G1' S^-1, K2' = G2' S^-1 (S^-1 symmetric: [s00 s01; s01 s11]).
     let [i00, i01, i11] = s_inv;
@@ -318,12 +345,25 @@ pub(crate) fn step<V: V4>(
         g2[0].scale(i00).madd(g2[1], i01),
         g2[0].scale(i01).madd(g2[1], i11),
     ];
-    if !(k1[0].finite() & k1[1].finite() & k2[0].finite() & k2[1].finite()) {
+    let check = k1[0]
+        .nan_unless_finite()
+        .add(k1[1].nan_unless_finite())
+        .add(k2[0].nan_unless_finite().add(k2[1].nan_unless_finite()));
+    if !check.lo.add(check.hi).finite() {
         return false;
     }
-    for u in 0..NU {
-        k1[u].store(&mut ws.k1[u]);
-        k2[u].store(&mut ws.k2[u]);
+    // K_k into `gain` (column-major 2×12: gain[c] = [K1'[c, 0], K1'[c, 1]], c < 6, then
+    // K2'): the two columns of K1' (K2') interleaved.
+    {
+        let g: &mut [f64] = gain.as_flattened_mut();
+        let mut put = |at: usize, v: V| v.store((&mut g[at..at + 4]).try_into().expect("4"));
+        for (base, k) in [(0, &k1), (2 * NX, &k2)] {
+            let (a, b) = k[0].lo.zip(k[1].lo);
+            put(base, a);
+            put(base + 4, b);
+            let (c, _) = k[0].hi.zip(k[1].hi);
+            put(base + 8, c);
+        }
     }
     // W11 = P11 A + P12 C, X21 = P21 A + P22 C, from P_{k+1}.
     for j in 0..NX {
@@ -332,16 +372,14 @@ pub(crate) fn step<V: V4>(
     }
     // P_k, column by column (each new column j reads only column j of W11, X21, P22).
     for j in COLUMN_ORDER {
-        let (k10, k11, k20, k21) = (ws.k1[0][j], ws.k1[1][j], ws.k2[0][j], ws.k2[1][j]);
+        let (k10, k11, k20, k21) = (gain[j][0], gain[j][1], gain[NX + j][0], gain[NX + j][1]);
         let x21 = C2::<V>::load(&ws.x21[j]);
-        let init = C2::<V>::load(&f.q_x[j]).add(mask.mul(x21));
+        let init = C2::<V>::load(&f.q_x[j]).add(masked(x21));
         left(&rows, &ws.w11[j], init)
             .nmadd(g1[0], k10)
             .nmadd(g1[1], k11)
             .store(&mut ws.p11[j]);
-        x21.nmadd(g2[0], k10)
-            .nmadd(g2[1], k11)
-            .store(&mut ws.p21[j]);
+        x21.nmadd(g2[0], k10).nmadd(g2[1], k11).store(&mut ws.p21[j]);
         C2::<V>::load(&ws.p22[j])
             .add(C2::load(&f.q_v[j]))
             .nmadd(g2[0], k20)
@@ -351,12 +389,6 @@ pub(crate) fn step<V: V4>(
     for j in 0..NX {
         for i in 0..NX {
             ws.p12[j][i] = ws.p21[i][j];
-        }
-    }
-    for j in 0..NX {
-        for u in 0..NU {
-            gain[j][u] = ws.k1[u][j];
-            gain[NX + j][u] = ws.k2[u][j];
         }
     }
     true
@@ -372,8 +404,9 @@ pub(crate) fn sweep<V: V4>(
     gains: &mut [GainMatrix],
 ) -> Result<(), usize> {
     assert_eq!(stages.len(), gains.len());
+    let c_is_identity = all_on(f);
     for k in (0..gains.len()).rev() {
-        if !step::<V>(ws, f, &stages[k], &mut gains[k].data.0) {
+        if !step_with::<V>(ws, f, &stages[k], &mut gains[k].data.0, c_is_identity) {
             return Err(k);
         }
     }

@@ -245,7 +245,8 @@ fn condensed_hessian_columns_are_bitwise_the_portable_ones_at_every_level() {
 
 /// A random Riccati stage: `P_{k+1}` symmetric positive definite with O(1) entries
 /// (`P12 = P21'` exactly, as the step keeps it), rows `s, y, theta` of `A` equal to those of
-/// `I + 0.1 noise` in the columns 0-4 (the column `alpha` zero), lags in (0.9, 1.1) and
+/// `I + 0.1 noise` in the columns 0-4 but for the structural zeros and `A[y, y] = 1` (the
+/// column `alpha` zero), lags in (0.9, 1.1) and
 /// `a45` O(0.1), `b` O(0.1), `C` a 0/1 mask, `Qbar >= 0`, `Rbar >= 1`.
 fn riccati_case(seed: &mut u64) -> (RiccatiWork, RiccatiFixed, StageRows) {
     let g = nalgebra::SMatrix::<f64, 12, 12>::from_fn(|_, _| lcg(seed));
@@ -284,6 +285,11 @@ fn riccati_case(seed: &mut u64) -> (RiccatiWork, RiccatiFixed, StageRows) {
             *v = f64::from(u8::from(r == j)) + 0.1 * lcg(seed);
         }
     }
+    // The kinematic rows' zeros and unit entry (`riccati.rs`).
+    st[1][0] = 0.0;
+    st[1][1] = 1.0;
+    st[0][3] = 0.0;
+    st[1][3] = 0.0;
     (ws, f, st)
 }
 
