@@ -33,10 +33,11 @@
 //! P22 <- P22 + Qv - G2' K2,              P12 <- P21'
 //! ```
 //!
-//! `S`, `G` and `K` come first: they are the recursion's dependency chain (`P_{k+1}` →
-//! `S` → `S^-1` → `K` → `P_k`); the products `W11`, `X21` do not wait for them, and the
-//! columns 3 and 5 of the new blocks, which the next step's chain reads, are written
-//! first.
+//! `S`, `G` and `K` are the recursion's dependency chain (`P_{k+1}` → `S` → `S^-1` → `K`
+//! → `P_k`); they read only the columns 3 and 5 of `P11`, `P21`. The sweep computes them
+//! for the next stage as soon as those columns are written (all of `P21`, then `P11`'s
+//! columns 3 and 5), before the rest of this stage's update, so that the CPU overlaps the
+//! chain (a division among its ~60 cycles) with the rest.
 
 use super::{Block, Col, GainMatrix, NU, NX};
 
@@ -194,6 +195,9 @@ pub(crate) struct RiccatiWork {
     /// `W11 = P11 A + P12 C` and `X21 = P21 A + P22 C`, 6×6.
     pub w11: Block,
     pub x21: Block,
+    /// `[G1'[:, 0], G1'[:, 1], G2'[:, 0], G2'[:, 1]]` of a stage and of the next one (the
+    /// sweep alternates).
+    pub g: [[Col; 2 * NU]; 2],
 }
 
 impl RiccatiWork {
@@ -207,36 +211,48 @@ impl RiccatiWork {
             p22: z,
             w11: z,
             x21: z,
+            g: [[[0.0; 8]; 2 * NU]; 2],
         }
     }
 }
 
-/// What the step reads of `A`: the stage's rows `s, y, theta` as vectors, and the lag rows
-/// (`a33 e3` in the low half, `e4 + a45 e5` and `a55 e5` in the high half).
-struct Rows<V> {
-    r: [C2<V>; 3],
-    r3_lo: V,
-    r4_hi: V,
-    r5_hi: V,
+/// What the step reads of `A`, in memory (its entries are memory operands of the
+/// multiply-adds): the stage's rows `s, y, theta`, and the lag rows' halves that are not
+/// zero (`a33 e3` in the low half of row 3, `e4 + a45 e5` and `a55 e5` in the high halves
+/// of rows 4 and 5).
+#[derive(Clone, Copy)]
+struct Rows<'a> {
+    st: &'a StageRows,
+    lag: &'a [[f64; 4]; 3],
+}
+
+/// The nonzero halves of the lag rows ([`Rows`]).
+#[inline(always)]
+fn lag_rows(f: &RiccatiFixed) -> [[f64; 4]; 3] {
+    [
+        [0.0, 0.0, 0.0, f.lags[0]],
+        [1.0, f.lags[1], 0.0, 0.0],
+        [0.0, f.lags[2], 0.0, 0.0],
+    ]
 }
 
 /// `init + A' x` for a padded column `x` (module doc: 9 of 12 vector multiply-adds).
 #[inline(always)]
-fn left<V: V4>(a: &Rows<V>, x: &Col, init: C2<V>) -> C2<V> {
-    let s = |i: usize| V::splat(x[i]);
+fn left<V: V4>(a: Rows<'_>, x: &Col, init: C2<V>) -> C2<V> {
+    let r = |s: usize, h: usize| V::load(half(&a.st[s], h));
     let lo = init
         .lo
-        .madd(a.r[0].lo, s(0))
-        .madd(a.r[1].lo, s(1))
-        .madd(a.r[2].lo, s(2))
-        .madd(a.r3_lo, s(3));
+        .madd(r(0, 0), V::splat(x[0]))
+        .madd(r(1, 0), V::splat(x[1]))
+        .madd(r(2, 0), V::splat(x[2]))
+        .madd(V::load(&a.lag[0]), V::splat(x[3]));
     let hi = init
         .hi
-        .madd(a.r[0].hi, s(0))
-        .madd(a.r[1].hi, s(1))
-        .madd(a.r[2].hi, s(2))
-        .madd(a.r4_hi, s(4))
-        .madd(a.r5_hi, s(5));
+        .madd(r(0, 1), V::splat(x[0]))
+        .madd(r(1, 1), V::splat(x[1]))
+        .madd(r(2, 1), V::splat(x[2]))
+        .madd(V::load(&a.lag[1]), V::splat(x[4]))
+        .madd(V::load(&a.lag[2]), V::splat(x[5]));
     C2 { lo, hi }
 }
 
@@ -245,19 +261,18 @@ fn left<V: V4>(a: &Rows<V>, x: &Col, init: C2<V>) -> C2<V> {
 /// `A[y, s] = A[s, delta] = A[y, delta] = 0` and `A[y, y] = 1` (`crate::lqr` checks them).
 #[inline(always)]
 fn right<V: V4>(p: &Block, q: &Block, st: &StageRows, lags: &[f64; 3], c: &Col, j: usize) -> C2<V> {
-    let col = |s: usize| C2::<V>::load(&p[s]);
     let mut acc = match j {
-        0 => col(0).scale(st[0][0]).madd(col(2), st[2][0]),
-        1 => col(0).scale(st[0][1]).add(col(1)).madd(col(2), st[2][1]),
+        0 => C2::<V>::load(&p[0]).scale(st[0][0]).madd(C2::<V>::load(&p[2]), st[2][0]),
+        1 => C2::<V>::load(&p[0]).scale(st[0][1]).add(C2::<V>::load(&p[1])).madd(C2::<V>::load(&p[2]), st[2][1]),
         2 | 4 => {
-            let acc = col(0)
+            let acc = C2::<V>::load(&p[0])
                 .scale(st[0][j])
-                .madd(col(1), st[1][j])
-                .madd(col(2), st[2][j]);
-            if j == 4 { acc.add(col(4)) } else { acc }
+                .madd(C2::<V>::load(&p[1]), st[1][j])
+                .madd(C2::<V>::load(&p[2]), st[2][j]);
+            if j == 4 { acc.add(C2::<V>::load(&p[4])) } else { acc }
         }
-        3 => col(2).scale(st[2][3]).madd(col(3), lags[0]),
-        _ => col(4).scale(lags[1]).madd(col(5), lags[2]),
+        3 => C2::<V>::load(&p[2]).scale(st[2][3]).madd(C2::<V>::load(&p[3]), lags[0]),
+        _ => C2::<V>::load(&p[4]).scale(lags[1]).madd(C2::<V>::load(&p[5]), lags[2]),
     };
     if c[j] != 0.0 {
         // c_j = 1: the masked term is the column itself.
@@ -282,10 +297,6 @@ fn s_inverse<V: V4>(p11: &Block, f: &RiccatiFixed) -> Option<[f64; 3]> {
     Some([s11 * inv, -s01 * inv, s00 * inv])
 }
 
-/// The order in which the new columns are written: 3 and 5 (`delta`, `alpha`), which the
-/// next step's `S` and `G` read, first.
-const COLUMN_ORDER: [usize; NX] = [3, 5, 0, 1, 2, 4];
-
 /// One step (module doc): reads `P_{k+1}` from `ws` and the stage's rows of `A`, writes
 /// `K_k` into `gain` (column-major 2×12, `gain[c][u]`) and `P_k` into `ws`. Returns `false`
 /// (with `ws` and `gain` unspecified) if `S` is not positive definite or `K_k` is not
@@ -297,7 +308,15 @@ pub(crate) fn step<V: V4>(
     st: &StageRows,
     gain: &mut [[f64; NU]; 2 * NX],
 ) -> bool {
-    step_with::<V>(ws, f, st, gain, all_on(f))
+    let c_is_identity = all_on(f);
+    let lag = lag_rows(f);
+    let rows = Rows { st, lag: &lag };
+    if !gain_of::<V>(ws, f, rows, gain, c_is_identity, 0) {
+        return false;
+    }
+    update_first::<V>(ws, f, rows, 0, gain, c_is_identity);
+    update_rest::<V>(ws, f, rows, 0, gain, c_is_identity);
+    true
 }
 
 /// Whether every integrator is on (`C = I`): `C x` is then `x`, no product.
@@ -306,37 +325,41 @@ fn all_on(f: &RiccatiFixed) -> bool {
     f.c[..NX].iter().all(|&c| c == 1.0)
 }
 
-/// [`step`] with `c_is_identity = all_on(f)` given.
+/// `x`, or `C x` unless `C = I`.
 #[inline(always)]
-fn step_with<V: V4>(
+fn masked<V: V4>(f: &RiccatiFixed, c_is_identity: bool, x: C2<V>) -> C2<V> {
+    if c_is_identity {
+        x
+    } else {
+        C2::<V>::load(&f.c).mul(x)
+    }
+}
+
+/// The recursion's dependency chain: `S`, `G` and `K_k` from the columns 3 and 5 of `P11`,
+/// `P21` (`P_{k+1}`) and the stage's rows; `K_k` into `gain`, `G` into `ws.g[slot]`.
+/// `false` unless `S` is positive definite and `K_k` finite.
+#[inline(always)]
+fn gain_of<V: V4>(
     ws: &mut RiccatiWork,
     f: &RiccatiFixed,
-    st: &StageRows,
+    rows: Rows<'_>,
     gain: &mut [[f64; NU]; 2 * NX],
     c_is_identity: bool,
+    slot: usize,
 ) -> bool {
-    let rows = Rows {
-        r: [C2::load(&st[0]), C2::load(&st[1]), C2::load(&st[2])],
-        r3_lo: V::load(&[0.0, 0.0, 0.0, f.lags[0]]),
-        r4_hi: V::load(&[1.0, f.lags[1], 0.0, 0.0]),
-        r5_hi: V::load(&[0.0, f.lags[2], 0.0, 0.0]),
-    };
-    let Some(s_inv) = s_inverse::<V>(&ws.p11, f) else {
+    let Some([i00, i01, i11]) = s_inverse::<V>(&ws.p11, f) else {
         return false;
     };
-    let mask = C2::<V>::load(&f.c);
-    let masked = |x: C2<V>| if c_is_identity { x } else { mask.mul(x) };
-    // G2' = P21 B, G1' = A' P11 B + C P21 B.
-    let idx = [3, 5];
-    let mut g1 = [mask; NU];
-    let mut g2 = [mask; NU];
-    for u in 0..NU {
-        let p21 = C2::<V>::load(&ws.p21[idx[u]]);
-        g2[u] = p21.scale(f.b[u]);
-        g1[u] = left(&rows, &ws.p11[idx[u]], masked(p21)).scale(f.b[u]);
-    }
+    // G2' = P21 B, G1' = A' P11 B + C P21 B. (No closures over vectors here and below: a
+    // closure is compiled without the caller's target features, and the intrinsics in it
+    // would not be inlined.)
+    let p21 = [C2::<V>::load(&ws.p21[3]), C2::<V>::load(&ws.p21[5])];
+    let g1 = [
+        left(rows, &ws.p11[3], masked(f, c_is_identity, p21[0])).scale(f.b[0]),
+        left(rows, &ws.p11[5], masked(f, c_is_identity, p21[1])).scale(f.b[1]),
+    ];
+    let g2 = [p21[0].scale(f.b[0]), p21[1].scale(f.b[1])];
     // K1' = G1' S^-1, K2' = G2' S^-1 (S^-1 symmetric: [s00 s01; s01 s11]).
-    let [i00, i01, i11] = s_inv;
     let k1 = [
         g1[0].scale(i00).madd(g1[1], i01),
         g1[0].scale(i01).madd(g1[1], i11),
@@ -354,48 +377,106 @@ fn step_with<V: V4>(
     }
     // K_k into `gain` (column-major 2×12: gain[c] = [K1'[c, 0], K1'[c, 1]], c < 6, then
     // K2'): the two columns of K1' (K2') interleaved.
-    {
-        let g: &mut [f64] = gain.as_flattened_mut();
-        let mut put = |at: usize, v: V| v.store((&mut g[at..at + 4]).try_into().expect("4"));
-        for (base, k) in [(0, &k1), (2 * NX, &k2)] {
-            let (a, b) = k[0].lo.zip(k[1].lo);
-            put(base, a);
-            put(base + 4, b);
-            let (c, _) = k[0].hi.zip(k[1].hi);
-            put(base + 8, c);
-        }
+    let g: &mut [f64] = gain.as_flattened_mut();
+    for (base, k) in [(0, &k1), (2 * NX, &k2)] {
+        let (a, b) = k[0].lo.zip(k[1].lo);
+        store_at(g, base, a);
+        store_at(g, base + 4, b);
+        let (c, _) = k[0].hi.zip(k[1].hi);
+        store_at(g, base + 8, c);
     }
-    // W11 = P11 A + P12 C, X21 = P21 A + P22 C, from P_{k+1}.
+    let out = &mut ws.g[slot];
+    g1[0].store(&mut out[0]);
+    g1[1].store(&mut out[1]);
+    g2[0].store(&mut out[2]);
+    g2[1].store(&mut out[3]);
+    true
+}
+
+/// Stores `v` at `g[at..at + 4]`.
+#[inline(always)]
+fn store_at<V: V4>(g: &mut [f64], at: usize, v: V) {
+    v.store((&mut g[at..at + 4]).try_into().expect("4 lanes"));
+}
+
+/// Column `j` of the new `P11 = Qx + A' W11 + C X21 - G1' K1` (after [`update_first`]'s
+/// products).
+#[inline(always)]
+fn new_p11_column<V: V4>(
+    ws: &mut RiccatiWork,
+    f: &RiccatiFixed,
+    rows: Rows<'_>,
+    slot: usize,
+    gain: &[[f64; NU]; 2 * NX],
+    c_is_identity: bool,
+    j: usize,
+) {
+    let init = C2::<V>::load(&f.q_x[j]).add(masked(f, c_is_identity, C2::load(&ws.x21[j])));
+    left(rows, &ws.w11[j], init)
+        .nmadd(C2::load(&ws.g[slot][0]), gain[j][0])
+        .nmadd(C2::load(&ws.g[slot][1]), gain[j][1])
+        .store(&mut ws.p11[j]);
+}
+
+/// The first part of `P_k` (module doc): `W11`, `X21` from `P_{k+1}`; then all of
+/// `P21 = X21 - G2' K1` and `P12 = P21'`, and the columns 3 and 5 of `P11`, which the next
+/// stage's [`gain_of`] reads.
+#[inline(always)]
+fn update_first<V: V4>(
+    ws: &mut RiccatiWork,
+    f: &RiccatiFixed,
+    rows: Rows<'_>,
+    slot: usize,
+    gain: &[[f64; NU]; 2 * NX],
+    c_is_identity: bool,
+) {
     for j in 0..NX {
-        right::<V>(&ws.p11, &ws.p12, st, &f.lags, &f.c, j).store(&mut ws.w11[j]);
-        right::<V>(&ws.p21, &ws.p22, st, &f.lags, &f.c, j).store(&mut ws.x21[j]);
+        right::<V>(&ws.p11, &ws.p12, rows.st, &f.lags, &f.c, j).store(&mut ws.w11[j]);
+        right::<V>(&ws.p21, &ws.p22, rows.st, &f.lags, &f.c, j).store(&mut ws.x21[j]);
     }
-    // P_k, column by column (each new column j reads only column j of W11, X21, P22).
-    for j in COLUMN_ORDER {
-        let (k10, k11, k20, k21) = (gain[j][0], gain[j][1], gain[NX + j][0], gain[NX + j][1]);
-        let x21 = C2::<V>::load(&ws.x21[j]);
-        let init = C2::<V>::load(&f.q_x[j]).add(masked(x21));
-        left(&rows, &ws.w11[j], init)
-            .nmadd(g1[0], k10)
-            .nmadd(g1[1], k11)
-            .store(&mut ws.p11[j]);
-        x21.nmadd(g2[0], k10).nmadd(g2[1], k11).store(&mut ws.p21[j]);
-        C2::<V>::load(&ws.p22[j])
-            .add(C2::load(&f.q_v[j]))
-            .nmadd(g2[0], k20)
-            .nmadd(g2[1], k21)
-            .store(&mut ws.p22[j]);
+    for j in 0..NX {
+        C2::<V>::load(&ws.x21[j])
+            .nmadd(C2::load(&ws.g[slot][2]), gain[j][0])
+            .nmadd(C2::load(&ws.g[slot][3]), gain[j][1])
+            .store(&mut ws.p21[j]);
     }
     for j in 0..NX {
         for i in 0..NX {
             ws.p12[j][i] = ws.p21[i][j];
         }
     }
-    true
+    new_p11_column::<V>(ws, f, rows, slot, gain, c_is_identity, 3);
+    new_p11_column::<V>(ws, f, rows, slot, gain, c_is_identity, 5);
+}
+
+/// The rest of `P_k`: the columns 0, 1, 2, 4 of `P11` and `P22 <- P22 + Qv - G2' K2`.
+#[inline(always)]
+fn update_rest<V: V4>(
+    ws: &mut RiccatiWork,
+    f: &RiccatiFixed,
+    rows: Rows<'_>,
+    slot: usize,
+    gain: &[[f64; NU]; 2 * NX],
+    c_is_identity: bool,
+) {
+    for j in [0, 1, 2, 4] {
+        new_p11_column::<V>(ws, f, rows, slot, gain, c_is_identity, j);
+    }
+    for j in 0..NX {
+        C2::<V>::load(&ws.p22[j])
+            .add(C2::load(&f.q_v[j]))
+            .nmadd(C2::load(&ws.g[slot][2]), gain[NX + j][0])
+            .nmadd(C2::load(&ws.g[slot][3]), gain[NX + j][1])
+            .store(&mut ws.p22[j]);
+    }
 }
 
 /// The backward sweep: for `k = N-1..0` (`N = gains.len() = stages.len()`), [`step`] with
 /// `stages[k]` into `gains[k]`, from `P_N` in `ws` to `P_0`; `Err(k)` if stage `k` fails.
+/// Software-pipelined: the next stage's gain (the dependency chain) is computed as soon as
+/// the columns it reads are, between the two parts of this stage's update, so that the
+/// CPU can overlap its latency with the rest of the update. The same operations as
+/// [`step`] stage by stage (bitwise equal).
 #[inline(always)]
 pub(crate) fn sweep<V: V4>(
     ws: &mut RiccatiWork,
@@ -404,11 +485,28 @@ pub(crate) fn sweep<V: V4>(
     gains: &mut [GainMatrix],
 ) -> Result<(), usize> {
     assert_eq!(stages.len(), gains.len());
+    let n = gains.len();
+    if n == 0 {
+        return Ok(());
+    }
     let c_is_identity = all_on(f);
-    for k in (0..gains.len()).rev() {
-        if !step_with::<V>(ws, f, &stages[k], &mut gains[k].data.0, c_is_identity) {
-            return Err(k);
+    let lag = lag_rows(f);
+    let rows_of = |k: usize| Rows {
+        st: &stages[k],
+        lag: &lag,
+    };
+    if !gain_of::<V>(ws, f, rows_of(n - 1), &mut gains[n - 1].data.0, c_is_identity, (n - 1) & 1) {
+        return Err(n - 1);
+    }
+    for k in (0..n).rev() {
+        let (head, tail) = gains.split_at_mut(k);
+        let gain = &tail[0].data.0;
+        let slot = k & 1;
+        update_first::<V>(ws, f, rows_of(k), slot, gain, c_is_identity);
+        if k > 0 && !gain_of::<V>(ws, f, rows_of(k - 1), &mut head[k - 1].data.0, c_is_identity, slot ^ 1) {
+            return Err(k - 1);
         }
+        update_rest::<V>(ws, f, rows_of(k), slot, gain, c_is_identity);
     }
     Ok(())
 }

@@ -441,6 +441,30 @@ fn riccati_step_agrees_with_the_portable_one_at_every_level() {
     }
 }
 
+/// The pipelined sweep does each stage's operations in another program order only: at
+/// every level it equals the step applied stage by stage, bitwise.
+#[test]
+fn riccati_sweep_is_bitwise_the_step_stage_by_stage_at_every_level() {
+    let mut seed = 37;
+    for n in [1, 2, 7, 50] {
+        let (ws0, f, _) = riccati_case(&mut seed);
+        let stages: Vec<StageRows> = (0..n).map(|_| riccati_case(&mut seed).2).collect();
+        for level in available() {
+            let (mut ws_step, mut ws_sweep) = (ws0.clone(), ws0.clone());
+            let mut g_step = vec![GainMatrix::zeros(); n];
+            let mut g_sweep = vec![GainMatrix::zeros(); n];
+            for k in (0..n).rev() {
+                assert!(riccati_step(level, &mut ws_step, &f, &stages[k], &mut g_step[k].data.0));
+            }
+            assert_eq!(riccati_sweep(level, &mut ws_sweep, &f, &stages, &mut g_sweep), Ok(()));
+            for k in 0..n {
+                assert!(bitwise(g_step[k].as_slice(), g_sweep[k].as_slice()), "{level}, N = {n}, K_{k}");
+            }
+            assert!(bitwise(&p_blocks(&ws_step), &p_blocks(&ws_sweep)), "{level}, N = {n}, P_0");
+        }
+    }
+}
+
 #[test]
 fn riccati_step_refuses_an_indefinite_s_and_a_non_finite_gain() {
     let mut seed = 3;
