@@ -39,26 +39,32 @@
 //! # Structure
 //!
 //! A dense step costs about 5000 multiply-adds. We work on the 6×6 blocks
-//! `P = [P11 P12; P21 P22]` (`P21 = P12'`, kept as a block of its own so that nothing is
-//! ever transposed) and use that `C` is diagonal and `Bz = [B; 0]`. With `W = P Az`:
+//! `P = [P11 P12; P21 P22]` (`P12 = P21'`, copied) and use the known zeros: `C` is a 0/1
+//! diagonal, `Bz = [B; 0]` with `B = [b_1 e_delta, b_2 e_alpha]` (eq. 3), and `A_fb(k)`
+//! has 16 nonzeros, its rows `delta, v, alpha` the lags (the same at every stage), its
+//! rows `s, y, theta` zero in the columns `alpha` (all three) and `delta` (`s`, `y`), and
+//! `A[y, s] = 0`, `A[y, y] = 1`. With `W = P Az`:
 //!
 //! ```text
 //! W11 = P11 A + P12 C,   X21 = P21 A + P22 C
-//! X11 = A' W11 + C X21,  X12 = A' P12 + C P22          Az' P Az = [X11 X12; X21 P22]
+//! X11 = A' W11 + C X21                                  Az' P Az = [X11 X21'; X21 P22]
 //! G1' = A' (P11 B) + C (P21 B),   G2' = P21 B          G = Bz' P Az = [G1 G2] (2×12)
-//! S   = Rbar + B' (P11 B)                               (2×2)
+//! S   = Rbar + B' (P11 B)                               (2×2, three entries of P11)
 //! K'  = G' S^{-1},   P_k = Qbar + Az' P Az - G' K
 //! ```
 //!
 //! (`Az' P Bz K = G' S^{-1} G`, so the last line is the recursion above). Every product is
-//! a 6×6 block times a 6×6 or 6×2 block by columns: columns are padded to eight lanes (one
-//! AVX-512 register), the right factor's entries are broadcast, `A'` is gathered from `A`
-//! by rows, `S^{-1}` is an explicit 2×2 inverse and `G' K` a rank-2 update: about 1100
-//! multiply-adds of which 180 are whole-column (8-lane) operations. The step and the sweep
-//! over the stages are [`crate::kernels`]' (`riccati_sweep`): an AVX-512 kernel with fused
-//! multiply-add, the portable kernel compiled for AVX2 and FMA, or the portable kernel
-//! (fused where the target has FMA), by [`crate::kernels::level`]. They differ in rounding
-//! only; tests check each level the CPU has against a plain dense recursion.
+//! a 6×6 block times a 6×6 or 6×2 block by columns over the nonzeros of `A`, each column
+//! padded to eight lanes, `S^{-1}` an explicit 2×2 inverse and `G' K` a rank-2 update:
+//! about 1280 flops per step (docs/performance.md counts them). The rows `s, y, theta` of
+//! every `A_fb(k)` are formed first ([`Tvlqr::update_on_path`]: the sines and cosines of
+//! all stages in one vectorised pass), then the sweep, software-pipelined so that the next
+//! stage's `S`, `G`, `K` (the recursion's dependency chain) overlap this stage's update.
+//! Both are [`crate::kernels`]' (`riccati_sweep`, `sin_cos`): one kernel over four-lane
+//! vectors, in AVX2 registers with fused multiply-add (also the AVX-512 level's) or in
+//! arrays (portable: fused where the target has FMA), by [`crate::kernels::level`]. They
+//! differ in rounding only; tests check each level the CPU has against a plain dense
+//! recursion.
 //!
 //! The paper writes `A_fb(t) = df/dx` of the continuous model; the discrete error model
 //! needs the Euler step `I + dt df/dx`, which is what [`crate::linearize::jacobian_stage`] returns.
@@ -661,7 +667,7 @@ impl Tvlqr {
         x_nom: &[State],
         curvature: Option<&[(f64, f64)]>,
     ) {
-        use crate::model::idx::{ALPHA, DELTA, S, THETA, V, Y};
+        use crate::model::idx::{ALPHA, DELTA, THETA, V, Y};
         let n = self.stages.len();
         let trig = &mut self.trig;
         for (k, x) in x_nom[..n].iter().enumerate() {
@@ -687,10 +693,10 @@ impl Tvlqr {
                     j[2][4] = sd / cd / l;
                 }
                 Some(c) => {
-                    // FrenetModel::jacobian_x about sigma_0 = x[S].
-                    let (kappa, dkappa) = c[k];
+                    // FrenetModel::jacobian_x about sigma_0 = x[S], where its curvature
+                    // kappa + dkappa (sigma - sigma_0) is kappa.
+                    let (kk, dkappa) = c[k];
                     let d = x[Y];
-                    let kk = kappa + dkappa * (x[S] - x[S]);
                     let g = 1.0 / (1.0 - kk * d);
                     let sigma_dot = v * cth * g;
                     let ds_dsigma = sigma_dot * g * d * dkappa;
@@ -1278,7 +1284,11 @@ mod tests {
         let curv: Vec<(f64, f64)> = (0..n)
             .map(|_| (rng.random_range(-0.05..0.05), rng.random_range(-1e-3..1e-3)))
             .collect();
-        for (curvature, decouple) in [(None, true), (Some(&curv[..]), true), (Some(&curv[..]), false)] {
+        for (curvature, decouple) in [
+            (None, true),
+            (Some(&curv[..]), true),
+            (Some(&curv[..]), false),
+        ] {
             let settings = LqrSettings {
                 decouple_progress: decouple,
                 ..LqrSettings::default()

@@ -477,7 +477,10 @@ impl<const F: bool> V4 for Lanes<F> {
     #[inline(always)]
     fn zip(self, b: Self) -> (Self, Self) {
         let (a, b) = (self.0, b.0);
-        (Self([a[0], b[0], a[1], b[1]]), Self([a[2], b[2], a[3], b[3]]))
+        (
+            Self([a[0], b[0], a[1], b[1]]),
+            Self([a[2], b[2], a[3], b[3]]),
+        )
     }
 }
 
@@ -501,7 +504,6 @@ pub(crate) fn sin_cos_one<const F: bool>(x: f64) -> (f64, f64) {
     const PIO2_1: f64 = 1.570_796_326_734_125_6;
     const PIO2_2: f64 = 6.077_100_506_303_966e-11;
     const PIO2_3: f64 = 2.022_266_248_795_950_6e-21;
-    const TWO_OVER_PI: f64 = 0.636_619_772_367_581_4;
     // 1.5 2^52: adding it rounds to an integer (ties to even) for |t| < 2^51.
     const ROUND: f64 = 6_755_399_441_055_744.0;
     // 1/n! for the series.
@@ -524,7 +526,7 @@ pub(crate) fn sin_cos_one<const F: bool>(x: f64) -> (f64, f64) {
         -1.147_074_559_772_972_5e-11,
         4.779_477_332_387_385e-14,
     ];
-    let t = madd::<F>(ROUND, x, TWO_OVER_PI);
+    let t = madd::<F>(ROUND, x, std::f64::consts::FRAC_2_PI);
     let n = t - ROUND;
     let q = t.to_bits() & 3;
     let r = madd::<F>(madd::<F>(madd::<F>(x, -n, PIO2_1), -n, PIO2_2), -n, PIO2_3);
@@ -560,7 +562,7 @@ pub(crate) fn sin_cos_into<const F: bool>(x: &[f64], s: &mut [f64], c: &mut [f64
     }
     // Rare: a second pass keeps the first one branch-free.
     for ((xi, si), ci) in x.iter().zip(s.iter_mut()).zip(c.iter_mut()) {
-        if !(xi.abs() <= SIN_COS_POLY_MAX) {
+        if xi.is_nan() || xi.abs() > SIN_COS_POLY_MAX {
             (*si, *ci) = xi.sin_cos();
         }
     }

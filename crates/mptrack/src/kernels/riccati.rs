@@ -262,17 +262,30 @@ fn left<V: V4>(a: Rows<'_>, x: &Col, init: C2<V>) -> C2<V> {
 #[inline(always)]
 fn right<V: V4>(p: &Block, q: &Block, st: &StageRows, lags: &[f64; 3], c: &Col, j: usize) -> C2<V> {
     let mut acc = match j {
-        0 => C2::<V>::load(&p[0]).scale(st[0][0]).madd(C2::<V>::load(&p[2]), st[2][0]),
-        1 => C2::<V>::load(&p[0]).scale(st[0][1]).add(C2::<V>::load(&p[1])).madd(C2::<V>::load(&p[2]), st[2][1]),
+        0 => C2::<V>::load(&p[0])
+            .scale(st[0][0])
+            .madd(C2::<V>::load(&p[2]), st[2][0]),
+        1 => C2::<V>::load(&p[0])
+            .scale(st[0][1])
+            .add(C2::<V>::load(&p[1]))
+            .madd(C2::<V>::load(&p[2]), st[2][1]),
         2 | 4 => {
             let acc = C2::<V>::load(&p[0])
                 .scale(st[0][j])
                 .madd(C2::<V>::load(&p[1]), st[1][j])
                 .madd(C2::<V>::load(&p[2]), st[2][j]);
-            if j == 4 { acc.add(C2::<V>::load(&p[4])) } else { acc }
+            if j == 4 {
+                acc.add(C2::<V>::load(&p[4]))
+            } else {
+                acc
+            }
         }
-        3 => C2::<V>::load(&p[2]).scale(st[2][3]).madd(C2::<V>::load(&p[3]), lags[0]),
-        _ => C2::<V>::load(&p[4]).scale(lags[1]).madd(C2::<V>::load(&p[5]), lags[2]),
+        3 => C2::<V>::load(&p[2])
+            .scale(st[2][3])
+            .madd(C2::<V>::load(&p[3]), lags[0]),
+        _ => C2::<V>::load(&p[4])
+            .scale(lags[1])
+            .madd(C2::<V>::load(&p[5]), lags[2]),
     };
     if c[j] != 0.0 {
         // c_j = 1: the masked term is the column itself.
@@ -495,7 +508,14 @@ pub(crate) fn sweep<V: V4>(
         st: &stages[k],
         lag: &lag,
     };
-    if !gain_of::<V>(ws, f, rows_of(n - 1), &mut gains[n - 1].data.0, c_is_identity, (n - 1) & 1) {
+    if !gain_of::<V>(
+        ws,
+        f,
+        rows_of(n - 1),
+        &mut gains[n - 1].data.0,
+        c_is_identity,
+        (n - 1) & 1,
+    ) {
         return Err(n - 1);
     }
     for k in (0..n).rev() {
@@ -503,7 +523,16 @@ pub(crate) fn sweep<V: V4>(
         let gain = &tail[0].data.0;
         let slot = k & 1;
         update_first::<V>(ws, f, rows_of(k), slot, gain, c_is_identity);
-        if k > 0 && !gain_of::<V>(ws, f, rows_of(k - 1), &mut head[k - 1].data.0, c_is_identity, slot ^ 1) {
+        if k > 0
+            && !gain_of::<V>(
+                ws,
+                f,
+                rows_of(k - 1),
+                &mut head[k - 1].data.0,
+                c_is_identity,
+                slot ^ 1,
+            )
+        {
             return Err(k - 1);
         }
         update_rest::<V>(ws, f, rows_of(k), slot, gain, c_is_identity);

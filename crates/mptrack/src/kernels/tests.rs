@@ -454,13 +454,28 @@ fn riccati_sweep_is_bitwise_the_step_stage_by_stage_at_every_level() {
             let mut g_step = vec![GainMatrix::zeros(); n];
             let mut g_sweep = vec![GainMatrix::zeros(); n];
             for k in (0..n).rev() {
-                assert!(riccati_step(level, &mut ws_step, &f, &stages[k], &mut g_step[k].data.0));
+                assert!(riccati_step(
+                    level,
+                    &mut ws_step,
+                    &f,
+                    &stages[k],
+                    &mut g_step[k].data.0
+                ));
             }
-            assert_eq!(riccati_sweep(level, &mut ws_sweep, &f, &stages, &mut g_sweep), Ok(()));
+            assert_eq!(
+                riccati_sweep(level, &mut ws_sweep, &f, &stages, &mut g_sweep),
+                Ok(())
+            );
             for k in 0..n {
-                assert!(bitwise(g_step[k].as_slice(), g_sweep[k].as_slice()), "{level}, N = {n}, K_{k}");
+                assert!(
+                    bitwise(g_step[k].as_slice(), g_sweep[k].as_slice()),
+                    "{level}, N = {n}, K_{k}"
+                );
             }
-            assert!(bitwise(&p_blocks(&ws_step), &p_blocks(&ws_sweep)), "{level}, N = {n}, P_0");
+            assert!(
+                bitwise(&p_blocks(&ws_step), &p_blocks(&ws_sweep)),
+                "{level}, N = {n}, P_0"
+            );
         }
     }
 }
@@ -498,10 +513,12 @@ fn riccati_step_refuses_an_indefinite_s_and_a_non_finite_gain() {
 #[test]
 fn sin_cos_agrees_with_the_library_and_is_bitwise_the_same_at_every_level() {
     let mut seed = 41;
-    let mut x: Vec<f64> = (0..4000).map(|i| {
-        let scale = [1.0, 4.0, 100.0, 1e4][i % 4];
-        scale * lcg(&mut seed)
-    }).collect();
+    let mut x: Vec<f64> = (0..4000)
+        .map(|i| {
+            let scale = [1.0, 4.0, 100.0, 1e4][i % 4];
+            scale * lcg(&mut seed)
+        })
+        .collect();
     // Quadrant boundaries, zeros, and the library's domain beyond the polynomial's.
     for k in -8..=8 {
         let b = f64::from(k) * std::f64::consts::FRAC_PI_4;
@@ -514,8 +531,16 @@ fn sin_cos_agrees_with_the_library_and_is_bitwise_the_same_at_every_level() {
     for (i, xi) in x.iter().enumerate() {
         let (s, c) = xi.sin_cos();
         if xi.is_finite() {
-            assert!((s_ref[i] - s).abs() <= 4.0 * ulp(s), "sin({xi}): {} vs {s}", s_ref[i]);
-            assert!((c_ref[i] - c).abs() <= 4.0 * ulp(c), "cos({xi}): {} vs {c}", c_ref[i]);
+            assert!(
+                (s_ref[i] - s).abs() <= 4.0 * ulp(s),
+                "sin({xi}): {} vs {s}",
+                s_ref[i]
+            );
+            assert!(
+                (c_ref[i] - c).abs() <= 4.0 * ulp(c),
+                "cos({xi}): {} vs {c}",
+                c_ref[i]
+            );
         } else {
             assert!(s_ref[i].is_nan() && c_ref[i].is_nan(), "{xi}");
         }
@@ -527,8 +552,16 @@ fn sin_cos_agrees_with_the_library_and_is_bitwise_the_same_at_every_level() {
             // Unfused: the same accuracy, other bits.
             for i in 0..x.len() {
                 if x[i].is_finite() {
-                    assert!((s[i] - s_ref[i]).abs() <= 8.0 * ulp(s_ref[i]), "{level}, sin({})", x[i]);
-                    assert!((c[i] - c_ref[i]).abs() <= 8.0 * ulp(c_ref[i]), "{level}, cos({})", x[i]);
+                    assert!(
+                        (s[i] - s_ref[i]).abs() <= 8.0 * ulp(s_ref[i]),
+                        "{level}, sin({})",
+                        x[i]
+                    );
+                    assert!(
+                        (c[i] - c_ref[i]).abs() <= 8.0 * ulp(c_ref[i]),
+                        "{level}, cos({})",
+                        x[i]
+                    );
                 }
             }
         } else {
