@@ -103,7 +103,8 @@
 //! # Memory
 //!
 //! [`Tvlqr::new`] allocates everything (two buffers of `N` gains: the current one and the
-//! one being computed, so that a failed update keeps the previous gains);
+//! one being computed, so that a failed update keeps the previous gains; the `N` stages'
+//! rows of `A_fb` and their `2N` angles, sines and cosines);
 //! [`Tvlqr::update`] and [`Tvlqr::feedback`] allocate nothing.
 
 use nalgebra::{SMatrix, SVector};
@@ -119,7 +120,8 @@ use crate::model::{
 pub const NZ: usize = 2 * NX;
 
 /// Largest accepted horizon \[steps\] (400 s at the paper's 0.02 s); bounds the memory of
-/// [`Tvlqr::new`] (two buffers of 2×12 gains per step: 7.7 MB) and the work of one pass.
+/// [`Tvlqr::new`] (per step two buffers of 2×12 gains, three padded rows of `A_fb` and
+/// two angles with their sines and cosines: 12.5 MB) and the work of one pass.
 pub const MAX_HORIZON: usize = 20_000;
 
 /// Shortest feedback step `dt` \[s\].
