@@ -39,26 +39,32 @@
 //! # Structure
 //!
 //! A dense step costs about 5000 multiply-adds. We work on the 6×6 blocks
-//! `P = [P11 P12; P21 P22]` (`P21 = P12'`, kept as a block of its own so that nothing is
-//! ever transposed) and use that `C` is diagonal and `Bz = [B; 0]`. With `W = P Az`:
+//! `P = [P11 P12; P21 P22]` (`P12 = P21'`, copied) and use the known zeros: `C` is a 0/1
+//! diagonal, `Bz = [B; 0]` with `B = [b_1 e_delta, b_2 e_alpha]` (eq. 3), and `A_fb(k)`
+//! has 16 nonzeros, its rows `delta, v, alpha` the lags (the same at every stage), its
+//! rows `s, y, theta` zero in the columns `alpha` (all three) and `delta` (`s`, `y`), and
+//! `A[y, s] = 0`, `A[y, y] = 1`. With `W = P Az`:
 //!
 //! ```text
 //! W11 = P11 A + P12 C,   X21 = P21 A + P22 C
-//! X11 = A' W11 + C X21,  X12 = A' P12 + C P22          Az' P Az = [X11 X12; X21 P22]
+//! X11 = A' W11 + C X21                                  Az' P Az = [X11 X21'; X21 P22]
 //! G1' = A' (P11 B) + C (P21 B),   G2' = P21 B          G = Bz' P Az = [G1 G2] (2×12)
-//! S   = Rbar + B' (P11 B)                               (2×2)
+//! S   = Rbar + B' (P11 B)                               (2×2, three entries of P11)
 //! K'  = G' S^{-1},   P_k = Qbar + Az' P Az - G' K
 //! ```
 //!
 //! (`Az' P Bz K = G' S^{-1} G`, so the last line is the recursion above). Every product is
-//! a 6×6 block times a 6×6 or 6×2 block by columns: columns are padded to eight lanes (one
-//! AVX-512 register), the right factor's entries are broadcast, `A'` is gathered from `A`
-//! by rows, `S^{-1}` is an explicit 2×2 inverse and `G' K` a rank-2 update: about 1100
-//! multiply-adds of which 180 are whole-column (8-lane) operations. The step and the sweep
-//! over the stages are [`crate::kernels`]' (`riccati_sweep`): an AVX-512 kernel with fused
-//! multiply-add, the portable kernel compiled for AVX2 and FMA, or the portable kernel
-//! (fused where the target has FMA), by [`crate::kernels::level`]. They differ in rounding
-//! only; tests check each level the CPU has against a plain dense recursion.
+//! a 6×6 block times a 6×6 or 6×2 block by columns over the nonzeros of `A`, each column
+//! padded to eight lanes, `S^{-1}` an explicit 2×2 inverse and `G' K` a rank-2 update:
+//! about 1280 flops per step (docs/performance.md counts them). The rows `s, y, theta` of
+//! every `A_fb(k)` are formed first ([`Tvlqr::update_on_path`]: the sines and cosines of
+//! all stages in one vectorised pass), then the sweep, software-pipelined so that the next
+//! stage's `S`, `G`, `K` (the recursion's dependency chain) overlap this stage's update.
+//! Both are [`crate::kernels`]' (`riccati_sweep`, `sin_cos`): one kernel over four-lane
+//! vectors, in AVX2 registers with fused multiply-add (also the AVX-512 level's) or in
+//! arrays (portable: fused where the target has FMA), by [`crate::kernels::level`]. They
+//! differ in rounding only; tests check each level the CPU has against a plain dense
+//! recursion.
 //!
 //! The paper writes `A_fb(t) = df/dx` of the continuous model; the discrete error model
 //! needs the Euler step `I + dt df/dx`, which is what [`crate::linearize::jacobian_stage`] returns.
@@ -97,23 +103,25 @@
 //! # Memory
 //!
 //! [`Tvlqr::new`] allocates everything (two buffers of `N` gains: the current one and the
-//! one being computed, so that a failed update keeps the previous gains);
+//! one being computed, so that a failed update keeps the previous gains; the `N` stages'
+//! rows of `A_fb` and their `2N` angles, sines and cosines);
 //! [`Tvlqr::update`] and [`Tvlqr::feedback`] allocate nothing.
 
 use nalgebra::{SMatrix, SVector};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{SettingsError, non_negative, positive};
-use crate::linearize::{FrenetModel, paper_b};
+use crate::linearize::paper_b;
 use crate::model::{
-    Input, InputMatrix, KinematicModel, KinematicParams, NU, NX, State, StateMatrix, VehicleModel,
+    Input, InputMatrix, KinematicModel, KinematicParams, NU, NX, State, StateMatrix,
 };
 
 /// Number of augmented states, `dim(z) = 2 dim(x)`.
 pub const NZ: usize = 2 * NX;
 
 /// Largest accepted horizon \[steps\] (400 s at the paper's 0.02 s); bounds the memory of
-/// [`Tvlqr::new`] (two buffers of 2×12 gains per step: 7.7 MB) and the work of one pass.
+/// [`Tvlqr::new`] (per step two buffers of 2×12 gains, three padded rows of `A_fb` and
+/// two angles with their sines and cosines: 12.5 MB) and the work of one pass.
 pub const MAX_HORIZON: usize = 20_000;
 
 /// Shortest feedback step `dt` \[s\].
@@ -362,7 +370,7 @@ impl LqrStatus {
     }
 }
 
-use crate::kernels::{Col, RiccatiFixed, RiccatiWork, ZERO_COL, diagonal};
+use crate::kernels::{Col, RiccatiFixed, RiccatiWork, StageRows, ZERO_COL, diagonal};
 
 // The Riccati kernels work on this module's block sizes.
 const _: () = assert!(NX == crate::kernels::NX && NU == crate::kernels::NU);
@@ -379,13 +387,31 @@ fn padded(v: &State) -> Col {
 #[derive(Debug, Clone)]
 struct Fixed {
     /// `B`, `diag C`, `diag Qbar` and `diag Rbar` (with the steering-rate weight folded
-    /// in, `R_1 + rho`), as the kernels take them.
+    /// in, `R_1 + rho`) and the lag rows of `A_fb` (with the change of variables' `lambda_1
+    /// dt c` on `a33`), as the kernels take them.
     k: RiccatiFixed,
     /// `c = rho / (R_1 + rho)`, `rho = w lambda_1^2`: the steering-rate cost's change of
     /// variables `u_fb,1 = v_1 + c x~_delta` (module doc); 0 without it.
     rate_c: f64,
-    /// `lambda_1 dt c`, added to `A_fb(k)[delta, delta]` by the change of variables.
-    rate_a: f64,
+}
+
+/// Whether `A = A_fb(k)` (before the steering-rate term) has the structure the kernels
+/// assume (`crate::kernels`' Riccati step): rows `delta, v, alpha` the lags of `params` at
+/// `dt`, the same at every stage, column `alpha` zero in rows `s, y, theta`, `A[y, s] =
+/// A[s, delta] = A[y, delta] = 0` and `A[y, y] = 1`.
+#[cfg(test)]
+fn has_kernel_structure(a: &StateMatrix, params: &KinematicParams, dt: f64) -> bool {
+    use crate::model::idx::{ALPHA, DELTA, V};
+    let mut lag_rows = StateMatrix::zeros();
+    lag_rows[(DELTA, DELTA)] = 1.0 + dt * -params.steer_lag;
+    lag_rows[(V, V)] = 1.0;
+    lag_rows[(V, ALPHA)] = dt;
+    lag_rows[(ALPHA, ALPHA)] = 1.0 + dt * -params.accel_lag;
+    let rows_ok = (DELTA..NX).all(|r| (0..NX).all(|j| a[(r, j)] == lag_rows[(r, j)]));
+    // The kinematic rows' zeros and unit entry.
+    let (s, y) = (crate::model::idx::S, crate::model::idx::Y);
+    let kinematic = a[(y, s)] == 0.0 && a[(s, DELTA)] == 0.0 && a[(y, DELTA)] == 0.0;
+    rows_ok && kinematic && a[(y, y)] == 1.0 && (0..DELTA).all(|r| a[(r, ALPHA)] == 0.0)
 }
 
 /// The TVLQR with integral action and its workspace (module doc).
@@ -409,6 +435,19 @@ pub struct Tvlqr {
     a_first_work: StateMatrix,
     has_gains: bool,
     ws: RiccatiWork,
+    /// The rows `s, y, theta` of `A_fb(k)`, `k = 0..N-1`, padded (the kernels' input; the
+    /// lag rows are in `fixed`).
+    stages: Vec<StageRows>,
+    trig: Trig,
+}
+
+/// The angles of the stages and their sines and cosines, `2N` each: `theta_k` at `k`,
+/// `delta_k` at `N + k` (one vectorised pass, [`Tvlqr::form_stages`]).
+#[derive(Clone)]
+struct Trig {
+    angle: Vec<f64>,
+    sin: Vec<f64>,
+    cos: Vec<f64>,
 }
 
 impl std::fmt::Debug for Tvlqr {
@@ -445,19 +484,24 @@ impl Tvlqr {
         let rate_c = rho / (r[0] + rho);
         q[crate::model::idx::DELTA] += rho * (1.0 - rate_c);
         r[0] += rho;
+        // The lag rows of A_fb(k) = I + dt df/dx, formed as `a_of` forms every entry
+        // (`1 + dt (-lambda)`), the rate term added to a33 as in the recursion.
+        let (da, delta) = (settings.dt, crate::model::idx::DELTA);
+        let rate_a = lambda * da * rate_c;
         let fixed = Fixed {
             k: RiccatiFixed {
-                b: [
-                    padded(&b.column(0).into_owned()),
-                    padded(&b.column(1).into_owned()),
-                ],
+                b: [b[(delta, 0)], b[(crate::model::idx::ALPHA, 1)]],
                 c: padded(&c),
                 q_x: diagonal(&q.as_slice()[..NX]),
                 q_v: diagonal(&q.as_slice()[NX..]),
                 r: [r[0], r[1]],
+                lags: [
+                    (1.0 + da * -params.steer_lag) + rate_a,
+                    da,
+                    1.0 + da * -params.accel_lag,
+                ],
             },
             rate_c,
-            rate_a: lambda * settings.dt * rate_c,
         };
         Ok(Self {
             settings: settings.clone(),
@@ -472,6 +516,12 @@ impl Tvlqr {
             a_first_work: StateMatrix::identity(),
             has_gains: false,
             ws: RiccatiWork::new(),
+            stages: vec![[ZERO_COL; 3]; horizon_steps],
+            trig: Trig {
+                angle: vec![0.0; 2 * horizon_steps],
+                sin: vec![0.0; 2 * horizon_steps],
+                cos: vec![0.0; 2 * horizon_steps],
+            },
         })
     }
 
@@ -515,7 +565,7 @@ impl Tvlqr {
 
     /// [`Tvlqr::update`] in the path frame ([`crate::path`]): `x_nom` and `u_ff` are in path
     /// coordinates and `curvature[k] = (kappa, d kappa / d sigma)` of the path at
-    /// `x_nom[k]`; `A_fb(k)` is then the Jacobian of [`FrenetModel`]. `None` is the world
+    /// `x_nom[k]`; `A_fb(k)` is then the Jacobian of [`FrenetModel`](crate::linearize::FrenetModel). `None` is the world
     /// frame ([`Tvlqr::update`]). A curvature slice shorter than `N` is
     /// [`LqrStatus::ShortInput`].
     ///
@@ -544,7 +594,7 @@ impl Tvlqr {
                 return LqrStatus::NonFinite { stage: k };
             }
         }
-        if let Err(stage) = self.backward_pass(x_nom, u_ff, curvature) {
+        if let Err(stage) = self.backward_pass(x_nom, curvature) {
             return LqrStatus::NonFinite { stage };
         }
         let ws = &self.ws;
@@ -575,10 +625,9 @@ impl Tvlqr {
     fn backward_pass(
         &mut self,
         x_nom: &[State],
-        u_ff: &[Input],
         curvature: Option<&[(f64, f64)]>,
     ) -> Result<(), usize> {
-        self.backward_pass_at(crate::kernels::level(), x_nom, u_ff, curvature)
+        self.backward_pass_at(crate::kernels::level(), x_nom, curvature)
     }
 
     /// [`Tvlqr::backward_pass`] with the kernels of `level` (the tests run every level).
@@ -586,49 +635,104 @@ impl Tvlqr {
         &mut self,
         level: crate::kernels::SimdLevel,
         x_nom: &[State],
-        u_ff: &[Input],
         curvature: Option<&[(f64, f64)]>,
     ) -> Result<(), usize> {
-        let dt = self.settings.dt;
         let ws = &mut self.ws;
         ws.p11 = diagonal(&self.p_bar.as_slice()[..NX]);
         ws.p12 = [ZERO_COL; NX];
         ws.p21 = [ZERO_COL; NX];
         ws.p22 = diagonal(&self.p_bar.as_slice()[NX..]);
-        let (model, settings, rate_a) = (&self.model, &self.settings, self.fixed.rate_a);
-        let a_first = &mut self.a_first_work;
-        let a_of = |k: usize| {
-            // A_fb(k) = I + dt df/dx, as `jacobian_stage` forms it (its B and affine term
-            // are not needed here).
-            let jx = match curvature {
-                None => model.jacobian_x(&x_nom[k], &u_ff[k]),
-                Some(c) => {
-                    let m = FrenetModel {
-                        params: model.params,
-                        kappa: c[k].0,
-                        dkappa: c[k].1,
-                        sigma_0: x_nom[k][crate::model::idx::S],
-                    };
-                    m.jacobian_x(&x_nom[k], &u_ff[k])
-                }
-            };
-            let mut a = StateMatrix::identity() + jx * dt;
-            if curvature.is_some() && settings.decouple_progress {
-                a[(crate::model::idx::S, crate::model::idx::Y)] = 0.0;
-            }
-            if k == 0 {
-                *a_first = a;
-            }
-            let delta = crate::model::idx::DELTA;
-            a[(delta, delta)] += rate_a;
-            a
-        };
-        crate::kernels::riccati_sweep(level, ws, &self.fixed.k, &mut self.gains_work, a_of)?;
+        self.form_stages(level, x_nom, curvature);
+        crate::kernels::riccati_sweep(
+            level,
+            &mut self.ws,
+            &self.fixed.k,
+            &self.stages,
+            &mut self.gains_work,
+        )?;
         // Back from v_1 to u_1 = v_1 + c x~_delta.
         for gain in &mut self.gains_work {
             gain[(0, crate::model::idx::DELTA)] -= self.fixed.rate_c;
         }
         Ok(())
+    }
+
+    /// The rows `s, y, theta` of `A_fb(k) = I + dt df/dx`, `k = 0..N-1`, into `stages`
+    /// (the Jacobian of [`KinematicModel`] or, with `curvature`, of [`FrenetModel`](crate::linearize::FrenetModel), written
+    /// out over its nonzeros; the lag rows are the kernels' fixed data), and `A_fb(0)` into
+    /// `a_first_work`. The sines and cosines of all headings and steering angles come
+    /// first, in one vectorised pass (`crate::kernels::sin_cos`, within a few ulp of the
+    /// library's; `tan(delta) = sin / cos`). Allocates nothing.
+    fn form_stages(
+        &mut self,
+        level: crate::kernels::SimdLevel,
+        x_nom: &[State],
+        curvature: Option<&[(f64, f64)]>,
+    ) {
+        use crate::model::idx::{ALPHA, DELTA, THETA, V, Y};
+        let n = self.stages.len();
+        let trig = &mut self.trig;
+        for (k, x) in x_nom[..n].iter().enumerate() {
+            trig.angle[k] = x[THETA];
+            trig.angle[n + k] = x[DELTA];
+        }
+        crate::kernels::sin_cos(level, &trig.angle, &mut trig.sin, &mut trig.cos);
+        let (l, dt) = (self.model.params.wheelbase, self.settings.dt);
+        let decouple = self.settings.decouple_progress;
+        for (k, (st, x)) in self.stages.iter_mut().zip(x_nom).enumerate() {
+            let (sth, cth) = (trig.sin[k], trig.cos[k]);
+            let (sd, cd) = (trig.sin[n + k], trig.cos[n + k]);
+            let v = x[V];
+            // Rows s, y, theta of df/dx over the columns s..v (the column alpha is zero).
+            let mut j = [[0.0; 5]; 3];
+            j[1][2] = v * cth;
+            j[1][4] = sth;
+            j[2][3] = v / (l * cd * cd);
+            match curvature {
+                None => {
+                    j[0][2] = -v * sth;
+                    j[0][4] = cth;
+                    j[2][4] = sd / cd / l;
+                }
+                Some(c) => {
+                    // FrenetModel::jacobian_x about sigma_0 = x[S], where its curvature
+                    // kappa + dkappa (sigma - sigma_0) is kappa.
+                    let (kk, dkappa) = c[k];
+                    let d = x[Y];
+                    let g = 1.0 / (1.0 - kk * d);
+                    let sigma_dot = v * cth * g;
+                    let ds_dsigma = sigma_dot * g * d * dkappa;
+                    let ds_dd = sigma_dot * g * kk;
+                    let ds_dth = -v * sth * g;
+                    let ds_dv = cth * g;
+                    j[0] = [ds_dsigma, ds_dd, ds_dth, 0.0, ds_dv];
+                    j[2][0] = -dkappa * sigma_dot - kk * ds_dsigma;
+                    j[2][1] = -kk * ds_dd;
+                    j[2][2] = -kk * ds_dth;
+                    j[2][4] = sd / cd / l - kk * ds_dv;
+                }
+            }
+            for (r, row) in st.iter_mut().enumerate() {
+                for (c, a) in row[..5].iter_mut().enumerate() {
+                    *a = f64::from(u8::from(r == c)) + j[r][c] * dt;
+                }
+            }
+            if curvature.is_some() && decouple {
+                st[0][Y] = 0.0;
+            }
+        }
+        let a = &mut self.a_first_work;
+        *a = StateMatrix::zeros();
+        for r in 0..3 {
+            for c in 0..5 {
+                a[(r, c)] = self.stages[0][r][c];
+            }
+        }
+        let p = &self.model.params;
+        a[(DELTA, DELTA)] = 1.0 + dt * -p.steer_lag;
+        a[(V, V)] = 1.0;
+        a[(V, ALPHA)] = dt;
+        a[(ALPHA, ALPHA)] = 1.0 + dt * -p.accel_lag;
     }
 
     /// `K_k`, 2×12; `k` is clamped to the last gain `N - 1`.
@@ -970,16 +1074,45 @@ mod tests {
         }
     }
 
+    /// `A_fb(k) = I + dt df/dx` from the models' own Jacobians (`jacobian_x` of
+    /// [`KinematicModel`], or of [`FrenetModel`] with `curvature`, the progress entry
+    /// dropped when `decouple_progress`), dense.
+    fn model_a(
+        settings: &LqrSettings,
+        p: &KinematicParams,
+        x: &State,
+        u: &Input,
+        curvature: Option<(f64, f64)>,
+    ) -> DMatrix<f64> {
+        let jx = match curvature {
+            None => KinematicModel::new(*p).jacobian_x(x, u),
+            Some((kappa, dkappa)) => crate::linearize::FrenetModel {
+                params: *p,
+                kappa,
+                dkappa,
+                sigma_0: x[idx::S],
+            }
+            .jacobian_x(x, u),
+        };
+        let mut a = DMatrix::from_fn(NX, NX, |i, j| {
+            f64::from(u8::from(i == j)) + settings.dt * jx[(i, j)]
+        });
+        if curvature.is_some() && settings.decouple_progress {
+            a[(idx::S, idx::Y)] = 0.0;
+        }
+        a
+    }
+
     /// A plain dense Riccati recursion over 12×12 `DMatrix` (module doc, first form),
-    /// with `Az(k)` assembled entry by entry.
+    /// with `Az(k)` assembled entry by entry from [`model_a`]; also returns `P_0`.
     fn dense_gains(
         settings: &LqrSettings,
         p: &KinematicParams,
         x_nom: &[State],
         u_ff: &[Input],
-    ) -> Vec<DMatrix<f64>> {
+        curvature: Option<&[(f64, f64)]>,
+    ) -> (Vec<DMatrix<f64>>, DMatrix<f64>) {
         let n = u_ff.len();
-        let model = KinematicModel::new(*p);
         let dt = settings.dt;
         let bz = DMatrix::from_fn(
             NZ,
@@ -1007,9 +1140,9 @@ mod tests {
         ));
         let mut gains = vec![DMatrix::zeros(NU, NZ); n];
         for k in (0..n).rev() {
-            let jx = model.jacobian_x(&x_nom[k], &u_ff[k]);
+            let a = model_a(settings, p, &x_nom[k], &u_ff[k], curvature.map(|c| c[k]));
             let az = DMatrix::from_fn(NZ, NZ, |i, j| match (i < NX, j < NX) {
-                (true, true) => f64::from(u8::from(i == j)) + dt * jx[(i, j)],
+                (true, true) => a[(i, j)],
                 (true, false) => 0.0,
                 (false, true) => f64::from(u8::from(i - NX == j && settings.integrate[j])),
                 (false, false) => f64::from(u8::from(i == j)),
@@ -1023,7 +1156,7 @@ mod tests {
             pk = (&next + next.transpose()) * 0.5;
             gains[k] = kk;
         }
-        gains
+        (gains, pk)
     }
 
     /// A random time-varying nominal: pose, steering, speed and acceleration drawn per
@@ -1099,28 +1232,90 @@ mod tests {
         #[test]
         fn structured_pass_equals_dense_riccati(seed in any::<u64>()) {
             let mut rng = ChaCha8Rng::seed_from_u64(seed);
-            let settings = random_settings(&mut rng);
+            let mut settings = random_settings(&mut rng);
+            settings.decouple_progress = rng.random_bool(0.5);
             let p = KinematicParams::default();
             let n = 250;
             let (x_nom, u_ff) = random_nominal(&mut rng, n);
+            // Half the cases in the path frame, about a random curvature.
+            let curvature: Option<Vec<(f64, f64)>> = rng.random_bool(0.5).then(|| {
+                (0..n)
+                    .map(|_| (rng.random_range(-0.05..0.05), rng.random_range(-1e-3..1e-3)))
+                    .collect()
+            });
+            let curvature = curvature.as_deref();
             let mut lqr = Tvlqr::new(&settings, p, n).unwrap();
-            prop_assert!(lqr.update(&x_nom, &u_ff).is_updated());
-            let dense = dense_gains(&settings, &p, &x_nom, &u_ff);
+            prop_assert!(lqr.update_on_path(&x_nom, &u_ff, curvature).is_updated());
+            let (dense, p0) = dense_gains(&settings, &p, &x_nom, &u_ff, curvature);
             let scale = dense.iter().map(|k| k.amax()).fold(0.0, f64::max);
             for (k, kd) in dense.iter().enumerate() {
                 let kf = DMatrix::from_fn(NU, NZ, |i, j| lqr.gain(k)[(i, j)]);
                 let err = (kf - kd).amax() / scale;
                 prop_assert!(err < EQUIVALENCE_TOL, "stage {}: relative error {}", k, err);
             }
+            let pf = DMatrix::from_fn(NZ, NZ, |i, j| lqr.cost_to_go()[(i, j)]);
+            let err = (pf - &p0).amax() / p0.amax();
+            prop_assert!(err < EQUIVALENCE_TOL, "P_0: relative error {}", err);
             // Every level the CPU has (the portable one, the fallback elsewhere, included)
             // against the dense recursion, into the work buffer.
             for level in crate::kernels::available() {
-                prop_assert!(lqr.backward_pass_at(level, &x_nom, &u_ff, None).is_ok());
+                prop_assert!(lqr.backward_pass_at(level, &x_nom, curvature).is_ok());
                 for (k, kd) in dense.iter().enumerate() {
                     let kp = &lqr.gains_work[k];
                     let kf = DMatrix::from_fn(NU, NZ, |i, j| kp[(i, j)]);
                     let err = (kf - kd).amax() / scale;
                     prop_assert!(err < EQUIVALENCE_TOL, "{}, stage {}: relative error {}", level, k, err);
+                }
+            }
+        }
+    }
+
+    /// The stages' rows against the models' own Jacobians: they differ only by the
+    /// vectorised sines and cosines (a few ulp of the library's, relative to 1) and
+    /// `tan = sin / cos` (2 ulp), carried through products of at most four factors and
+    /// scaled by `dt`: 64 eps absolute on entries of magnitude up to 1 (the diagonal)
+    /// is a bound with room, a wrong sign or index is off by 1e-3 or more.
+    const STAGE_TOL: f64 = 64.0 * f64::EPSILON;
+
+    #[test]
+    fn stages_equal_the_model_jacobians_and_have_the_kernel_structure() {
+        let mut rng = ChaCha8Rng::seed_from_u64(17);
+        let p = KinematicParams::default();
+        let n = 200;
+        let (x_nom, u_ff) = random_nominal(&mut rng, n);
+        let curv: Vec<(f64, f64)> = (0..n)
+            .map(|_| (rng.random_range(-0.05..0.05), rng.random_range(-1e-3..1e-3)))
+            .collect();
+        for (curvature, decouple) in [
+            (None, true),
+            (Some(&curv[..]), true),
+            (Some(&curv[..]), false),
+        ] {
+            let settings = LqrSettings {
+                decouple_progress: decouple,
+                ..LqrSettings::default()
+            };
+            let mut lqr = Tvlqr::new(&settings, p, n).unwrap();
+            for level in crate::kernels::available() {
+                lqr.form_stages(level, &x_nom, curvature);
+                for k in 0..n {
+                    let a = model_a(&settings, &p, &x_nom[k], &u_ff[k], curvature.map(|c| c[k]));
+                    let sa = StateMatrix::from_fn(|i, j| a[(i, j)]);
+                    assert!(has_kernel_structure(&sa, &p, settings.dt), "stage {k}");
+                    for r in 0..3 {
+                        for c in 0..8 {
+                            let want = if c < NX { a[(r, c)] } else { 0.0 };
+                            let got = lqr.stages[k][r][c];
+                            assert!(
+                                (got - want).abs() <= STAGE_TOL,
+                                "{level}, stage {k}, A[{r},{c}]: {got} vs {want}"
+                            );
+                        }
+                    }
+                    if k == 0 {
+                        let d = (lqr.a_first_work - sa).amax();
+                        assert!(d <= STAGE_TOL, "A_fb(0): {d}");
+                    }
                 }
             }
         }
