@@ -8,9 +8,8 @@
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 
-use mptrack::control::{
-    Controller as _, ControllerConfig, FeedbackFeedforward, Scheme, StepStatus,
-};
+use mptrack::baseline::{Baseline, BaselineSettings, Setup};
+use mptrack::control::{Controller as _, ControllerConfig, FeedbackFeedforward, StepStatus};
 use mptrack::model::{Input, NX, State, idx};
 use mptrack::optimizer::{TrajectoryOptimizer, WorkingFrame};
 use mptrack::qp::SolverKind;
@@ -32,10 +31,21 @@ const CONTROLLER_SECTIONS: [&str; 5] = ["vehicle", "optimizer", "feedback", "con
 /// Reads `config=` into the controller's settings and checks each section
 /// (`ControllerConfig::validate_sections`: what `optimize` needs).
 fn controller_config(obj: Option<&Bound<'_, PyAny>>) -> PyResult<ControllerConfig> {
-    let source = convert::config_source(obj, "config")?;
-    let c: ControllerConfig = convert::settings(&source, &CONTROLLER_SECTIONS)?;
+    controller_config_from(&convert::config_source(obj, "config")?)
+}
+
+/// [`controller_config`] from a configuration already read.
+fn controller_config_from(source: &convert::ConfigSource) -> PyResult<ControllerConfig> {
+    let c: ControllerConfig = convert::settings(source, &CONTROLLER_SECTIONS)?;
     c.validate_sections().map_err(|e| lib_error("config", e))?;
     Ok(c)
+}
+
+/// The `[baseline]` section of a configuration: the baselines' settings.
+#[derive(Debug, Default, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+struct BaselineSection {
+    baseline: BaselineSettings,
 }
 
 /// The QP backend named by `solver=` (`None` keeps the configuration's).
@@ -72,19 +82,30 @@ fn step_status<'py>(py: Python<'py>, status: &StepStatus) -> PyResult<Bound<'py,
     Ok(members[i].bind(py).clone())
 }
 
-/// The streaming feedback-feedforward controller (Fig. 1 of the paper).
+/// The control law of a `Controller`: the paper's scheme (`controller.scheme` `"full"`,
+/// `"feedforward"`, `"feedback"`) or a baseline (`"pure_pursuit"`, `"stanley"`,
+/// `"lateral_mpc"`).
+enum Law {
+    Tracking(Box<FeedbackFeedforward>),
+    Baseline(Box<Baseline>),
+}
+
+/// The streaming feedback-feedforward controller (Fig. 1 of the paper), or a baseline.
 ///
 /// `Controller(config=None, previous_inputs=None)`: `config` is `None` (the paper's
 /// defaults), a dict of TOML sections (`{"optimizer": {"horizon": 30}}`) or the path of a
 /// TOML file (a scenario file works: the `[vehicle]`, `[optimizer]`, `[feedback]`,
-/// `[controller]` and `[filter]` sections are read, the others ignored).
+/// `[controller]`, `[filter]` and `[baseline]` sections are read, the others ignored).
+/// `controller.scheme` chooses the law: the paper's scheme or a baseline (pure pursuit,
+/// Stanley, the lateral MPC, as `mptrack run` runs them).
 /// `previous_inputs` are `u(t-1), u(t-2), ...` as `(M, 2)` rows `[delta_in, alpha_in]`.
 /// Call `set_reference` before the first `step`.
 #[pyclass(module = "mptrack")]
 struct Controller {
     config: ControllerConfig,
+    baseline: BaselineSettings,
     previous_inputs: Vec<Input>,
-    inner: Mutex<Option<FeedbackFeedforward>>,
+    inner: Mutex<Option<Law>>,
 }
 
 #[pymethods]
@@ -95,17 +116,10 @@ impl Controller {
         config: Option<&Bound<'_, PyAny>>,
         previous_inputs: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
-        let config = controller_config(config)?;
-        if !matches!(
-            config.controller.scheme,
-            Scheme::Full | Scheme::Feedforward | Scheme::Feedback
-        ) {
-            return Err(value_error(format!(
-                "config: controller.scheme = \"{}\": the Controller runs \"full\", \"feedforward\" \
-                 or \"feedback\" (the baselines run in mptrack.run)",
-                config.controller.scheme.as_str()
-            )));
-        }
+        let source = convert::config_source(config, "config")?;
+        let config = controller_config_from(&source)?;
+        let BaselineSection { baseline } = convert::settings(&source, &["baseline"])?;
+        baseline.validate().map_err(|e| lib_error("config", e))?;
         let previous_inputs = match previous_inputs {
             Some(p) if !p.is_none() => convert::inputs(p, "previous_inputs")?,
             _ => Vec::new(),
@@ -115,6 +129,7 @@ impl Controller {
         config.validate().map_err(|e| lib_error("config", e))?;
         Ok(Self {
             config,
+            baseline,
             previous_inputs,
             inner: Mutex::new(None),
         })
@@ -138,18 +153,31 @@ impl Controller {
     /// order); times strictly increasing [s, m, m, rad, rad, m/s, m/s^2]. It takes effect at
     /// the next optimizer instant (the first call sets it at once). The reference must cover
     /// the time the controller runs plus one horizon, or the steps report
-    /// `"reference_too_short"`.
+    /// `"reference_too_short"`. A baseline takes its reference once: a second call raises
+    /// `ValueError`.
     #[pyo3(name = "set_reference", signature = (r#ref))]
     fn set_reference(&self, r#ref: &Bound<'_, PyAny>) -> PyResult<()> {
         let reference = convert::reference(r#ref, "ref")?;
         let mut inner = self.inner.lock().expect("controller lock");
         match inner.as_mut() {
-            Some(c) => c.set_reference(reference).map_err(|e| lib_error("ref", e)),
+            Some(Law::Tracking(c)) => c.set_reference(reference).map_err(|e| lib_error("ref", e)),
+            Some(Law::Baseline(_)) => Err(value_error(format!(
+                "ref: controller.scheme = \"{}\" is a baseline, which takes its reference once \
+                 (in the first set_reference); make a new Controller for a new reference",
+                self.config.controller.scheme.as_str()
+            ))),
             None => {
-                *inner = Some(
-                    FeedbackFeedforward::new(&self.config, reference, &self.previous_inputs)
-                        .map_err(|e| lib_error("ref", e))?,
-                );
+                let law = match self.config.controller.scheme.baseline() {
+                    None => Law::Tracking(Box::new(
+                        FeedbackFeedforward::new(&self.config, reference, &self.previous_inputs)
+                            .map_err(|e| lib_error("ref", e))?,
+                    )),
+                    Some(kind) => Law::Baseline(Box::new(
+                        Baseline::new(kind, &self.baseline, &Setup::new(&self.config), reference)
+                            .map_err(|e| lib_error("ref", e))?,
+                    )),
+                };
+                *inner = Some(law);
                 Ok(())
             }
         }
@@ -165,32 +193,49 @@ impl Controller {
     fn step(&self, t: f64, x: &Bound<'_, PyAny>) -> PyResult<StepOutput> {
         finite_time(t)?;
         let y = convert::state_any(x, "x")?;
-        self.with(|c| c.step(t, &y))
+        let mut inner = self.inner.lock().expect("controller lock");
+        Ok(StepOutput(match law(&mut inner)? {
+            Law::Tracking(c) => c.step(t, &y),
+            Law::Baseline(b) => b.step(t, &y),
+        }))
     }
 
     /// Like `step`, with the caller's own state estimate `x_est` (world coordinates)
-    /// instead of the built-in filter: the estimator seam.
+    /// instead of the built-in filter: the estimator seam (the paper's scheme only; a
+    /// baseline raises `ValueError`).
     fn step_with_estimate(&self, t: f64, x_est: &Bound<'_, PyAny>) -> PyResult<StepOutput> {
         finite_time(t)?;
         let x = convert::state_any(x_est, "x_est")?;
-        self.with(|c| c.step_with_estimate(t, &x))
+        let mut inner = self.inner.lock().expect("controller lock");
+        match law(&mut inner)? {
+            Law::Tracking(c) => Ok(StepOutput(c.step_with_estimate(t, &x))),
+            Law::Baseline(_) => Err(value_error(format!(
+                "x_est: controller.scheme = \"{}\" is a baseline, which filters the measurement \
+                 itself: call step",
+                self.config.controller.scheme.as_str()
+            ))),
+        }
     }
 
     /// The error of the last optimizer call that returned one (for example the reference
-    /// too short), as text; `None` after a call that built its QP.
+    /// too short), as text; `None` after a call that built its QP (and for a baseline).
     #[getter]
     fn last_error(&self) -> Option<String> {
         let inner = self.inner.lock().expect("controller lock");
-        inner
-            .as_ref()
-            .and_then(|c| c.last_error().map(|e| e.to_string()))
+        match inner.as_ref() {
+            Some(Law::Tracking(c)) => c.last_error().map(|e| e.to_string()),
+            _ => None,
+        }
     }
 
-    /// Optimizer solves so far that did not return `"solved"`.
+    /// Optimizer solves so far that did not return `"solved"` (0 for a baseline).
     #[getter]
     fn failures(&self) -> usize {
         let inner = self.inner.lock().expect("controller lock");
-        inner.as_ref().map_or(0, |c| c.failures())
+        match inner.as_ref() {
+            Some(Law::Tracking(c)) => c.failures(),
+            _ => 0,
+        }
     }
 
     fn __repr__(&self) -> String {
@@ -204,17 +249,11 @@ impl Controller {
     }
 }
 
-impl Controller {
-    fn with(
-        &self,
-        f: impl FnOnce(&mut FeedbackFeedforward) -> mptrack::StepOutput,
-    ) -> PyResult<StepOutput> {
-        let mut inner = self.inner.lock().expect("controller lock");
-        let c = inner.as_mut().ok_or_else(|| {
-            value_error("ref: no reference yet: call set_reference(ref) before step")
-        })?;
-        Ok(StepOutput(f(c)))
-    }
+/// The law of a controller that has its reference, else the error that says to set one.
+fn law(inner: &mut Option<Law>) -> PyResult<&mut Law> {
+    inner
+        .as_mut()
+        .ok_or_else(|| value_error("ref: no reference yet: call set_reference(ref) before step"))
 }
 
 /// What the controller did in one step. Arrays are float64 copies.

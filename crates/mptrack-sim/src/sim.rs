@@ -718,23 +718,10 @@ impl ClosedLoop {
             }
             Some(kind) => {
                 s.feedback.validate()?;
-                let setup = Setup {
-                    vehicle: s.vehicle,
-                    filter: s.filter,
-                    u_min: Input::new(
-                        s.optimizer.steer_input_limits[0],
-                        s.optimizer.accel_input_limits[0],
-                    ),
-                    u_max: Input::new(
-                        s.optimizer.steer_input_limits[1],
-                        s.optimizer.accel_input_limits[1],
-                    ),
-                    dt: s.feedback.dt,
-                };
                 LoopController::Baseline(Box::new(Baseline::new(
                     kind,
                     &s.baseline,
-                    &setup,
+                    &Setup::new(&config),
                     reference.clone(),
                 )?))
             }

@@ -36,7 +36,7 @@ pub mod stanley;
 
 use serde::{Deserialize, Serialize};
 
-use crate::control::{BaselineKind, Controller, StepOutput, StepStatus};
+use crate::control::{BaselineKind, Controller, ControllerConfig, StepOutput, StepStatus};
 use crate::error::{Error, SettingsError};
 use crate::estimate::{Filter, FilterParams};
 use crate::model::{Input, KinematicParams, NU, State, idx};
@@ -91,6 +91,23 @@ pub struct Setup {
     pub u_max: Input,
     /// The feedback step \[s\] (`[feedback] dt`).
     pub dt: f64,
+}
+
+impl Setup {
+    /// The setup a baseline gets from a controller configuration: its `[vehicle]`,
+    /// `[filter]`, the optimizer's input box (`[optimizer] steer_input_limits`,
+    /// `accel_input_limits`) and `[feedback] dt`, as the simulator and the Python
+    /// `Controller` run it.
+    pub fn new(config: &ControllerConfig) -> Self {
+        let o = &config.optimizer;
+        Self {
+            vehicle: config.vehicle,
+            filter: config.filter,
+            u_min: Input::new(o.steer_input_limits[0], o.accel_input_limits[0]),
+            u_max: Input::new(o.steer_input_limits[1], o.accel_input_limits[1]),
+            dt: config.feedback.dt,
+        }
+    }
 }
 
 /// The parts every baseline shares: reference, filter, speed loop, input box.
