@@ -96,6 +96,7 @@ class Case:
     delay: float = 0.0  # untold dead time on both commands [s]
     lag_factor: float = 1.0  # the steering lag's time constant times the model's [-]
     told_rate: bool = False  # vehicle.max_steer_rate = rate (the plan and command respect it)
+    grip: float = 1.0  # the tyres' peak friction p_dx1, p_dy1 times the BMW's (a diagnostic) [-]
 
 
 CASES = [
@@ -106,6 +107,8 @@ CASES = [
     Case("untold 100 ms", delay=0.1),
     Case("lag x 1.3", lag_factor=1.3),
     Case("lag x 0.7", lag_factor=0.7),
+    # Not a variation of the issue: the cause of the ISO 3888-1 spin (docs/robustness.md).
+    Case("tyre grip x 1.2", grip=1.2),
 ]
 
 SCHEMES = ["full", "pure_pursuit"]
@@ -123,6 +126,7 @@ class Result:
     max_sideslip: float  # [rad]
     max_yaw_rate: float  # [rad/s]
     max_steer: float  # largest |delta| of the car [rad]
+    max_ay: float  # largest |lateral acceleration| of the sprung mass [m/s^2]
     resets: int
     saturated: int  # steps whose command was clipped to the box
     t_end: float  # [s] time the run reached
@@ -134,6 +138,8 @@ class MultiBodyCar:
     def __init__(self, x0: np.ndarray, cfg: Dict[str, Any], case: Case) -> None:
         p = parameters_vehicle2()
         p.steering.v_min, p.steering.v_max = -case.rate, case.rate
+        p.tire.p_dx1 *= case.grip
+        p.tire.p_dy1 *= case.grip
         self.p = p
         vehicle = cfg.get("vehicle", {})
         self.lam1 = vehicle.get("steer_lag", 4.0) / case.lag_factor
@@ -148,6 +154,7 @@ class MultiBodyCar:
         self.delay = case.delay
         self.fifo: Deque[Tuple[float, Tuple[float, float]]] = collections.deque()
         self.u = (delta, 0.0)  # the command the actuators hold before the first release
+        self.a_y = 0.0  # lateral acceleration of the sprung mass at the last `state` [m/s^2]
 
     def _mb_input(self, x: List[float], a_r: float, u: Tuple[float, float]) -> List[float]:
         p = self.p
@@ -183,6 +190,7 @@ class MultiBodyCar:
         x, p = self.x, self.p
         psi = x[4]
         f, _ = self._rhs(list(x), self.a_r, self.u)
+        self.a_y = f[10] + x[5] * x[3]
         return np.array([x[0] - p.b * math.cos(psi), x[1] - p.b * math.sin(psi), psi, x[2],
                          x[3], f[3]])
 
@@ -222,7 +230,7 @@ def run(manoeuvre: str, case: Case, scheme: str, duration: Optional[float] = Non
     rng = np.random.default_rng(1)
     dt, t0 = ctl.dt, sc["t0"]
     n = math.floor((duration or sc["duration"]) / dt + 1e-9)
-    e2, e_max, beta_max, r_max, d_max, resets, sat = 0.0, 0.0, 0.0, 0.0, 0.0, 0, 0
+    e2, e_max, beta_max, r_max, d_max, ay_max, resets, sat = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0, 0
     spun, t_spin, steps = False, None, 0
     for k in range(n):
         t = t0 + k * dt
@@ -236,6 +244,7 @@ def run(manoeuvre: str, case: Case, scheme: str, duration: Optional[float] = Non
         beta_max = max(beta_max, abs(car.sideslip()))
         r_max = max(r_max, abs(car.yaw_rate()))
         d_max = max(d_max, abs(x[3]))
+        ay_max = max(ay_max, abs(car.a_y))
         steps += 1
         if abs(car.sideslip()) > SPIN_SIDESLIP or abs(e_head) > SPIN_HEADING:
             spun, t_spin = True, t
@@ -245,7 +254,45 @@ def run(manoeuvre: str, case: Case, scheme: str, duration: Optional[float] = Non
         sat += bool(out.saturated)
         car.advance(out.command, dt)
     return Result(manoeuvre, case.name, scheme, math.sqrt(e2 / steps), e_max, spun, t_spin,
-                  beta_max, r_max, d_max, resets, sat, t0 + steps * dt)
+                  beta_max, r_max, d_max, ay_max, resets, sat, t0 + steps * dt)
+
+
+#: Sampling of `lateral_limit`'s ramp [steps of H]: 0.25 s.
+LIMIT_SAMPLE = 250
+
+
+def lateral_limit(v: float, steer_rate: float = 0.005, t_end: float = 40.0) -> Tuple[float, float]:
+    """The BMW's largest steady lateral acceleration at speed `v` [m/s]: a slow steering
+    ramp (`steer_rate` [rad/s], quasi-steady) with the speed held by a proportional
+    acceleration command. Returns the lateral acceleration of the sprung mass [m/s^2] and
+    the steering angle [rad] where the car's steady-state gain d a_y / d delta has doubled
+    from its linear value: beyond it the yaw diverges (the car spins and rolls)."""
+    p = parameters_vehicle2()
+    x = init_mb([0.0, 0.0, 0.0, v, 0.0, 0.0, 0.0], p)
+    best, at = 0.0, 0.0
+    samples: List[Tuple[float, float]] = []  # (delta, a_y) every SAMPLE steps
+    for i in range(round(t_end / H)):
+        u = [steer_rate, 2.0 * (v - x[3])]
+        k1 = vehicle_dynamics_mb(x, u, p)
+        k2 = vehicle_dynamics_mb([a + 0.5 * H * b for a, b in zip(x, k1)], u, p)
+        k3 = vehicle_dynamics_mb([a + 0.5 * H * b for a, b in zip(x, k2)], u, p)
+        k4 = vehicle_dynamics_mb([a + H * b for a, b in zip(x, k3)], u, p)
+        x = [a + H / 6 * (b1 + 2 * b2 + 2 * b3 + b4) for a, b1, b2, b3, b4 in zip(x, k1, k2, k3, k4)]
+        # The sprung mass's lateral acceleration, v_y' + r v_x (bounded by the tyres).
+        a_y = k1[10] + x[5] * x[3]
+        if i % LIMIT_SAMPLE:
+            continue
+        samples.append((x[2], a_y))
+        # The linear range's gain d a_y / d delta from the samples at 0.01-0.03 rad; the
+        # limit is where the local gain has grown to twice it (the yaw diverges).
+        lin = [(d, a) for d, a in samples if 0.01 <= d <= 0.03]
+        if len(samples) >= 2 and len(lin) >= 2 and samples[-1][0] > 0.03:
+            gain0 = (lin[-1][1] - lin[0][1]) / (lin[-1][0] - lin[0][0])
+            (d0, a0), (d1, a1) = samples[-2], samples[-1]
+            if (a1 - a0) / (d1 - d0) > 2.0 * gain0:
+                return a0, d0
+        best, at = a_y, x[2]
+    return best, at
 
 
 def _job(args: Tuple[str, Case, str]) -> Result:
@@ -254,7 +301,7 @@ def _job(args: Tuple[str, Case, str]) -> Result:
 
 COLUMNS = ["manoeuvre", "case", "scheme", "plant_rate", "dead_time", "lag_factor", "told_rate",
            "rms_lat", "max_lat", "spun", "t_spin", "max_sideslip", "max_yaw_rate", "max_steer",
-           "resets", "saturated", "t_end"]
+           "max_ay", "resets", "saturated", "t_end"]
 
 
 def write(results: List[Result], out: pathlib.Path) -> None:
@@ -268,7 +315,7 @@ def write(results: List[Result], out: pathlib.Path) -> None:
             w.writerow([r.manoeuvre, r.case, r.scheme, c.rate, c.delay, c.lag_factor,
                         int(c.told_rate), f"{r.rms_lat:.4f}", f"{r.max_lat:.4f}", int(r.spun),
                         "" if r.t_spin is None else f"{r.t_spin:.2f}", f"{r.max_sideslip:.4f}",
-                        f"{r.max_yaw_rate:.4f}", f"{r.max_steer:.4f}", r.resets, r.saturated,
+                        f"{r.max_yaw_rate:.4f}", f"{r.max_steer:.4f}", f"{r.max_ay:.2f}", r.resets, r.saturated,
                         f"{r.t_end:.2f}"])
     by = {(r.manoeuvre, r.case, r.scheme): r for r in results}
 
@@ -304,7 +351,14 @@ def main() -> int:
     ap.add_argument("--manoeuvre", action="append", choices=list(MANOEUVRES))
     ap.add_argument("--case", action="append", choices=[c.name for c in CASES])
     ap.add_argument("--duration", type=float, help="cut each run to this many seconds")
+    ap.add_argument("--limit", type=float, metavar="V",
+                    help="only print the BMW's largest steady lateral acceleration at V m/s")
     a = ap.parse_args()
+    if a.limit is not None:
+        ay, delta = lateral_limit(a.limit)
+        print(f"v = {a.limit} m/s: largest steady lateral acceleration {ay:.2f} m/s^2 "
+              f"at a steering angle of {delta:.4f} rad")
+        return 0
     jobs = [(m, c, s) for m in (a.manoeuvre or MANOEUVRES) for c in CASES
             if not a.case or c.name in a.case for s in SCHEMES]
     with ProcessPoolExecutor(max_workers=a.jobs) as ex:

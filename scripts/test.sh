@@ -125,6 +125,11 @@ if [ ! -x "$CRENV/bin/python" ] || ! cmp -s "$CRREQ" "$CRSTAMP"; then
     cp "$CRREQ" "$CRSTAMP"
 fi
 
+# The mptrack wheel built above (abi3), without its dependencies (the crenv pins numpy), for
+# tests/commonroad/test_multibody.py: the controller against CommonRoad's multi-body car.
+"$CRENV/bin/python" -m pip install --quiet --disable-pip-version-check --force-reinstall \
+    --no-deps "$WHEELS"/mptrack-*.whl
+
 echo "== CommonRoad scenario (scripts/make_commonroad_scenario.py --check)"
 "$CRENV/bin/python" scripts/make_commonroad_scenario.py --check
 

@@ -89,6 +89,36 @@ def test_python_loop_equals_mptrack_run(cli: Cli, tmp_path: pathlib.Path, noise:
     assert_loop_equals(python_loop(scenario), read_csv(out / "log.csv"))
 
 
+@pytest.mark.parametrize("scheme", ["pure_pursuit", "stanley", "lateral_mpc"])
+def test_a_baseline_in_a_python_loop_equals_mptrack_run(tmp_path: pathlib.Path, scheme: str) -> None:
+    """`Controller` runs the baselines as `mptrack run` does, `[baseline]` read (a look-ahead
+    gain off its default changes the log, so the section is not ignored)."""
+    text = EVASIVE.read_text()
+    assert "[controller]" not in text and "[baseline" not in text
+    scenario = tmp_path / f"evasive_{scheme}.toml"
+    scenario.write_text(text + f'\n[controller]\nscheme = "{scheme}"\n'
+                        "\n[baseline.pure_pursuit]\nlookahead_gain = 0.9\n")
+    log, _ = mptrack.run(scenario)
+    assert_loop_equals(python_loop(scenario), log)
+    if scheme == "pure_pursuit":
+        default = tmp_path / "evasive_pp_default.toml"
+        default.write_text(text + '\n[controller]\nscheme = "pure_pursuit"\n')
+        log_default, _ = mptrack.run(default)
+        assert not np.array_equal(log_default["delta_cmd"], log["delta_cmd"])
+
+
+def test_a_baseline_takes_one_reference_and_no_estimate() -> None:
+    ctl = mptrack.Controller({"controller": {"scheme": "pure_pursuit"}})
+    ctl.set_reference(straight())
+    out = ctl.step(0.0, [0, 0.2, 0, 0, 20, 0])
+    assert out.status == "tracking" and out.command[0] < 0  # steers back to y = 0
+    assert ctl.failures == 0 and ctl.last_error is None
+    with pytest.raises(ValueError, match="baseline"):
+        ctl.set_reference(straight())
+    with pytest.raises(ValueError, match="x_est"):
+        ctl.step_with_estimate(0.02, [0, 0, 0, 0, 20, 0])
+
+
 def strip_timing(d: Mapping[str, Any], path: Tuple[str, ...] = ()) -> Dict[str, Any]:
     return {
         k: strip_timing(v, path + (k,)) if isinstance(v, dict) else v
@@ -195,7 +225,9 @@ def test_list_float32_and_integer_input() -> None:
         ({"optimizer": {"dt": 0}}, "optimizer.dt"),  # the former hang
         ({"feedback": {"dt": 0.03}}, "feedback.dt"),
         ({"controller": {"headroom": [0.2, 0]}}, "controller.headroom[0]"),
-        ({"controller": {"scheme": "stanley"}}, "controller.scheme"),
+        ({"controller": {"scheme": "stanly"}}, "controller"),
+        ({"baseline": {"pure_pursuit": {"lookahead_gain": -1}}}, "baseline.pure_pursuit"),
+        ({"baseline": {"stanly": {}}}, "baseline.stanly"),
         ({"filter": {"kind": "magic"}}, "filter"),
         ({"vehicle": {"wheelbase": "long"}}, "vehicle"),
         ({"optimzer": {}}, "optimzer"),

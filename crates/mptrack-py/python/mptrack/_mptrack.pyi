@@ -68,11 +68,15 @@ class StepOutput:
         """Whether the optimizer's initial state was reset to the measured state."""
 
 class Controller:
-    """The streaming feedback-feedforward controller (Fig. 1 of the paper).
+    """The streaming feedback-feedforward controller (Fig. 1 of the paper), or a baseline.
 
     ``config``: ``None`` (the paper's defaults), a dict of TOML sections
     (``{"optimizer": {"horizon": 30}}``) or the path of a TOML file (a scenario file works:
-    ``[vehicle]``, ``[optimizer]``, ``[feedback]``, ``[controller]``, ``[filter]`` are read).
+    ``[vehicle]``, ``[optimizer]``, ``[feedback]``, ``[controller]``, ``[filter]``,
+    ``[baseline]`` are read). ``controller.scheme`` chooses the law: ``"full"`` (default),
+    ``"feedforward"``, ``"feedback"``, or a baseline, ``"pure_pursuit"``, ``"stanley"``,
+    ``"lateral_mpc"``, as ``mptrack run`` runs them. A baseline takes one reference and
+    has no ``step_with_estimate`` (``ValueError``).
     ``previous_inputs``: ``u(t-1), u(t-2), ...`` as ``(M, 2)`` rows.
     Raises ``ValueError`` naming the TOML field for a bad setting (the checks across
     sections included), ``OSError`` for a file that cannot be read.
