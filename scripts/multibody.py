@@ -97,6 +97,7 @@ class Case:
     lag_factor: float = 1.0  # the steering lag's time constant times the model's [-]
     told_rate: bool = False  # vehicle.max_steer_rate = rate (the plan and command respect it)
     grip: float = 1.0  # the tyres' peak friction p_dx1, p_dy1 times the BMW's (a diagnostic) [-]
+    suspension: float = 1.0  # the springs and dampers K_s*, K_sd* times the BMW's (a diagnostic) [-]
 
 
 CASES = [
@@ -107,8 +108,9 @@ CASES = [
     Case("untold 100 ms", delay=0.1),
     Case("lag x 1.3", lag_factor=1.3),
     Case("lag x 0.7", lag_factor=0.7),
-    # Not a variation of the issue: the cause of the ISO 3888-1 spin (docs/robustness.md).
+    # Not variations of the issue: the causes of the ISO 3888-1 spin (docs/robustness.md).
     Case("tyre grip x 1.2", grip=1.2),
+    Case("suspension x 3", suspension=3.0),
 ]
 
 SCHEMES = ["full", "pure_pursuit"]
@@ -140,6 +142,8 @@ class MultiBodyCar:
         p.steering.v_min, p.steering.v_max = -case.rate, case.rate
         p.tire.p_dx1 *= case.grip
         p.tire.p_dy1 *= case.grip
+        for k in ("K_sf", "K_sr", "K_sdf", "K_sdr"):
+            setattr(p, k, getattr(p, k) * case.suspension)
         self.p = p
         vehicle = cfg.get("vehicle", {})
         self.lam1 = vehicle.get("steer_lag", 4.0) / case.lag_factor
@@ -252,7 +256,11 @@ def run(manoeuvre: str, case: Case, scheme: str, duration: Optional[float] = Non
         out = ctl.step(t, x + std * rng.standard_normal(6))
         resets += bool(out.reset)
         sat += bool(out.saturated)
-        car.advance(out.command, dt)
+        try:
+            car.advance(out.command, dt)
+        except ZeroDivisionError:  # a wheel stopped: the MB model has left its domain
+            spun, t_spin = True, t
+            break
     return Result(manoeuvre, case.name, scheme, math.sqrt(e2 / steps), e_max, spun, t_spin,
                   beta_max, r_max, d_max, ay_max, resets, sat, t0 + steps * dt)
 
@@ -261,22 +269,30 @@ def run(manoeuvre: str, case: Case, scheme: str, duration: Optional[float] = Non
 LIMIT_SAMPLE = 250
 
 
-def lateral_limit(v: float, steer_rate: float = 0.005, t_end: float = 40.0) -> Tuple[float, float]:
+def lateral_limit(v: float, steer_rate: float = 0.005, t_end: float = 40.0,
+                  suspension: float = 1.0) -> Tuple[float, float]:
     """The BMW's largest steady lateral acceleration at speed `v` [m/s]: a slow steering
     ramp (`steer_rate` [rad/s], quasi-steady) with the speed held by a proportional
     acceleration command. Returns the lateral acceleration of the sprung mass [m/s^2] and
     the steering angle [rad] where the car's steady-state gain d a_y / d delta has doubled
-    from its linear value: beyond it the yaw diverges (the car spins and rolls)."""
+    from its linear value: beyond it the yaw diverges (the car spins and rolls). Without
+    such a point, the largest sample before the car spins.
+    `suspension` scales the springs and dampers as the case of that name does."""
     p = parameters_vehicle2()
+    for k in ("K_sf", "K_sr", "K_sdf", "K_sdr"):
+        setattr(p, k, getattr(p, k) * suspension)
     x = init_mb([0.0, 0.0, 0.0, v, 0.0, 0.0, 0.0], p)
     best, at = 0.0, 0.0
     samples: List[Tuple[float, float]] = []  # (delta, a_y) every SAMPLE steps
     for i in range(round(t_end / H)):
         u = [steer_rate, 2.0 * (v - x[3])]
-        k1 = vehicle_dynamics_mb(x, u, p)
-        k2 = vehicle_dynamics_mb([a + 0.5 * H * b for a, b in zip(x, k1)], u, p)
-        k3 = vehicle_dynamics_mb([a + 0.5 * H * b for a, b in zip(x, k2)], u, p)
-        k4 = vehicle_dynamics_mb([a + H * b for a, b in zip(x, k3)], u, p)
+        try:
+            k1 = vehicle_dynamics_mb(x, u, p)
+            k2 = vehicle_dynamics_mb([a + 0.5 * H * b for a, b in zip(x, k1)], u, p)
+            k3 = vehicle_dynamics_mb([a + 0.5 * H * b for a, b in zip(x, k2)], u, p)
+            k4 = vehicle_dynamics_mb([a + H * b for a, b in zip(x, k3)], u, p)
+        except ZeroDivisionError:  # a wheel stopped: past the limit
+            break
         x = [a + H / 6 * (b1 + 2 * b2 + 2 * b3 + b4) for a, b1, b2, b3, b4 in zip(x, k1, k2, k3, k4)]
         # The sprung mass's lateral acceleration, v_y' + r v_x (bounded by the tyres).
         a_y = k1[10] + x[5] * x[3]
@@ -291,7 +307,8 @@ def lateral_limit(v: float, steer_rate: float = 0.005, t_end: float = 40.0) -> T
             (d0, a0), (d1, a1) = samples[-2], samples[-1]
             if (a1 - a0) / (d1 - d0) > 2.0 * gain0:
                 return a0, d0
-        best, at = a_y, x[2]
+        if a_y > best:
+            best, at = a_y, x[2]
     return best, at
 
 

@@ -62,7 +62,7 @@ def test_the_bmw_s_lateral_limit_lies_just_above_the_iso_lane_change():
     """The cause of the ISO 3888-1 spin: the multi-body BMW's steady-state limit at 60 km/h
     is 9.4 m/s^2 (beyond it the yaw diverges), below mu g = 10.3 m/s^2 of its tyre
     (p_dy1 = 1.0489: roll and load transfer take the rest), and the reference's
-    transitions ask for up to 8.3 m/s^2, 89 % of it."""
+    transitions ask for up to 8.6 m/s^2, 92 % of it."""
     a_y, delta = mb.lateral_limit(60 / 3.6)
     assert 8.6 < a_y < 1.0489 * 9.81, a_y
     # Near a neutral car's steering for it, v^2 delta / L (L = 2.579 m): not a numerical spin.
