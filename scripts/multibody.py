@@ -37,7 +37,8 @@ spin (its figures are up to then).
 
     target/crenv/bin/python scripts/multibody.py --out docs/img/robustness   # ~10 min, 2 jobs
 
-writes multibody.csv and multibody.md. Needs the `mptrack` wheel installed in that venv
+writes multibody.csv, multibody.md and (with matplotlib) multibody.svg, ISO 3888-1 against
+time. Needs the `mptrack` wheel installed in that venv
 (`pip install --no-deps target/wheels/mptrack-*.whl`).
 """
 
@@ -132,6 +133,8 @@ class Result:
     resets: int
     saturated: int  # steps whose command was clipped to the box
     t_end: float  # [s] time the run reached
+    #: (t [s], e_lat [m], sideslip [rad], delta [rad]) per step, for the plot
+    trace: List[Tuple[float, float, float, float]] = dataclasses.field(default_factory=list)
 
 
 class MultiBodyCar:
@@ -236,6 +239,7 @@ def run(manoeuvre: str, case: Case, scheme: str, duration: Optional[float] = Non
     n = math.floor((duration or sc["duration"]) / dt + 1e-9)
     e2, e_max, beta_max, r_max, d_max, ay_max, resets, sat = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0, 0
     spun, t_spin, steps = False, None, 0
+    trace: List[Tuple[float, float, float, float]] = []
     for k in range(n):
         t = t0 + k * dt
         x = car.state()
@@ -250,6 +254,7 @@ def run(manoeuvre: str, case: Case, scheme: str, duration: Optional[float] = Non
         d_max = max(d_max, abs(x[3]))
         ay_max = max(ay_max, abs(car.a_y))
         steps += 1
+        trace.append((t, e_lat, car.sideslip(), x[3]))
         if abs(car.sideslip()) > SPIN_SIDESLIP or abs(e_head) > SPIN_HEADING:
             spun, t_spin = True, t
             break
@@ -262,7 +267,7 @@ def run(manoeuvre: str, case: Case, scheme: str, duration: Optional[float] = Non
             spun, t_spin = True, t
             break
     return Result(manoeuvre, case.name, scheme, math.sqrt(e2 / steps), e_max, spun, t_spin,
-                  beta_max, r_max, d_max, ay_max, resets, sat, t0 + steps * dt)
+                  beta_max, r_max, d_max, ay_max, resets, sat, t0 + steps * dt, trace)
 
 
 #: Sampling of `lateral_limit`'s ramp [steps of H]: 0.25 s.
@@ -359,6 +364,47 @@ def write(results: List[Result], out: pathlib.Path) -> None:
                          f"{math.degrees(f.max_sideslip):.1f} / {math.degrees(pp.max_sideslip):.1f}"
                          f" | {f.resets} |")
     (out / "multibody.md").write_text("\n".join(lines) + "\n")
+    plot(by, out / "multibody.svg")
+
+
+#: The runs of the plot: (case, scheme, label).
+PLOTTED = [("nominal", "full", "full scheme, nominal"),
+           ("nominal", "pure_pursuit", "pure pursuit, nominal"),
+           ("suspension x 3", "full", "full scheme, suspension x 3"),
+           ("lag x 0.7", "full", "full scheme, lag x 0.7")]
+
+
+def plot(by: Dict[Tuple[str, str, str], Result], path: pathlib.Path) -> None:
+    """ISO 3888-1 on the BMW: lateral error, sideslip and steering against time."""
+    try:
+        import matplotlib
+        matplotlib.use("Agg")
+        matplotlib.rcParams["svg.hashsalt"] = "multibody"  # the same file from the same runs
+        import matplotlib.pyplot as plt
+    except ImportError:
+        return
+    runs = [(by[("iso3888_1", c, s)], label) for c, s, label in PLOTTED
+            if ("iso3888_1", c, s) in by]
+    if not runs:
+        return
+    fig, axes = plt.subplots(3, 1, figsize=(8, 7.5), sharex=True)
+    for r, label in runs:
+        tr = np.array(r.trace)
+        tag = f"{label} (spun at {r.t_spin:.2f} s)" if r.spun else label
+        axes[0].plot(tr[:, 0], tr[:, 1], label=tag)
+        axes[1].plot(tr[:, 0], np.degrees(tr[:, 2]))
+        axes[2].plot(tr[:, 0], tr[:, 3])
+    axes[0].set_ylabel("lateral error [m]")
+    axes[1].set_ylabel("sideslip of the CG [deg]")
+    axes[2].set_ylabel("steering angle [rad]")
+    axes[2].set_xlabel("t [s]")
+    axes[0].set_title("ISO 3888-1 at 60 km/h on CommonRoad's multi-body BMW 320i")
+    axes[0].legend(fontsize=8)
+    for a in axes:
+        a.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, metadata={"Date": None})
+    plt.close(fig)
 
 
 def main() -> int:
