@@ -49,7 +49,6 @@ import collections
 import csv
 import dataclasses
 import math
-import os
 import pathlib
 import sys
 import tomllib
@@ -67,8 +66,8 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 
 #: RK4 step of the MB model and its actuators [s]. The stiffest modes at these speeds are
 #: the wheel spin (time constant ~5 ms) and the unsprung masses on the tyre springs (about
-#: 50 rad/s): 1 ms is well inside RK4's stability region; the figures move by less than
-#: 1e-4 m at 0.5 ms (docs/robustness.md).
+#: 70 rad/s): 1 ms is well inside RK4's stability region; the lateral RMS moves by at most
+#: 5e-6 m at 0.5 ms (docs/robustness.md).
 H = 1e-3
 
 #: Sideslip of the CG beyond which the car has spun [rad] (11.5 deg). A car in control at
@@ -342,7 +341,7 @@ def write(results: List[Result], out: pathlib.Path) -> None:
     by = {(r.manoeuvre, r.case, r.scheme): r for r in results}
 
     def cell(r: Result) -> str:
-        if r.spun:
+        if r.t_spin is not None:
             return f"**spun at {r.t_spin:.2f} s** ({r.rms_lat:.3f} / {r.max_lat:.2f} before)"
         return f"{r.rms_lat:.4f} / {r.max_lat:.3f}"
 
@@ -390,7 +389,7 @@ def plot(by: Dict[Tuple[str, str, str], Result], path: pathlib.Path) -> None:
     fig, axes = plt.subplots(3, 1, figsize=(8, 7.5), sharex=True)
     for r, label in runs:
         tr = np.array(r.trace)
-        tag = f"{label} (spun at {r.t_spin:.2f} s)" if r.spun else label
+        tag = label if r.t_spin is None else f"{label} (spun at {r.t_spin:.2f} s)"
         axes[0].plot(tr[:, 0], tr[:, 1], label=tag)
         axes[1].plot(tr[:, 0], np.degrees(tr[:, 2]))
         axes[2].plot(tr[:, 0], tr[:, 3])
@@ -428,8 +427,9 @@ def main() -> int:
         results = list(ex.map(_job, jobs) if a.duration is None
                        else ex.map(run, *zip(*jobs), [a.duration] * len(jobs)))
     for r in results:
+        held = "held" if r.t_spin is None else f"SPUN at {r.t_spin:.2f}"
         print(f"{r.manoeuvre:11s} {r.case:22s} {r.scheme:12s} rms {r.rms_lat:.4f} max "
-              f"{r.max_lat:.3f} {'SPUN at %.2f' % r.t_spin if r.spun else 'held'} "
+              f"{r.max_lat:.3f} {held} "
               f"beta {math.degrees(r.max_sideslip):.1f} deg resets {r.resets}", flush=True)
     write(results, a.out)
     return 0
