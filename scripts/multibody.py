@@ -220,8 +220,9 @@ def controller_config(scenario: pathlib.Path, case: Case, scheme: str) -> Dict[s
     return cfg
 
 
-def run(manoeuvre: str, case: Case, scheme: str, duration: Optional[float] = None) -> Result:
-    """One closed loop; `duration` [s] cuts the scenario's run short."""
+def run(manoeuvre: str, case: Case, scheme: str, duration: Optional[float] = None,
+        seed: int = 1) -> Result:
+    """One closed loop; `duration` [s] cuts the scenario's run short; `seed` of the noise."""
     scenario = MANOEUVRES[manoeuvre]
     cfg = controller_config(scenario, case, scheme)
     sc = mptrack.load_scenario(scenario)
@@ -233,7 +234,7 @@ def run(manoeuvre: str, case: Case, scheme: str, duration: Optional[float] = Non
     std = np.array([noise.get(k, d) for k, d in [("s_std", 0.0), ("y_std", 0.0),
                                                  ("theta_std", 0.0), ("delta_std", 0.002),
                                                  ("v_std", 0.0), ("alpha_std", 0.1)]])
-    rng = np.random.default_rng(1)
+    rng = np.random.default_rng(seed)
     dt, t0 = ctl.dt, sc["t0"]
     n = math.floor((duration or sc["duration"]) / dt + 1e-9)
     e2, e_max, beta_max, r_max, d_max, ay_max, resets, sat = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0, 0
