@@ -1,16 +1,16 @@
-//! CommonRoad files: scenarios in (`mptrack_sim::commonroad` parses them), `solution.xml` out.
+//! CommonRoad runs: the flags (`--commonroad-*`), the goal verdict and `solution.xml` out.
+//! Scenarios in are loaded by [`crate::scenario_file`] (`mptrack_sim::commonroad` parses them).
 
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
 
 use anyhow::{Context, Result, bail};
 use clap::ValueEnum;
 use mptrack_sim::commonroad::{
-    self, AfterTrajectory, CrModel, CrVehicle, DEFAULT_VEHICLE, Document, GoalVerdict, MapOptions,
+    AfterTrajectory, CrModel, CrVehicle, DEFAULT_VEHICLE, GoalVerdict, MapOptions,
 };
 use mptrack_sim::sim::SimResult;
 
-use crate::io::{InFile, LoadedScenario};
+use crate::scenario_file::LoadedScenario;
 
 /// `--commonroad-model`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ValueEnum)]
@@ -81,56 +81,6 @@ impl CommonRoadOptions {
             vehicle: v,
             map,
         })
-    }
-}
-
-fn mapped(
-    path: &Path,
-    doc: Arc<Document>,
-    vehicle: &CrVehicle,
-    map: &MapOptions,
-) -> Result<LoadedScenario> {
-    let m = doc
-        .to_scenario_with(vehicle, map)
-        .map_err(|e| mptrack_sim::Error::Parse(e.into()))
-        .context(InFile {
-            kind: "scenario",
-            path: path.to_path_buf(),
-        })?;
-    for w in doc.warnings.iter().chain(&m.warnings) {
-        eprintln!("warning: {}: {w}", path.display());
-    }
-    Ok(LoadedScenario {
-        scenario: m.scenario,
-        base: path
-            .parent()
-            .map(Path::to_path_buf)
-            .unwrap_or_else(|| PathBuf::from(".")),
-        origin: path.display().to_string(),
-        commonroad: Some(doc),
-    })
-}
-
-/// A CommonRoad scenario file's text as a scenario for the default vehicle, mapped with
-/// `map`; the warnings go to stderr.
-pub fn load(path: &Path, text: &str, map: &MapOptions) -> Result<LoadedScenario> {
-    let doc = commonroad::parse(text)
-        .map_err(|e| mptrack_sim::Error::Parse(e.into()))
-        .context(InFile {
-            kind: "scenario",
-            path: path.to_path_buf(),
-        })?;
-    mapped(path, Arc::new(doc), &DEFAULT_VEHICLE, map)
-}
-
-/// The scenario mapped again for another vehicle than the default, if it is a CommonRoad
-/// one and the vehicle differs.
-pub fn for_vehicle(ls: &LoadedScenario, o: &CommonRoadOptions) -> Result<Option<LoadedScenario>> {
-    match &ls.commonroad {
-        Some(doc) if o.vehicle.id != DEFAULT_VEHICLE.id => {
-            mapped(Path::new(&ls.origin), doc.clone(), o.vehicle, &o.map).map(Some)
-        }
-        _ => Ok(None),
     }
 }
 

@@ -11,8 +11,9 @@ use mptrack_sim::sim::Metrics;
 use rayon::prelude::*;
 use serde_json::{Value, json};
 
-use crate::io::{self, LoadedScenario};
-use crate::run::{Prepared, RunOptions, metrics_json, prepare, simulate};
+use crate::io;
+use crate::pipeline::{Overrides, Prepared, prepare, simulate, write_plan};
+use crate::scenario_file::LoadedScenario;
 
 /// Every scheme, in table order, with its label.
 pub const SCHEMES: [(Scheme, &str); 6] = [
@@ -162,6 +163,11 @@ pub fn table(ls: &LoadedScenario, p: &Prepared, out: &Path) -> Result<Vec<Row>> 
     Ok(rows)
 }
 
+/// The metrics of one scheme as JSON (the `metrics` of `compare.json`).
+fn metrics_json(m: &Metrics) -> serde_json::Value {
+    serde_json::to_value(m).expect("metrics serialize")
+}
+
 /// `compare.csv`: [`COLUMNS`], empty cells where a value does not apply.
 fn write_csv(path: &Path, rows: &[Row]) -> Result<()> {
     let mut w =
@@ -300,19 +306,15 @@ fn markdown(origin: &str, plant: &str, seed: u64, rows: &[Row]) -> String {
 pub fn run(ls: &LoadedScenario, o: &CompareOptions) -> Result<()> {
     let p = prepare(
         ls,
-        &RunOptions {
-            out: o.out.clone(),
+        &Overrides {
             seed: o.seed,
             solver: o.solver,
-            compare: true,
             reference: o.reference.clone(),
-            mcap: false,
-            commonroad: Default::default(),
         },
     )?;
     io::ensure_dir(&o.out)?;
     if let Some(plan) = &p.plan {
-        crate::run::write_plan(&o.out.join("reference_plan.csv"), plan)?;
+        write_plan(&o.out.join("reference_plan.csv"), plan)?;
     }
     table(ls, &p, &o.out)?;
     println!("wrote {}", o.out.display());

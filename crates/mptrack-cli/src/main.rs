@@ -9,9 +9,11 @@ mod io;
 mod mcap_log;
 mod model_check;
 mod optimize;
+mod pipeline;
 mod plot;
 mod report;
 mod run;
+mod scenario_file;
 mod sweep;
 
 use std::path::PathBuf;
@@ -396,7 +398,10 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             solver,
             dump_qp,
         } => {
-            let ls = io::scenario_or(scenario.as_deref(), Scenario::paper_trajectory_optimization)?;
+            let ls = scenario_file::scenario_or(
+                scenario.as_deref(),
+                Scenario::paper_trajectory_optimization,
+            )?;
             optimize::run(
                 &ls,
                 &optimize::OptimizeOptions {
@@ -419,7 +424,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             solver,
             reference,
         } => {
-            let ls = io::scenario_or(scenario.as_deref(), Scenario::evasive_lane_change)?;
+            let ls =
+                scenario_file::scenario_or(scenario.as_deref(), Scenario::evasive_lane_change)?;
             compare::run(
                 &ls,
                 &compare::CompareOptions {
@@ -448,8 +454,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 commonroad_drop_overlapping,
             );
             let ls = match scenario.as_deref() {
-                Some(p) => io::load_scenario_with(p, &map)?,
-                None => io::builtin(Scenario::evasive_lane_change()),
+                Some(p) => scenario_file::load_scenario_with(p, &map)?,
+                None => scenario_file::builtin(Scenario::evasive_lane_change()),
             };
             if ls.commonroad.is_none() {
                 let given = [

@@ -10,8 +10,9 @@ use mptrack::optimizer::WorkingFrame;
 use mptrack::qp::{DenseQp, INF_BOUND, SolveStatus, SolverKind};
 use serde_json::json;
 
-use crate::io::{self, LoadedScenario};
+use crate::io;
 use crate::plot::{Figure, LineStyle, Panel, Series};
+use crate::scenario_file::{self, LoadedScenario};
 
 /// Options of `optimize`.
 pub struct OptimizeOptions {
@@ -33,7 +34,7 @@ pub fn run(ls: &LoadedScenario, o: &OptimizeOptions) -> Result<()> {
 
 fn run_inner(ls: &LoadedScenario, o: &OptimizeOptions) -> Result<()> {
     let sc = &ls.scenario;
-    let reference = io::load_reference(ls, o.reference.as_deref())?;
+    let reference = scenario_file::load_reference(ls, o.reference.as_deref())?;
     let mut settings = sc.optimizer.clone();
     if let Some(s) = o.solver {
         settings.solver = s;

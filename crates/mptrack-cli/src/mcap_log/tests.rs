@@ -9,8 +9,8 @@ use mptrack_sim::sim::{ClosedLoopSettings, SimResult};
 use serde_json::Value;
 
 use super::*;
-use crate::io::LoadedScenario;
-use crate::run::{RunOptions, prepare, simulate};
+use crate::pipeline::{Overrides, prepare, simulate};
+use crate::scenario_file::LoadedScenario;
 
 /// Simulated seconds of the test run: two optimizer periods and more than one
 /// [`STATIC_PERIOD`], so that every rate publishes at least twice.
@@ -33,16 +33,7 @@ fn short_run() -> (Scenario, ClosedLoopSettings, SimResult) {
         origin: "test".into(),
         commonroad: None,
     };
-    let o = RunOptions {
-        out: "unused".into(),
-        seed: None,
-        solver: None,
-        compare: false,
-        reference: None,
-        mcap: true,
-        commonroad: Default::default(),
-    };
-    let p = prepare(&ls, &o).expect("prepare");
+    let p = prepare(&ls, &Overrides::default()).expect("prepare");
     let (_, res) = simulate(&p, "test", false).expect("simulate");
     (ls.scenario, p.settings, res)
 }

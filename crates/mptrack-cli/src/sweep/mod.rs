@@ -5,7 +5,7 @@
 //! schemes. Each run edits the scenario as TOML (every `--vary KEY=SPEC` sets one dotted
 //! key to a value drawn for the run, `--scheme` sets `controller.scheme`), deserialises and
 //! validates it again, sets `simulation.seed` to the run's seed, and runs the closed loop
-//! of `mptrack run` (`run::simulate`, `run::safety`) without any per-run file. The values
+//! of `mptrack run` (`pipeline::simulate`, `pipeline::safety`) without any per-run file. The values
 //! of key `k` for seed `s` come from a ChaCha8 generator seeded with `s` on the stream
 //! `fnv1a64(k)`, so a run depends on its seed and its key only: not on the other keys, the
 //! thread count or the shard.
@@ -37,7 +37,7 @@ use anyhow::Result;
 use clap::{Args, Subcommand};
 use mptrack_sim::scenario::Scenario;
 
-use crate::io;
+use crate::scenario_file;
 pub use merge::merge;
 pub use run::{SweepOptions, sweep};
 pub use spec::{SeedRange, Shard, Vary};
@@ -95,8 +95,8 @@ pub fn main(args: SweepArgs) -> Result<()> {
         return merge(&dirs, &out);
     }
     let ls = match &args.scenario {
-        Some(p) => io::load_scenario(p)?,
-        None => io::builtin(Scenario::evasive_lane_change()),
+        Some(p) => scenario_file::load_scenario(p)?,
+        None => scenario_file::builtin(Scenario::evasive_lane_change()),
     };
     sweep(
         &ls,

@@ -17,8 +17,8 @@ use super::spec::{SeedRange, Shard, Vary, set_dotted, value_text};
 use super::stats::{
     MANIFEST_FORMAT, Manifest, NM, Row, columns, metric_values, print_summary, write_outputs,
 };
-use crate::io::{self, LoadedScenario};
-use crate::run::{self, Prepared};
+use crate::pipeline::{self, Prepared};
+use crate::scenario_file::{self, LoadedScenario};
 
 /// Options of a sweep (the flags of `mptrack sweep`).
 pub struct SweepOptions {
@@ -97,15 +97,18 @@ impl Setup<'_> {
             };
             let reference = match &self.reference {
                 Some(r) => r.clone(),
-                None => io::load_reference(&ls, None)?,
+                None => scenario_file::load_reference(&ls, None)?,
             };
             let p = Prepared {
                 settings: ls.scenario.closed_loop_settings(),
                 reference,
                 plan: None,
             };
-            let (_, res) = run::simulate(&p, &ls.origin, false)?;
-            Ok(metric_values(&res.metrics, run::safety(&ls, &res).as_ref()))
+            let (_, res) = pipeline::simulate(&p, &ls.origin, false)?;
+            Ok(metric_values(
+                &res.metrics,
+                pipeline::safety(&ls, &res).as_ref(),
+            ))
         })();
         let (status, metrics) = match result {
             Ok(m) => ("ok".to_string(), m),
@@ -181,7 +184,7 @@ pub fn sweep(ls: &LoadedScenario, o: &SweepOptions) -> Result<()> {
         .any(|v| sections.contains(&top_section(&v.key)));
     if shared {
         let t = Instant::now();
-        setup.reference = Some(io::load_reference(ls, None)?);
+        setup.reference = Some(scenario_file::load_reference(ls, None)?);
         eprintln!(
             "reference computed once in {:.2} s and shared by all runs",
             t.elapsed().as_secs_f64()
