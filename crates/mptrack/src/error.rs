@@ -151,6 +151,7 @@ impl Error {
 }
 
 /// `Ok` if `value` is finite and `> 0`, else an error naming `field`.
+#[doc(hidden)]
 pub fn positive(field: impl Into<String>, value: f64) -> Result<(), SettingsError> {
     if value.is_finite() && value > 0.0 {
         Ok(())
@@ -165,6 +166,7 @@ pub fn positive(field: impl Into<String>, value: f64) -> Result<(), SettingsErro
 
 /// `Ok` if `lo <= value <= hi` (and finite), else an error naming `field` and the range.
 /// The caps of bounded work (see docs/reliability.md) are checked with it.
+#[doc(hidden)]
 pub fn in_range(
     field: impl Into<String>,
     value: f64,
@@ -182,6 +184,7 @@ pub fn in_range(
 }
 
 /// `Ok` if `value` is finite and `>= 0`, else an error naming `field`.
+#[doc(hidden)]
 pub fn non_negative(field: impl Into<String>, value: f64) -> Result<(), SettingsError> {
     if value.is_finite() && value >= 0.0 {
         Ok(())
@@ -194,6 +197,7 @@ pub fn non_negative(field: impl Into<String>, value: f64) -> Result<(), Settings
 }
 
 /// `Ok` if `value` is finite, else an error naming `field`.
+#[doc(hidden)]
 pub fn finite(field: impl Into<String>, value: f64) -> Result<(), SettingsError> {
     if value.is_finite() {
         Ok(())

@@ -182,7 +182,7 @@ pub fn paper_b(p: &KinematicParams, dt: f64) -> InputMatrix {
 }
 
 /// `A(t)` of eq. 3 at the reference state `x_hat`.
-pub fn paper_a(p: &KinematicParams, beta: f64, dt: f64, x_hat: &State) -> StateMatrix {
+pub(crate) fn paper_a(p: &KinematicParams, beta: f64, dt: f64, x_hat: &State) -> StateMatrix {
     let (th, v) = (x_hat[idx::THETA], x_hat[idx::V]);
     let mut a = StateMatrix::identity();
     a[(idx::S, idx::V)] = th.cos() * dt;

@@ -132,7 +132,7 @@ pub fn steering_margins(az: &AugMatrix, bz: &AugInputMatrix, k: &Gain, dt: f64) 
 
 /// The margins of `lqr`'s first stage after its last successful update (the design model,
 /// `[feedback] design_lag_factor` included), or `None` before one.
-pub fn first_stage(lqr: &Tvlqr) -> Option<Margins> {
+pub(crate) fn first_stage(lqr: &Tvlqr) -> Option<Margins> {
     if !lqr.has_gains() {
         return None;
     }

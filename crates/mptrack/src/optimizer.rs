@@ -309,7 +309,7 @@ impl OptimizerSettings {
     }
 
     /// The soft rows: `(index into state_constraints, L1 weight)`.
-    pub fn soft_rows(&self) -> Vec<(usize, f64)> {
+    pub(crate) fn soft_rows(&self) -> Vec<(usize, f64)> {
         self.state_constraints
             .iter()
             .enumerate()

@@ -33,9 +33,9 @@
 //!
 //! The QP handed to a solver is `min 1/2 U' P U + q' U` with `P = 2H`, `q = 2F`.
 //!
-//! With [`Condenser::set_form_hessian`]`(false)` the Hessian is left to a structured
+//! With `Condenser::set_form_hessian(false)` the Hessian is left to a structured
 //! factorisation of the stages (`super::riccati`) and formed only on demand
-//! ([`Condenser::hessian_into`]).
+//! (`Condenser::hessian_into`).
 //!
 //! # Memory
 //! [`Condenser::new`] allocates everything; [`Condenser::condense`] allocates nothing.
@@ -230,12 +230,12 @@ impl<const NX: usize, const NU: usize> Condenser<NX, NU> {
 
     /// Whether [`Condenser::condense`] forms `P` (`true`, the default) or leaves `qp.p`
     /// untouched (`false`: then [`Condenser::hessian_into`] forms it on demand).
-    pub fn set_form_hessian(&mut self, on: bool) {
+    pub(crate) fn set_form_hessian(&mut self, on: bool) {
         self.form_hessian = on;
     }
 
     /// See [`Condenser::set_form_hessian`].
-    pub fn forms_hessian(&self) -> bool {
+    pub(crate) fn forms_hessian(&self) -> bool {
         self.form_hessian
     }
 
@@ -394,7 +394,7 @@ impl<const NX: usize, const NU: usize> Condenser<NX, NU> {
     ///
     /// # Memory
     /// Allocates nothing.
-    pub fn hessian_into(
+    pub(crate) fn hessian_into(
         &mut self,
         a: &[SMatrix<f64, NX, NX>],
         b: &[SMatrix<f64, NX, NU>],

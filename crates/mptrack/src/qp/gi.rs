@@ -153,14 +153,14 @@ impl GoldfarbIdnani {
     }
 
     /// A solver with the given settings.
-    pub fn with_settings(n: usize, m: usize, settings: GiSettings) -> Self {
+    pub(crate) fn with_settings(n: usize, m: usize, settings: GiSettings) -> Self {
         Self::with_hessian(DenseCholesky::new(n), m, settings)
     }
 }
 
 impl<H: HessianOperator> GoldfarbIdnani<H> {
     /// A solver on the Hessian operator `hess` (its `n` variables) and `m` rows.
-    pub fn with_hessian(hess: H, m: usize, settings: GiSettings) -> Self {
+    pub(crate) fn with_hessian(hess: H, m: usize, settings: GiSettings) -> Self {
         let n = hess.n();
         Self {
             settings,
@@ -196,13 +196,13 @@ impl<H: HessianOperator> GoldfarbIdnani<H> {
     }
 
     /// The Hessian operator, to factorise it before a solve (`riccati`).
-    pub fn hessian_mut(&mut self) -> &mut H {
+    pub(crate) fn hessian_mut(&mut self) -> &mut H {
         &mut self.hess
     }
 
     /// The primal solution of the last solve (n) and the Hessian operator, together (for
     /// a product `P x` at the solution).
-    pub fn solution_and_hessian_mut(&mut self) -> (&[f64], &mut H) {
+    pub(crate) fn solution_and_hessian_mut(&mut self) -> (&[f64], &mut H) {
         (self.x.as_slice(), &mut self.hess)
     }
 

@@ -45,7 +45,7 @@ pub fn cholesky_in_place(m: &mut DMatrix<f64>, rel_tol: f64) -> Result<(), NotPo
 
 /// Checks that `p` is positive definite (allocates a copy). The relative pivot tolerance
 /// `1e-13` flags matrices whose condition number exceeds ~1e13.
-pub fn check_positive_definite(p: &DMatrix<f64>) -> Result<(), NotPositiveDefinite> {
+pub(crate) fn check_positive_definite(p: &DMatrix<f64>) -> Result<(), NotPositiveDefinite> {
     let mut m = p.clone();
     cholesky_in_place(&mut m, 1e-13)
 }

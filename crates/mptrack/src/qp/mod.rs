@@ -125,7 +125,7 @@ impl DenseQp {
     /// [`DenseQp::kkt_residual`] without allocating, together with the objective
     /// `1/2 x'Px + q'x` (they share the product `Px`); `work_n` and `work_m` are scratch
     /// of length n and m.
-    pub fn kkt_residual_into(
+    pub(crate) fn kkt_residual_into(
         &self,
         x: &[f64],
         y_bounds: &[f64],
@@ -141,7 +141,7 @@ impl DenseQp {
     /// [`DenseQp::kkt_residual_into`] with the product `P x` given in `work_n` on entry
     /// (from a Hessian operator that does not form `P`: `hessian::HessianOperator`); `self.p`
     /// is not read.
-    pub fn kkt_residual_px_into(
+    pub(crate) fn kkt_residual_px_into(
         &self,
         x: &[f64],
         y_bounds: &[f64],

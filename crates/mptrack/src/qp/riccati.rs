@@ -48,7 +48,7 @@
 //! 2 sum_{a,b} W_ab u_{k+a-b}` (over the lags that stay inside the horizon).
 //!
 //! # Slack block
-//! [`RiccatiHessian::with_tail`] appends `T` variables with the Hessian `d I` after `U`
+//! `RiccatiHessian::with_tail` appends `T` variables with the Hessian `d I` after `U`
 //! (the slacks of soft state rows, `d = 2 rho`): `P = blockdiag(P_U, d I)`.
 //!
 //! # Diagonal
@@ -73,7 +73,7 @@ use super::hessian::NotPositiveDefinite;
 /// Relative pivot tolerance of [`RiccatiHessian::factor`]: a pivot of `Rbar_k` at or below
 /// this fraction of its diagonal entry before elimination is rejected (the same relative
 /// threshold as the dense factorisation of `gi`).
-pub const PIVOT_REL_TOL: f64 = 1e-13;
+pub(crate) const PIVOT_REL_TOL: f64 = 1e-13;
 
 /// The Hessian `P = 2H` of the condensed QP for given stages, held as its Riccati
 /// factorisation (module doc).
@@ -215,7 +215,7 @@ impl<const NX: usize, const NU: usize> RiccatiHessian<NX, NU> {
 
     /// [`RiccatiHessian::new`] with `tail` more variables after `U` whose Hessian is
     /// `tail_diag I` (module doc; `tail_diag > 0`).
-    pub fn with_tail(spec: &CondenseSpec<NX, NU>, tail: usize, tail_diag: f64) -> Self {
+    pub(crate) fn with_tail(spec: &CondenseSpec<NX, NU>, tail: usize, tail_diag: f64) -> Self {
         assert!(
             tail == 0 || tail_diag > 0.0,
             "the slack Hessian must be positive"
@@ -269,7 +269,7 @@ impl<const NX: usize, const NU: usize> RiccatiHessian<NX, NU> {
     ///
     /// # Memory
     /// Allocates nothing.
-    pub fn max_diag(&mut self) -> f64 {
+    pub(crate) fn max_diag(&mut self) -> f64 {
         match self.max_diag {
             Some(d) => d,
             None => {
