@@ -707,3 +707,52 @@ fn the_full_scheme_is_ahead_of_every_baseline() {
         );
     }
 }
+
+/// A told dead time off the command grid (150 ms = 7.5 feedback steps): the filter must be
+/// driven by the input that acted over the step, half of which is the next command. When it
+/// was driven by the command acting at the step's start, the lane change (kinematic plant)
+/// told 150 ms gave 0.0027 m against 0.0016 and 0.0017 m at 140 and 160 ms; now 0.0017 m
+/// (docs/robustness.md, section 8). The error grows smoothly with the delay (by ~6 % per
+/// 20 ms here), so an off-grid delay may cost at most a quarter more than its grid
+/// neighbours.
+#[test]
+fn a_told_dead_time_off_the_command_grid_costs_no_more_than_its_neighbours() {
+    let told = |d: f64| {
+        let mut sc = load("lane_change.toml");
+        sc.plant.steer_delay = d;
+        sc.plant.accel_delay = d;
+        sc.vehicle.steer_delay = d;
+        sc.vehicle.accel_delay = d;
+        let m = run(&sc).metrics;
+        assert_eq!(m.resets, 0, "told {d} s");
+        m.rms.lat
+    };
+    let (before, off, after) = (told(0.14), told(0.15), told(0.16));
+    assert!(
+        off <= 1.25 * before.max(after),
+        "told 150 ms {off} vs 140 ms {before} and 160 ms {after}"
+    );
+}
+
+/// A steering 30 % slower than the model on ISO 3888-1 (kinematic plant): the scalar filter
+/// trusts the model's lag and the TVLQR acts on a steering angle the car does not have
+/// (measured 0.0175 m, 4.5x the nominal 0.0039 m); identifying the lag
+/// (`filter.steer_lag_std = 0.5`) brings it to 0.0072 m (docs/robustness.md, section 8).
+/// Bound: at most 0.6 of the scalar filter's.
+#[test]
+fn identifying_the_steering_lag_holds_a_slower_steering() {
+    let mut sc = load("iso3888_1_60kmh.toml");
+    sc.plant.model = mptrack_sim::plant::PlantModel::Kinematic;
+    sc.feedback.decouple_progress = true;
+    sc.plant.steer_lag = sc.vehicle.steer_lag / 1.3;
+    let scalar = run(&sc).metrics;
+    sc.filter.steer_lag_std = 0.5;
+    let identified = run(&sc).metrics;
+    assert_eq!(identified.resets, 0);
+    assert!(
+        identified.rms.lat <= 0.6 * scalar.rms.lat,
+        "identified {} vs scalar {}",
+        identified.rms.lat,
+        scalar.rms.lat
+    );
+}
