@@ -53,7 +53,7 @@ use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 
 use super::{BaselineSettings, Common, Path, Setup};
-use crate::control::{Controller, StepOutput};
+use crate::control::step::{Controller, StepOutput};
 use crate::error::{Error, SettingsError, non_negative, positive};
 use crate::model::{State, idx};
 use crate::qp::gi::GoldfarbIdnani;

@@ -36,7 +36,8 @@ pub mod stanley;
 
 use serde::{Deserialize, Serialize};
 
-use crate::control::{BaselineKind, Controller, ControllerConfig, StepOutput, StepStatus};
+use crate::control::config::{BaselineKind, ControllerConfig};
+use crate::control::step::{Controller, StepOutput, StepStatus};
 use crate::error::{Error, SettingsError};
 use crate::estimate::{Filter, FilterParams};
 use crate::model::{Input, KinematicParams, NU, State, idx};

@@ -28,7 +28,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::{BaselineSettings, Common, Path, Setup};
-use crate::control::{Controller, StepOutput};
+use crate::control::step::{Controller, StepOutput};
 use crate::error::{Error, SettingsError, positive};
 use crate::model::{State, idx};
 use crate::reference::{Reference, wrap_angle};
