@@ -103,7 +103,7 @@
 //! * `clarabel`: the Clarabel interior-point QP backend (`optimizer.solver = "clarabel"`),
 //!   the reference backend of the tests. Off by default: the controller then needs nothing
 //!   but nalgebra.
-//! * `fault-injection`: [`FeedbackFeedforward::with_solve_faults`], the test hook that makes
+//! * `fault-injection`: `FeedbackFeedforward::with_solve_faults`, the test hook that makes
 //!   chosen solves fail ([`StepStatus::InjectedFailure`]); `mptrack-sim` enables it for the
 //!   `[faults]` of a scenario.
 #![warn(missing_docs)]
