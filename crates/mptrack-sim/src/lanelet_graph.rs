@@ -134,7 +134,7 @@ pub fn polyline_length(p: &[Point]) -> f64 {
     p.windows(2).map(|w| dist(w[0], w[1])).sum()
 }
 
-fn dist(a: Point, b: Point) -> f64 {
+pub(crate) fn dist(a: Point, b: Point) -> f64 {
     (a[0] - b[0]).hypot(a[1] - b[1])
 }
 

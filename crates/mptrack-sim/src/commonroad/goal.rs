@@ -2,10 +2,10 @@
 //! CommonRoad's solution checker decides it, each part with its value and interval.
 
 use super::Point;
-use super::geometry::{dist, distance_to_polyline};
 use super::read::{CrShape, Document, GoalPosition, shape_vertices};
 use super::solution::{CrModel, CrVehicle, SolutionState, solution_states, world_samples};
 use crate::lanelet_graph::polygon_contains;
+use crate::lanelet_graph::{dist, project};
 use crate::scenario::Scenario;
 use crate::sim::LogRow;
 
@@ -132,7 +132,7 @@ fn polygon_distance(ring: &[Point], p: Point) -> f64 {
         return 0.0;
     }
     let closed: Vec<Point> = ring.iter().chain(ring.first()).copied().collect();
-    distance_to_polyline(p, &closed)
+    project(p, &closed).0
 }
 
 /// The distance from `p` to a shape (m), 0 inside (a circle exactly, the rest as polygons).

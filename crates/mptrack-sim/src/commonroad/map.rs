@@ -5,7 +5,6 @@
 
 use std::collections::{HashMap, HashSet};
 
-use super::geometry::{dist, distance_to_polyline};
 use super::read::{
     CrShape, CrState, Document, Goal, GoalPosition, Lanelet, Obstacle, bounding_box, shape_vertices,
 };
@@ -15,6 +14,7 @@ use super::{
     Point, RECTANGLE_TOL, Result,
 };
 use crate::lanelet_graph::{LaneletGraph, LaneletSpec, polygon_contains};
+use crate::lanelet_graph::{dist, project};
 use crate::road::{Actor, Footprint, HostParams, ReferenceLine, RoadParams};
 use crate::route::{Route, RouteGoal, RouteSettings, SmoothSettings, host_lanelet, route, smooth};
 use crate::scenario::Scenario;
@@ -232,11 +232,7 @@ impl Document {
             .flatten()
             .map(|&k| {
                 let l = &self.lanelets[k];
-                let d: Vec<f64> = l
-                    .left
-                    .iter()
-                    .map(|&p| distance_to_polyline(p, &l.right))
-                    .collect();
+                let d: Vec<f64> = l.left.iter().map(|&p| project(p, &l.right).0).collect();
                 let lo = d.iter().copied().fold(f64::INFINITY, f64::min);
                 let hi = d.iter().copied().fold(0.0, f64::max);
                 (k, lo, hi)
@@ -246,7 +242,7 @@ impl Document {
         for &k in lanes.iter().flatten() {
             let l = &self.lanelets[k];
             for &p in &l.left {
-                sum += distance_to_polyline(p, &l.right);
+                sum += project(p, &l.right).0;
                 count += 1;
             }
         }

@@ -74,8 +74,8 @@
 //! # Files
 //!
 //! `read` (the XML into a [`Document`]), `map` (a [`Document`] onto the road and a
-//! [`Scenario`]), `goal` (the goal verdict), `solution` (the vehicles and `solution.xml`),
-//! `geometry` (distances between points and polylines). This file holds the caps, the error
+//! [`Scenario`]), `goal` (the goal verdict), `solution` (the vehicles and `solution.xml`);
+//! distances to polylines are [`crate::lanelet_graph`]'s. This file holds the caps, the error
 //! type and the re-exports; every item is used as `commonroad::X`.
 //!
 //! [`Scenario`]: crate::scenario::Scenario
@@ -87,7 +87,6 @@ use roxmltree::Node;
 
 #[cfg(test)]
 mod fixtures;
-mod geometry;
 mod goal;
 mod map;
 mod read;
